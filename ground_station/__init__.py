@@ -1,0 +1,1 @@
+"""Everything that talks MAVLink: mission protocol client, simulated vehicle, links, replay, CLI."""

@@ -1,0 +1,5 @@
+"""Missions: the `MissionItem` type, its files (.plan, QGC WPL 110, GeoJSON) and the path → items builder."""
+
+from missionplanner.mission.items import MissionItem
+
+__all__ = ["MissionItem"]

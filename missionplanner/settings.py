@@ -1,0 +1,122 @@
+"""Global defaults: every constant of the pipeline, with its unit and where it comes from.
+
+A run uses a `Settings` value; change one with ``dataclasses.replace(DEFAULT, min_flight_height=60)``
+or ``Settings(**overrides)``. ``settings_table()`` renders the table that the README shows, so the
+documentation cannot drift from the code.
+
+Sources: "paper" is Hohmann et al., IEEE OJ-ITS 2023 (equation or table); "ours" marks a choice the
+paper leaves open, documented here and settable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+
+def _s(default: Any, unit: str, source: str, doc: str) -> Any:
+    """A settings field with its unit, source and one-line meaning as metadata."""
+    if isinstance(default, (list, dict, set)):
+        raise TypeError("settings defaults must be immutable")
+    return field(default=default, metadata={"unit": unit, "source": source, "doc": doc})
+
+
+@dataclass(frozen=True)
+class Settings:
+    """All tunable numbers of map building, planning, mission building and the ground station."""
+
+    # --- space and grids -------------------------------------------------------------------
+    resolution: tuple[float, float, float] = _s(
+        (4.0, 4.0, 10.0), "m", "paper Table 1", "cell size x, y, z of the evolutionary maps")
+    top: float = _s(300.0, "m", "paper Table 1", "height of the planning box above ground")
+    dijkstra_resolution: tuple[float, float, float] = _s(
+        (10.0, 10.0, 10.0), "m", "paper Table 1", "cell size x, y, z of the seed Dijkstra grid")
+    min_flight_height: float = _s(50.0, "m", "paper Table 1", "z_f,min: lowest cruise height")
+
+    # --- city model ------------------------------------------------------------------------
+    level_height: float = _s(3.0, "m", "ours (as VIAS)", "height of one building:levels")
+    default_building_height: float = _s(
+        10.0, "m", "ours (as VIAS)", "height of a building without height or levels")
+    default_obstacle_height: float = _s(
+        30.0, "m", "ours", "height of a man_made tower/mast/chimney without a height tag")
+    tower_radio: tuple[str, ...] = _s(("LTE",), "-", "paper V-A1 (4G masts)", "OpenCelliD radio types kept")
+    tower_min_samples: int = _s(50, "samples", "ours (as VIAS)", "OpenCelliD rows with fewer are dropped")
+
+    # --- risk map (III-C1) ------------------------------------------------------------------
+    risk_low_value: float = _s(
+        0.0, "cells", "ours", "risk over water (the paper's 'low-risk value'), before the shift")
+    risk_sensitive_value: float | None = _s(
+        None, "cells", "ours", "risk over sensitive buildings; None = the risk map's maximum")
+
+    # --- noise map (III-C3) -----------------------------------------------------------------
+    noise_low_value: float = _s(0.0, "cells", "ours", "noise over water and industrial land (minimum)")
+    noise_high_value: float | None = _s(
+        None, "cells", "ours", "noise over parks and residential land; None = the noise map's maximum")
+
+    # --- radio map (III-C4, eq. 7) ----------------------------------------------------------
+    radio_d0: float = _s(-100.0, "-", "paper eq. 7", "D_0: disturbance at a tower")
+    radio_mu: float = _s(0.01, "1/m", "paper Table 1", "mu: distance scaling of eq. 7")
+    radio_tower_height: float = _s(80.0, "m", "paper Table 1", "z_R: antenna height of every tower")
+
+    # --- energy (eq. 5) ---------------------------------------------------------------------
+    mass: float = _s(1.2, "kg", "paper Table 1", "m: vehicle mass")
+    energy_per_metre: float = _s(9.12, "J/m", "paper Table 1", "c_E: energy per metre of level flight")
+    cruise_speed: float = _s(14.0, "m/s", "paper III-C2", "v_xy: horizontal cruise speed")
+    climb_speed: float = _s(2.0, "m/s", "paper III-C2", "v_z,up: climb speed")
+    descent_speed: float = _s(1.0, "m/s", "paper III-C2", "v_z,down: descent speed")
+    climb_factor: float = _s(10.0, "-", "paper eq. 5", "weight of climbed metres")
+    descent_factor: float = _s(15.0, "-", "paper eq. 5", "weight of descended metres")
+
+    # --- constraints (eq. 8) ----------------------------------------------------------------
+    penalty_xi: float = _s(1e6, "-", "paper eq. 8 (value ours)", "xi: soft-constraint penalty weight")
+    soft_constraints: bool = _s(True, "-", "paper eq. 8", "optimise eq. 8; False = pymoo's own handling")
+    locked_weight: float = _s(100.0, "-", "paper III-D1", "weight of the locked take-off/landing points")
+    sample_spacing: float = _s(
+        0.5, "cells", "ours (as VIAS)", "largest path-sample spacing, in finest map cells")
+
+    # --- planner (IV, V-A) ------------------------------------------------------------------
+    algorithm: str = _s("nsga3", "-", "paper V-A2", "nsga3, rvea or smsemoa")
+    population: int = _s(100, "paths", "paper Table 1", "N_pop")
+    evaluations: int = _s(5000, "evaluations", "paper V-B1", "evaluation budget of one run")
+    sbx_eta: float = _s(20.0, "-", "paper Table 1", "SBX crowding degree eta_X")
+    sbx_prob: float = _s(0.9, "-", "paper Table 1", "SBX crossover probability p_X")
+    pm_eta: float = _s(20.0, "-", "paper Table 1", "polynomial mutation crowding degree eta_mut")
+    pm_prob: float | None = _s(None, "-", "paper Table 1", "mutation probability; None = 1/dim(z)")
+    smoothing_passes: int = _s(3, "-", "paper IV-B", "passes of the [1 2 1]/4 kernel over a seed")
+    ancp_tau: float = _s(7.0, "Dijkstra cells^2", "paper Table 1", "tau_ANCP: adjusted Chamfer threshold")
+    ancp_max_points: int = _s(60, "control points", "ours", "ANCP gives up above this many")
+    niching: bool = _s(True, "-", "paper IV-C", "evolve one niche per seed until each is feasible")
+    seed_mutation_sigma: float = _s(
+        0.02, "box fraction", "ours", "std of the perturbation that fills a niche around its seed")
+    random_seed: int = _s(1, "-", "ours", "seed of every random choice of a run")
+
+    # --- mission (issue 5) ------------------------------------------------------------------
+    waypoint_tolerance: float = _s(2.0, "m", "ours", "largest 3-D deviation of a mission leg from the path")
+    legal_ceiling: float = _s(120.0, "m", "EU/US drone rules", "warn above this height above ground")
+
+    # --- ground station (MAVLink mission protocol) ------------------------------------------
+    item_timeout: float = _s(0.25, "s", "MAVLink mission protocol", "wait for one item/request")
+    transfer_timeout: float = _s(1.5, "s", "MAVLink mission protocol", "silence that ends a transfer")
+    max_retries: int = _s(5, "-", "MAVLink mission protocol", "re-sends of one message")
+    heartbeat_timeout: float = _s(5.0, "s", "ours", "wait for the vehicle's first heartbeat")
+
+    def replace(self, **changes: Any) -> Settings:
+        """A copy with some values changed; unknown names raise ``TypeError``."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain values, for logs and JSON."""
+        return dataclasses.asdict(self)
+
+
+DEFAULT = Settings()
+
+
+def settings_table() -> str:
+    """The settings as a Markdown table: name, default, unit, source, meaning."""
+    rows = ["| setting | default | unit | source | meaning |", "|---|---|---|---|---|"]
+    for f in dataclasses.fields(Settings):
+        m = f.metadata
+        rows.append(f"| `{f.name}` | {f.default!r} | {m['unit']} | {m['source']} | {m['doc']} |")
+    return "\n".join(rows)
