@@ -36,13 +36,13 @@ class GridSpec:
             raise ValueError(f"resolution must be positive in x, y and z, got {resolution}")
         if any(s <= 0 for s in size):
             raise ValueError(f"box size must be positive in x, y and z, got {size}")
-        shape = tuple(int(np.floor(s / r + 1e-9)) + 1 for s, r in zip(size, resolution))
+        shape = tuple(int(np.floor(s / r + 1e-9)) + 1 for s, r in zip(size, resolution, strict=True))
         return cls(resolution=tuple(float(r) for r in resolution), shape=shape)  # type: ignore[arg-type]
 
     @property
     def extent(self) -> tuple[float, float, float]:
         """Coordinates of the last node on each axis, metres."""
-        return tuple((n - 1) * r for n, r in zip(self.shape, self.resolution))  # type: ignore[return-value]
+        return tuple((n - 1) * r for n, r in zip(self.shape, self.resolution, strict=True))  # type: ignore[return-value]
 
     def axis(self, i: int) -> NDArray[np.float64]:
         """Node coordinates along axis ``i`` (0 = x, 1 = y, 2 = z), metres."""

@@ -1,5 +1,5 @@
 """Missions: the `MissionItem` type, its files (.plan, QGC WPL 110, GeoJSON) and the path → items builder."""
 
-from missionplanner.mission.items import MissionItem
+from missionplanner.mission.items import MissionItem, MissionPlan
 
-__all__ = ["MissionItem"]
+__all__ = ["MissionItem", "MissionPlan"]

@@ -8,11 +8,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
 
-class MAV_CMD(IntEnum):  # noqa: N801 - MAVLink's own name
+class MAV_CMD(IntEnum):
     """The MAV_CMD values the project writes or reads."""
 
     NAV_WAYPOINT = 16
@@ -29,7 +29,7 @@ class MAV_CMD(IntEnum):  # noqa: N801 - MAVLink's own name
     NAV_RALLY_POINT = 5100
 
 
-class MAV_FRAME(IntEnum):  # noqa: N801
+class MAV_FRAME(IntEnum):
     GLOBAL = 0
     MISSION = 2
     GLOBAL_RELATIVE_ALT = 3
@@ -39,7 +39,7 @@ class MAV_FRAME(IntEnum):  # noqa: N801
     GLOBAL_TERRAIN_ALT_INT = 11
 
 
-class MISSION_TYPE(IntEnum):  # noqa: N801
+class MISSION_TYPE(IntEnum):
     MISSION = 0
     FENCE = 1
     RALLY = 2
@@ -103,3 +103,52 @@ class MissionItem:
 
     def with_seq(self, seq: int) -> MissionItem:
         return replace(self, seq=seq)
+
+
+FIRMWARES = ("ardupilot", "px4")
+
+
+@dataclass
+class MissionPlan:
+    """A mission with its fence and rally points, in one canonical form.
+
+    ``mission``, ``fence`` and ``rally`` hold only the real items, numbered 0, 1, … within their type;
+    firmware conventions (ArduPilot's home at seq 0) are applied at the edge by `wire_items`.
+
+    Parameters
+    ----------
+    mission, fence, rally
+        Items of mission_type 0, 1 and 2.
+    home
+        (lat, lon, alt AMSL in m) where the vehicle takes off, or None if unknown.
+    firmware
+        ``"ardupilot"`` or ``"px4"`` (PX4 and other spec-compliant vehicles).
+    vehicle
+        ``"copter"`` or ``"vtol"``.
+    cruise_speed, hover_speed
+        m/s, as QGroundControl stores them.
+    """
+
+    mission: list[MissionItem] = field(default_factory=list)
+    fence: list[MissionItem] = field(default_factory=list)
+    rally: list[MissionItem] = field(default_factory=list)
+    home: tuple[float, float, float] | None = None
+    firmware: str = "ardupilot"
+    vehicle: str = "copter"
+    cruise_speed: float = 14.0
+    hover_speed: float = 5.0
+
+    def items(self, mission_type: int) -> list[MissionItem]:
+        """The canonical items of one mission_type."""
+        return {0: self.mission, 1: self.fence, 2: self.rally}[int(mission_type)]
+
+    def wire_items(self, mission_type: int = MISSION_TYPE.MISSION) -> list[MissionItem]:
+        """The items as they go on the wire to this plan's firmware: for an ArduPilot mission, seq 0 is
+        home (the vehicle overwrites it) and the first real item is seq 1; otherwise seq 0 is the first."""
+        items = self.items(mission_type)
+        if self.firmware == "ardupilot" and int(mission_type) == MISSION_TYPE.MISSION:
+            lat, lon, alt = self.home if self.home is not None else (0.0, 0.0, 0.0)
+            home = MissionItem(seq=0, command=MAV_CMD.NAV_WAYPOINT, frame=MAV_FRAME.GLOBAL,
+                               params=(0.0, 0.0, 0.0, 0.0, lat, lon, alt))
+            return [home] + [it.with_seq(k + 1) for k, it in enumerate(items)]
+        return [it.with_seq(k) for k, it in enumerate(items)]
