@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
+_NAN = float("nan")
+
 
 class MAV_CMD(IntEnum):
     """The MAV_CMD values the project writes or reads."""
@@ -77,7 +79,10 @@ class MissionItem:
     def __post_init__(self) -> None:
         if len(self.params) != 7:
             raise ValueError(f"mission item {self.seq}: need 7 params, got {len(self.params)}")
-        object.__setattr__(self, "params", tuple(float(p) for p in self.params))
+        # One shared NaN object: tuples compare items by identity first, so two items with unset
+        # params compare (and hash) equal, which plain NaN != NaN would break.
+        object.__setattr__(self, "params", tuple(_NAN if math.isnan(float(p)) else float(p)
+                                                 for p in self.params))
 
     @property
     def lat(self) -> float:

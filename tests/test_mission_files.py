@@ -1,0 +1,283 @@
+"""Mission files: .plan, QGC WPL 110 and GeoJSON round trips, and every kind of bad file."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from missionplanner.errors import DataError, InputError
+from missionplanner.mission.files import (
+    fence_items,
+    rally_items,
+    read_geojson_file,
+    read_mission_file,
+    read_plan_file,
+    read_waypoints_file,
+    write_geojson_file,
+    write_mission_file,
+    write_plan_file,
+    write_waypoints_file,
+)
+from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
+
+NAN = float("nan")
+# Coordinates with more digits than 1e-7 degrees and than mavwp's 6 decimals, to prove full precision.
+LAT, LON = 48.860123456789012, 2.291987654321098
+
+
+def sample_plan(firmware: str = "ardupilot", vehicle: str = "copter") -> MissionPlan:
+    takeoff = MAV_CMD.NAV_VTOL_TAKEOFF if vehicle == "vtol" else MAV_CMD.NAV_TAKEOFF
+    land = MAV_CMD.NAV_VTOL_LAND if vehicle == "vtol" else MAV_CMD.NAV_LAND
+    mission = [
+        MissionItem(seq=0, command=takeoff, params=(0, 0, 0, NAN, LAT, LON, 50.123456789)),
+        MissionItem(seq=1, command=MAV_CMD.DO_CHANGE_SPEED, frame=MAV_FRAME.MISSION,
+                    params=(1, 7.123456789, -1, 0, 0, 0, 0)),
+        MissionItem(seq=2, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, LAT + 1e-3 / 3, LON - 1e-3 / 7, 61.1)),
+        MissionItem(seq=3, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, LAT + 2e-3 / 3, LON, 0.1 + 0.2)),
+        MissionItem(seq=4, command=land, params=(0, 0, 0, NAN, LAT + 2e-3 / 3, LON, 0)),
+    ]
+    box = [(LAT, LON), (LAT + 0.01, LON), (LAT + 0.01, LON + 0.01), (LAT, LON + 0.01)]
+    hole = [(LAT + 0.004, LON + 0.004), (LAT + 0.005, LON + 0.004), (LAT + 0.005, LON + 0.005)]
+    fence = fence_items([(True, box), (False, hole)], [(False, (LAT + 0.002, LON + 0.002), 12.5)])
+    rally = rally_items([(LAT, LON, 30.0), (LAT + 2e-3 / 3, LON, 30.0)])
+    return MissionPlan(mission=mission, fence=fence, rally=rally, home=(LAT, LON, 35.987654321),
+                       firmware=firmware, vehicle=vehicle, cruise_speed=14.0, hover_speed=5.0)
+
+
+def same_items(a: list[MissionItem], b: list[MissionItem]) -> bool:
+    return len(a) == len(b) and all(x == y for x, y in zip(a, b, strict=True))
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+@pytest.mark.parametrize("vehicle", ["copter", "vtol"])
+def test_plan_round_trip_is_exact(tmp_path: Path, firmware: str, vehicle: str) -> None:
+    plan = sample_plan(firmware, vehicle)
+    write_plan_file(plan, tmp_path / "m.plan")
+    back = read_plan_file(tmp_path / "m.plan")
+    assert back == plan  # NaN params, fence, rally, home, firmware, vehicle, speeds
+    assert math.isnan(back.mission[0].params[3])
+
+
+def test_plan_document_follows_qgc_schema(tmp_path: Path) -> None:
+    write_plan_file(sample_plan("px4", "vtol"), tmp_path / "m.plan")
+    doc = json.loads((tmp_path / "m.plan").read_text())
+    assert doc["fileType"] == "Plan" and doc["version"] == 1 and doc["groundStation"]
+    m = doc["mission"]
+    assert (m["version"], m["firmwareType"], m["vehicleType"]) == (2, 12, 22)
+    assert m["plannedHomePosition"] == [LAT, LON, 35.987654321]
+    first = m["items"][0]
+    assert first["type"] == "SimpleItem" and first["params"][3] is None and first["doJumpId"] == 1
+    assert first["AltitudeMode"] == 1 and first["Altitude"] == 50.123456789 and "AMSLAltAboveTerrain" in first
+    assert "Altitude" not in m["items"][1]  # DO_CHANGE_SPEED has no position
+    fence = doc["geoFence"]
+    assert fence["version"] == 2 and [p["inclusion"] for p in fence["polygons"]] == [True, False]
+    assert all(p["version"] == 1 for p in fence["polygons"]) and len(fence["polygons"][0]["polygon"]) == 4
+    assert fence["circles"][0]["circle"]["radius"] == 12.5 and fence["circles"][0]["inclusion"] is False
+    assert doc["rallyPoints"] == {"version": 2, "points": [[LAT, LON, 30.0], [LAT + 2e-3 / 3, LON, 30.0]]}
+    assert json.loads(json.dumps(doc)) == doc
+
+
+def test_plan_reads_qgc_example(tmp_path: Path) -> None:
+    # The near-minimal example of QGroundControl's "Plan File Format" page (ArduPilot firmware).
+    doc = {"fileType": "Plan", "groundStation": "QGroundControl", "version": 1,
+           "geoFence": {"circles": [], "polygons": [], "version": 2},
+           "rallyPoints": {"points": [], "version": 2},
+           "mission": {"cruiseSpeed": 15, "firmwareType": 3, "globalPlanAltitudeMode": 1, "hoverSpeed": 5,
+                       "plannedHomePosition": [47.3977419, 8.545594, 487.989], "vehicleType": 2, "version": 2,
+                       "items": [{"AMSLAltAboveTerrain": None, "Altitude": 50, "AltitudeMode": 0,
+                                  "autoContinue": True, "command": 22, "doJumpId": 1, "frame": 3,
+                                  "params": [15, 0, 0, None, 47.3985099, 8.5451002, 50],
+                                  "type": "SimpleItem"}]}}
+    (tmp_path / "q.plan").write_text(json.dumps(doc))
+    plan = read_plan_file(tmp_path / "q.plan")
+    assert plan.firmware == "ardupilot" and plan.vehicle == "copter" and plan.home == (47.3977419, 8.545594, 487.989)
+    assert plan.mission[0].command == 22 and plan.mission[0].lat == 47.3985099
+    wire = plan.wire_items()
+    assert [it.seq for it in wire] == [0, 1] and wire[1].command == 22
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_waypoints_round_trip_keeps_full_precision(tmp_path: Path, firmware: str) -> None:
+    plan = sample_plan(firmware)
+    write_waypoints_file(plan, tmp_path / "m.waypoints")
+    back = read_waypoints_file(tmp_path / "m.waypoints", firmware=firmware)
+    assert same_items(back.mission, plan.mission) and back.home == plan.home and back.firmware == firmware
+    assert back.mission[2].lat == LAT + 1e-3 / 3  # bit-exact, not 6 decimals
+    lines = (tmp_path / "m.waypoints").read_text().splitlines()
+    assert lines[0] == "QGC WPL 110" and lines[1].split("\t")[:4] == ["0", "1", "0", "16"]
+    assert len(lines) == 2 + len(plan.mission) and all(len(line.split("\t")) == 12 for line in lines[1:])
+    # line k is canonical item k-1; on the wire: ArduPilot seq k (home at 0), PX4 seq k-1
+    wire = back.wire_items()
+    assert wire[0].seq == 0
+    if firmware == "ardupilot":
+        assert wire[0].command == 16 and wire[1].command == MAV_CMD.NAV_TAKEOFF and len(wire) == 6
+    else:
+        assert wire[0].command == MAV_CMD.NAV_TAKEOFF and len(wire) == 5
+
+
+def test_waypoints_reader_is_robust(tmp_path: Path) -> None:
+    # mavwp-style 6-decimal file with spaces, CRLF, a BOM and blank lines still reads
+    text = ("\ufeffQGC WPL 110\r\n0 1 0 16 0 0 0 0 -35.363262 149.165237 584.090000 1\r\n\r\n"
+            "1 0 3 22 0.000000 0.000000 0.000000 nan -35.361354 149.163857 20.000000 1\r\n")
+    (tmp_path / "m.txt").write_text(text, encoding="utf-8", newline="")
+    plan = read_mission_file(tmp_path / "m.txt")
+    assert plan.home == (-35.363262, 149.165237, 584.09) and plan.mission[0].frame == 3
+    assert math.isnan(plan.mission[0].params[3]) and plan.firmware == "ardupilot"
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_geojson_round_trip_and_shape(tmp_path: Path, firmware: str) -> None:
+    plan = sample_plan(firmware)
+    write_geojson_file(plan, tmp_path / "m.geojson")
+    assert read_geojson_file(tmp_path / "m.geojson") == plan
+    doc = json.loads((tmp_path / "m.geojson").read_text())
+    assert doc["type"] == "FeatureCollection"
+    line = [f for f in doc["features"] if f["geometry"] and f["geometry"]["type"] == "LineString"]
+    assert len(line) == 1 and all(len(c) == 3 for c in line[0]["geometry"]["coordinates"])
+    assert line[0]["geometry"]["coordinates"][0] == [LON, LAT, 50.123456789]  # GeoJSON is lon, lat
+    items = [f for f in doc["features"] if f["properties"].get("role") == "item"]
+    assert len(items) == len(plan.mission) + len(plan.fence) + len(plan.rally)
+    speed = next(f for f in items if f["properties"]["command"] == MAV_CMD.DO_CHANGE_SPEED)
+    assert speed["geometry"] is None and set(speed["properties"]) >= {"seq", "command", "frame", "params"}
+
+
+@pytest.mark.parametrize("suffix", [".plan", ".waypoints", ".txt", ".geojson"])
+def test_dispatch_by_suffix(tmp_path: Path, suffix: str) -> None:
+    plan = sample_plan("px4")
+    path = write_mission_file(plan, tmp_path / f"m{suffix}")
+    back = read_mission_file(path, firmware="px4")
+    assert same_items(back.mission, plan.mission) and back.firmware == "px4"
+    assert [p.name for p in tmp_path.iterdir()] == [f"m{suffix}"]  # no temp file left
+
+
+def test_unknown_suffix_and_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="unknown mission file type"):
+        write_mission_file(sample_plan(), tmp_path / "m.kml")
+    with pytest.raises(InputError, match="does not exist"):
+        read_mission_file(tmp_path / "absent.plan")
+    with pytest.raises(InputError, match="folder"):
+        write_mission_file(sample_plan(), tmp_path / "nope" / "m.plan")
+    with pytest.raises(InputError, match="firmware"):
+        read_waypoints_file(write_waypoints_file(sample_plan(), tmp_path / "m.waypoints"), firmware="inav")
+
+
+def _plan_doc() -> dict:
+    return json.loads(json.dumps({"fileType": "Plan", "version": 1, "groundStation": "x", "mission": {
+        "version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 5, "hoverSpeed": 5,
+        "plannedHomePosition": [1, 2, 3], "items": [{"type": "SimpleItem", "command": 16, "frame": 3,
+                                                     "params": [0, 0, 0, None, 1, 2, 3], "autoContinue": True}]}}))
+
+
+def _broken(mutate) -> dict:
+    doc = _plan_doc()
+    mutate(doc)
+    return doc
+
+
+BAD_PLANS = {
+    "fileType": (lambda d: d.update(fileType="Mission"), "fileType"),
+    "version": (lambda d: d.update(version=2), "top level.version"),
+    "mission version": (lambda d: d["mission"].update(version=1), "mission.version"),
+    "no mission": (lambda d: d.pop("mission"), "missing key 'mission'"),
+    "no items": (lambda d: d["mission"].pop("items"), "missing key 'items'"),
+    "no home": (lambda d: d["mission"].pop("plannedHomePosition"), "plannedHomePosition"),
+    "six params": (lambda d: d["mission"]["items"][0].update(params=[0] * 6), "expected 7 params, got 6"),
+    "string param": (lambda d: d["mission"]["items"][0]["params"].__setitem__(0, "x"), r"params\[0\]"),
+    "no command": (lambda d: d["mission"]["items"][0].pop("command"), "missing key 'command'"),
+    "float command": (lambda d: d["mission"]["items"][0].update(command=16.5), "integer"),
+    "complex": (lambda d: d["mission"]["items"][0].update(type="ComplexItem", complexItemType="survey"),
+                "survey"),
+    "fence version": (lambda d: d.update(geoFence={"version": 1, "polygons": [], "circles": []}), "geoFence"),
+    "short polygon": (lambda d: d.update(geoFence={"version": 2, "circles": [], "polygons": [
+        {"inclusion": True, "polygon": [[0, 0], [1, 1]], "version": 1}]}), "at least 3"),
+    "rally point": (lambda d: d.update(rallyPoints={"version": 2, "points": [[1, 2]]}), "3 numbers"),
+    "not object": (lambda d: d["mission"].update(items=[5]), "JSON object"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_PLANS))
+def test_bad_plan_files_raise_data_error(tmp_path: Path, case: str) -> None:
+    mutate, message = BAD_PLANS[case]
+    path = tmp_path / "bad.plan"
+    path.write_text(json.dumps(_broken(mutate)))
+    with pytest.raises(DataError, match=message) as err:
+        read_plan_file(path)
+    assert str(path) in str(err.value)
+
+
+def test_plan_not_json(tmp_path: Path) -> None:
+    (tmp_path / "bad.plan").write_text('{"fileType": "Plan", ')
+    with pytest.raises(DataError, match="not valid JSON"):
+        read_mission_file(tmp_path / "bad.plan")
+    (tmp_path / "bin.plan").write_bytes(b"\xff\xfe\x00\x81")
+    with pytest.raises(DataError, match="not a text file"):
+        read_plan_file(tmp_path / "bin.plan")
+
+
+BAD_WPL = {
+    "header": ("QGC WPL 120\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n", "header"),
+    "no header": ("0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n", "header"),
+    "empty": ("", "empty"),
+    "no home": ("QGC WPL 110\n", "no home line"),
+    "columns": ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\n", "12 columns"),
+    "number": ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\tx\t1\t2\t3\t1\n", "not a number"),
+    "int": ("QGC WPL 110\n0\t1\t0\t16.5\t0\t0\t0\t0\t1\t2\t3\t1\n", "integers"),
+    "order": ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n2\t0\t3\t16\t0\t0\t0\t0\t1\t2\t3\t1\n",
+              "out of order"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_WPL))
+def test_bad_waypoints_files_raise_data_error(tmp_path: Path, case: str) -> None:
+    text, message = BAD_WPL[case]
+    path = tmp_path / "bad.waypoints"
+    path.write_text(text)
+    with pytest.raises(DataError, match=message) as err:
+        read_waypoints_file(path)
+    assert str(path) in str(err.value)
+
+
+def test_bad_geojson_files(tmp_path: Path) -> None:
+    path = tmp_path / "bad.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": []}))
+    with pytest.raises(DataError, match="missionplanner"):
+        read_geojson_file(path)
+    write_geojson_file(sample_plan(), path)
+    doc = json.loads(path.read_text())
+    items = [f for f in doc["features"] if f["properties"].get("role") == "item"]
+    items[1]["properties"]["seq"] = 7
+    path.write_text(json.dumps(doc))
+    with pytest.raises(DataError, match="not numbered"):
+        read_geojson_file(path)
+    items[1]["properties"]["params"] = [0, 0]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(DataError, match="expected 7 params"):
+        read_geojson_file(path)
+
+
+def test_broken_fence_is_refused_and_nothing_written(tmp_path: Path) -> None:
+    plan = sample_plan()
+    plan.fence = plan.fence[:2]  # a 4-vertex polygon cut after 2 vertices
+    with pytest.raises(DataError, match="incomplete"):
+        write_plan_file(plan, tmp_path / "m.plan")
+    assert not list(tmp_path.iterdir())
+
+
+def test_failed_write_keeps_previous_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = write_plan_file(sample_plan(), tmp_path / "m.plan")
+    before = path.read_text()
+    broken = sample_plan()
+    broken.cruise_speed = NAN  # not representable in strict JSON
+    with pytest.raises(DataError, match="NaN"):
+        write_plan_file(broken, path)
+
+    def disk_full(fd: int) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("os.fsync", disk_full)
+    with pytest.raises(OSError):
+        write_waypoints_file(sample_plan(), path)
+    assert path.read_text() == before and [p.name for p in tmp_path.iterdir()] == ["m.plan"]
