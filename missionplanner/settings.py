@@ -42,6 +42,24 @@ class Settings:
         30.0, "m", "ours", "height of a man_made tower/mast/chimney without a height tag")
     tower_radio: tuple[str, ...] = _s(("LTE",), "-", "paper V-A1 (4G masts)", "OpenCelliD radio types kept")
     tower_min_samples: int = _s(50, "samples", "ours (as VIAS)", "OpenCelliD rows with fewer are dropped")
+    sensitive_tags: tuple[str, ...] = _s(
+        ("building=school", "building=university", "building=college", "building=kindergarten",
+         "amenity=school", "amenity=university", "amenity=college", "amenity=kindergarten",
+         "building=hospital", "amenity=hospital", "healthcare=hospital",
+         "building=military", "building=barracks", "building=bunker", "military=*", "landuse=military",
+         "building=train_station", "building=transportation", "railway=station", "railway=halt",
+         "public_transport=station",
+         "building=church", "building=cathedral", "building=chapel", "building=mosque",
+         "building=synagogue", "building=temple", "building=shrine", "building=religious",
+         "building=monastery", "amenity=place_of_worship", "amenity=monastery"),
+        "key=value", "paper III-C1 (tags ours)",
+        "tags that make a building sensitive (education, hospital, military, railway, worship), on the "
+        "building, on a point inside it or on an area around it; clinics are not hospitals")
+    obstacle_kinds: tuple[str, ...] = _s(
+        ("tower", "mast", "chimney", "communications_tower", "water_tower", "silo", "flare"), "man_made",
+        "ours", "man_made values mapped as tall obstacles (height map, obstacle map)")
+    max_building_height: float = _s(
+        1000.0, "m", "ours", "height tags above this are typos: the next height rule is used")
 
     # --- risk map (III-C1) ------------------------------------------------------------------
     risk_low_value: float = _s(
@@ -53,6 +71,18 @@ class Settings:
     noise_low_value: float = _s(0.0, "cells", "ours", "noise over water and industrial land (minimum)")
     noise_high_value: float | None = _s(
         None, "cells", "ours", "noise over parks and residential land; None = the noise map's maximum")
+    noise_street_classes: tuple[str, ...] = _s(
+        ("motorway", "motorway_link", "trunk", "trunk_link", "primary", "primary_link", "secondary",
+         "secondary_link", "tertiary", "tertiary_link", "unclassified", "residential", "living_street",
+         "busway"), "highway", "ours (paper III-C3: traffic noise masks the drone)",
+        "streets of the noise map: roads with motor traffic, not footways, cycleways or service roads")
+    street_widths: tuple[tuple[str, float], ...] = _s(
+        (("motorway", 20.0), ("trunk", 16.0), ("primary", 14.0), ("secondary", 12.0), ("tertiary", 10.0),
+         ("busway", 8.0), ("residential", 8.0), ("unclassified", 8.0), ("living_street", 6.0)),
+        "m", "ours", "carriageway width by highway class (links as their class) for the street mask")
+    default_street_width: float = _s(6.0, "m", "ours", "width of a street class not in street_widths")
+    noise_decay_length: float = _s(
+        1.0, "m", "paper eq. 6 (delta z in metres)", "unit of delta z in eq. 6; 1 m is the paper as written")
 
     # --- radio map (III-C4, eq. 7) ----------------------------------------------------------
     radio_d0: float = _s(-100.0, "-", "paper eq. 7", "D_0: disturbance at a tower")
@@ -74,6 +104,8 @@ class Settings:
     locked_weight: float = _s(100.0, "-", "paper III-D1", "weight of the locked take-off/landing points")
     sample_spacing: float = _s(
         0.5, "cells", "ours (as VIAS)", "largest path-sample spacing, in finest map cells")
+    dense_points_per_span: int = _s(
+        256, "points", "ours", "curve points per knot span behind the arc-length resampling")
 
     # --- planner (IV, V-A) ------------------------------------------------------------------
     algorithm: str = _s("nsga3", "-", "paper V-A2", "nsga3, rvea or smsemoa")
@@ -100,6 +132,11 @@ class Settings:
     transfer_timeout: float = _s(1.5, "s", "MAVLink mission protocol", "silence that ends a transfer")
     max_retries: int = _s(5, "-", "MAVLink mission protocol", "re-sends of one message")
     heartbeat_timeout: float = _s(5.0, "s", "ours", "wait for the vehicle's first heartbeat")
+    transfer_deadline: float = _s(
+        60.0, "s", "ours", "overall bound of one upload/download (vehicles may drop a transfer without ACK)")
+    vehicle_upload_timeout: float = _s(
+        8.0, "s", "ArduPilot upload_timeout_ms", "simulated ArduPilot cancels a stalled upload after this")
+    vehicle_capacity: int = _s(700, "items", "ours", "items per mission_type the simulated vehicle stores")
 
     def replace(self, **changes: Any) -> Settings:
         """A copy with some values changed; unknown names raise ``TypeError``."""
