@@ -1,0 +1,529 @@
+"""The hybrid many-objective planner (paper IV): Dijkstra seeds → ANCP → niched MOEA → Pareto set.
+
+`plan_path` runs the whole pipeline on a `MapSet` between local start and goal points:
+
+1. one grid Dijkstra seed per objective (`missionplanner.seeding`), smoothed and fitted with NURBS;
+2. ANCP picks the common number of control points n_p;
+3. niching (IV-C): one niche per seed, each filled with its seed and perturbed copies
+   (population / seeds each), evolved separately — every generation of all niches is evaluated in
+   one vectorised call — until every niche holds a feasible path, then merged into one population;
+4. NSGA-III, RVEA or SMS-EMOA (pymoo, ask-and-tell so that the niching, the evaluation budget and the
+   per-generation history stay under our control) until the budget is spent;
+5. the Pareto set: the non-dominated feasible members of the final population (raw objectives), or,
+   when none is feasible, the non-dominated members by the penalised objectives, flagged infeasible.
+
+``standard=True`` is the paper's comparison baseline (V-B1): no seeds in the population, which
+starts from straight lines between start and goal with small perturbations, at the same n_p.
+
+Every random choice derives from ``settings.random_seed``: the same seed gives the same result.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from missionplanner.errors import InputError
+from missionplanner.grids import MapSet
+from missionplanner.objectives import CONSTRAINTS, OBJECTIVES
+from missionplanner.problem import PathProblem
+from missionplanner.seeding import (
+    AncpResult,
+    Seed,
+    adaptive_control_points,
+    control_layout,
+    dijkstra_grid,
+    min_control_points,
+    seed_paths,
+)
+from missionplanner.settings import DEFAULT, Settings
+
+ALGORITHMS = ("nsga3", "rvea", "smsemoa")
+
+
+@dataclass
+class PlanResult:
+    """Everything a planning run produced.
+
+    Parameters
+    ----------
+    control
+        ``(M, n_p, 3)`` control points of the M Pareto paths, local metres.
+    points
+        ``(M, K, 3)`` equidistant samples of each path, local metres.
+    geodetic
+        ``(M, K, 3)`` the samples as latitude, longitude (degrees), metres above ground.
+    F
+        ``(M, 4)`` objectives in `OBJECTIVES` order (energy in J), without penalty.
+    G
+        ``(M, 3)`` constraint violations in `CONSTRAINTS` order (0 = satisfied).
+    feasible
+        ``(M,)`` all three constraints satisfied.
+    summary
+        Per-path length, climb, descent (m), energy (J, Wh), flight time (s), arrays ``(M,)``.
+    n_control
+        n_p of every path.
+    weights
+        ``(n_p,)`` NURBS weights (100 on locked take-off/landing points).
+    seeds
+        The Dijkstra seeds with their fitted control points (used as population seeds unless
+        ``standard``); ``seed_F``/``seed_G`` hold their evaluated objectives and violations.
+    ancp
+        The ANCP outcome and search trace.
+    evaluations
+        Path evaluations spent (niche evaluations included).
+    timings
+        Wall seconds per stage: ``grid``, ``seeds``, ``ancp``, ``evolution``, ``evaluation`` (part of
+        evolution), ``total``.
+    niching
+        ``enabled``, ``generations`` (niche generations), ``merged_at`` (evaluations when merged, or
+        None), ``still_niched`` (the budget ran out first).
+    history
+        One entry per generation: ``generation``, ``evaluations``, ``niched``, ``F`` (raw objectives of
+        the population), ``feasible``.
+    """
+
+    start: NDArray[np.float64]
+    goal: NDArray[np.float64]
+    algorithm: str
+    standard: bool
+    control: NDArray[np.float64]
+    points: NDArray[np.float64]
+    geodetic: NDArray[np.float64]
+    F: NDArray[np.float64]
+    G: NDArray[np.float64]
+    feasible: NDArray[np.bool_]
+    summary: dict[str, NDArray[np.float64]]
+    n_control: int
+    weights: NDArray[np.float64]
+    seeds: list[Seed]
+    seed_F: NDArray[np.float64]
+    seed_G: NDArray[np.float64]
+    ancp: AncpResult
+    evaluations: int
+    timings: dict[str, float]
+    settings: Settings
+    random_seed: int
+    niching: dict[str, Any]
+    history: list[dict[str, Any]] = field(default_factory=list)
+    frame: Any = None
+
+    @property
+    def objectives(self) -> tuple[str, ...]:
+        return OBJECTIVES
+
+    def __len__(self) -> int:
+        return int(self.F.shape[0])
+
+    def as_dict(self, *, selected: int | None = None, include_points: bool = False,
+                include_history: bool = False) -> dict[str, Any]:
+        """Plain JSON-ready values (the CLI's ``--json`` object)."""
+        pareto = []
+        for i in range(len(self)):
+            item: dict[str, Any] = {
+                "F": self.F[i].tolist(), "G": self.G[i].tolist(), "feasible": bool(self.feasible[i]),
+                "energy_wh": float(self.summary["energy_wh"][i]),
+                "flight_time_s": float(self.summary["flight_time_s"][i]),
+                "length_m": float(self.summary["length_m"][i]),
+                "control": self.control[i].tolist()}
+            if include_points:
+                item["points"] = self.points[i].tolist()
+                item["geodetic"] = self.geodetic[i].tolist()
+            pareto.append(item)
+        out: dict[str, Any] = {
+            "objectives": list(OBJECTIVES), "constraints": list(CONSTRAINTS), "pareto": pareto,
+            "selected": selected, "n_p": self.n_control, "weights": self.weights.tolist(),
+            "evaluations": self.evaluations, "timings": dict(self.timings), "algorithm": self.algorithm,
+            "standard": self.standard, "random_seed": self.random_seed, "niching": dict(self.niching),
+            "start": self.start.tolist(), "goal": self.goal.tolist(),
+            "seeds": [dict(s.as_dict(), F=self.seed_F[i].tolist(), G=self.seed_G[i].tolist())
+                      for i, s in enumerate(self.seeds)],
+            "ancp": {"n_control": self.ancp.n_control, "per_seed": self.ancp.per_seed,
+                     "reached": self.ancp.reached, "tau": self.settings.ancp_tau},
+            "settings": _jsonable(self.settings.as_dict()),
+        }
+        if include_history:
+            out["history"] = [dict(h, F=np.asarray(h["F"]).tolist(),
+                                   feasible=np.asarray(h["feasible"]).tolist()) for h in self.history]
+        return out
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+
+@lru_cache(maxsize=16)
+def reference_directions(n_obj: int, pop_size: int) -> NDArray[np.float64]:
+    """Das–Dennis directions with the largest partition count whose number of directions does not
+    exceed the population (4 objectives, population 100: 6 partitions, 84 directions)."""
+    from pymoo.util.ref_dirs import get_reference_directions
+
+    p = 1
+    while math.comb(p + 1 + n_obj - 1, n_obj - 1) <= pop_size:
+        p += 1
+    return get_reference_directions("das-dennis", n_obj, n_partitions=p)
+
+
+def make_algorithm(name: str, *, pop_size: int, n_var: int, settings: Settings = DEFAULT,
+                   sampling: Any = None) -> Any:
+    """A pymoo algorithm with the paper's operators: SBX (η, p) and polynomial mutation (η, 1/n_var).
+
+    Raises
+    ------
+    InputError
+        For an unknown algorithm name.
+    """
+    from pymoo.operators.crossover.sbx import SBX
+    from pymoo.operators.mutation.pm import PM
+
+    key = name.lower().replace("-", "").replace("_", "")
+    if key not in ALGORITHMS:
+        raise InputError(f"unknown algorithm {name!r}: choose one of {', '.join(ALGORITHMS)}")
+    kw: dict[str, Any] = {
+        "pop_size": pop_size,
+        "crossover": SBX(eta=settings.sbx_eta, prob=settings.sbx_prob),
+        "mutation": PM(eta=settings.pm_eta, prob=1.0,
+                       prob_var=settings.pm_prob if settings.pm_prob is not None else 1.0 / n_var),
+        "eliminate_duplicates": True,
+    }
+    if sampling is not None:
+        kw["sampling"] = sampling
+    if key == "nsga3":
+        from pymoo.algorithms.moo.nsga3 import NSGA3
+
+        return NSGA3(ref_dirs=reference_directions(len(OBJECTIVES), pop_size), **kw)
+    if key == "rvea":
+        from pymoo.algorithms.moo.rvea import RVEA
+
+        return RVEA(ref_dirs=reference_directions(len(OBJECTIVES), pop_size), **kw)
+    from pymoo.algorithms.moo.sms import SMSEMOA
+
+    return SMSEMOA(**kw)
+
+
+def perturbed_copies(x: NDArray[np.floating], n: int, *, xl: NDArray[np.floating],
+                     xu: NDArray[np.floating], sigma: NDArray[np.floating],
+                     rng: np.random.Generator, min_z: float | None = None) -> NDArray[np.float64]:
+    """``n`` Gaussian perturbations of one decision vector, clipped to the bounds (and the free
+    points' z to ``min_z``, so eq. 9 is not broken by the perturbation itself)."""
+    x = np.asarray(x, dtype=float)
+    out = x[None, :] + rng.normal(size=(n, x.size)) * np.asarray(sigma, dtype=float)[None, :]
+    lo = np.asarray(xl, dtype=float).copy()
+    if min_z is not None:
+        lo[2::3] = np.maximum(lo[2::3], min_z)
+    return np.clip(out, lo, xu)
+
+
+def straight_line(layout_template: NDArray[np.floating], free: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Free control points evenly on the segment between the last fixed point before and the first
+    fixed point after them (the locked points above start and goal, or start and goal)."""
+    n = layout_template.shape[0]
+    a = int(free.min()) - 1
+    b = int(free.max()) + 1
+    t = (np.asarray(free) - a) / (b - a)
+    pts = layout_template[a][None, :] * (1 - t[:, None]) + layout_template[b][None, :] * t[:, None]
+    assert 0 <= a < b < n
+    return pts.reshape(-1)
+
+
+class _Budget:
+    """Evaluation counter shared by the niches and the main population, with timing and progress."""
+
+    def __init__(self, problem: PathProblem, total: int, progress: bool) -> None:
+        self.problem, self.total = problem, total
+        self.used = 0
+        self.seconds = 0.0
+        self.bar = None
+        if progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="eval", file=sys.stderr, desc="evolution", leave=False)
+
+    @property
+    def left(self) -> int:
+        return self.total - self.used
+
+    def evaluate(self, pops: Sequence[Any]) -> None:
+        """Evaluate several pymoo populations in one vectorised call and store F (and G) on them."""
+        sizes = [len(p) for p in pops]
+        if sum(sizes) == 0:
+            return
+        X = np.vstack([p.get("X") for p in pops if len(p)])
+        t0 = time.perf_counter()
+        out = self.problem.evaluate_population(X)
+        self.seconds += time.perf_counter() - t0
+        self.used += X.shape[0]
+        if self.bar is not None:
+            self.bar.update(X.shape[0])
+        at = 0
+        for p, k in zip(pops, sizes, strict=True):
+            if not k:
+                continue
+            sl = slice(at, at + k)
+            at += k
+            G = out["G"][sl] if "G" in out else np.zeros((k, 0))
+            p.set("F", out["F"][sl], "G", G, "raw_F", out["raw_F"][sl], "raw_G", out["raw_G"][sl],
+                  "raw_feasible", out["feasible"][sl])
+            for ind in p:
+                ind.evaluated.update(("F", "G", "H"))
+                ind._CV = None  # pymoo caches CV; recompute from the G just set
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _truncate(pop: Any, n: int) -> Any:
+    return pop if pop is None or len(pop) <= n else pop[:n]
+
+
+def _has_feasible(pop: Any) -> bool:
+    return bool(np.any(pop.get("raw_feasible")))
+
+
+def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.floating],
+              settings: Settings = DEFAULT, algorithm: str | None = None, standard: bool = False,
+              progress: bool = False, callback: Callable[[dict[str, Any]], None] | None = None
+              ) -> PlanResult:
+    """Plan a Pareto set of 3-D paths between two local points.
+
+    Parameters
+    ----------
+    maps
+        Objective and constraint maps of the box.
+    start, goal
+        Local (x, y, z) metres, z above ground.
+    settings
+        Population, evaluation budget, operators, niching, ANCP, random seed, ... (`Settings`).
+    algorithm
+        ``"nsga3"``, ``"rvea"`` or ``"smsemoa"`` (default ``settings.algorithm``).
+    standard
+        The paper's baseline: no seeds, straight-line initial paths, the same n_p.
+    progress
+        Show a tqdm bar on stderr.
+    callback
+        Called after every generation with that generation's history entry.
+
+    Returns
+    -------
+    PlanResult
+
+    Raises
+    ------
+    InputError
+        Unknown algorithm, a budget below one evaluation, a population below two, points outside the box.
+    PlanningError
+        Start and goal cut off from each other (no seed path).
+    """
+    from pymoo.core.population import Population
+
+    from missionplanner.evaluation import PathEvaluator, path_summary
+
+    name = (algorithm or settings.algorithm).lower().replace("-", "").replace("_", "")
+    if name not in ALGORITHMS:
+        raise InputError(f"unknown algorithm {algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
+    budget_total = int(settings.evaluations)
+    if budget_total < 1:
+        raise InputError(f"the evaluation budget must be at least 1, got {settings.evaluations}")
+    if int(settings.population) < 2:
+        raise InputError(f"the population must hold at least 2 paths, got {settings.population}")
+    start = np.asarray(start, dtype=float).reshape(3)
+    goal = np.asarray(goal, dtype=float).reshape(3)
+    if np.linalg.norm(start - goal) < 1e-6:
+        raise InputError(f"start and goal are the same point {start.tolist()}")
+    extent = np.array(maps.spec.extent)
+    for what, p in (("start", start), ("goal", goal)):
+        if (p < -1e-9).any() or (p > extent + 1e-9).any():
+            raise InputError(f"{what} {np.round(p, 1).tolist()} m lies outside the box "
+                             f"[0, {extent[0]:g}] x [0, {extent[1]:g}] x [0, {extent[2]:g}] m")
+    rng = np.random.default_rng(settings.random_seed)
+    timings: dict[str, float] = {}
+    t_all = time.perf_counter()
+
+    # --- seeds (IV-A) -----------------------------------------------------------------------------
+    t0 = time.perf_counter()
+    grid = dijkstra_grid(maps, objectives=[o for o in OBJECTIVES if o != "energy"], settings=settings)
+    timings["grid"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    seeds = seed_paths(maps, start=start, goal=goal, objectives=OBJECTIVES, grid=grid, settings=settings)
+    timings["seeds"] = time.perf_counter() - t0
+    del grid
+
+    # --- ANCP (IV-B) -------------------------------------------------------------------------------
+    t0 = time.perf_counter()
+    zmin = float(maps.min_flight_height)
+    n_min = min_control_points(start=start, goal=goal, min_height=zmin)
+    ancp = adaptive_control_points(
+        seeds, min_n_control=n_min, settings=settings, min_height=zmin,
+        layout_for=lambda n: control_layout(start=start, goal=goal, n_control=n, size=extent,
+                                            min_height=zmin, settings=settings))
+    n_p = ancp.n_control
+    evaluator = PathEvaluator(maps, start=start, goal=goal, n_control=n_p, settings=settings)
+    problem = PathProblem(evaluator, soft_constraints=settings.soft_constraints)
+    seed_X = evaluator.decision_vector(np.stack([s.control for s in seeds]))
+    timings["ancp"] = time.perf_counter() - t0
+
+    # --- initial populations ---------------------------------------------------------------------
+    t_evo = time.perf_counter()
+    pop_size = min(int(settings.population), budget_total)
+    sigma = settings.seed_mutation_sigma * np.tile(extent, evaluator.free.size)
+    xl, xu = evaluator.xl, evaluator.xu
+    template = evaluator.control_points(np.zeros((1, evaluator.n_var)))[0]
+    budget = _Budget(problem, budget_total, progress)
+    history: list[dict[str, Any]] = []
+    niche_info: dict[str, Any] = {"enabled": False, "generations": 0, "merged_at": None,
+                                  "still_niched": False, "niches": 0}
+    n_gen_est = max(1, math.ceil(budget_total / pop_size))
+
+    def record(pops: Sequence[Any], niched: bool) -> None:
+        F = np.vstack([p.get("raw_F") for p in pops])
+        feas = np.concatenate([p.get("raw_feasible") for p in pops]).astype(bool)
+        entry = {"generation": len(history), "evaluations": budget.used, "niched": niched,
+                 "F": F, "feasible": feas, "n_feasible": int(feas.sum())}
+        history.append(entry)
+        if callback is not None:
+            callback(entry)
+
+    def setup(alg: Any, seed_offset: int) -> Any:
+        alg.setup(problem, termination=("n_gen", n_gen_est + 1), seed=int(settings.random_seed) + seed_offset,
+                  verbose=False)
+        return alg
+
+    use_niches = (not standard) and settings.niching and pop_size // len(seeds) >= 2
+    if standard:
+        line = straight_line(template, evaluator.free)
+        X0 = np.vstack([line, perturbed_copies(line, pop_size - 1, xl=xl, xu=xu, sigma=sigma, rng=rng,
+                                               min_z=zmin)])
+        main = setup(make_algorithm(name, pop_size=pop_size, n_var=evaluator.n_var, settings=settings,
+                                    sampling=X0), 0)
+        niches: list[Any] = []
+    else:
+        sizes = [len(a) for a in np.array_split(np.arange(pop_size), len(seeds))]
+        blocks = []
+        for x, k in zip(seed_X, sizes, strict=True):
+            if k:
+                blocks.append(np.vstack([x, perturbed_copies(x, k - 1, xl=xl, xu=xu, sigma=sigma, rng=rng,
+                                                             min_z=zmin)]))
+        if use_niches:
+            niches = [setup(make_algorithm(name, pop_size=len(b), n_var=evaluator.n_var, settings=settings,
+                                           sampling=b), i + 1) for i, b in enumerate(blocks)]
+            main = None
+            niche_info.update(enabled=True, niches=len(niches))
+        else:
+            niches = []
+            main = setup(make_algorithm(name, pop_size=pop_size, n_var=evaluator.n_var, settings=settings,
+                                        sampling=np.vstack(blocks)), 0)
+
+    seed_F = np.full((len(seeds), len(OBJECTIVES)), np.nan)
+    seed_G = np.full((len(seeds), len(CONSTRAINTS)), np.nan)
+    try:
+        # --- niches (IV-C) ---------------------------------------------------------------------------
+        if niches:
+            pops = [_truncate(a.ask(), max(budget.left, 0)) for a in niches]
+            budget.evaluate(pops)
+            for a, p in zip(niches, pops, strict=True):
+                a.tell(infills=p)
+            for i, p in enumerate(pops):  # the first member of each niche is its seed
+                seed_F[i], seed_G[i] = p[0].get("raw_F"), p[0].get("raw_G")
+            record([a.pop for a in niches], True)
+            while not all(_has_feasible(a.pop) for a in niches) and budget.left > 0:
+                offs = []
+                left = budget.left
+                for a in niches:
+                    off = a.ask()
+                    off = _truncate(off, left) if off is not None else Population.empty()
+                    left -= len(off)
+                    offs.append(off)
+                if sum(len(o) for o in offs) == 0:
+                    break
+                budget.evaluate(offs)
+                for a, o in zip(niches, offs, strict=True):
+                    if len(o):
+                        a.tell(infills=o)
+                niche_info["generations"] += 1
+                record([a.pop for a in niches], True)
+            if all(_has_feasible(a.pop) for a in niches):
+                merged = Population.merge(*[a.pop for a in niches])
+                niche_info["merged_at"] = budget.used
+                main = setup(make_algorithm(name, pop_size=pop_size, n_var=evaluator.n_var,
+                                            settings=settings, sampling=merged), 0)
+                p0 = main.ask()
+                todo = [i for i in range(len(p0)) if "F" not in p0[i].evaluated]
+                if todo:
+                    budget.evaluate([p0[todo]])
+                main.tell(infills=p0)
+            else:
+                niche_info["still_niched"] = True
+        else:
+            assert main is not None
+            p0 = _truncate(main.ask(), budget.left)
+            budget.evaluate([p0])
+            main.tell(infills=p0)
+            if not standard:
+                starts = np.cumsum([0] + [len(b) for b in blocks])[:-1]
+                for i, s in enumerate(starts[: len(seeds)]):
+                    seed_F[i], seed_G[i] = p0[int(s)].get("raw_F"), p0[int(s)].get("raw_G")
+            record([main.pop], False)
+
+        # --- one population -----------------------------------------------------------------------
+        if main is not None:
+            while budget.left > 0:
+                off = main.ask()
+                if off is None or len(off) == 0:
+                    break
+                off = _truncate(off, budget.left)
+                budget.evaluate([off])
+                main.tell(infills=off)
+                record([main.pop], False)
+    finally:
+        budget.close()
+    if standard:
+        # the seeds were only used for n_p; evaluate them once for reference (not counted)
+        sf, sg = evaluator.evaluate(seed_X)
+        evaluator.n_evaluations -= len(seed_X)
+        seed_F, seed_G = sf, sg
+    timings["evolution"] = time.perf_counter() - t_evo
+    timings["evaluation"] = budget.seconds
+
+    # --- Pareto set --------------------------------------------------------------------------------
+    final = main.pop if main is not None else Population.merge(*[a.pop for a in niches])
+    X = final.get("X")
+    rawF, rawG = final.get("raw_F"), final.get("raw_G")
+    feas = final.get("raw_feasible").astype(bool)
+    idx = _pareto_indices(rawF, final.get("F"), feas)
+    X, F, G, feas = X[idx], rawF[idx], rawG[idx], feas[idx]
+    order = np.lexsort(F.T[::-1])  # deterministic order: by risk, then radio, ...
+    X, F, G, feas = X[order], F[order], G[order], feas[order]
+    control = evaluator.control_points(X)
+    points = evaluator.sample(X)
+    lat, lon, alt = maps.frame.to_geodetic(points[..., 0], points[..., 1], points[..., 2])
+    geodetic = np.stack([lat, lon, alt], axis=-1)
+    summary = path_summary(points, settings=settings)
+    timings["total"] = time.perf_counter() - t_all
+    return PlanResult(
+        start=start, goal=goal, algorithm=name, standard=bool(standard), control=control, points=points,
+        geodetic=geodetic, F=F, G=G, feasible=feas, summary=summary, n_control=n_p,
+        weights=evaluator.weights.copy(), seeds=seeds, seed_F=seed_F, seed_G=seed_G, ancp=ancp,
+        evaluations=budget.used, timings=timings, settings=settings,
+        random_seed=int(settings.random_seed), niching=niche_info, history=history, frame=maps.frame)
+
+
+def _pareto_indices(raw_F: NDArray[np.float64], opt_F: NDArray[np.float64],
+                    feasible: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Non-dominated feasible members by raw objectives; with none feasible, non-dominated by the
+    values the algorithm ranked (penalised under eq. 8). Exact duplicates are kept once."""
+    from missionplanner.metrics import non_dominated
+
+    pool = np.flatnonzero(feasible) if feasible.any() else np.arange(len(raw_F))
+    F = raw_F[pool] if feasible.any() else opt_F[pool]
+    nd = pool[non_dominated(F)]
+    _, first = np.unique(np.round(raw_F[nd], 9), axis=0, return_index=True)
+    return np.sort(nd[first])

@@ -1,0 +1,563 @@
+"""Seeds for the hybrid planner (paper IV-A, IV-B): one grid Dijkstra path per objective, smoothed,
+fitted with a NURBS curve, and the adaptive number of control points (ANCP).
+
+The Dijkstra grid is coarser than the evolutionary maps (paper Table 1: 10 × 10 × 10 m against
+4 × 4 × 10 m). Its node costs are the evolutionary maps sampled trilinearly at the Dijkstra nodes;
+cells below the minimum flight height and cells inside (slightly grown) obstacles are impassable.
+scikit-image's ``MCP_Geometric`` charges an edge between nodes a and b ``(c_a + c_b) / 2 × length``
+over the 26-neighbourhood, which is the discrete form of eq. 3.
+
+Energy (eq. 5) is not a grid map, but its path-dependent part ``c_E (|Π_xy| + 10 |Π_z↑| + 15 |Π_z↓|)``
+is separable into horizontal and vertical projections. Any 26-neighbour move therefore costs the same
+as its horizontal part followed by its vertical part, so the energy seed is searched over the 8
+horizontal neighbours plus straight up and down, with unit node cost and the z axis stretched by
+``(10 + 15) / 2``. Between two end points at fixed heights, climbed and descended metres differ by a
+constant, so the symmetric factor 12.5 ranks paths exactly as eq. 5 does: the energy seed is the exact
+eq. 5 optimum over the Dijkstra grid, not an approximation of it.
+
+Units of the adjusted Chamfer distance (eq. 13): Dijkstra-grid cells (coordinates divided by the
+Dijkstra resolution per axis), so τ = 7 means "7 squared cells summed over the path", independent of
+metres, as in the paper, whose τ is stated for its 10 m Dijkstra grid.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from missionplanner.errors import PlanningError
+from missionplanner.grids import GridSpec, MapSet
+from missionplanner.objectives import OBJECTIVES
+from missionplanner.settings import DEFAULT, Settings
+
+# horizontal 8-neighbourhood plus straight up and down: the move set of the energy seed
+_ENERGY_OFFSETS = [(dx, dy, 0) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)] + [
+    (0, 0, 1), (0, 0, -1)]
+
+
+@dataclass
+class DijkstraGrid:
+    """The coarse seed grid: node lattice, impassable nodes and per-objective node costs.
+
+    Parameters
+    ----------
+    spec
+        Node lattice (paper: 10 × 10 × 10 m) over the same box as the maps.
+    blocked
+        ``True`` where a node is below the minimum flight height or inside a grown obstacle.
+    costs
+        Node costs by grid objective name (``inf`` at blocked nodes), float64.
+    """
+
+    spec: GridSpec
+    blocked: NDArray[np.bool_]
+    costs: dict[str, NDArray[np.float64]]
+
+    def node(self, point: NDArray[np.floating]) -> tuple[int, int, int]:
+        """The index of the node nearest to a local point, metres."""
+        idx = np.rint(np.asarray(point, dtype=float) / np.array(self.spec.resolution)).astype(int)
+        return tuple(int(np.clip(i, 0, n - 1)) for i, n in zip(idx, self.spec.shape, strict=True))  # type: ignore[return-value]
+
+    def position(self, index: NDArray[np.integer]) -> NDArray[np.float64]:
+        """Metres of node indices ``(..., 3)``."""
+        return np.asarray(index, dtype=float) * np.array(self.spec.resolution)
+
+
+@dataclass
+class Seed:
+    """One seed path: the Dijkstra result for one objective and its NURBS fit.
+
+    Parameters
+    ----------
+    objective
+        Objective the Dijkstra path minimises.
+    nodes
+        The seed's grid path in metres, from start to goal: the vertical take-off leg, the Dijkstra
+        nodes between the points above start and goal, the vertical landing leg.
+    smoothed
+        The flight part of ``nodes`` (from the point above the start to the point above the goal)
+        after the [1 2 1]/4 kernel, its end points fixed; the target of the NURBS fit.
+    grid_cost
+        Cost of the Dijkstra path on the coarse grid (map units × metres; energy: metres of eq. 5's
+        weighted length).
+    control
+        Fitted control points at the common ``n_p`` (after ANCP), metres.
+    chamfer
+        Adjusted Chamfer distance (eq. 13) of the fit, Dijkstra cells².
+    own_n_control
+        Smallest control-point count for which this seed alone meets τ.
+    """
+
+    objective: str
+    nodes: NDArray[np.float64]
+    smoothed: NDArray[np.float64]
+    grid_cost: float
+    control: NDArray[np.float64] | None = None
+    chamfer: float = float("nan")
+    own_n_control: int | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"objective": self.objective, "nodes": self.nodes.tolist(),
+                "control": None if self.control is None else self.control.tolist(),
+                "grid_cost": self.grid_cost, "chamfer": self.chamfer,
+                "own_n_control": self.own_n_control}
+
+
+@dataclass
+class ControlLayout:
+    """Which control points are fixed (start, goal, locked take-off/landing points) and the weights.
+
+    Parameters
+    ----------
+    template
+        ``(n_control, 3)`` control points with the fixed ones filled in (free ones are zero).
+    weights
+        ``(n_control,)`` NURBS weights.
+    free
+        Indices of the free (decision) control points.
+    lower, upper
+        ``(3,)`` bounds of a free control point, metres.
+    """
+
+    template: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    free: NDArray[np.int64]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+
+    @property
+    def n_control(self) -> int:
+        return int(self.weights.shape[0])
+
+    @property
+    def fixed(self) -> NDArray[np.int64]:
+        return np.setdiff1d(np.arange(self.n_control), self.free)
+
+
+@dataclass
+class AncpResult:
+    """Outcome of ANCP (IV-B): the common number of control points and the search trace."""
+
+    n_control: int
+    per_seed: dict[str, int]
+    trace: list[dict[str, Any]] = field(default_factory=list)
+    reached: bool = True
+
+
+def layout_from_evaluator(evaluator: Any) -> ControlLayout:
+    """The fixed/free layout of a `missionplanner.evaluation.PathEvaluator`, the one source of truth
+    for III-D1 (locked take-off and landing points) once the planner has built it."""
+    template = np.asarray(evaluator.control_points(np.zeros((1, evaluator.n_var))))[0].astype(float)
+    free = np.asarray(evaluator.free, dtype=np.int64)
+    xl = np.asarray(evaluator.xl, dtype=float).reshape(-1, 3)
+    xu = np.asarray(evaluator.xu, dtype=float).reshape(-1, 3)
+    template[free] = 0.0
+    return ControlLayout(template=template, weights=np.asarray(evaluator.weights, dtype=float).copy(),
+                         free=free, lower=xl.min(axis=0), upper=xu.max(axis=0))
+
+
+def control_layout(*, start: NDArray[np.floating], goal: NDArray[np.floating], n_control: int,
+                   size: Sequence[float], min_height: float, settings: Settings = DEFAULT
+                   ) -> ControlLayout:
+    """The layout of III-D1 without maps: P0 = start, P(n-1) = goal; a start (goal) below the minimum
+    flight height locks P1 (P(n-2)) straight above it at that height with weight ``locked_weight``.
+
+    Raises
+    ------
+    PlanningError
+        When ``n_control`` leaves no free control point.
+    """
+    start = np.asarray(start, dtype=float).reshape(3)
+    goal = np.asarray(goal, dtype=float).reshape(3)
+    need = min_control_points(start=start, goal=goal, min_height=min_height)
+    if n_control < need:
+        raise PlanningError(f"{n_control} control points leave no free one (need at least {need})")
+    template = np.zeros((n_control, 3))
+    weights = np.ones(n_control)
+    template[0], template[-1] = start, goal
+    fixed = [0, n_control - 1]
+    if start[2] < min_height:
+        template[1] = (start[0], start[1], min_height)
+        weights[1] = settings.locked_weight
+        fixed.append(1)
+    if goal[2] < min_height:
+        template[-2] = (goal[0], goal[1], min_height)
+        weights[-2] = settings.locked_weight
+        fixed.append(n_control - 2)
+    free = np.setdiff1d(np.arange(n_control), fixed)
+    return ControlLayout(template=template, weights=weights, free=free.astype(np.int64),
+                         lower=np.zeros(3), upper=np.asarray(size, dtype=float))
+
+
+def min_control_points(*, start: NDArray[np.floating], goal: NDArray[np.floating],
+                       min_height: float) -> int:
+    """Smallest control-point count that leaves one free point: 3, plus one per locked end."""
+    return 3 + int(np.asarray(start)[2] < min_height) + int(np.asarray(goal)[2] < min_height)
+
+
+def dijkstra_grid(maps: MapSet, *, objectives: Sequence[str] | None = None,
+                  settings: Settings = DEFAULT) -> DijkstraGrid:
+    """Build the coarse seed grid over the maps' box.
+
+    Parameters
+    ----------
+    maps
+        The evolutionary maps.
+    objectives
+        Grid objectives to resample (default: every 3-D map in ``maps.objectives``).
+    settings
+        ``dijkstra_resolution`` and the minimum flight height come from here (and ``maps``).
+
+    Returns
+    -------
+    DijkstraGrid
+    """
+    size = maps.spec.extent
+    spec = GridSpec.from_size(size=size, resolution=settings.dijkstra_resolution)
+    names = list(maps.objectives) if objectives is None else [n for n in objectives if n in maps.objectives]
+    axes = [spec.axis(i) for i in range(3)]
+
+    # obstacle heights grown by half a Dijkstra cell, so a node is blocked if anything within its
+    # cell reaches its height: keeps straight edges between free nodes off building corners
+    res = maps.height.spec.resolution
+    half = 0.5 * max(settings.dijkstra_resolution[:2])
+    size_x, size_y = (2 * int(np.ceil(half / r)) + 1 for r in res[:2])
+    grown = ndimage.maximum_filter(maps.height.data, size=(size_x, size_y), mode="nearest")
+    top = _resample(grown[..., None], maps.height.spec.resolution, axes[:2] + [np.zeros(1)])[..., 0]
+    z = axes[2][None, None, :]
+    blocked = (z < maps.min_flight_height - 1e-9) | (z <= top[..., None])
+
+    costs: dict[str, NDArray[np.float64]] = {}
+    for name in names:
+        grid = maps.objectives[name]
+        c = _resample(grid.data, grid.spec.resolution, axes)
+        c[blocked] = np.inf
+        costs[name] = c
+    return DijkstraGrid(spec=spec, blocked=blocked, costs=costs)
+
+
+def _resample(data: NDArray[np.floating], resolution: Sequence[float],
+              axes: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
+    """Separable linear interpolation of a node grid at new node coordinates (exactly trilinear
+    sampling, one array pass per axis instead of eight gathers per point)."""
+    out = np.asarray(data, dtype=np.float64)
+    for ax, coords in enumerate(axes):
+        n = out.shape[ax]
+        if n == 1:
+            out = np.repeat(out, len(coords), axis=ax) if len(coords) != 1 else out
+            continue
+        u = np.clip(coords / resolution[ax], 0.0, n - 1.0)
+        i0 = np.minimum(np.floor(u).astype(np.int64), n - 2)
+        t = u - i0
+        shape = [1] * out.ndim
+        shape[ax] = len(coords)
+        t = t.reshape(shape)
+        out = np.take(out, i0, axis=ax) * (1.0 - t) + np.take(out, i0 + 1, axis=ax) * t
+    return out
+
+
+def _free_node(grid: DijkstraGrid, point: NDArray[np.float64], what: str) -> tuple[int, int, int]:
+    """The free node nearest above ``point``: the node itself, else up its column, else its
+    horizontal neighbours (a start close to a wall lands in the grown obstacle)."""
+    i, j, k = grid.node(point)
+    nx, ny, nz = grid.spec.shape
+    for radius in range(0, 3):
+        best: tuple[float, tuple[int, int, int]] | None = None
+        for di in range(-radius, radius + 1):
+            for dj in range(-radius, radius + 1):
+                if max(abs(di), abs(dj)) != radius:
+                    continue
+                a, b = i + di, j + dj
+                if not (0 <= a < nx and 0 <= b < ny):
+                    continue
+                free = np.flatnonzero(~grid.blocked[a, b, k:])
+                if free.size:
+                    cand = (a, b, k + int(free[0]))
+                    d = float(np.linalg.norm(grid.position(np.array(cand)) - point))
+                    if best is None or d < best[0]:
+                        best = (d, cand)
+        if best is not None:
+            return best[1]
+    raise PlanningError(f"no free Dijkstra node above the {what} at {np.round(point, 1).tolist()} m: "
+                        "it is enclosed by obstacles up to the top of the box")
+
+
+def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tuple[int, int, int], *,
+              sampling: Sequence[float], offsets: Sequence[tuple[int, int, int]] | None = None
+              ) -> tuple[NDArray[np.int64], float]:
+    """Cheapest node path between two nodes of a 3-D cost grid (``MCP_Geometric``, eq. 3 discrete).
+
+    Returns
+    -------
+    nodes
+        ``(M, 3)`` node indices from ``start`` to ``goal``.
+    cost
+        Accumulated cost; ``inf`` when the goal cannot be reached.
+    """
+    from skimage.graph import MCP_Geometric
+
+    if offsets is None:
+        mcp = MCP_Geometric(costs, fully_connected=True, sampling=tuple(sampling))
+    else:
+        mcp = MCP_Geometric(costs, offsets=np.asarray(offsets), sampling=tuple(sampling))
+    cumulative, _ = mcp.find_costs([start], [goal])
+    cost = float(cumulative[goal])
+    if not np.isfinite(cost):
+        return np.empty((0, 3), dtype=np.int64), float("inf")
+    return np.asarray(mcp.traceback(goal), dtype=np.int64), cost
+
+
+def smooth_path(points: NDArray[np.floating], *, passes: int = 3) -> NDArray[np.float64]:
+    """The [1 2 1]/4 kernel applied ``passes`` times along a polyline, its end points fixed (IV-B)."""
+    p = np.asarray(points, dtype=np.float64).copy()
+    if len(p) < 3:
+        return p
+    for _ in range(passes):
+        p[1:-1] = 0.25 * p[:-2] + 0.5 * p[1:-1] + 0.25 * p[2:]
+    return p
+
+
+def _column(x: float, y: float, z_from: float, z_to: float, dz: float) -> NDArray[np.float64]:
+    """Points strictly between two heights on a vertical line, on the multiples of ``dz``."""
+    lo, hi = sorted((z_from, z_to))
+    ks = np.arange(np.floor(lo / dz) + 1, np.ceil(hi / dz)) * dz
+    ks = ks[(ks > lo + 1e-6) & (ks < hi - 1e-6)]
+    if z_from > z_to:
+        ks = ks[::-1]
+    return np.column_stack([np.full(ks.shape, x), np.full(ks.shape, y), ks])
+
+
+def seed_paths(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.floating],
+               objectives: Sequence[str] = OBJECTIVES, grid: DijkstraGrid | None = None,
+               settings: Settings = DEFAULT) -> list[Seed]:
+    """One Dijkstra seed per objective between the points above start and goal (IV-A).
+
+    Parameters
+    ----------
+    maps
+        Evolutionary maps; their objective maps are resampled to the Dijkstra grid.
+    start, goal
+        Local points, metres (z above ground).
+    objectives
+        Objectives to seed; grid objectives need a map in ``maps.objectives``, ``"energy"`` uses
+        eq. 5's weighted length.
+    grid
+        A prebuilt `DijkstraGrid` (built here when ``None``).
+    settings
+        Resolutions, minimum flight height, smoothing passes, eq. 5 factors.
+
+    Returns
+    -------
+    list of Seed
+        In the order of ``objectives``.
+
+    Raises
+    ------
+    PlanningError
+        When start and goal are cut off from each other in the flight band, or an objective has no map.
+    """
+    start = np.asarray(start, dtype=np.float64).reshape(3)
+    goal = np.asarray(goal, dtype=np.float64).reshape(3)
+    if grid is None:
+        grid = dijkstra_grid(maps, objectives=[o for o in objectives if o != "energy"], settings=settings)
+    zmin = maps.min_flight_height
+    above_s = np.array([start[0], start[1], max(start[2], zmin)])
+    above_g = np.array([goal[0], goal[1], max(goal[2], zmin)])
+    ns = _free_node(grid, above_s, "start")
+    ng = _free_node(grid, above_g, "goal")
+    dz = grid.spec.resolution[2]
+
+    seeds: list[Seed] = []
+    for name in objectives:
+        if name == "energy":
+            unit = np.where(grid.blocked, np.inf, 1.0)
+            stretch = 0.5 * (settings.climb_factor + settings.descent_factor)
+            sampling = (*grid.spec.resolution[:2], grid.spec.resolution[2] * stretch)
+            idx, cost = grid_path(unit, ns, ng, sampling=sampling, offsets=_ENERGY_OFFSETS)
+        else:
+            if name not in grid.costs:
+                if name not in maps.objectives:
+                    raise PlanningError(f"no grid map for objective {name!r}: the maps hold "
+                                        f"{sorted(maps.objectives)}")
+                grid.costs.update(dijkstra_grid(maps, objectives=[name], settings=settings).costs)
+            idx, cost = grid_path(grid.costs[name], ns, ng, sampling=grid.spec.resolution)
+        if not np.isfinite(cost):
+            raise PlanningError(
+                f"start {np.round(start, 1).tolist()} and goal {np.round(goal, 1).tolist()} m are cut off "
+                f"from each other: no {name} path above the minimum flight height {zmin:g} m avoids "
+                "the obstacles (raise the box top or move the points)")
+        inner = grid.position(idx)
+        # the exact points above start and goal replace the nearest nodes (the locked control points
+        # sit on them); a column joins them when the free node had to move up out of an obstacle
+        body = np.vstack([above_s, _column(above_s[0], above_s[1], above_s[2], inner[0, 2], dz),
+                          inner[1:-1] if len(inner) > 2 else np.empty((0, 3)),
+                          _column(above_g[0], above_g[1], inner[-1, 2], above_g[2], dz), above_g])
+        body = _dedupe(body)
+        take_off = _column(start[0], start[1], start[2], above_s[2], dz)
+        landing = _column(goal[0], goal[1], above_g[2], goal[2], dz)
+        head = np.vstack([start[None], take_off]) if start[2] < zmin else np.empty((0, 3))
+        tail = np.vstack([landing, goal[None]]) if goal[2] < zmin else np.empty((0, 3))
+        nodes = _dedupe(np.vstack([head, body, tail]))
+        smoothed = smooth_path(body, passes=settings.smoothing_passes)
+        seeds.append(Seed(objective=name, nodes=nodes, smoothed=smoothed, grid_cost=cost))
+    return seeds
+
+
+def _dedupe(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Drop consecutive repeated points (zero-length chords break the chord-length parameters)."""
+    keep = np.ones(len(points), dtype=bool)
+    keep[1:] = np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9
+    return points[keep]
+
+
+def chord_parameters(points: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Chord-length curve parameters in [0, 1] of a polyline's points (Piegl & Tiller 9.2)."""
+    d = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    u = np.concatenate([[0.0], np.cumsum(d)])
+    return u / u[-1] if u[-1] > 0 else np.linspace(0.0, 1.0, len(points))
+
+
+def fit_curve(points: NDArray[np.floating], layout: ControlLayout, *,
+              min_height: float | None = None) -> NDArray[np.float64]:
+    """Least-squares NURBS fit of a polyline with the fixed control points held (IV-B).
+
+    The rational basis is linear in the control points for fixed weights, so the free points solve
+    one linear least-squares problem per axis at the polyline's chord-length parameters. They are then
+    clipped to the decision bounds (and to ``min_height``, eq. 9 holds for the seed by construction).
+
+    Returns
+    -------
+    ``(n_control, 3)`` control points, metres.
+    """
+    from missionplanner.curve import rational_basis
+
+    q = np.asarray(points, dtype=np.float64)
+    u = chord_parameters(q)
+    # A locked end (weight 100) is passed within u < 1e-3, so the curve's parameter range maps onto
+    # the flight part only: the polyline starts at the locked point, whose own row is left out (the
+    # curve is at the ground there).
+    keep = np.ones(len(q), dtype=bool)
+    n = layout.n_control
+    if n > 3 and 1 in layout.fixed and np.allclose(q[0], layout.template[1]):
+        keep[0] = False
+    if n > 3 and n - 2 in layout.fixed and np.allclose(q[-1], layout.template[-2]):
+        keep[-1] = False
+    q, u = q[keep], u[keep]
+    basis = rational_basis(n, u, layout.weights)
+    fixed, free = layout.fixed, layout.free
+    rhs = q - basis[:, fixed] @ layout.template[fixed]
+    sol, *_ = np.linalg.lstsq(basis[:, free], rhs, rcond=None)
+    control = layout.template.copy()
+    lower = layout.lower.copy()
+    if min_height is not None:
+        lower[2] = max(lower[2], min_height)
+    control[free] = np.clip(sol, lower, layout.upper)
+    return control
+
+
+def chamfer_distance(a: NDArray[np.floating], b: NDArray[np.floating]) -> float:
+    """Adjusted Chamfer distance of eq. 13: the larger of the two directed sums of squared
+    nearest-neighbour distances, in the points' units (squared)."""
+    d2 = ((np.asarray(a)[:, None, :] - np.asarray(b)[None, :, :]) ** 2).sum(axis=-1)
+    return float(max(d2.min(axis=1).sum(), d2.min(axis=0).sum()))
+
+
+def _dense_u(n_points: int) -> NDArray[np.float64]:
+    """Curve parameters dense enough for arc length: uniform, plus geometric clusters at both ends,
+    where a weight-100 locked point packs the whole vertical leg into u < 1e-3."""
+    ends = np.geomspace(1e-8, 2e-2, 400)
+    return np.unique(np.concatenate([np.linspace(0.0, 1.0, n_points), ends, 1.0 - ends]))
+
+
+def fit_error(seed_nodes: NDArray[np.floating], control: NDArray[np.floating],
+              weights: NDArray[np.floating], *, cell: Sequence[float]) -> float:
+    """Eq. 13 between the seed's grid nodes and as many curve points, in Dijkstra cells.
+
+    Curve point k sits at the arc-length fraction of node k along the seed polyline (not at equal
+    spacing): grid paths mix 10, 14 and 17 m steps, and equidistant points would be charged for that
+    sampling phase rather than for the shape of the fit.
+    """
+    from missionplanner.curve import evaluate_curves
+
+    nodes = np.asarray(seed_nodes, dtype=float)
+    w = np.asarray(weights, dtype=float)
+    curve = evaluate_curves(np.asarray(control, dtype=float)[None], w, _dense_u(max(20 * len(nodes), 400)))[0]
+    s_curve = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    s_nodes = chord_parameters(nodes) * s_curve[-1]
+    pts = np.column_stack([np.interp(s_nodes, s_curve, curve[:, k]) for k in range(3)])
+    scale = np.asarray(cell, dtype=float)
+    return chamfer_distance(pts / scale, nodes / scale)
+
+
+def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_control: int,
+                            settings: Settings = DEFAULT, min_height: float | None = None
+                            ) -> AncpResult:
+    """ANCP (IV-B): per seed the smallest control-point count whose fit meets τ, common n_p = the
+    maximum over seeds; every seed is then fitted with n_p (stored in ``seed.control``).
+
+    Parameters
+    ----------
+    seeds
+        Seeds from `seed_paths`.
+    layout_for
+        ``n_control -> ControlLayout`` (the planner passes the evaluator's layout).
+    min_n_control
+        Smallest count that leaves at least one free control point.
+    settings
+        ``ancp_tau``, ``ancp_max_points``, ``dijkstra_resolution``.
+    min_height
+        Lower bound of the free control points' z (eq. 9).
+    """
+    if not seeds:
+        raise PlanningError("ANCP needs at least one seed")
+    tau, cap = settings.ancp_tau, max(settings.ancp_max_points, min_n_control)
+    cell = settings.dijkstra_resolution
+    layouts: dict[int, ControlLayout] = {}
+
+    def layout(n: int) -> ControlLayout:
+        if n not in layouts:
+            layouts[n] = layout_for(n)
+        return layouts[n]
+
+    trace: list[dict[str, Any]] = []
+    per_seed: dict[str, int] = {}
+    reached = True
+    for i, seed in enumerate(seeds):
+        # more free points than target points would make the fit underdetermined
+        n_fixed = layout(min_n_control).fixed.size
+        seed_cap = max(min_n_control, min(cap, len(seed.smoothed) + n_fixed - 2))
+        best: tuple[float, int] | None = None
+        for n in range(min_n_control, seed_cap + 1):
+            lay = layout(n)
+            ctrl = fit_curve(seed.smoothed, lay, min_height=min_height)
+            err = fit_error(seed.nodes, ctrl, lay.weights, cell=cell)
+            trace.append({"seed": i, "objective": seed.objective, "n_control": n, "chamfer": err})
+            if best is None or err < best[0]:
+                best = (err, n)
+            if err < tau:
+                break
+        assert best is not None
+        if best[0] >= tau:
+            # τ out of reach (a long seed: eq. 13 sums over its nodes): the best fit found stands
+            reached = False
+        seed.own_n_control = n if best[0] < tau else best[1]
+        per_seed[f"{i}:{seed.objective}"] = seed.own_n_control
+    n_p = max(s.own_n_control for s in seeds)  # type: ignore[type-var]
+    lay = layout(n_p)
+    for seed in seeds:
+        seed.control = fit_curve(seed.smoothed, lay, min_height=min_height)
+        seed.chamfer = fit_error(seed.nodes, seed.control, lay.weights, cell=cell)
+    return AncpResult(n_control=int(n_p), per_seed=per_seed, trace=trace, reached=reached)
+
+
+def timed(fn: Any, *args: Any, **kwargs: Any) -> tuple[Any, float]:
+    """``fn(*args, **kwargs)`` and its wall time in seconds."""
+    t0 = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t0
