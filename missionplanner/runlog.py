@@ -34,9 +34,9 @@ topic                  schema                            content
                                                          the planning box's frame, SW ground corner 0)
 =====================  ================================  ===============================================
 
-A flight log has ``/vehicle/home`` and ``/vehicle/fix`` (foxglove.LocationFix, altitude AMSL as
-GLOBAL_POSITION_INT gives it), ``/vehicle/mission_current`` and ``/vehicle/mission_reached``
-(missionplanner.MissionEvent), and optionally ``/vehicle/mission`` (missionplanner.Mission) and
+A flight log has ``/vehicle/home`` and ``/vehicle/location`` (foxglove.LocationFix, altitude AMSL as
+GLOBAL_POSITION_INT gives it), ``/vehicle/mission`` (missionplanner.MissionEvent: "current" and
+"reached" with the item's seq), and optionally ``/vehicle/mission_plan`` (missionplanner.Mission) and
 ``/mavlink``.
 
 Altitudes: GeoJSON path coordinates are [lon, lat, z] with z the local frame's height above the
@@ -300,10 +300,9 @@ TOPICS: dict[str, str] = {
     "/scene/paths": "foxglove.SceneUpdate",
     "/tf": "foxglove.FrameTransform",
     "/vehicle/home": "foxglove.LocationFix",
-    "/vehicle/fix": "foxglove.LocationFix",
-    "/vehicle/mission_current": "missionplanner.MissionEvent",
-    "/vehicle/mission_reached": "missionplanner.MissionEvent",
-    "/vehicle/mission": "missionplanner.Mission",
+    "/vehicle/location": "foxglove.LocationFix",
+    "/vehicle/mission": "missionplanner.MissionEvent",
+    "/vehicle/mission_plan": "missionplanner.Mission",
 }
 """The schema every known topic carries; the reader rejects a known topic with another schema."""
 
@@ -879,21 +878,21 @@ class FlightLogWriter(_JsonMcapWriter):
     def log_fix(self, lat: float, lon: float, alt: float, t: float | None = None) -> None:
         """One position of the vehicle: degrees, altitude AMSL metres (GLOBAL_POSITION_INT.alt)."""
         t = time.time() if t is None else t
-        self.write("/vehicle/fix", "foxglove.LocationFix", _fix(lat, lon, alt, t, "vehicle"), t)
+        self.write("/vehicle/location", "foxglove.LocationFix", _fix(lat, lon, alt, t, "wgs84"), t)
 
     def log_mission_current(self, seq: int, t: float | None = None) -> None:
         """The vehicle's current mission item changed (MISSION_CURRENT)."""
         t = time.time() if t is None else t
-        self.write("/vehicle/mission_current", "missionplanner.MissionEvent",
+        self.write("/vehicle/mission", "missionplanner.MissionEvent",
                    {"timestamp": _stamp(t), "event": "current", "seq": int(seq)}, t)
 
     def log_mission_reached(self, seq: int, t: float | None = None) -> None:
         """The vehicle reached a mission item (MISSION_ITEM_REACHED)."""
         t = time.time() if t is None else t
-        self.write("/vehicle/mission_reached", "missionplanner.MissionEvent",
+        self.write("/vehicle/mission", "missionplanner.MissionEvent",
                    {"timestamp": _stamp(t), "event": "reached", "seq": int(seq)}, t)
 
-    def log_mission(self, plan: MissionPlan, t: float | None = None, *, topic: str = "/vehicle/mission") -> None:
+    def log_mission(self, plan: MissionPlan, t: float | None = None, *, topic: str = "/vehicle/mission_plan") -> None:
         """The mission the vehicle holds."""
         super().log_mission(plan, t, topic=topic)
 
@@ -1147,7 +1146,7 @@ def _bad(path: Path, topic: str, exc: Exception) -> DataError:
 
 
 def _track(path: Path, msgs: _Decoded, strict: bool) -> FlightTrack | None:
-    fixes = msgs.get("/vehicle/fix", [])
+    fixes = msgs.get("/vehicle/location", [])
     if not fixes:
         return None
     try:
@@ -1157,12 +1156,14 @@ def _track(path: Path, msgs: _Decoded, strict: bool) -> FlightTrack | None:
         if home_msgs:
             h = home_msgs[-1][1]
             home = (float(h["latitude"]), float(h["longitude"]), float(h["altitude"]))
-        events = {key: [(ns * 1e-9, int(m["seq"])) for ns, m in msgs.get(f"/vehicle/mission_{key}", [])]
-                  for key in ("current", "reached")}
-        plan = _plan_from_dict(msgs["/vehicle/mission"][-1][1]) if msgs.get("/vehicle/mission") else None
+        events: dict[str, list[tuple[float, int]]] = {"current": [], "reached": []}
+        for ns, m in msgs.get("/vehicle/mission", []):
+            events[m["event"]].append((ns * 1e-9, int(m["seq"])))
+        plans = msgs.get("/vehicle/mission_plan")
+        plan = _plan_from_dict(plans[-1][1]) if plans else None
     except (KeyError, TypeError, ValueError) as exc:
         if strict:
-            raise _bad(path, "/vehicle/*", exc) from exc
+            raise _bad(path, "/vehicle/...", exc) from exc
         return None
     return FlightTrack(t=arr[:, 0], lat=arr[:, 1], lon=arr[:, 2], alt=arr[:, 3], home=home,
                        current=events["current"], reached=events["reached"], mission=plan)
@@ -1234,23 +1235,24 @@ def read_run_log(path: str | Path) -> RunLog:
 
 
 def read_flight_log(path: str | Path) -> FlightTrack:
-    """The track of a flight log (``/vehicle/fix`` etc.); `DataError` if it holds no fixes."""
+    """The track of a flight log (``/vehicle/location`` etc.); `DataError` if it holds no fixes."""
     path = Path(path)
     track = _track(path, read_messages(path), strict=True)
     if track is None:
-        raise DataError(f"{path}: no /vehicle/fix messages: not a flight log")
+        raise DataError(f"{path}: no /vehicle/location messages: not a flight log")
     return track
 
 
 def mission_plan_from_log(path: str | Path) -> MissionPlan:
-    """The chosen mission of a run log (``/run/mission``), or the vehicle's mission of a flight log,
+    """The chosen mission of a run log (``/run/mission``), or the vehicle's mission of a flight log
+    (``/vehicle/mission_plan``),
     e.g. for re-upload; `DataError` if it has none."""
     log = read_run_log(path)
     if log.mission is not None:
         return log.mission
     if log.track is not None and log.track.mission is not None:
         return log.track.mission
-    raise DataError(f"{path}: the log holds no mission (/run/mission or /vehicle/mission)")
+    raise DataError(f"{path}: the log holds no mission (/run/mission or /vehicle/mission_plan)")
 
 
 def iter_schema_violations(path: str | Path) -> Iterable[str]:

@@ -1,0 +1,362 @@
+"""MCAP run and flight logs: schemas validate, any reader can seek, missions round-trip, damage is
+reported with what survived."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from missionplanner import runlog
+from missionplanner.errors import DataError, InputError
+from missionplanner.geo import LocalFrame
+from missionplanner.grids import GridMap, GridSpec, MapSet
+from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MISSION_TYPE, MissionItem, MissionPlan
+from missionplanner.runlog import (
+    SCHEMAS,
+    TOPICS,
+    FlightLogWriter,
+    RunLogError,
+    RunLogWriter,
+    mission_plan_from_log,
+    read_flight_log,
+    read_run_log,
+)
+from missionplanner.settings import DEFAULT
+
+NAN = math.nan
+T0 = 1_800_000_000.0
+
+
+def _frame() -> LocalFrame:
+    return LocalFrame.from_bbox(west=24.935, south=60.164, east=24.953, north=60.179, top=300.0)
+
+
+def _maps(frame: LocalFrame) -> MapSet:
+    spec = GridSpec.from_size(size=(100.0, 80.0, 60.0), resolution=(20.0, 20.0, 20.0))
+    rng = np.random.default_rng(3)
+    objectives = {name: GridMap(name, spec, rng.random(spec.shape)) for name in ("risk", "radio", "energy", "noise")}
+    height = GridMap("height", spec, rng.random(spec.shape[:2]) * 30)
+    obstacle = GridMap("obstacle", spec, np.zeros(spec.shape[:2]))
+    buildings = np.zeros(spec.shape[:2], dtype=bool)
+    buildings[1:3, 1:3] = True
+    return MapSet(frame=frame, spec=spec, objectives=objectives, height=height, obstacle=obstacle,
+                  buildings=buildings, min_flight_height=50.0, metadata={"source": "synthetic", "hash": "abc"})
+
+
+def _plan() -> MissionPlan:
+    wp = MAV_CMD.NAV_WAYPOINT
+    mission = [MissionItem(0, MAV_CMD.NAV_TAKEOFF, (0, 0, 0, NAN, 60.1650001, 24.9400002, 50.0)),
+               MissionItem(1, MAV_CMD.DO_CHANGE_SPEED, (2, 2.5, -1, 0, 0, 0, 0), frame=MAV_FRAME.MISSION),
+               MissionItem(2, wp, (0, 0, 0, NAN, 60.1701234567, 24.9451234567, 60.25)),
+               MissionItem(3, wp, (0, 0, 0, NAN, 60.1745, 24.9499, 55.0)),
+               MissionItem(4, MAV_CMD.NAV_LAND, (0, 0, 0, NAN, 60.175, 24.95, 0.0))]
+    fence = [MissionItem(k, MAV_CMD.NAV_FENCE_POLYGON_VERTEX_INCLUSION, (4, 0, 0, 0, lat, lon, 0),
+                         frame=MAV_FRAME.GLOBAL, mission_type=MISSION_TYPE.FENCE)
+             for k, (lat, lon) in enumerate([(60.164, 24.935), (60.164, 24.953), (60.179, 24.953), (60.179, 24.935)])]
+    rally = [MissionItem(0, MAV_CMD.NAV_RALLY_POINT, (0, 0, 0, 0, 60.165, 24.94, 30), mission_type=MISSION_TYPE.RALLY)]
+    return MissionPlan(mission=mission, fence=fence, rally=rally, home=(60.165, 24.94, 12.5), firmware="ardupilot")
+
+
+def _write_full_log(path: Path) -> tuple[MissionPlan, dict]:
+    frame = _frame()
+    rng = np.random.default_rng(7)
+    n_members, n_p = 12, 9
+    cps = rng.random((n_members, n_p, 3)) * [900, 1600, 200]
+    paths = [rng.random((400 + 10 * k, 3)) * [900, 1600, 200] for k in range(n_members)]
+    F = rng.random((n_members, 4)) * [1e3, 50, 2e4, 5]
+    G = -rng.random((n_members, 3))
+    feasible = np.ones(n_members, dtype=bool)
+    feasible[5] = False
+    plan = _plan()
+    with RunLogWriter(path) as log:
+        log.log_settings(DEFAULT, city="helsinki", start=(60.165, 24.94), goal=(60.175, 24.95, 10.0),
+                         algorithm="nsga3", seed=1, bbox=(24.935, 60.164, 24.953, 60.179), name="demo",
+                         select="knee", t=T0)
+        log.log_maps(_maps(frame), t=T0 + 1)
+        log.log_seeds({"risk": cps[0], "noise": cps[1]}, t=T0 + 2)
+        for g in range(40):
+            log.log_generation(g, 100 * (g + 1), rng.random((100, 4)) * 1e3, n_feasible=g, niched=g < 5,
+                               t=T0 + 3 + g * 0.01)
+        log.log_pareto(control_points=cps, paths=paths, F=F, G=G, feasible=feasible, n_p=n_p, t=T0 + 4)
+        log.log_selection(method="weights", index=3, weights={"risk": 2.0}, t=T0 + 5)
+        log.log_mission(plan, t=T0 + 6)
+        for k in range(60):
+            frame_bytes = bytes([0xFD, 9, 0, 0, k, 255, 190, 44, 0, 0]) + bytes(range(11))
+            log.log_mavlink(frame_bytes, "tx" if k % 2 else "rx", T0 + 7 + k * 0.001)
+    return plan, {"F": F, "paths": paths, "cps": cps, "feasible": feasible}
+
+
+@pytest.fixture(scope="module")
+def full_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, MissionPlan, dict]:
+    path = tmp_path_factory.mktemp("runlog") / "run.mcap"
+    plan, data = _write_full_log(path)
+    return path, plan, data
+
+
+def test_every_message_validates_against_its_channel_schema(full_log):
+    path, _, _ = full_log
+    seen: dict[str, int] = {}
+    validators: dict[int, jsonschema.protocols.Validator] = {}
+    with open(path, "rb") as f:  # the library's own reader, no code of ours
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages():
+            assert channel.message_encoding == "json"
+            assert schema is not None and schema.encoding == "jsonschema"
+            assert schema.name == TOPICS[channel.topic]
+            if schema.id not in validators:
+                body = json.loads(schema.data)
+                cls = jsonschema.validators.validator_for(body)
+                cls.check_schema(body)
+                validators[schema.id] = cls(body)
+            obj = json.loads(message.data)
+            validators[schema.id].validate(obj)
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+    expected = {"/run/settings", "/run/maps", "/run/seeds", "/run/generations", "/run/pareto", "/run/selection",
+                "/run/mission", "/run/status", "/mavlink", "/geo/endpoints", "/geo/waypoints", "/geo/pareto",
+                "/geo/chosen", "/geo/mission", "/geo/fence", "/scene/paths", "/tf"}
+    assert expected <= set(seen)
+    assert seen["/run/generations"] == 40 and seen["/mavlink"] == 60 and seen["/geo/endpoints"] == 2
+    assert list(runlog.iter_schema_violations(path)) == []
+
+
+def test_schemas_reject_wrong_messages():
+    fix = jsonschema.Draft202012Validator(SCHEMAS["foxglove.LocationFix"])
+    assert not fix.is_valid({"latitude": "60", "longitude": 24.0})
+    assert not fix.is_valid({"latitude": 60.0, "position_covariance": [0.0] * 8})
+    mission = jsonschema.Draft202012Validator(SCHEMAS["missionplanner.Mission"])
+    assert not mission.is_valid({"firmware": "ardupilot", "vehicle": "copter", "home": None, "mission": [{}],
+                                 "fence": [], "rally": []})
+
+
+def test_summary_and_indexes_let_any_reader_seek(full_log):
+    path, _, _ = full_log
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        assert summary.statistics.message_count > 100
+        assert len(summary.chunk_indexes) >= 2  # chunked
+        assert all(ci.message_index_length > 0 for ci in summary.chunk_indexes)  # message indexes
+        assert {c.topic for c in summary.channels.values()} >= {"/run/mission", "/run/pareto"}
+        # seek straight to one topic and time window
+        got = list(reader.iter_messages(topics=["/run/selection"]))
+        assert len(got) == 1 and json.loads(got[0][2].data)["index"] == 3
+        gens = list(reader.iter_messages(topics=["/run/generations"], starting_at=int((T0 + 3.1) * 1e9)))
+        assert [json.loads(m.data)["generation"] for _, _, m in gens] == list(range(10, 40))
+        meta = list(reader.iter_metadata())
+        assert meta[0].name == "missionplanner" and meta[0].metadata["kind"] == "run"
+
+
+def test_foxglove_messages_have_foxglove_fields(full_log):
+    path, plan, data = full_log
+    with open(path, "rb") as f:
+        msgs = {}
+        for _, channel, message in make_reader(f).iter_messages():
+            msgs.setdefault(channel.topic, []).append(json.loads(message.data))
+    start = msgs["/geo/endpoints"][0]
+    assert set(start) == {"timestamp", "frame_id", "latitude", "longitude", "altitude", "position_covariance",
+                          "position_covariance_type"}
+    assert start["frame_id"] == "start" and start["latitude"] == 60.165 and start["timestamp"]["sec"] == int(T0)
+    chosen = json.loads(msgs["/geo/chosen"][0]["geojson"])
+    line = chosen["features"][0]["geometry"]
+    assert line["type"] == "LineString" and len(line["coordinates"]) == len(data["paths"][3])
+    lon, lat, z = line["coordinates"][0]
+    x, y, _ = _frame().to_local(lat, lon)
+    assert np.allclose([x, y, z], data["paths"][3][0], atol=0.01)
+    pareto = json.loads(msgs["/geo/pareto"][0]["geojson"])
+    assert len(pareto["features"]) == 12
+    fence = json.loads(msgs["/geo/fence"][0]["geojson"])
+    assert fence["features"][0]["geometry"]["type"] == "Polygon"
+    assert len(fence["features"][0]["geometry"]["coordinates"][0]) == 5
+    scene = [e for m in msgs["/scene/paths"] for e in m["entities"]]
+    chosen_entity = next(e for e in scene if e["id"] == "chosen")
+    assert chosen_entity["frame_id"] == "local" and chosen_entity["lines"][0]["type"] == 0  # LINE_STRIP
+    tf = msgs["/tf"][0]
+    assert (tf["parent_frame_id"], tf["child_frame_id"]) == ("world", "local")
+    waypoints = msgs["/geo/waypoints"]
+    assert len(waypoints) == 4  # takeoff, 2 waypoints, land; DO_CHANGE_SPEED has no position
+    assert waypoints[1]["altitude"] == pytest.approx(60.25 + 12.5)
+
+
+def test_read_back_equals_what_was_logged(full_log):
+    path, plan, data = full_log
+    log = read_run_log(path)
+    assert log.mission == plan  # NaN params, fence, rally, home, firmware survive
+    assert mission_plan_from_log(path) == plan
+    assert log.mission.wire_items(0)[1].x_int == 601650001
+    assert log.scenario["city"] == "helsinki" and log.scenario["start"] == [60.165, 24.94, 0.0]
+    assert log.scenario["select"] == "knee" and log.scenario["name"] == "demo"
+    assert log.settings["min_flight_height"] == DEFAULT.min_flight_height
+    assert log.settings["resolution"] == list(DEFAULT.resolution)
+    assert log.maps["counts"]["building_cells"] == 4 and log.maps["spec"]["shape"] == [6, 5, 4]
+    assert [s["name"] for s in log.seeds] == ["risk", "noise"]
+    assert len(log.generations) == 40 and log.generations[-1]["evaluations"] == 4000
+    assert np.allclose(log.generations[0]["F"], np.asarray(log.generations[0]["F"]), rtol=1e-6)
+    assert log.selection == {**log.selection, "method": "weights", "index": 3, "weights": {"risk": 2.0}}
+    assert log.chosen_index == 3
+    assert list(log.chosen_objectives.values()) == pytest.approx(data["F"][3].tolist(), rel=1e-12)
+    assert np.allclose(log.chosen_path, data["paths"][3], atol=5e-4)
+    assert log.pareto["feasible"] == data["feasible"].tolist()
+    assert np.allclose(log.pareto["control_points"], data["cps"], atol=5e-5)
+    assert len(log.mavlink) == 60 and log.mavlink[0].direction == "rx" and log.mavlink[1].direction == "tx"
+    assert log.mavlink[0].msg == "MISSION_COUNT" and log.mavlink[0].msgid == 44 and len(log.mavlink[0].data) == 21
+    assert log.mavlink[5].t == pytest.approx(T0 + 7.005)
+    assert log.status["status"] == "ok" and log.track is None
+
+
+def test_generation_values_are_compact(tmp_path):
+    path = tmp_path / "g.mcap"
+    with RunLogWriter(path) as log:
+        log.log_generation(0, 100, [[1.234567891, 12345.678912, 1e-9 / 3, np.nan]])
+    gen = read_run_log(path).generations[0]
+    assert gen["F"] == [[1.23457, 12345.7, 3.33333e-10, None]]
+
+
+def test_default_path_is_timestamped_under_sim_logs(tmp_path):
+    from datetime import UTC, datetime
+    p = runlog.default_run_log_path("soma to/embarcadero", now=datetime(2026, 1, 2, 3, 4, 5, 6000, tzinfo=UTC))
+    assert p == Path("sim_logs/runs/20260102T030405006Z_soma-to-embarcadero.mcap")
+    with RunLogWriter(scenario="x", root=tmp_path / "runs") as log:
+        log.log_selection(method="index", index=0)
+    (written,) = (tmp_path / "runs").glob("*_x.mcap")
+    assert read_run_log(written).selection["method"] == "index"
+
+
+def test_unfinished_writer_leaves_no_file_under_the_final_name(tmp_path):
+    path = tmp_path / "crash.mcap"
+    log = RunLogWriter(path)
+    log.log_selection(method="knee", index=1)
+    assert not path.exists() and (tmp_path / "crash.mcap.part").exists()
+    log.close()
+    assert path.exists() and not (tmp_path / "crash.mcap.part").exists()
+
+
+def test_failed_run_is_logged_as_failed(tmp_path):
+    path = tmp_path / "failed.mcap"
+    with pytest.raises(RuntimeError), RunLogWriter(path) as log:
+        log.log_selection(method="knee", index=0)
+        raise RuntimeError("planner blew up")
+    log = read_run_log(path)
+    assert log.status["status"] == "failed" and "planner blew up" in log.status["error"]
+    assert log.selection["index"] == 0 and log.mission is None
+
+
+def _flip_middle(data: bytes, rng: np.random.Generator) -> bytes:
+    b = bytearray(data)
+    at = int(rng.integers(len(b) // 4, 3 * len(b) // 4))
+    for k in range(8):
+        b[at + k] ^= 0xFF
+    return bytes(b)
+
+
+def test_corrupt_file_raises_clear_error_with_what_was_recovered(full_log, tmp_path):
+    path, _, _ = full_log
+    data = path.read_bytes()
+    rng = np.random.default_rng(11)
+    for trial in range(8):
+        bad = tmp_path / f"corrupt{trial}.mcap"
+        bad.write_bytes(_flip_middle(data, rng))
+        with pytest.raises(RunLogError) as info:
+            read_run_log(bad)
+        err = info.value
+        assert isinstance(err, DataError) and err.exit_code == DataError.exit_code
+        text = str(err)
+        assert str(bad) in text and "corrupt" in text and "Recovered" in text and "Lost:" in text
+        assert 0 < sum(err.counts.values()) < sum(read_run_log(path).topics.values())
+        assert err.recovered is not None and err.recovered.topics == err.counts
+        # the settings sit in the first chunk, before the damage in the middle
+        assert err.recovered.scenario.get("city") == "helsinki"
+
+
+def test_truncated_file_raises_clear_error(full_log, tmp_path):
+    path, _, _ = full_log
+    data = path.read_bytes()
+    for cut in (len(data) // 2, len(data) - 3):
+        bad = tmp_path / f"cut{cut}.mcap"
+        bad.write_bytes(data[:cut])
+        with pytest.raises(RunLogError, match="truncated") as info:
+            read_run_log(bad)
+        assert info.value.recovered.scenario["city"] == "helsinki"
+    short = tmp_path / "short.mcap"
+    short.write_bytes(data[:5])
+    with pytest.raises(RunLogError, match="Recovered 0 messages: nothing"):
+        read_run_log(short)
+
+
+def test_not_a_log_and_missing_file(tmp_path):
+    with pytest.raises(InputError, match="no such log file"):
+        read_run_log(tmp_path / "absent.mcap")
+    text = tmp_path / "text.mcap"
+    text.write_text("hello, I am not an MCAP file " * 10)
+    with pytest.raises(DataError, match="not an MCAP file"):
+        read_run_log(text)
+    with pytest.raises(DataError, match="holds no mission"):
+        p = tmp_path / "nomission.mcap"
+        with RunLogWriter(p) as log:
+            log.log_selection(method="knee", index=0)
+        mission_plan_from_log(p)
+
+
+def test_malformed_message_on_a_known_topic_is_a_data_error(tmp_path):
+    path = tmp_path / "bad.mcap"
+    with RunLogWriter(path) as log:
+        log.write("/run/mission", "missionplanner.Mission", {"firmware": "px4"})
+    with pytest.raises(DataError, match="/run/mission is malformed"):
+        read_run_log(path)
+
+
+def test_writer_rejects_bad_input(tmp_path):
+    with pytest.raises(InputError, match="must end in .mcap"):
+        RunLogWriter(tmp_path / "x.log")
+    with RunLogWriter(tmp_path / "w.mcap") as log:
+        with pytest.raises(InputError, match="carries missionplanner.Mission"):
+            log.write("/run/mission", "foxglove.GeoJSON", {"geojson": "{}"})
+        with pytest.raises(InputError, match="unknown schema"):
+            log.write("/custom", "my.Thing", {"a": 1})
+        log.write("/custom", "my.Thing", {"a": np.float32(1.5), "b": np.arange(3)}, schema={"type": "object"})
+        with pytest.raises(InputError, match="direction"):
+            log.log_mavlink(b"\xfd", "up")
+        with pytest.raises(InputError, match="start must be"):
+            log.log_settings(DEFAULT, city="x", start=(1.0,), goal=(1, 2), algorithm="nsga3", seed=1)
+        with pytest.raises(InputError, match="sizes differ"):
+            log.log_pareto(control_points=np.zeros((2, 5, 3)), paths=[np.zeros((4, 3))], F=np.zeros((2, 4)),
+                           G=np.zeros((2, 3)), feasible=[True, True])
+        log.log_pareto(control_points=np.zeros((1, 5, 3)), paths=[np.zeros((4, 3))], F=np.zeros((1, 4)),
+                       G=np.zeros((1, 3)), feasible=[True])
+        with pytest.raises(InputError, match="outside the Pareto set"):
+            log.log_selection(method="index", index=1)
+    assert read_run_log(tmp_path / "w.mcap").topics["/custom"] == 1
+
+
+def test_flight_log_round_trip(tmp_path):
+    path = tmp_path / "flight.mcap"
+    plan = _plan()
+    with FlightLogWriter(path) as log:
+        log.log_home(60.165, 24.94, 12.5, T0)
+        log.log_mission(plan, T0)
+        for k in range(50):
+            log.log_fix(60.165 + k * 1e-5, 24.94, 12.5 + k, T0 + k * 0.1)
+            if k % 10 == 0:
+                log.log_mission_current(k // 10, T0 + k * 0.1)
+                log.log_mission_reached(k // 10, T0 + k * 0.1 + 0.05)
+    track = read_flight_log(path)
+    assert len(track.t) == 50 and track.duration == pytest.approx(4.9)
+    assert track.home == (60.165, 24.94, 12.5)
+    assert track.relative_alt[-1] == pytest.approx(49.0)
+    assert [s for _, s in track.reached] == [0, 1, 2, 3, 4] and [s for _, s in track.current] == [0, 1, 2, 3, 4]
+    assert track.mission == plan and mission_plan_from_log(path) == plan
+    assert list(runlog.iter_schema_violations(path)) == []
+    with open(path, "rb") as f:
+        meta = next(iter(make_reader(f).iter_metadata()))
+    assert meta.metadata["kind"] == "flight"
+    with pytest.raises(DataError, match="not a flight log"):
+        p = tmp_path / "empty.mcap"
+        with RunLogWriter(p) as run:
+            run.log_selection(method="knee", index=0)
+        read_flight_log(p)
