@@ -1,0 +1,308 @@
+"""NURBS paths (paper III-A, eqs. 1–2): degree 2, clamped uniform knots, per-point weights.
+
+Everything here works on whole populations: ``control`` is ``(P, n, 3)`` (P curves of n control
+points), parameters ``u`` lie in [0, 1]. The B-spline basis follows Piegl & Tiller (The NURBS Book,
+algorithms A2.1/A2.2), vectorised over ``u``; a curve is ``C(u) = Σ R_i(u) P_i`` with the rational
+basis ``R_i = N_i w_i / Σ_j N_j w_j``, so one precomputed ``R`` evaluates a population in one
+matrix product. geomdl is the reference in the tests.
+
+>>> import numpy as np
+>>> clamped_uniform_knots(5).tolist()
+[0.0, 0.0, 0.0, 0.3333333333333333, 0.6666666666666666, 1.0, 1.0, 1.0]
+>>> line = np.array([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0]]])
+>>> evaluate_curves(line, np.ones(3), np.array([0.0, 0.5, 1.0]))[0, :, 0].tolist()
+[0.0, 1.0, 2.0]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InputError
+
+DEGREE = 2  # paper III-A: p = 2
+
+
+def clamped_uniform_knots(n_control: int, degree: int = DEGREE) -> NDArray[np.float64]:
+    """The clamped uniform knot vector of ``n_control`` points: ``degree + 1`` zeros, evenly spaced
+    inner knots, ``degree + 1`` ones (``n_control + degree + 1`` knots, as geomdl generates them)."""
+    _check_counts(n_control, degree)
+    inner = np.arange(1, n_control - degree) / (n_control - degree)
+    return np.concatenate([np.zeros(degree + 1), inner, np.ones(degree + 1)])
+
+
+def basis_functions(n_control: int, u: NDArray[np.floating], *, degree: int = DEGREE
+                    ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """The non-zero B-spline basis functions at every ``u`` (any shape).
+
+    Returns
+    -------
+    span, values
+        ``span[...]`` is the knot span index s (``u`` in [t_s, t_s+1), the last span for u = 1) and
+        ``values[..., j]`` is N_{s-degree+j, degree}(u), j = 0..degree; all other N are zero.
+    """
+    knots = clamped_uniform_knots(n_control, degree)
+    uu = _check_parameters(u)
+    # Uniform inner knots: the span follows from arithmetic, no search needed.
+    span = np.floor(uu * (n_control - degree)).astype(np.int64) + degree
+    np.clip(span, degree, n_control - 1, out=span)
+    vals = np.empty(uu.shape + (degree + 1,), dtype=np.float64)
+    vals[..., 0] = 1.0
+    left = np.empty_like(vals)
+    right = np.empty_like(vals)
+    for j in range(1, degree + 1):  # A2.2, the loop runs over the degree only (2 passes)
+        left[..., j] = uu - knots[span + 1 - j]
+        right[..., j] = knots[span + j] - uu
+        saved = np.zeros(uu.shape)
+        for r in range(j):
+            temp = vals[..., r] / (right[..., r + 1] + left[..., j - r])
+            vals[..., r] = saved + right[..., r + 1] * temp
+            saved = left[..., j - r] * temp
+        vals[..., j] = saved
+    return span, vals
+
+
+def basis_matrix(n_control: int, u: NDArray[np.floating], *, degree: int = DEGREE) -> NDArray[np.float64]:
+    """B-spline basis N_{i,p}(u): row k holds all ``n_control`` functions at ``u[k]``.
+
+    Returns
+    -------
+    ndarray
+        ``(len(u), n_control)``; each row sums to 1 (partition of unity).
+    """
+    uu = _check_parameters(u).reshape(-1)
+    span, vals = basis_functions(n_control, uu, degree=degree)
+    out = np.zeros((uu.size, n_control))
+    cols = span[:, None] - degree + np.arange(degree + 1)
+    np.put_along_axis(out, cols, vals, axis=1)
+    return out
+
+
+def rational_basis(n_control: int, u: NDArray[np.floating], weights: NDArray[np.floating], *,
+                   degree: int = DEGREE) -> NDArray[np.float64]:
+    """Rational basis R_i(u) = N_i(u) w_i / Σ_j N_j(u) w_j, ``(len(u), n_control)``."""
+    w = _check_weights(weights, n_control)
+    if w.ndim != 1:
+        raise InputError(f"rational_basis: weights must be one vector of {n_control}, got shape {w.shape}")
+    nw = basis_matrix(n_control, u, degree=degree) * w
+    return nw / nw.sum(axis=1, keepdims=True)
+
+
+def evaluate_curves(control: NDArray[np.floating], weights: NDArray[np.floating],
+                    u: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Points of a population of NURBS curves (degree 2) at the same parameters.
+
+    Parameters
+    ----------
+    control
+        ``(P, n, 3)`` control points (a single curve ``(n, 3)`` is accepted).
+    weights
+        ``(n,)`` weights shared by all curves, or ``(P, n)`` one row per curve.
+    u
+        ``(m,)`` parameters in [0, 1].
+
+    Returns
+    -------
+    ndarray
+        ``(P, m, 3)`` (``(m, 3)`` for a single curve).
+    """
+    ctrl, single = _check_control(control)
+    n = ctrl.shape[1]
+    w = _check_weights(weights, n)
+    if w.ndim == 1:
+        # One (m, n) @ (n, 3P) product for the whole population.
+        r = rational_basis(n, u, w)
+        flat = ctrl.transpose(1, 0, 2).reshape(n, -1)
+        out = (r @ flat).reshape(r.shape[0], ctrl.shape[0], 3).transpose(1, 0, 2)
+    else:
+        if w.shape[0] != ctrl.shape[0]:
+            raise InputError(f"evaluate_curves: {w.shape[0]} weight rows for {ctrl.shape[0]} curves")
+        nb = basis_matrix(n, u)
+        nw = nb[None, :, :] * w[:, None, :]
+        out = np.matmul(nw / nw.sum(axis=2, keepdims=True), ctrl)
+    return np.ascontiguousarray(out[0] if single else out)
+
+
+def evaluate_curves_at(control: NDArray[np.floating], weights: NDArray[np.floating],
+                       u: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Points of each curve at its own parameters: ``u`` is ``(P, K)``, the result ``(P, K, 3)``.
+
+    Only the ``degree + 1`` non-zero basis functions are computed and gathered, so the cost is
+    O(P K) whatever the number of control points.
+    """
+    ctrl, _ = _check_control(control)
+    p_count, n, _ = ctrl.shape
+    w = _check_weights(weights, n)
+    uu = _check_parameters(u)
+    if uu.ndim != 2 or uu.shape[0] != p_count:
+        raise InputError(f"evaluate_curves_at: u must be (P, K) with P = {p_count}, got {uu.shape}")
+    span, vals = basis_functions(n, uu)
+    # Homogeneous points (w x, w y, w z, w): gather the degree + 1 live ones, sum, divide.
+    wp = np.broadcast_to(w, (p_count, n))
+    hom = np.empty((p_count, n, 4))
+    hom[..., :3] = ctrl * wp[..., None]
+    hom[..., 3] = wp
+    flat = hom.reshape(-1, 4)
+    rows = span - DEGREE + (np.arange(p_count) * n)[:, None]
+    acc = vals[..., 0, None] * np.take(flat, rows, axis=0)
+    for j in range(1, DEGREE + 1):
+        acc += vals[..., j, None] * np.take(flat, rows + j, axis=0)
+    return acc[..., :3] / acc[..., 3:]
+
+
+def arc_length_positions(cumulative: NDArray[np.floating], n_samples: int
+                         ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Where ``n_samples`` equidistant arc-length stations fall on each of P polylines.
+
+    Parameters
+    ----------
+    cumulative
+        ``(P, M)`` non-decreasing cumulative arc length of each polyline, starting at 0.
+    n_samples
+        K ≥ 2 stations per polyline, first and last at the ends.
+
+    Returns
+    -------
+    segment, fraction
+        ``(P, K)``: station k of polyline p lies ``fraction`` of the way along segment
+        ``segment`` (from vertex ``segment`` to ``segment + 1``).
+    """
+    cum = np.asarray(cumulative, dtype=np.float64)
+    p_count, m = cum.shape
+    if m < 2:
+        raise InputError(f"arc_length_positions: need at least 2 vertices per polyline, got {m}")
+    if n_samples < 2:
+        raise InputError(f"arc_length_positions: need at least 2 samples, got {n_samples}")
+    total = cum[:, -1:]
+    # A zero-length polyline has no arc length to follow; spread its stations over the vertices.
+    degenerate = total[:, 0] <= 0.0
+    norm = np.divide(cum, total, out=np.zeros_like(cum), where=total > 0)
+    if degenerate.any():
+        norm[degenerate] = np.linspace(0.0, 1.0, m)
+    # Row p lives in [2p, 2p + 1] of one flat sorted array: one searchsorted for the population.
+    offset = 2.0 * np.arange(p_count)[:, None]
+    flat = (norm + offset).reshape(-1)
+    targets = (np.linspace(0.0, 1.0, n_samples)[None, :] + offset).reshape(-1)
+    idx = np.searchsorted(flat, targets, side="right") - 1
+    first = (np.arange(p_count, dtype=np.int64) * m)[:, None]
+    local = np.clip(idx.reshape(p_count, n_samples) - first, 0, m - 2)
+    g = local + first
+    lo, hi = flat[g], flat[g + 1]
+    span = hi - lo
+    frac = np.divide(targets.reshape(p_count, n_samples) - lo, span, out=np.zeros_like(lo), where=span > 0)
+    return local, np.clip(frac, 0.0, 1.0)
+
+
+def polyline_cumulative_length(points: NDArray[np.floating]) -> NDArray[np.float64]:
+    """``(P, M, 3)`` polylines → ``(P, M)`` cumulative arc length, 0 at the first vertex."""
+    pts = np.asarray(points, dtype=np.float64)
+    seg = np.sqrt(np.square(np.diff(pts, axis=1)).sum(axis=2))
+    out = np.zeros(pts.shape[:2])
+    np.cumsum(seg, axis=1, out=out[:, 1:])
+    return out
+
+
+def resample_equidistant(points: NDArray[np.floating], n_samples: int) -> NDArray[np.float64]:
+    """Resample each dense polyline to ``n_samples`` points equally spaced in arc length.
+
+    Parameters
+    ----------
+    points
+        ``(P, M, 3)`` dense polylines (e.g. curves evaluated at many parameters).
+    n_samples
+        K ≥ 2; the first and last points are kept.
+
+    Returns
+    -------
+    ndarray
+        ``(P, K, 3)``, linear interpolation along each polyline, vectorised over the population.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 3 or pts.shape[2] != 3:
+        raise InputError(f"resample_equidistant: points must be (P, M, 3), got {pts.shape}")
+    if not np.isfinite(pts).all():
+        raise InputError("resample_equidistant: points contain NaN or infinity")
+    seg, frac = arc_length_positions(polyline_cumulative_length(pts), n_samples)
+    a = np.take_along_axis(pts, seg[..., None], axis=1)
+    b = np.take_along_axis(pts, seg[..., None] + 1, axis=1)
+    return a + frac[..., None] * (b - a)
+
+
+def resample_parameters(u_dense: NDArray[np.floating], cumulative: NDArray[np.floating],
+                        n_samples: int) -> NDArray[np.float64]:
+    """Curve parameters of ``n_samples`` arc-length-equidistant stations, ``(P, K)``.
+
+    ``cumulative[p]`` is the arc length of curve p at ``u_dense`` (``(M,)`` shared by all curves,
+    or ``(P, M)`` one row per curve, increasing); the parameter is interpolated linearly between
+    nodes, so evaluating the curves there (`evaluate_curves_at`) gives points exactly on the
+    curves, almost exactly equidistant.
+    """
+    ud = np.asarray(u_dense, dtype=np.float64)
+    seg, frac = arc_length_positions(cumulative, n_samples)
+    if ud.ndim == 1:
+        lo, hi = ud[seg], ud[seg + 1]
+    else:
+        lo, hi = np.take_along_axis(ud, seg, axis=1), np.take_along_axis(ud, seg + 1, axis=1)
+    return lo + frac * (hi - lo)
+
+
+def dense_parameters(n_control: int, weights: NDArray[np.floating], n_points: int, *,
+                     degree: int = DEGREE, floor: float = 0.3) -> NDArray[np.float64]:
+    """``n_points`` parameters in [0, 1] spaced so that any curve of these weights moves about
+    equally far between neighbours.
+
+    A curve's speed is bounded by Σ_i |R_i'(u)| times the size of its control polygon, so the
+    parameters equidistribute that basis variation (plus ``floor`` of uniform spacing). This matters
+    for heavy weights: with w = 100 the vertical take-off leg is traversed within u < 1e-3, which a
+    uniform grid would cover with a single point.
+    """
+    w = _check_weights(weights, n_control)
+    if n_points < 2:
+        raise InputError(f"dense_parameters: need at least 2 points, got {n_points}")
+    fine_u = np.linspace(0.0, 1.0, max(1 << 17, 8 * n_points))
+    r = rational_basis(n_control, fine_u, w, degree=degree)
+    variation = np.abs(np.diff(r, axis=0)).sum(axis=1)
+    total = variation.sum()
+    density = variation + floor * total / variation.size
+    cum = np.concatenate([[0.0], np.cumsum(density)])
+    levels = np.linspace(0.0, cum[-1], n_points)
+    out = np.interp(levels, cum, fine_u)
+    out[0], out[-1] = 0.0, 1.0
+    return out
+
+
+def _check_counts(n_control: int, degree: int) -> None:
+    if degree < 1:
+        raise InputError(f"NURBS degree must be at least 1, got {degree}")
+    if n_control < degree + 1:
+        raise InputError(f"a degree-{degree} NURBS needs at least {degree + 1} control points, got {n_control}")
+
+
+def _check_parameters(u: NDArray[np.floating]) -> NDArray[np.float64]:
+    uu = np.asarray(u, dtype=np.float64)
+    if not np.isfinite(uu).all() or (uu.size and (uu.min() < 0.0 or uu.max() > 1.0)):
+        raise InputError("curve parameters u must be finite and within [0, 1]")
+    return uu
+
+
+def _check_weights(weights: NDArray[np.floating], n_control: int) -> NDArray[np.float64]:
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape[-1:] != (n_control,) or w.ndim > 2:
+        raise InputError(f"weights must be ({n_control},) or (P, {n_control}), got shape {w.shape}")
+    if not np.isfinite(w).all() or (w <= 0).any():
+        raise InputError("weights must be finite and positive")
+    return w
+
+
+def _check_control(control: NDArray[np.floating]) -> tuple[NDArray[np.float64], bool]:
+    c = np.asarray(control, dtype=np.float64)
+    single = c.ndim == 2
+    if single:
+        c = c[None]
+    if c.ndim != 3 or c.shape[2] != 3:
+        raise InputError(f"control points must be (P, n, 3) or (n, 3), got shape {np.shape(control)}")
+    _check_counts(c.shape[1], DEGREE)
+    if not np.isfinite(c).all():
+        raise InputError("control points contain NaN or infinity")
+    return c, single

@@ -1,0 +1,365 @@
+"""Objective and constraint values of a whole population of NURBS paths (paper III-A to III-D).
+
+`PathEvaluator` turns a decision matrix (one row per path: the free inner control points, eq. 1)
+into F (objectives, in `OBJECTIVES` order) and G (constraint violations, pymoo's G ≤ 0 feasible)
+— the body of the planner's pymoo problem. Per population it does:
+
+1. control points: the row's free points plus start, goal and the locked take-off/landing points;
+2. a dense evaluation with a precomputed rational basis (one matrix product for all paths);
+3. one sample count K for the population, so the longest path is sampled at most
+   ``sample_spacing`` × the finest cell apart, and each path's parameters at K stations equally
+   spaced in arc length (one searchsorted over the flattened population);
+4. the curves evaluated exactly at those parameters (points lie on the curves);
+5. every registered term (`objectives.registry`) on the batch: the grid maps are sampled
+   together in one trilinear pass, the two constraint maps in one bilinear pass.
+
+>>> import numpy as np
+>>> from missionplanner.evaluation import PathEvaluator
+>>> # ev = PathEvaluator(maps, start=np.array([10., 10, 0]), goal=np.array([900., 700, 0]), n_control=15)
+>>> # F, G = ev.evaluate(X)        # X: (P, ev.n_var) within ev.xl, ev.xu
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import curve
+from .errors import DataError, InputError
+from .grids import MapSet
+from .objectives import CONSTRAINTS, OBJECTIVES, registry
+from .objectives import energy as energy_mod
+from .objectives.line_integral import GridStack, line_integral, segment_lengths
+from .settings import DEFAULT, Settings
+
+# Resampling interpolates the parameter between dense nodes, which shortens the sampled chords a
+# little against the arc: K is chosen for this much more length than measured.
+_LENGTH_MARGIN = 1e-3
+
+
+@dataclass
+class PathBatch:
+    """A population of sampled paths and what the terms read from it (computed once, on demand).
+
+    Parameters
+    ----------
+    control
+        ``(P, n, 3)`` control points, metres.
+    free
+        Indices of the free inner control points (the decision variables).
+    points
+        ``(P, K, 3)`` samples equidistant in arc length, metres.
+    maps
+        The map set.
+    settings
+        The run's settings.
+    grid_stack, surface_stack
+        Samplers of the grid-objective maps and of (height, obstacle).
+    """
+
+    control: NDArray[np.float64]
+    free: NDArray[np.int64]
+    points: NDArray[np.float64]
+    maps: MapSet
+    settings: Settings
+    grid_stack: GridStack | None
+    surface_stack: GridStack
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def min_flight_height(self) -> float:
+        return float(self.maps.min_flight_height)
+
+    @property
+    def segments(self) -> NDArray[np.float64]:
+        """``(P, K − 1)`` segment lengths |π_i − π_{i−1}|, metres."""
+        if "seg" not in self._cache:
+            self._cache["seg"] = segment_lengths(self.points)
+        return self._cache["seg"]
+
+    @property
+    def components(self) -> dict[str, NDArray[np.float64]]:
+        """Path length, horizontal length, summed climb and descent, metres, each ``(P,)``."""
+        if "components" not in self._cache:
+            self._cache["components"] = energy_mod.path_components(self.points)
+        return self._cache["components"]
+
+    def grid_integral(self, name: str) -> NDArray[np.float64]:
+        """Eq. 3 of the 3-D map ``name`` along each path, ``(P,)`` (all maps integrated at once)."""
+        if "grid" not in self._cache:
+            if self.grid_stack is None:
+                raise DataError("no grid-objective maps were stacked for this evaluator")
+            values = self.grid_stack.sample(self.points)               # (P, K, C) float32
+            self._cache["grid"] = line_integral(values, self.segments)   # (P, C) float64
+        stack = self.grid_stack
+        if stack is None or name not in stack.names:
+            raise DataError(f"map {name!r} is not among the evaluator's grid maps")
+        return self._cache["grid"][:, stack.names.index(name)]
+
+    @property
+    def surface(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Height map (m) and obstacle map (cells) at every sample, each ``(P, K)``."""
+        if "surface" not in self._cache:
+            v = self.surface_stack.sample(self.points)
+            self._cache["surface"] = (v[..., 0], v[..., 1])
+        return self._cache["surface"]
+
+
+class PathEvaluator:
+    """Objectives and constraints of NURBS paths between a fixed start and goal.
+
+    Parameters
+    ----------
+    maps
+        Objective maps (already shifted), height and obstacle maps, minimum flight height.
+    start, goal
+        Local x, y, z in metres (z above ground), inside the box.
+    n_control
+        Control points of every path, start and goal included (≥ 3 plus the locked ones).
+    settings
+        ``locked_weight``, ``sample_spacing``, ``dense_points_per_span``, ``penalty_xi`` and the
+        energy constants are read here.
+
+    Notes
+    -----
+    When the start lies below ``maps.min_flight_height`` the second control point is locked
+    straight above it at that height with weight ``settings.locked_weight`` (III-D1); likewise the
+    second-to-last point for the goal, each side on its own. Locked points are no decision
+    variables. The decision vector is ``[x_1, y_1, z_1, …]`` of the free inner points (eq. 1),
+    bounded to the box ``[0, Lx] × [0, Ly] × [0, top]`` of the grid.
+    """
+
+    def __init__(self, maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.floating],
+                 n_control: int, settings: Settings = DEFAULT) -> None:
+        self.maps = maps
+        self.settings = settings
+        self.extent = np.array(maps.spec.extent, dtype=np.float64)
+        self.start = self._check_point(start, "start")
+        self.goal = self._check_point(goal, "goal")
+        if isinstance(n_control, bool) or not isinstance(n_control, (int, np.integer)):
+            raise InputError(f"n_control must be an integer, got {n_control!r}")
+        n = int(n_control)
+        zmin = float(maps.min_flight_height)
+        lock_start = bool(self.start[2] < zmin)
+        lock_goal = bool(self.goal[2] < zmin)
+        locked = [i for i, on in ((1, lock_start), (n - 2, lock_goal)) if on]
+        need = curve.DEGREE + 1 + len(locked)
+        if n < need:
+            raise InputError(
+                f"n_control = {n} leaves no free control point: need at least {need} (start locked: "
+                f"{lock_start}, goal locked: {lock_goal}, degree {curve.DEGREE})")
+        self.n_control = n
+        self.lock_start, self.lock_goal = lock_start, lock_goal
+        self.locked = np.array(locked, dtype=np.int64)
+        self.free = np.array([i for i in range(1, n - 1) if i not in locked], dtype=np.int64)
+        self.n_var = 3 * int(self.free.size)
+        self.weights = np.ones(n)
+        self.weights[self.locked] = settings.locked_weight
+        template = np.zeros((n, 3))
+        template[0], template[-1] = self.start, self.goal
+        if lock_start:
+            template[1] = (self.start[0], self.start[1], zmin)
+        if lock_goal:
+            template[n - 2] = (self.goal[0], self.goal[1], zmin)
+        self._template = template
+        self.xl = np.zeros(self.n_var)
+        self.xu = np.tile(self.extent, self.free.size)
+        self.spacing = float(settings.sample_spacing) * float(min(maps.spec.resolution))
+        if not self.spacing > 0:
+            raise InputError(f"sample spacing must be positive, got {self.spacing} m")
+        m = int(settings.dense_points_per_span) * (n - curve.DEGREE) + 1
+        self.u_dense = curve.dense_parameters(n, self.weights, m)
+        r = curve.rational_basis(n, self.u_dense, self.weights)
+        fixed = np.setdiff1d(np.arange(n), self.free)
+        # The fixed points' share of every dense point is the same for all paths: precompute it.
+        self._basis_free = np.ascontiguousarray(r[:, self.free])
+        self._dense_fixed = r[:, fixed] @ template[fixed]
+        self.grid_names = registry.grid_maps()
+        self._grid_stack, self._surface_stack = _stacks(maps, self.grid_names)
+        self.n_evaluations = 0
+
+    # --- decision vector <-> control points ---------------------------------------------------
+    def control_points(self, X: NDArray[np.floating]) -> NDArray[np.float64]:
+        """``(P, n_var)`` decision matrix → ``(P, n_control, 3)`` control points."""
+        x = self._check_decision(X)
+        out = np.broadcast_to(self._template, (x.shape[0],) + self._template.shape).copy()
+        out[:, self.free] = x.reshape(x.shape[0], -1, 3)
+        return out
+
+    def decision_vector(self, control: NDArray[np.floating]) -> NDArray[np.float64]:
+        """Inverse of `control_points`: ``(P, n_control, 3)`` → ``(P, n_var)`` (fixed points dropped)."""
+        c = np.asarray(control, dtype=np.float64)
+        if c.ndim == 2:
+            c = c[None]
+        if c.ndim != 3 or c.shape[1:] != (self.n_control, 3):
+            raise InputError(f"control points must be (P, {self.n_control}, 3), got shape {np.shape(control)}")
+        if not np.isfinite(c).all():
+            raise InputError("control points contain NaN or infinity")
+        return np.ascontiguousarray(c[:, self.free].reshape(c.shape[0], -1))
+
+    # --- sampling ------------------------------------------------------------------------------
+    def n_samples(self, length: float) -> int:
+        """K for a longest path of ``length`` metres: spacing at most ``self.spacing``."""
+        return max(2, int(math.ceil(length * (1.0 + _LENGTH_MARGIN) / self.spacing)) + 1)
+
+    def sample_parameters(self, X: NDArray[np.floating]) -> NDArray[np.float64]:
+        """Curve parameters ``(P, K)`` of the equidistant samples (what `sample` evaluates)."""
+        return self._sample(self.control_points(X))[1]
+
+    def sample(self, X: NDArray[np.floating]) -> NDArray[np.float64]:
+        """``(P, K, 3)`` points equidistant in arc length on each path, one K for the population."""
+        return self._sample(self.control_points(X))[2]
+
+    def sample_control(self, control: NDArray[np.floating]) -> NDArray[np.float64]:
+        """Like `sample`, from full control points ``(P, n_control, 3)`` (their weights are this
+        evaluator's)."""
+        return self._sample(self.control_points(self.decision_vector(control)))[2]
+
+    def _sample(self, control: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        p = control.shape[0]
+        free = control[:, self.free]                                       # (P, f, 3)
+        flat = free.transpose(1, 0, 2).reshape(self.free.size, 3 * p)
+        dense = (self._basis_free @ flat).reshape(-1, p, 3)                # (M, P, 3)
+        dense += self._dense_fixed[:, None, :]
+        d = np.diff(dense, axis=0)
+        seg = np.sqrt(np.einsum("mpc,mpc->pm", d, d))                      # (P, M − 1)
+        cum = np.zeros((p, dense.shape[0]))
+        np.cumsum(seg, axis=1, out=cum[:, 1:])
+        k = self.n_samples(float(cum[:, -1].max()))
+        u = curve.resample_parameters(self.u_dense, cum, k)
+        points = curve.evaluate_curves_at(control, self.weights, u)
+        # Where the speed changes fast within a dense interval (tight turns) the stations drift a
+        # little off equal spacing; those rows get one more pass on their own, much finer samples.
+        chords = segment_lengths(points)
+        rough = np.flatnonzero(chords.max(axis=1) > self.spacing)
+        if rough.size:
+            cum_k = np.zeros((rough.size, k))
+            np.cumsum(chords[rough], axis=1, out=cum_k[:, 1:])
+            u[rough] = curve.resample_parameters(u[rough], cum_k, k)
+            points[rough] = curve.evaluate_curves_at(control[rough], self.weights, u[rough])
+        return control, u, points
+
+    # --- evaluation -----------------------------------------------------------------------------
+    def batch(self, X: NDArray[np.floating]) -> PathBatch:
+        """The sampled population of ``X``, ready for any registered term."""
+        control, _, points = self._sample(self.control_points(X))
+        return PathBatch(control=control, free=self.free, points=points, maps=self.maps,
+                         settings=self.settings, grid_stack=self._grid_stack,
+                         surface_stack=self._surface_stack)
+
+    def evaluate(self, X: NDArray[np.floating]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Objectives and constraint violations of a population.
+
+        Parameters
+        ----------
+        X
+            ``(P, n_var)`` decision matrix (a single row ``(n_var,)`` is taken as P = 1).
+
+        Returns
+        -------
+        F, G
+            ``(P, 4)`` objectives in `OBJECTIVES` order (energy in J) and ``(P, 3)`` violations in
+            `CONSTRAINTS` order: ≥ 0, 0 when satisfied (pymoo: G ≤ 0 feasible).
+        """
+        b = self.batch(X)
+        F = np.column_stack([t.evaluate(b) for t in registry.OBJECTIVE_TERMS])
+        G = np.column_stack([t.evaluate(b) for t in registry.CONSTRAINT_TERMS])
+        self.n_evaluations += b.points.shape[0]
+        return F, G
+
+    def penalised(self, F: NDArray[np.floating], G: NDArray[np.floating]) -> NDArray[np.float64]:
+        """Eq. 8: every objective plus ``settings.penalty_xi`` × the summed violations.
+
+        √(H(−g) g²) = |g| for a violated g, so with G the summed violations the penalty is ξ ΣG.
+        """
+        f = np.asarray(F, dtype=np.float64)
+        g = np.asarray(G, dtype=np.float64)
+        if f.ndim != 2 or f.shape[1] != len(OBJECTIVES):
+            raise InputError(f"F must be (P, {len(OBJECTIVES)}), got shape {f.shape}")
+        if g.shape != (f.shape[0], len(CONSTRAINTS)):
+            raise InputError(f"G must be ({f.shape[0]}, {len(CONSTRAINTS)}), got shape {g.shape}")
+        return f + self.settings.penalty_xi * np.clip(g, 0.0, None).sum(axis=1, keepdims=True)
+
+    def summary(self, X: NDArray[np.floating]) -> dict[str, NDArray[np.float64]]:
+        """Length, climb, descent (m), energy (J and Wh) and estimated flight time (s) per path."""
+        return path_summary(self.sample(X), settings=self.settings)
+
+    # --- checks ---------------------------------------------------------------------------------
+    def _check_point(self, point: NDArray[np.floating], what: str) -> NDArray[np.float64]:
+        p = np.asarray(point, dtype=np.float64)
+        if p.shape != (3,):
+            raise InputError(f"{what} must be local (x, y, z) metres, got shape {p.shape}")
+        if not np.isfinite(p).all():
+            raise InputError(f"{what} {p.tolist()} contains NaN or infinity")
+        if (p < 0).any() or (p > self.extent + 1e-9).any():
+            raise InputError(f"{what} {p.tolist()} m lies outside the box [0, {self.extent[0]:g}] x "
+                             f"[0, {self.extent[1]:g}] x [0, {self.extent[2]:g}] m")
+        return p
+
+    def _check_decision(self, X: NDArray[np.floating]) -> NDArray[np.float64]:
+        try:
+            x = np.asarray(X, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"decision matrix is not numeric: {exc}") from None
+        if x.ndim == 1:
+            x = x[None]
+        if x.ndim != 2 or x.shape[1] != self.n_var:
+            raise InputError(
+                f"decision matrix has shape {np.shape(X)}, expected (P, {self.n_var}): "
+                f"x, y, z of {self.free.size} free control points (n_control = {self.n_control}, "
+                f"locked: {self.locked.tolist()})")
+        bad = ~np.isfinite(x).all(axis=1)
+        if bad.any():
+            rows = np.flatnonzero(bad)
+            raise InputError(f"decision matrix rows {rows[:10].tolist()}{' …' if rows.size > 10 else ''} "
+                             f"contain NaN or infinity")
+        return x
+
+
+def path_summary(points: NDArray[np.floating], *, settings: Settings = DEFAULT
+                 ) -> dict[str, NDArray[np.float64]]:
+    """People-facing figures of sampled paths ``(P, K, 3)``, each ``(P,)``.
+
+    Returns
+    -------
+    dict
+        ``length_m``, ``horizontal_m``, ``climb_m``, ``descent_m``, ``energy_j`` (eq. 5),
+        ``energy_wh`` and ``flight_time_s`` (`objectives.energy.flight_time`).
+    """
+    c = energy_mod.path_components(points)
+    e = energy_mod.energy_from_components(c["horizontal"], c["climb"], c["descent"], settings=settings)
+    return {"length_m": c["length"], "horizontal_m": c["horizontal"], "climb_m": c["climb"],
+            "descent_m": c["descent"], "energy_j": e, "energy_wh": energy_mod.joules_to_wh(e),
+            "flight_time_s": energy_mod.flight_time(points, settings=settings)}
+
+
+# Samplers copy the maps (interleaved); evaluators of one MapSet (one per seed/niche, different
+# n_control) share them instead of holding a copy each.
+_STACKS: dict[tuple[int, tuple[str, ...]], tuple[weakref.ref, GridStack | None, GridStack]] = {}
+
+
+def _stacks(maps: MapSet, names: tuple[str, ...]) -> tuple[GridStack | None, GridStack]:
+    key = (id(maps), names)
+    hit = _STACKS.get(key)
+    if hit is not None and hit[0]() is maps:
+        return hit[1], hit[2]
+    missing = [n for n in names if n not in maps.objectives]
+    if missing:
+        raise DataError(f"map set lacks the objective maps {missing} (has {sorted(maps.objectives)})")
+    for n in names:
+        if maps.objectives[n].ndim != 3:
+            raise DataError(f"objective map {n!r} must be 3-D, got {maps.objectives[n].ndim}-D")
+    if maps.height.ndim != 2 or maps.obstacle.ndim != 2:
+        raise DataError("height and obstacle maps must be 2-D")
+    grid = GridStack([maps.objectives[n] for n in names]) if names else None
+    surface = GridStack([maps.height, maps.obstacle])
+    for k in [k for k, v in _STACKS.items() if v[0]() is None]:
+        del _STACKS[k]
+    _STACKS[key] = (weakref.ref(maps), grid, surface)
+    return grid, surface

@@ -1,0 +1,38 @@
+"""Static obstacle constraints g2 (eq. 10) and g3 (eqs. 11–12) from two 2-D maps.
+
+g2: a sample π_i is *unsafe* when it lies below the height map, π_i,z < F_H(π_i,x, π_i,y); the
+violation is the summed depth ``Σ_i max(0, F_H − π_i,z)`` over all samples, metres. It pushes
+unsafe samples up.
+
+g3: the summed obstacle-map value ``Σ F_O(π×)`` over the unsafe samples, cells (F_O is the
+distance to the nearest free cell, 0 outside buildings). It drifts unsafe samples sideways, out of
+buildings. Both maps are sampled bilinearly (`MapSet.height`, `MapSet.obstacle`).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from ..evaluation import PathBatch
+
+
+def depth_below(z: NDArray[np.floating], height: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Per-sample depth below the height map, ``max(0, F_H − z)``, metres."""
+    return np.clip(np.asarray(height, dtype=np.float64) - np.asarray(z, dtype=np.float64), 0.0, None)
+
+
+def height_map(batch: PathBatch) -> NDArray[np.float64]:
+    """g2 violation (eq. 10): summed depth of the samples below the height map, metres."""
+    height, _ = batch.surface
+    return depth_below(batch.points[..., 2], height).sum(axis=1)
+
+
+def obstacle_map(batch: PathBatch) -> NDArray[np.float64]:
+    """g3 violation (eqs. 11–12): summed obstacle-map value at the unsafe samples, cells."""
+    height, obstacle = batch.surface
+    unsafe = batch.points[..., 2] < height
+    return np.where(unsafe, obstacle.astype(np.float64), 0.0).sum(axis=1)
