@@ -181,3 +181,108 @@ class MapSet:
     buildings: NDArray[np.bool_]
     min_flight_height: float
     metadata: dict[str, Any] = field(default_factory=dict)
+
+
+# --- rasterising (cells are node-centred: node (i, j) covers [i·rx ± rx/2] × [j·ry ± ry/2]) ----------
+
+def _cell_index(coords: NDArray[np.float64], spec: GridSpec) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """Node-centred cell of each local (x, y) coordinate, and whether it falls inside the grid."""
+    res = np.array(spec.resolution[:2])
+    ij = np.floor(coords[:, :2] / res + 0.5).astype(np.int64)
+    inside = (ij[:, 0] >= 0) & (ij[:, 0] < spec.shape[0]) & (ij[:, 1] >= 0) & (ij[:, 1] < spec.shape[1])
+    return ij, inside
+
+
+def rasterize_polygons(geometries: Any, spec: GridSpec, *, values: Any = None, all_touched: bool = False,
+                       fill: float = 0.0) -> NDArray[Any]:
+    """Burn geometries in local metres into a 2-D ``[x, y]`` grid of ``spec``.
+
+    A polygon covers the nodes inside it; with ``all_touched`` also every node-centred cell its outline
+    passes through (sampled every quarter cell), so no building thinner than a cell is lost. Points and
+    lines cover the cells they lie in. Where geometries overlap the largest value wins.
+
+    Parameters
+    ----------
+    geometries
+        Sequence (or array) of shapely geometries, local metres.
+    spec
+        The grid; its x and y axes are used.
+    values
+        One value per geometry; ``None`` returns a boolean mask.
+    all_touched
+        Also burn the cells that the outline touches.
+    fill
+        Value of cells no geometry covers (ignored for masks).
+
+    Examples
+    --------
+    >>> from shapely.geometry import box
+    >>> spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(4, 3, 1))
+    >>> rasterize_polygons([box(0.6, 0.6, 2.4, 1.4)], spec).astype(int).T.tolist()
+    [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]
+    """
+    import shapely
+
+    geoms = np.asarray(list(geometries) if not isinstance(geometries, np.ndarray) else geometries,
+                       dtype=object)
+    mask_only = values is None
+    vals = np.ones(len(geoms), dtype=np.float32) if mask_only else np.asarray(values, dtype=np.float32)
+    if vals.shape != (len(geoms),):
+        raise ValueError(f"need one value per geometry: {len(geoms)} geometries, {vals.shape} values")
+    out = np.full(spec.shape[:2], -np.inf if not mask_only else 0.0, dtype=np.float32)
+    if len(geoms):
+        rx, ry = spec.resolution[:2]
+        nx, ny = spec.shape[:2]
+        # interiors: node centres inside each polygon, tested on the polygon's own bounding window
+        bounds = shapely.bounds(geoms)
+        nonempty = ~np.isnan(bounds).any(axis=1)        # empty geometries (a zero-width band) burn nothing
+        bounds = np.where(nonempty[:, None], bounds, 0.0)
+        polygonal = np.isin(shapely.get_type_id(geoms), (3, 6)) & nonempty  # Polygon, MultiPolygon
+        i0 = np.clip(np.ceil(bounds[:, 0] / rx - 1e-9), 0, nx).astype(np.int64)
+        i1 = np.clip(np.floor(bounds[:, 2] / rx + 1e-9), -1, nx - 1).astype(np.int64)
+        j0 = np.clip(np.ceil(bounds[:, 1] / ry - 1e-9), 0, ny).astype(np.int64)
+        j1 = np.clip(np.floor(bounds[:, 3] / ry + 1e-9), -1, ny - 1).astype(np.int64)
+        for g in np.flatnonzero(polygonal & (i1 >= i0) & (j1 >= j0)):
+            ii, jj = np.meshgrid(np.arange(i0[g], i1[g] + 1), np.arange(j0[g], j1[g] + 1), indexing="ij")
+            geom = geoms[g]
+            shapely.prepare(geom)
+            inside = shapely.contains_xy(geom, ii.ravel() * rx, jj.ravel() * ry)
+            if inside.any():
+                sub = out[ii.ravel()[inside], jj.ravel()[inside]]
+                out[ii.ravel()[inside], jj.ravel()[inside]] = np.maximum(sub, vals[g])
+        # outlines (all_touched), lines and points: the cells their densified coordinates fall in
+        edge_like = ~polygonal
+        if all_touched or edge_like.any():
+            pick = np.ones(len(geoms), dtype=bool) if all_touched else edge_like
+            parts = geoms[pick]
+            parts = np.where(np.isin(shapely.get_type_id(parts), (3, 6)), shapely.boundary(parts), parts)
+            parts = shapely.segmentize(parts, max_segment_length=min(rx, ry) / 4.0)
+            coords, owner = shapely.get_coordinates(parts, return_index=True)
+            if len(coords):
+                ij, ok = _cell_index(coords, spec)
+                owner_vals = vals[np.flatnonzero(pick)][owner[ok]]
+                np.maximum.at(out, (ij[ok, 0], ij[ok, 1]), owner_vals)
+    if mask_only:
+        return out > 0
+    out[np.isneginf(out)] = fill
+    return out
+
+
+def rasterize_lines(lines: Any, spec: GridSpec, *, width: Any, values: Any = None) -> NDArray[Any]:
+    """Burn lines of a given width (metres, one value or one per line) into a 2-D grid: the nodes
+    within ``width / 2`` of a line, plus every cell the centre line passes through (so a line narrower
+    than a cell stays connected). ``values=None`` returns a boolean mask, else the largest value per cell.
+    """
+    import shapely
+
+    geoms = np.asarray(list(lines) if not isinstance(lines, np.ndarray) else lines, dtype=object)
+    w = np.broadcast_to(np.asarray(width, dtype=np.float64), (len(geoms),))
+    if np.any(w < 0):
+        raise ValueError("line width must not be negative")
+    vals = None if values is None else np.asarray(values, dtype=np.float32)
+    if not len(geoms):
+        return rasterize_polygons([], spec, values=vals)
+    bands = shapely.buffer(geoms, w / 2.0, cap_style="flat", join_style="round", quad_segs=2)
+    both = np.concatenate([bands, geoms])
+    both_vals = None if vals is None else np.concatenate([vals, vals])
+    return rasterize_polygons(both, spec, values=both_vals)

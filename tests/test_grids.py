@@ -1,0 +1,131 @@
+"""Grid operators on small hand-checked arrays: δ (eq. 4), F̃, layer max filter, trilinear sampling,
+rasterising."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString, Point, box
+
+from missionplanner.grids import (
+    GridMap,
+    GridSpec,
+    distance_map,
+    layer_max_filter,
+    positive_shift,
+    rasterize_lines,
+    rasterize_polygons,
+)
+
+
+def test_spec_from_size_has_the_papers_node_count():
+    spec = GridSpec.from_size(size=(2000.0, 2000.0, 300.0), resolution=(4.0, 4.0, 10.0))
+    assert spec.shape == (501, 501, 31)
+    assert spec.extent == (2000.0, 2000.0, 300.0)
+    assert spec.axis(2)[-1] == 300.0
+
+
+@pytest.mark.parametrize("size, res", [((10, 10, 10), (0, 1, 1)), ((10, -1, 10), (1, 1, 1))])
+def test_spec_rejects_non_positive(size, res):
+    with pytest.raises(ValueError, match="positive"):
+        GridSpec.from_size(size=size, resolution=res)
+
+
+def test_distance_map_by_hand():
+    mask = np.zeros((4, 5), dtype=bool)
+    mask[0, 0] = True
+    mask[3, 4] = True
+    d = distance_map(mask)
+    assert d.dtype == np.float32
+    assert d[0, 0] == 0 and d[3, 4] == 0
+    assert d[0, 1] == 1 and d[1, 1] == pytest.approx(np.sqrt(2))
+    assert d[0, 4] == pytest.approx(3.0)           # 3 cells from (3, 4), 4 from (0, 0)
+    assert d[2, 2] == pytest.approx(np.sqrt(5))    # from (3, 4): (1, 2)
+    with pytest.raises(ValueError, match="empty"):
+        distance_map(np.zeros((3, 3), dtype=bool))
+
+
+def test_positive_shift_cases():
+    # min ≥ 1: untouched; min < 1: lifted so that min is 1
+    np.testing.assert_array_equal(positive_shift(np.array([1.0, 5.0])), [1.0, 5.0])
+    np.testing.assert_array_equal(positive_shift(np.array([0.0, 2.0])), [1.0, 3.0])
+    np.testing.assert_allclose(positive_shift(np.array([-100.0, -1.0])), [1.0, 100.0])
+    np.testing.assert_allclose(positive_shift(np.array([0.5, 1.5])), [1.0, 2.0])
+
+
+def test_layer_max_filter_by_hand():
+    base = np.zeros((5, 5), dtype=np.float32)
+    base[2, 2] = 7.0
+    stack = layer_max_filter(base, 3)
+    assert stack.shape == (5, 5, 3)
+    np.testing.assert_array_equal(stack[..., 0], base)
+    assert stack[1:4, 1:4, 1].min() == 7 and stack[..., 1].sum() == 7 * 9
+    assert stack[..., 2].min() == 7                    # 5×5 neighbourhood after two passes
+    assert np.all(np.diff(stack, axis=2) >= 0)         # grows with altitude
+    with pytest.raises(ValueError):
+        layer_max_filter(base, 0)
+
+
+def test_trilinear_sampling_by_hand_and_clamped():
+    spec = GridSpec(resolution=(2.0, 1.0, 10.0), shape=(2, 2, 2))
+    data = np.zeros((2, 2, 2), dtype=np.float32)
+    data[1, 1, 1] = 8.0
+    data[1, 0, 0] = 4.0
+    m = GridMap(name="t", spec=spec, data=data)
+    pts = np.array([[1.0, 0.5, 5.0],      # centre: mean of the corners
+                    [2.0, 1.0, 10.0],     # a corner
+                    [2.0, 0.0, 0.0],
+                    [99.0, 99.0, 99.0],   # clamped to the far corner
+                    [1.0, 0.0, 0.0]])     # half way along x at y=z=0
+    np.testing.assert_allclose(m.sample(pts), [1.5, 8.0, 4.0, 8.0, 2.0])
+    assert m.sample(pts.reshape(5, 1, 3)).shape == (5, 1)
+
+
+def test_bilinear_sampling_of_a_2d_map():
+    spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(2, 2, 1))
+    m = GridMap(name="h", spec=spec, data=np.array([[0.0, 2.0], [4.0, 6.0]], dtype=np.float32))
+    np.testing.assert_allclose(m.sample(np.array([[0.5, 0.5, 123.0], [0.0, 1.0, 0.0]])), [3.0, 2.0])
+
+
+def test_gridmap_rejects_a_wrong_shape():
+    with pytest.raises(ValueError, match="does not match"):
+        GridMap(name="x", spec=GridSpec(resolution=(1.0, 1.0, 1.0), shape=(2, 2, 2)),
+                data=np.zeros((3, 2, 2)))
+
+
+def test_rasterize_polygon_centres_and_all_touched():
+    spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(6, 5, 1))
+    poly = box(0.6, 0.6, 2.4, 1.4)            # covers node centres (1,1) and (2,1) only
+    centres = rasterize_polygons([poly], spec)
+    assert centres.dtype == bool
+    assert set(zip(*np.nonzero(centres), strict=True)) == {(1, 1), (2, 1)}
+    touched = rasterize_polygons([poly], spec, all_touched=True)
+    # node-centred cells [i ± 0.5]: x 0.6..2.4 touches cells 1..2, y 0.6..1.4 touches cell 1 only
+    assert set(zip(*np.nonzero(touched), strict=True)) == {(1, 1), (2, 1)}
+    thin = box(3.1, 0.1, 3.3, 3.9)            # thinner than a cell: no centre inside
+    assert not rasterize_polygons([thin], spec).any()
+    cells = set(zip(*np.nonzero(rasterize_polygons([thin], spec, all_touched=True)), strict=True))
+    assert cells == {(3, 0), (3, 1), (3, 2), (3, 3), (3, 4)}
+
+
+def test_rasterize_values_take_the_maximum_and_points():
+    spec = GridSpec(resolution=(2.0, 2.0, 1.0), shape=(5, 5, 1))
+    h = rasterize_polygons([box(0, 0, 8, 8), box(3, 3, 5, 5), Point(8.1, 0.4)], spec,
+                           values=[10.0, 30.0, 99.0], fill=-1.0)
+    assert h.dtype == np.float32
+    assert h[2, 2] == 30.0 and h[1, 1] == 10.0 and h[4, 0] == 99.0
+    none = rasterize_polygons([box(100, 100, 110, 110)], spec, values=[5.0], fill=-1.0)
+    assert np.all(none == -1.0)                # outside the grid: nothing burnt
+    with pytest.raises(ValueError, match="one value per geometry"):
+        rasterize_polygons([box(0, 0, 1, 1)], spec, values=[1.0, 2.0])
+
+
+def test_rasterize_lines_with_width():
+    spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(11, 11, 1))
+    line = LineString([(0.0, 5.0), (10.0, 5.0)])
+    wide = rasterize_lines([line], spec, width=4.2)
+    assert wide[1:10, 3:8].all() and not wide[:, :3].any() and not wide[:, 8:].any()
+    narrow = rasterize_lines([line], spec, width=0.1)
+    assert narrow[:, 5].all() and narrow.sum() == 11     # the centre line stays connected
+    diag = rasterize_lines([LineString([(0.0, 0.0), (10.0, 10.0)])], spec, width=0.0)
+    assert all(diag[i, i] for i in range(11))
