@@ -79,6 +79,35 @@ def basis_matrix(n_control: int, u: NDArray[np.floating], *, degree: int = DEGRE
     return out
 
 
+def basis_derivative_matrix(n_control: int, u: NDArray[np.floating], *, degree: int = DEGREE
+                            ) -> NDArray[np.float64]:
+    """First derivatives dN_{i,p}/du, ``(len(u), n_control)`` (The NURBS Book, eq. 2.7)."""
+    uu = _check_parameters(u).reshape(-1)
+    knots = clamped_uniform_knots(n_control, degree)
+    lower = _basis_on_knots(knots, degree - 1, uu)                     # (m, n + 1)
+    out = np.zeros((uu.size, n_control))
+    for i in range(n_control):
+        a = knots[i + degree] - knots[i]
+        b = knots[i + degree + 1] - knots[i + 1]
+        if a > 0:
+            out[:, i] += degree / a * lower[:, i]
+        if b > 0:
+            out[:, i] -= degree / b * lower[:, i + 1]
+    return out
+
+
+def rational_basis_derivative(n_control: int, u: NDArray[np.floating], weights: NDArray[np.floating], *,
+                              degree: int = DEGREE) -> NDArray[np.float64]:
+    """dR_i/du of the rational basis, ``(len(u), n_control)``: C'(u) = Σ R_i'(u) P_i."""
+    w = _check_weights(weights, n_control)
+    if w.ndim != 1:
+        raise InputError(f"rational_basis_derivative: weights must be one vector of {n_control}")
+    nw = basis_matrix(n_control, u, degree=degree) * w
+    dnw = basis_derivative_matrix(n_control, u, degree=degree) * w
+    total = nw.sum(axis=1, keepdims=True)
+    return (dnw * total - nw * dnw.sum(axis=1, keepdims=True)) / total ** 2
+
+
 def rational_basis(n_control: int, u: NDArray[np.floating], weights: NDArray[np.floating], *,
                    degree: int = DEGREE) -> NDArray[np.float64]:
     """Rational basis R_i(u) = N_i(u) w_i / Σ_j N_j(u) w_j, ``(len(u), n_control)``."""
@@ -230,13 +259,25 @@ def resample_equidistant(points: NDArray[np.floating], n_samples: int) -> NDArra
 
 
 def resample_parameters(u_dense: NDArray[np.floating], cumulative: NDArray[np.floating],
-                        n_samples: int) -> NDArray[np.float64]:
+                        n_samples: int, *, speed: NDArray[np.floating] | None = None
+                        ) -> NDArray[np.float64]:
     """Curve parameters of ``n_samples`` arc-length-equidistant stations, ``(P, K)``.
 
-    ``cumulative[p]`` is the arc length of curve p at ``u_dense`` (``(M,)`` shared by all curves,
-    or ``(P, M)`` one row per curve, increasing); the parameter is interpolated linearly between
-    nodes, so evaluating the curves there (`evaluate_curves_at`) gives points exactly on the
-    curves, almost exactly equidistant.
+    Parameters
+    ----------
+    u_dense
+        ``(M,)`` increasing parameters shared by all curves, or ``(P, M)`` one row per curve.
+    cumulative
+        ``(P, M)`` arc length of each curve at ``u_dense``.
+    n_samples
+        K ≥ 2.
+    speed
+        Optional ``(P, M)`` |C'(u)| at ``u_dense``. With it, u(s) is a monotone cubic Hermite
+        between nodes (slopes 1/|C'|, Fritsch–Carlson limited), which keeps the spacing even where
+        the speed changes fast (tight turns, the heavy-weight corners of the vertical legs);
+        without it, u is linear in s between nodes.
+
+    Evaluating the curves at the result (`evaluate_curves_at`) gives points exactly on the curves.
     """
     ud = np.asarray(u_dense, dtype=np.float64)
     seg, frac = arc_length_positions(cumulative, n_samples)
@@ -244,7 +285,20 @@ def resample_parameters(u_dense: NDArray[np.floating], cumulative: NDArray[np.fl
         lo, hi = ud[seg], ud[seg + 1]
     else:
         lo, hi = np.take_along_axis(ud, seg, axis=1), np.take_along_axis(ud, seg + 1, axis=1)
-    return lo + frac * (hi - lo)
+    if speed is None:
+        return lo + frac * (hi - lo)
+    cum = np.asarray(cumulative, dtype=np.float64)
+    v = np.asarray(speed, dtype=np.float64)
+    h_s = np.take_along_axis(cum, seg + 1, axis=1) - np.take_along_axis(cum, seg, axis=1)
+    h_u = hi - lo
+    mean = np.divide(h_s, h_u, out=np.zeros_like(h_s), where=h_u > 0)      # chord speed of the interval
+    v0, v1 = np.take_along_axis(v, seg, axis=1), np.take_along_axis(v, seg + 1, axis=1)
+    # Slopes of the normalised u(τ): mean speed / end speed, limited to [0, 3] (monotone cubic).
+    m0 = np.divide(mean, v0, out=np.full_like(mean, 3.0), where=v0 > 0).clip(0.0, 3.0)
+    m1 = np.divide(mean, v1, out=np.full_like(mean, 3.0), where=v1 > 0).clip(0.0, 3.0)
+    t = frac
+    g = t + t * (1.0 - t) * ((m0 - 1.0) * (1.0 - t) - (m1 - 1.0) * t)
+    return lo + g * h_u
 
 
 def dense_parameters(n_control: int, weights: NDArray[np.floating], n_points: int, *,
@@ -270,6 +324,26 @@ def dense_parameters(n_control: int, weights: NDArray[np.floating], n_points: in
     out = np.interp(levels, cum, fine_u)
     out[0], out[-1] = 0.0, 1.0
     return out
+
+
+def _basis_on_knots(knots: NDArray[np.float64], degree: int, u: NDArray[np.float64]) -> NDArray[np.float64]:
+    """All ``len(knots) - degree - 1`` B-spline functions of ``degree`` on ``knots`` at ``u``
+    (Cox–de Boor, vectorised over u; u = 1 belongs to the last non-empty span)."""
+    n0 = knots.size - 1
+    last = int(np.flatnonzero(knots[:-1] < knots[1:])[-1])
+    N = ((knots[:-1] <= u[:, None]) & (u[:, None] < knots[1:])).astype(np.float64)   # (m, n0)
+    N[u >= knots[-1], last] = 1.0
+    for p in range(1, degree + 1):
+        nxt = np.zeros((u.size, n0 - p))
+        for i in range(n0 - p):
+            a = knots[i + p] - knots[i]
+            b = knots[i + p + 1] - knots[i + 1]
+            if a > 0:
+                nxt[:, i] += (u - knots[i]) / a * N[:, i]
+            if b > 0:
+                nxt[:, i] += (knots[i + p + 1] - u) / b * N[:, i + 1]
+        N = nxt
+    return N
 
 
 def _check_counts(n_control: int, degree: int) -> None:

@@ -37,9 +37,9 @@ from .objectives import energy as energy_mod
 from .objectives.line_integral import GridStack, line_integral, segment_lengths
 from .settings import DEFAULT, Settings
 
-# Resampling interpolates the parameter between dense nodes, which shortens the sampled chords a
-# little against the arc: K is chosen for this much more length than measured.
-_LENGTH_MARGIN = 1e-3
+# The dense polyline is a little shorter than the arc and the stations are placed by interpolation:
+# K is chosen for this much more length than measured.
+_LENGTH_MARGIN = 5e-3
 
 
 @dataclass
@@ -179,6 +179,9 @@ class PathEvaluator:
         # The fixed points' share of every dense point is the same for all paths: precompute it.
         self._basis_free = np.ascontiguousarray(r[:, self.free])
         self._dense_fixed = r[:, fixed] @ template[fixed]
+        dr = curve.rational_basis_derivative(n, self.u_dense, self.weights)
+        self._dbasis_free = np.ascontiguousarray(dr[:, self.free])
+        self._ddense_fixed = dr[:, fixed] @ template[fixed]
         self.grid_names = registry.grid_maps()
         self._grid_stack, self._surface_stack = _stacks(maps, self.grid_names)
         self.n_evaluations = 0
@@ -232,17 +235,20 @@ class PathEvaluator:
         cum = np.zeros((p, dense.shape[0]))
         np.cumsum(seg, axis=1, out=cum[:, 1:])
         k = self.n_samples(float(cum[:, -1].max()))
-        u = curve.resample_parameters(self.u_dense, cum, k)
+        tangent = (self._dbasis_free @ flat).reshape(-1, p, 3)
+        tangent += self._ddense_fixed[:, None, :]
+        speed = np.sqrt(np.einsum("mpc,mpc->pm", tangent, tangent))      # (P, M) |C'(u)|
+        u = curve.resample_parameters(self.u_dense, cum, k, speed=speed)
         points = curve.evaluate_curves_at(control, self.weights, u)
-        # Where the speed changes fast within a dense interval (tight turns) the stations drift a
-        # little off equal spacing; those rows get one more pass on their own, much finer samples.
-        chords = segment_lengths(points)
-        rough = np.flatnonzero(chords.max(axis=1) > self.spacing)
-        if rough.size:
-            cum_k = np.zeros((rough.size, k))
-            np.cumsum(chords[rough], axis=1, out=cum_k[:, 1:])
-            u[rough] = curve.resample_parameters(u[rough], cum_k, k)
-            points[rough] = curve.evaluate_curves_at(control[rough], self.weights, u[rough])
+        # Stations drift slightly off equal spacing where a dense interval is long or turns fast;
+        # if that pushes a chord past the limit, take proportionally more samples (rarely needed).
+        for _ in range(3):
+            worst = float(segment_lengths(points).max()) if k > 1 else 0.0
+            if worst <= self.spacing:
+                break
+            k = int(math.ceil((k - 1) * worst / self.spacing * (1.0 + _LENGTH_MARGIN))) + 1
+            u = curve.resample_parameters(self.u_dense, cum, k, speed=speed)
+            points = curve.evaluate_curves_at(control, self.weights, u)
         return control, u, points
 
     # --- evaluation -----------------------------------------------------------------------------

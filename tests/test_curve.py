@@ -144,3 +144,34 @@ def test_zero_length_curve_resamples_without_nan() -> None:
 def test_bad_input_raises_input_error(bad) -> None:
     with pytest.raises(InputError):
         bad()
+
+
+def test_derivatives_match_geomdl_incl_weight_100() -> None:
+    rng = np.random.default_rng(4)
+    n = 9
+    control = rng.uniform(0.0, 300.0, (n, 3))
+    weights = _random_weights(rng, n)
+    u = np.concatenate([[0.0, 1.0], rng.random(30)])
+    c = NURBS.Curve()
+    c.degree, c.ctrlpts = 2, control.tolist()
+    c.weights, c.knotvector = weights.tolist(), utilities.generate_knot_vector(2, n)
+    ref = np.array([c.derivatives(x, 1)[1] for x in u])
+    got = curve.rational_basis_derivative(n, u, weights) @ control
+    assert np.abs(got - ref).max() < 1e-9 * max(1.0, np.abs(ref).max())
+    np.testing.assert_allclose(curve.basis_derivative_matrix(n, u).sum(axis=1), 0.0, atol=1e-12)
+
+
+def test_hermite_parameters_space_samples_more_evenly_than_linear() -> None:
+    # A take-off corner with weight 100 and a coarse dense grid: the speed changes 10x per interval.
+    control = np.array([[[0.0, 0, 0], [0, 0, 50], [40, 0, 55], [80, 30, 60], [120, 30, 50], [160, 0, 50]]])
+    w = np.array([1.0, 100, 1, 1, 1, 1])
+    u_dense = curve.dense_parameters(6, w, 400)
+    dense = curve.evaluate_curves(control, w, u_dense)
+    cum = curve.polyline_cumulative_length(dense)
+    speed = np.linalg.norm(curve.rational_basis_derivative(6, u_dense, w) @ control[0], axis=1)[None]
+    spread = {}
+    for name, kw in (("linear", {}), ("hermite", {"speed": speed})):
+        u = curve.resample_parameters(u_dense, cum, 120, **kw)
+        chords = np.linalg.norm(np.diff(curve.evaluate_curves_at(control, w, u), axis=1), axis=2)
+        spread[name] = chords.max() / chords.mean() - 1.0
+    assert spread["hermite"] < spread["linear"] and spread["hermite"] < 2e-3

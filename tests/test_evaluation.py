@@ -171,7 +171,7 @@ def test_samples_lie_on_the_curve_and_are_equidistant() -> None:
         c.weights, c.knotvector = ev.weights.tolist(), utilities.generate_knot_vector(2, ev.n_control)
         assert np.abs(np.array(c.evaluate_list(u[p].tolist())) - pts[p]).max() < 1e-9
     chords = np.linalg.norm(np.diff(pts, axis=1), axis=2)
-    assert chords.max() <= ev.spacing * 1.05
+    assert chords.max() <= ev.spacing
     # one K for the population, set by the longest path
     lengths = chords.sum(axis=1)
     assert pts.shape[1] == ev.n_samples(lengths.max()) or abs(pts.shape[1] - ev.n_samples(lengths.max())) <= 1
