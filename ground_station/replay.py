@@ -1,0 +1,382 @@
+"""Replay a planning run from its MCAP log: summary, re-export, re-upload, planned vs flown.
+
+``ground-station replay RUN.mcap`` prints the run's scenario, algorithm, Pareto size, the chosen path's
+objectives and the mission's waypoint count; ``--export FILE.plan|.waypoints|.geojson`` writes the
+chosen mission again; ``--flight FLIGHT.mcap`` compares it with a flown track (max cross-track error,
+max altitude error, duration) and ``--plot FILE.png`` draws both. ``ground-station upload RUN.mcap``
+re-uploads the logged mission through `mission_plan_from_log`.
+
+The planned path is the mission as an autopilot flies it: up from home on the ground, a vertical climb
+for a takeoff, straight 3-D legs between waypoints, over the landing point at the current height and
+then straight down. Cross-track error is the horizontal distance of each flown fix to that polyline,
+in a local transverse-Mercator frame around home; altitude error is the fix's height above home minus
+the planned height at its horizontally nearest point(s) (on a vertical leg, the nearest planned height
+on it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from missionplanner.errors import DataError, InputError, MissionPlannerError
+from missionplanner.geo import LocalFrame
+from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
+from missionplanner.runlog import FlightTrack, RunLog, mission_plan_from_log, read_flight_log, read_run_log
+
+__all__ = ["FlightComparison", "planned_polyline", "compare_flight", "summarize_run", "format_summary",
+           "plot_comparison", "export_mission", "mission_plan_from_log", "configure_parser", "run_replay", "main"]
+
+_TAKEOFF = {MAV_CMD.NAV_TAKEOFF, MAV_CMD.NAV_VTOL_TAKEOFF}
+_LAND = {MAV_CMD.NAV_LAND, MAV_CMD.NAV_VTOL_LAND}
+_AMSL = {MAV_FRAME.GLOBAL, MAV_FRAME.GLOBAL_INT}
+# Fixes whose horizontal distance to several legs differs by less than this are "on" all of them
+# (e.g. a vertical leg and the start of the next): the altitude error takes the best of them.
+_TIE_TOLERANCE = 0.5  # m
+
+
+@dataclass(frozen=True)
+class FlightComparison:
+    """Planned vs flown, in metres and seconds.
+
+    Attributes
+    ----------
+    max_cross_track
+        Largest horizontal distance of a flown fix to the planned polyline.
+    mean_cross_track
+        Its mean over all fixes.
+    max_alt_error
+        Largest |flown height above home − planned height|.
+    duration
+        First to last fix.
+    planned_length, flown_length
+        3-D lengths of the planned polyline and of the flown track.
+    fixes
+        Number of flown fixes.
+    waypoints_planned, waypoints_reached
+        Positional mission items, and distinct items the vehicle reported reached.
+    """
+
+    max_cross_track: float
+    mean_cross_track: float
+    max_alt_error: float
+    duration: float
+    planned_length: float
+    flown_length: float
+    fixes: int
+    waypoints_planned: int
+    waypoints_reached: int
+
+
+def _rel_alt(item: MissionItem, home_alt: float) -> float:
+    return item.alt - home_alt if int(item.frame) in _AMSL else item.alt
+
+
+def _has_xy(item: MissionItem) -> bool:
+    return not (math.isnan(item.lat) or math.isnan(item.lon) or (item.lat == 0.0 and item.lon == 0.0))
+
+
+def planned_polyline(plan: MissionPlan) -> NDArray[np.float64]:
+    """The mission as flown: ``(V, 3)`` vertices of latitude, longitude (degrees) and height above home (m).
+
+    Raises
+    ------
+    DataError
+        The mission has no item with a position, or no home and no positional first item.
+    """
+    home_alt = plan.home[2] if plan.home is not None else 0.0
+    verts: list[tuple[float, float, float]] = []
+    if plan.home is not None:
+        verts.append((plan.home[0], plan.home[1], 0.0))
+    for it in plan.mission:
+        cmd = int(it.command)
+        here = verts[-1] if verts else None
+        if cmd in _TAKEOFF:  # a vertical climb where the vehicle is (autopilots ignore its lat/lon)
+            if here is not None:
+                verts.append((here[0], here[1], _rel_alt(it, home_alt)))
+            elif _has_xy(it):
+                verts.append((it.lat, it.lon, _rel_alt(it, home_alt)))
+        elif cmd == MAV_CMD.NAV_WAYPOINT:
+            if _has_xy(it):
+                verts.append((it.lat, it.lon, _rel_alt(it, home_alt)))
+            elif here is not None:  # lat/lon 0: where it is
+                verts.append((here[0], here[1], _rel_alt(it, home_alt)))
+        elif cmd in _LAND:
+            if here is None and not _has_xy(it):
+                continue
+            lat, lon = (it.lat, it.lon) if _has_xy(it) else (here[0], here[1])
+            if here is not None:
+                verts.append((lat, lon, here[2]))  # over the landing point at the current height
+            verts.append((lat, lon, _rel_alt(it, home_alt) if _has_xy(it) else 0.0))
+        elif cmd == MAV_CMD.NAV_RETURN_TO_LAUNCH and plan.home is not None and here is not None:
+            verts.append((plan.home[0], plan.home[1], here[2]))
+            verts.append((plan.home[0], plan.home[1], 0.0))
+    if not verts:
+        raise DataError("the mission has no item with a position: nothing to compare a flight with")
+    out = np.asarray(verts, dtype=float)
+    keep = np.ones(len(out), dtype=bool)
+    keep[1:] = np.any(np.abs(np.diff(out, axis=0)) > 1e-12, axis=1)  # drop repeated vertices
+    return out[keep]
+
+
+def _frame_at(lat: float, lon: float) -> LocalFrame:
+    # Transverse Mercator centred on home, origin at home: metric to well below 1e-4 over a city.
+    return LocalFrame(lat0=float(lat), lon0=float(lon), x_offset=0.0, y_offset=0.0, size=(1.0, 1.0, 1.0))
+
+
+def _errors(points: NDArray[np.float64], verts: NDArray[np.float64]
+            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per point: horizontal distance to the polyline, and signed height error at the nearest leg(s)."""
+    a, b = verts[:-1], verts[1:]
+    if len(a) == 0:  # a single planned point
+        a = b = verts[:1]
+    ab = b[:, :2] - a[:, :2]
+    l2 = np.einsum("ij,ij->i", ab, ab)
+    degenerate = l2 < 1e-12
+    safe = np.where(degenerate, 1.0, l2)
+    zlo, zhi = np.minimum(a[:, 2], b[:, 2]), np.maximum(a[:, 2], b[:, 2])
+    xte = np.empty(len(points))
+    dz = np.empty(len(points))
+    for lo in range(0, len(points), 4096):  # bounded memory: block × legs
+        p = points[lo:lo + 4096]
+        ap = p[:, None, :2] - a[None, :, :2]
+        u = np.clip(np.einsum("nsk,sk->ns", ap, ab) / safe, 0.0, 1.0)
+        u = np.where(degenerate[None, :], 0.0, u)
+        d = np.linalg.norm(ap - u[..., None] * ab[None], axis=2)
+        z_plan = a[None, :, 2] + u * (b[None, :, 2] - a[None, :, 2])
+        z_plan = np.where(degenerate[None, :], np.clip(p[:, None, 2], zlo, zhi), z_plan)
+        dmin = d.min(axis=1)
+        err = p[:, None, 2] - z_plan
+        err = np.where(d <= dmin[:, None] + _TIE_TOLERANCE, err, np.inf)
+        pick = np.argmin(np.abs(err), axis=1)
+        xte[lo:lo + 4096] = dmin
+        dz[lo:lo + 4096] = err[np.arange(len(p)), pick]
+    return xte, dz
+
+
+def _length(xyz: NDArray[np.float64]) -> float:
+    return float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum()) if len(xyz) > 1 else 0.0
+
+
+def _local(frame: LocalFrame, lat: Any, lon: Any, alt: Any) -> NDArray[np.float64]:
+    x, y, z = frame.to_local(lat, lon, alt)
+    return np.column_stack([x, y, z])
+
+
+def compare_flight(plan: MissionPlan, track: FlightTrack) -> tuple[FlightComparison, dict[str, NDArray[np.float64]]]:
+    """Compare a flown track with the mission's planned polyline.
+
+    Returns
+    -------
+    comparison
+        The figures (`FlightComparison`).
+    series
+        Per-fix arrays for plots: ``planned`` (V, 3) and ``flown`` (N, 3) local x, y, height above home;
+        ``cross_track``, ``alt_error``, ``distance`` (flown distance so far).
+
+    Raises
+    ------
+    DataError
+        Empty track or a mission without positions.
+    """
+    if len(track.t) == 0:
+        raise DataError("the flight log holds no fixes")
+    verts = planned_polyline(plan)
+    origin = plan.home if plan.home is not None else (verts[0, 0], verts[0, 1], 0.0)
+    frame = _frame_at(origin[0], origin[1])
+    planned = _local(frame, verts[:, 0], verts[:, 1], verts[:, 2])
+    flown = _local(frame, track.lat, track.lon, track.relative_alt)
+    xte, dz = _errors(flown, planned)
+    # The vehicle reports wire seqs: ArduPilot's home is seq 0, so the canonical item k is seq k + 1.
+    offset = 1 if plan.firmware == "ardupilot" else 0
+    wanted = {k + offset for k, it in enumerate(plan.mission)
+              if int(it.command) in _TAKEOFF | _LAND | {MAV_CMD.NAV_WAYPOINT}}
+    reached = {seq for _, seq in track.reached}
+    comp = FlightComparison(
+        max_cross_track=float(xte.max()), mean_cross_track=float(xte.mean()),
+        max_alt_error=float(np.abs(dz).max()), duration=track.duration,
+        planned_length=_length(planned), flown_length=_length(flown), fixes=len(track.t),
+        waypoints_planned=len(wanted), waypoints_reached=len(reached & wanted))
+    dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(flown, axis=0), axis=1))])
+    return comp, {"planned": planned, "flown": flown, "cross_track": xte, "alt_error": dz, "distance": dist}
+
+
+def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *, title: str = "") -> Path:
+    """Top view (planned vs flown, local metres) and height above home over flown distance, as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise InputError(f"plot file {path}: the name must end in .png")
+    planned, flown = series["planned"], series["flown"]
+    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw={"width_ratios": [1, 1.4]})
+    top.plot(planned[:, 0], planned[:, 1], "-o", color="tab:blue", ms=3, label="planned (mission)")
+    top.plot(flown[:, 0], flown[:, 1], "-", color="tab:red", lw=1, label="flown")
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_xlabel("east of home (m)")
+    top.set_ylabel("north of home (m)")
+    top.legend(loc="best")
+    top.set_title("top view")
+    planned_z = flown[:, 2] - series["alt_error"]
+    side.plot(series["distance"], planned_z, "-", color="tab:blue", label="planned height")
+    side.plot(series["distance"], flown[:, 2], "-", color="tab:red", lw=1, label="flown height")
+    side.set_xlabel("flown distance (m)")
+    side.set_ylabel("height above home (m)")
+    side.legend(loc="best")
+    side.set_title(f"max cross-track {series['cross_track'].max():.2f} m, "
+                   f"max altitude error {np.abs(series['alt_error']).max():.2f} m")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        Path(tmp).unlink(missing_ok=True)
+    return path
+
+
+def _positional_count(plan: MissionPlan) -> int:
+    return sum(1 for it in plan.mission if int(it.command) in _TAKEOFF | _LAND | {MAV_CMD.NAV_WAYPOINT})
+
+
+def summarize_run(log: RunLog) -> dict[str, Any]:
+    """The run's essentials as plain values: scenario, algorithm, Pareto size, choice, mission."""
+    sc = log.scenario
+    pareto = log.pareto or {}
+    out: dict[str, Any] = {
+        "file": str(log.path), "scenario": sc.get("name") or None, "city": sc.get("city"),
+        "start": sc.get("start"), "goal": sc.get("goal"), "algorithm": sc.get("algorithm"), "seed": sc.get("seed"),
+        "pareto_size": len(pareto.get("F", [])), "feasible": int(sum(pareto.get("feasible", []))),
+        "selection": None if log.selection is None else {k: log.selection.get(k) for k in ("method", "index", "weights")},
+        "chosen_objectives": log.chosen_objectives,
+        "mission_items": None if log.mission is None else len(log.mission.mission),
+        "waypoints": None if log.mission is None else _positional_count(log.mission),
+        "fence_items": None if log.mission is None else len(log.mission.fence),
+        "rally_items": None if log.mission is None else len(log.mission.rally),
+        "firmware": None if log.mission is None else log.mission.firmware,
+        "mavlink_frames": len(log.mavlink), "status": None if log.status is None else log.status.get("status"),
+        "error": None if log.status is None else log.status.get("error"),
+    }
+    return out
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, (list, tuple)):
+        return ", ".join(_fmt(x) for x in v)
+    return str(v)
+
+
+def format_summary(summary: dict[str, Any], comparison: FlightComparison | None = None) -> str:
+    """Human-readable lines of `summarize_run` (and a flight comparison)."""
+    s = summary
+    lines = [f"run log      {s['file']}"]
+    lines.append(f"scenario     {s['scenario'] or '-'} on {s['city'] or '?'}: start {_fmt(s['start'])} → goal {_fmt(s['goal'])}")
+    lines.append(f"algorithm    {s['algorithm'] or '?'} (seed {s['seed']})")
+    lines.append(f"pareto set   {s['pareto_size']} paths, {s['feasible']} feasible")
+    if s["selection"] is not None:
+        sel = s["selection"]
+        w = f" {sel['weights']}" if sel.get("weights") else ""
+        lines.append(f"chosen       #{sel['index']} by {sel['method']}{w}")
+    if s["chosen_objectives"]:
+        lines.append("objectives   " + ", ".join(f"{k} {_fmt(v)}" for k, v in s["chosen_objectives"].items()))
+    if s["mission_items"] is not None:
+        lines.append(f"mission      {s['waypoints']} waypoints ({s['mission_items']} items, {s['fence_items']} fence, "
+                     f"{s['rally_items']} rally) for {s['firmware']}")
+    else:
+        lines.append("mission      none logged")
+    lines.append(f"mavlink      {s['mavlink_frames']} frames logged")
+    lines.append(f"status       {s['status'] or 'unknown'}" + (f": {s['error']}" if s.get("error") else ""))
+    if comparison is not None:
+        c = comparison
+        lines.append(f"flight       {c.fixes} fixes over {c.duration:.1f} s, flown {c.flown_length:.1f} m "
+                     f"of {c.planned_length:.1f} m planned")
+        lines.append(f"errors       max cross-track {c.max_cross_track:.2f} m (mean {c.mean_cross_track:.2f} m), "
+                     f"max altitude {c.max_alt_error:.2f} m")
+        lines.append(f"waypoints    {c.waypoints_reached} of {c.waypoints_planned} reached")
+    return "\n".join(lines)
+
+
+def export_mission(log_path: str | Path, out: str | Path) -> Path:
+    """Write the chosen mission of a run log as ``.plan``, ``.waypoints`` or ``.geojson``."""
+    from missionplanner.mission.files import write_mission_file
+
+    return write_mission_file(mission_plan_from_log(log_path), out)
+
+
+# --- CLI -----------------------------------------------------------------------------------------
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the ``replay`` options to a (sub)parser."""
+    parser.add_argument("run", metavar="RUN.mcap", help="run log written by `ground-station run` / RunLogWriter")
+    parser.add_argument("--export", metavar="FILE", help="re-export the chosen mission: .plan, .waypoints or .geojson")
+    parser.add_argument("--flight", metavar="FLIGHT.mcap", help="flight log to compare planned vs flown")
+    parser.add_argument("--plot", metavar="FILE.png", help="with --flight: top view and altitude plot")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    parser.set_defaults(func=run_replay)
+    return parser
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    """Run ``replay`` with parsed arguments; errors propagate as `MissionPlannerError`."""
+    if args.plot and not args.flight:
+        raise InputError("--plot needs --flight FLIGHT.mcap (it draws planned vs flown)")
+    log = read_run_log(args.run)
+    summary = summarize_run(log)
+    comparison = None
+    files: dict[str, str] = {}
+    if args.export:
+        if log.mission is None:
+            raise DataError(f"{args.run}: the log holds no mission to export")
+        files["export"] = str(export_mission(args.run, args.export))
+    if args.flight:
+        if log.mission is None:
+            raise DataError(f"{args.run}: the log holds no mission to compare the flight with")
+        track = read_flight_log(args.flight)
+        comparison, series = compare_flight(log.mission, track)
+        if args.plot:
+            files["plot"] = str(plot_comparison(series, args.plot, title=Path(args.run).name))
+    if args.json:
+        out = {**summary, "flight": None if comparison is None else asdict(comparison), "files": files}
+        print(json.dumps(out, allow_nan=False, default=str))
+    else:
+        print(format_summary(summary, comparison))
+        for what, f in files.items():
+            print(f"{what:<12} {f}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m ground_station.replay RUN.mcap ...``"""
+    parser = configure_parser(argparse.ArgumentParser(prog="ground-station replay", description=__doc__.split("\n")[0]))
+    args = parser.parse_args(argv)
+    try:
+        return run_replay(args)
+    except MissionPlannerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

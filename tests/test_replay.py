@@ -1,0 +1,159 @@
+"""Replay: run summary, re-export, and planned-vs-flown comparison on synthetic tracks with known offsets."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ground_station import replay
+from ground_station.replay import compare_flight, planned_polyline
+from missionplanner.errors import DataError
+from missionplanner.mission.files import read_mission_file
+from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
+from missionplanner.runlog import FlightLogWriter, FlightTrack, RunLogWriter, read_flight_log
+from missionplanner.settings import DEFAULT
+
+NAN = math.nan
+HOME = (60.17, 24.94, 10.0)
+FRAME = replay._frame_at(HOME[0], HOME[1])
+T0 = 1_800_000_000.0
+
+
+def _geo(x: float, y: float) -> tuple[float, float]:
+    lat, lon, _ = FRAME.to_geodetic(x, y, 0.0)
+    return float(lat), float(lon)
+
+
+def _plan(firmware: str = "px4", *, amsl: bool = False) -> MissionPlan:
+    a, b = _geo(300.0, 0.0), _geo(300.0, 400.0)
+    frame, base = (MAV_FRAME.GLOBAL, HOME[2]) if amsl else (MAV_FRAME.GLOBAL_RELATIVE_ALT, 0.0)
+    items = [MissionItem(0, MAV_CMD.NAV_TAKEOFF, (0, 0, 0, NAN, 0.0, 0.0, 50.0 + base), frame=frame),
+             MissionItem(1, MAV_CMD.NAV_WAYPOINT, (0, 0, 0, NAN, *a, 50.0 + base), frame=frame),
+             MissionItem(2, MAV_CMD.DO_CHANGE_SPEED, (1, 5, -1, 0, 0, 0, 0), frame=MAV_FRAME.MISSION),
+             MissionItem(3, MAV_CMD.NAV_WAYPOINT, (0, 0, 0, NAN, *b, 70.0 + base), frame=frame),
+             MissionItem(4, MAV_CMD.NAV_LAND, (0, 0, 0, NAN, *b, 0.0 + base), frame=frame)]
+    return MissionPlan(mission=items, home=HOME, firmware=firmware)
+
+
+def _flown(step: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Local x, y, height along the plan, with a 3 m northward offset on the east leg (x in 100..200) and
+    +2 m height on the sloped leg (y in 150..250); times 0.1 s apart."""
+    legs = [((0, 0, 0), (0, 0, 50)), ((0, 0, 50), (300, 0, 50)), ((300, 0, 50), (300, 400, 70)),
+            ((300, 400, 70), (300, 400, 0))]
+    pts = []
+    for a, b in legs:
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        n = max(int(np.linalg.norm(b - a) / step), 1)
+        pts.append(a + np.linspace(0, 1, n, endpoint=False)[:, None] * (b - a))
+    pts.append(np.array([[300.0, 400.0, 0.0]]))
+    p = np.concatenate(pts)
+    east = (p[:, 1] == 0) & (p[:, 2] == 50) & (p[:, 0] >= 100) & (p[:, 0] <= 200)
+    p[east, 1] += 3.0
+    sloped = (p[:, 0] == 300) & (p[:, 1] >= 150) & (p[:, 1] <= 250)
+    p[sloped, 2] += 2.0
+    return p, np.arange(len(p)) * 0.1
+
+
+def _track(p: np.ndarray, t: np.ndarray, reached=()) -> FlightTrack:
+    lat, lon, _ = FRAME.to_geodetic(p[:, 0], p[:, 1], 0.0)
+    return FlightTrack(t=T0 + t, lat=lat, lon=lon, alt=p[:, 2] + HOME[2], home=HOME,
+                       reached=[(T0, s) for s in reached])
+
+
+def test_planned_polyline_follows_autopilot_semantics():
+    verts = planned_polyline(_plan())
+    x, y, _ = FRAME.to_local(verts[:, 0], verts[:, 1])
+    got = np.column_stack([x, y, verts[:, 2]])
+    assert np.allclose(got, [[0, 0, 0], [0, 0, 50], [300, 0, 50], [300, 400, 70], [300, 400, 0]], atol=1e-6)
+    assert np.allclose(planned_polyline(_plan(amsl=True)), verts)
+
+
+def test_comparison_finds_known_offsets():
+    p, t = _flown()
+    comp, series = compare_flight(_plan(), _track(p, t, reached=[0, 1, 3, 4]))
+    assert comp.max_cross_track == pytest.approx(3.0, abs=1e-6)
+    assert comp.max_alt_error == pytest.approx(2.0, abs=1e-6)
+    assert comp.duration == pytest.approx(t[-1])
+    assert comp.fixes == len(p)
+    assert comp.planned_length == pytest.approx(50 + 300 + math.hypot(400, 20) + 70, rel=1e-6)
+    assert comp.waypoints_planned == 4 and comp.waypoints_reached == 4  # PX4: seq 0 is the takeoff
+    on_plan = (series["cross_track"] < 1e-6)
+    assert on_plan.sum() > 0.8 * len(p)  # only the offset stretch is off the line
+    assert np.all(np.abs(series["alt_error"][(p[:, 0] < 300) & (p[:, 1] < 1)]) < 1e-6)  # climb and east leg
+
+
+def test_comparison_on_an_exact_flight_is_zero_and_counts_ardupilot_seqs():
+    legs = np.array([[0, 0, 0], [0, 0, 50], [300, 0, 50], [300, 400, 70], [300, 400, 0]], float)
+    p = np.concatenate([a + np.linspace(0, 1, 200, endpoint=False)[:, None] * (b - a)
+                        for a, b in zip(legs[:-1], legs[1:], strict=True)] + [legs[-1:]])
+    comp, _ = compare_flight(_plan("ardupilot"), _track(p, np.arange(len(p)) * 0.5, reached=[1, 2, 4]))
+    assert comp.max_cross_track < 1e-6 and comp.max_alt_error < 1e-6
+    # ArduPilot wire seqs: home 0, takeoff 1, waypoints 2 and 4 (3 is DO_CHANGE_SPEED), land 5
+    assert comp.waypoints_planned == 4 and comp.waypoints_reached == 3
+
+
+def test_comparison_bad_input():
+    with pytest.raises(DataError, match="no fixes"):
+        compare_flight(_plan(), FlightTrack(t=np.array([]), lat=np.array([]), lon=np.array([]), alt=np.array([])))
+    speed_only = MissionPlan(mission=[MissionItem(0, MAV_CMD.DO_CHANGE_SPEED, (1, 5, -1, 0, 0, 0, 0))])
+    with pytest.raises(DataError, match="no item with a position"):
+        planned_polyline(speed_only)
+
+
+@pytest.fixture()
+def logs(tmp_path):
+    plan = _plan("ardupilot")
+    run = tmp_path / "run.mcap"
+    with RunLogWriter(run) as log:
+        log.log_settings(DEFAULT, city="synthetic", start=(HOME[0], HOME[1]), goal=_geo(300, 400),
+                         algorithm="nsga3", seed=4, name="square")
+        log.log_pareto(control_points=np.zeros((2, 5, 3)), paths=[np.zeros((3, 3))] * 2, F=[[1, 2, 3, 4], [4, 3, 2, 1]],
+                       G=np.zeros((2, 3)), feasible=[True, False])
+        log.log_selection(method="knee", index=1)
+        log.log_mission(plan)
+    flight = tmp_path / "flight.mcap"
+    p, t = _flown()
+    lat, lon, _ = FRAME.to_geodetic(p[:, 0], p[:, 1], 0.0)
+    with FlightLogWriter(flight) as fl:
+        fl.log_home(*HOME, T0)
+        for k in range(len(p)):
+            fl.log_fix(lat[k], lon[k], p[k, 2] + HOME[2], T0 + t[k])
+        for seq in (1, 2, 4, 5):
+            fl.log_mission_reached(seq, T0 + t[-1])
+    return run, flight, plan
+
+
+def test_replay_cli_summary_export_compare_plot(logs, tmp_path, capsys):
+    run, flight, plan = logs
+    out_plan, png = tmp_path / "again.plan", tmp_path / "cmp.png"
+    code = replay.main([str(run), "--export", str(out_plan), "--flight", str(flight), "--plot", str(png)])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "square on synthetic" in text and "nsga3" in text and "2 paths, 1 feasible" in text
+    assert "#1 by knee" in text and "risk 4" in text and "4 waypoints" in text
+    assert "max cross-track 3.00 m" in text and "max altitude 2.00 m" in text and "4 of 4 reached" in text
+    assert read_mission_file(out_plan) == plan
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    assert replay.main([str(run), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["pareto_size"] == 2 and doc["waypoints"] == 4 and doc["chosen_objectives"]["noise"] == 1
+    assert doc["flight"] is None and read_flight_log(flight).home == HOME
+
+
+def test_replay_cli_errors(logs, tmp_path, capsys):
+    run, flight, _ = logs
+    assert replay.main([str(run), "--plot", str(tmp_path / "x.png")]) == 2
+    assert "--plot needs --flight" in capsys.readouterr().err
+    assert replay.main([str(tmp_path / "absent.mcap")]) == 2
+    bad = tmp_path / "cut.mcap"
+    bad.write_bytes(run.read_bytes()[: run.stat().st_size // 2])
+    assert replay.main([str(bad)]) == 3
+    err = capsys.readouterr().err
+    assert "truncated or corrupt" in err and "Recovered" in err
+    assert replay.main([str(run), "--flight", str(run)]) == 3
+    assert "not a flight log" in capsys.readouterr().err
+    assert replay.main([str(run), "--export", str(tmp_path / "x.kml")]) == 2
+    assert "unknown mission file type" in capsys.readouterr().err and not (tmp_path / "x.kml").exists()
