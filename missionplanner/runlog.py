@@ -520,15 +520,18 @@ class _JsonMcapWriter:
 
     def log_mavlink(self, raw: bytes, direction: str, t: float | None = None, *,
                     name: str | None = None) -> None:
-        """One raw MAVLink frame as it went over the link (``direction`` "tx" sent, "rx" received)."""
+        """Raw MAVLink bytes as they went over the link (``direction`` "tx" sent, "rx" received), one
+        message per frame (a UDP datagram may carry several). Fits `ground_station.link.Link.add_tap`:
+        ``link.add_tap(lambda d, raw, t: log.log_mavlink(raw, d, t))``."""
         if direction not in ("tx", "rx"):
             raise InputError(f"MAVLink direction must be 'tx' or 'rx', got {direction!r}")
-        raw = bytes(raw)
-        msgid, sysid, compid = _mavlink_header(raw)
-        self.write("/mavlink", "missionplanner.MavlinkFrame",
-                   {"timestamp": _stamp(time.time() if t is None else t), "direction": direction,
-                    "msg": name or _mavlink_name(msgid), "msgid": msgid, "sysid": sysid, "compid": compid,
-                    "data": base64.b64encode(raw).decode("ascii")}, t)
+        t = time.time() if t is None else t
+        for frame in _split_frames(bytes(raw)):
+            msgid, sysid, compid = _mavlink_header(frame)
+            self.write("/mavlink", "missionplanner.MavlinkFrame",
+                       {"timestamp": _stamp(t), "direction": direction,
+                        "msg": name or _mavlink_name(msgid), "msgid": msgid, "sysid": sysid, "compid": compid,
+                        "data": base64.b64encode(frame).decode("ascii")}, t)
 
     def close(self, *, error: str | None = None) -> Path:
         """Finish the file (summary, indexes, statistics) and move it to its final name."""
@@ -545,6 +548,23 @@ class _JsonMcapWriter:
 
     def _before_close(self, error: str | None) -> None:
         pass
+
+
+def _split_frames(raw: bytes) -> list[bytes]:
+    """MAVLink 1/2 frames of a buffer, by their length bytes; bytes that do not start a frame stay
+    together as one (logged as they came, never dropped)."""
+    frames: list[bytes] = []
+    pos = 0
+    while pos < len(raw):
+        if raw[pos] == 0xFD and pos + 3 <= len(raw):
+            n = 12 + raw[pos + 1] + (13 if raw[pos + 2] & 0x01 else 0)  # header 10, CRC 2, signature 13
+        elif raw[pos] == 0xFE and pos + 2 <= len(raw):
+            n = 8 + raw[pos + 1]
+        else:
+            n = len(raw) - pos
+        frames.append(raw[pos:pos + n])
+        pos += n
+    return frames
 
 
 def _mavlink_header(raw: bytes) -> tuple[int, int, int]:

@@ -360,3 +360,20 @@ def test_flight_log_round_trip(tmp_path):
         with RunLogWriter(p) as run:
             run.log_selection(method="knee", index=0)
         read_flight_log(p)
+
+
+def test_a_datagram_with_several_frames_is_logged_frame_by_frame(tmp_path):
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    heartbeat = mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 0, 3).pack(mav)
+    count = mavlink.MAVLink_mission_count_message(255, 190, 5, 0).pack(mav)
+    path = tmp_path / "m.mcap"
+    with RunLogWriter(path) as log:
+        log.log_mavlink(heartbeat + count, "rx", T0)
+        log.log_mavlink(b"\x00\x01garbage", "rx", T0 + 1)
+    frames = read_run_log(path).mavlink
+    assert [(f.msg, f.msgid, f.data) for f in frames[:2]] == [("HEARTBEAT", 0, heartbeat), ("MISSION_COUNT", 44, count)]
+    assert frames[2].data == b"\x00\x01garbage" and frames[2].msgid == -1
+    parsed = mavlink.MAVLink(None).parse_buffer(frames[1].data)
+    assert parsed[0].get_type() == "MISSION_COUNT" and parsed[0].count == 5
