@@ -126,6 +126,18 @@ class Settings:
     # --- mission (issue 5) ------------------------------------------------------------------
     waypoint_tolerance: float = _s(2.0, "m", "ours", "largest 3-D deviation of a mission leg from the path")
     legal_ceiling: float = _s(120.0, "m", "EU/US drone rules", "warn above this height above ground")
+    mission_ceiling: float | None = _s(
+        None, "m", "ours", "no mission point may be higher above ground; None = the top of the box")
+    takeoff_min_climb: float = _s(
+        2.0, "m", "ours", "smallest take-off climb (a rooftop start still needs a NAV_TAKEOFF target)")
+    min_leg_speed: float = _s(
+        0.5, "m/s", "ours (ArduCopter WPNAV_SPEED >= 0.2)", "slowest commanded ground speed; steeper legs "
+        "are split into a vertical and a level part")
+    px4_max_first_waypoint_distance: float = _s(
+        900.0, "m", "PX4 MIS_DIST_1WP default", "flag a first waypoint farther from home (PX4 rejects it)")
+    fence_exclusions: int = _s(0, "buildings", "ours", "tallest buildings fenced off as exclusion polygons")
+    fence_exclusion_margin: float = _s(
+        2.0, "m", "ours", "margin around an exclusion building's footprint box; the path must clear it")
 
     # --- ground station (MAVLink mission protocol) ------------------------------------------
     item_timeout: float = _s(0.25, "s", "MAVLink mission protocol", "wait for one item/request")
