@@ -298,8 +298,9 @@ def _read_osm_file(path: Path, settings: Settings) -> _Collector:
 
 def _assemble_relation(members: list[tuple[int, str]], way_coords: dict[int, np.ndarray]
                        ) -> tuple[Polygon | MultiPolygon | None, int]:
-    """Polygon of a multipolygon relation from the member ways present; also the number of missing
-    members (clipping). Closed rings are formed by polygonizing the member lines."""
+    """Polygon of a multipolygon relation from the member ways present, and how many members are
+    missing (≥ 1 also when open chains had to be closed at the cut). Closed rings come from
+    polygonizing the member lines, open ones from `_close_open_chains`."""
     outer, inner, missing = [], [], 0
     for ref, role in members:
         c = way_coords.get(ref)
@@ -310,6 +311,11 @@ def _assemble_relation(members: list[tuple[int, str]], way_coords: dict[int, np.
     if not outer:
         return None, missing
     polys = list(shapely.polygonize(outer).geoms)
+    # clipping either leaves member refs to absent ways or removes the members: both leave open chains
+    closed_at_cut = _close_open_chains(outer)
+    if closed_at_cut:
+        polys += closed_at_cut
+        missing = max(missing, 1)
     if not polys:
         return None, missing
     shape = shapely.union_all([shapely.make_valid(p) for p in polys])
@@ -319,6 +325,42 @@ def _assemble_relation(members: list[tuple[int, str]], way_coords: dict[int, np.
             shape = shape.difference(shapely.union_all(holes))
     shape = _polygonal(shape)
     return shape, missing
+
+
+def _close_open_chains(lines: list[LineString]) -> list[Polygon]:
+    """Rings from the open chains a clipped multipolygon leaves: merge the member lines into chains,
+    then walk from each chain's end to the nearest free end of another chain until the walk returns to
+    its start (a river's two banks become one polygon cut at the extract's edge)."""
+    merged = shapely.line_merge(shapely.union_all(lines))
+    chains = [np.asarray(g.coords) for g in getattr(merged, "geoms", [merged])
+              if isinstance(g, LineString) and not g.is_closed and len(g.coords) >= 2]
+    polys: list[Polygon] = []
+    used = [False] * len(chains)
+    for start in range(len(chains)):
+        if used[start]:
+            continue
+        used[start] = True
+        ring = [chains[start]]
+        while True:
+            end = ring[-1][-1]
+            best, best_d, flip = -1, np.inf, False
+            for k, c in enumerate(chains):
+                if used[k]:
+                    continue
+                d0, d1 = np.hypot(*(c[0] - end)), np.hypot(*(c[-1] - end))
+                if min(d0, d1) < best_d:
+                    best, best_d, flip = k, min(d0, d1), d1 < d0
+            # close when the ring's own start is nearer than any other free chain end
+            if best < 0 or np.hypot(*(ring[0][0] - end)) <= best_d:
+                break
+            used[best] = True
+            ring.append(chains[best][::-1] if flip else chains[best])
+        pts = np.vstack(ring)
+        if len(pts) >= 3:
+            poly = _ring_polygon(np.vstack([pts, pts[:1]]))
+            if poly is not None:
+                polys.extend(getattr(poly, "geoms", [poly]))
+    return polys
 
 
 def _polygonal(geom: Any) -> Polygon | MultiPolygon | None:

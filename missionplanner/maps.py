@@ -1,0 +1,460 @@
+"""From a `CityModel` to the `MapSet` the planner reads, with a cache of compressed ``.npz`` files.
+
+>>> maps = load_or_build_maps("helsinki")          # doctest: +SKIP
+>>> maps.objectives["risk"].data.shape              # doctest: +SKIP
+(251, 414, 31)
+
+The box is ``bbox`` (W, S, E, N degrees) or, without it, the data's declared bounds (``<bounds>`` of
+an XML file, the PBF header box), else the buildings' extent; it is trimmed to a multiple of the
+resolution and is ``settings.top`` metres high.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+
+from missionplanner.city import CityModel, file_hash, load_city, resolve_source
+from missionplanner.errors import DataError, InputError
+from missionplanner.geo import LocalFrame
+from missionplanner.grids import GridMap, GridSpec, MapSet, rasterize_lines, rasterize_polygons
+from missionplanner.objectives.noise import noise_layer, noise_map
+from missionplanner.objectives.obstacles import height_map, obstacle_map
+from missionplanner.objectives.radio import radio_map
+from missionplanner.objectives.risk import risk_layer, risk_map
+from missionplanner.settings import DEFAULT, Settings
+
+#: bump when the map definitions change, so old cache files are not reused
+MAPS_VERSION = 1
+#: settings that change the maps (the cache key)
+MAP_SETTINGS = ("resolution", "top", "min_flight_height", "level_height", "default_building_height",
+                "default_obstacle_height", "tower_radio", "tower_min_samples", "sensitive_tags",
+                "obstacle_kinds", "max_building_height", "risk_low_value", "risk_sensitive_value",
+                "noise_low_value", "noise_high_value", "noise_street_classes", "street_widths",
+                "default_street_width", "noise_decay_length", "radio_d0", "radio_mu", "radio_tower_height")
+ARRAYS = ("risk", "radio", "noise", "height", "obstacle", "buildings")
+
+
+def map_settings(settings: Settings) -> dict[str, Any]:
+    """The settings the maps depend on, as plain JSON values."""
+    d = settings.as_dict()
+    return json.loads(json.dumps({k: d[k] for k in MAP_SETTINGS}))
+
+
+def check_settings(settings: Settings) -> None:
+    """Positive sizes and resolutions, or `InputError`."""
+    if len(settings.resolution) != 3 or any(not np.isfinite(r) or r <= 0 for r in settings.resolution):
+        raise InputError(f"resolution must be three positive numbers x,y,z in metres, got {settings.resolution}")
+    if not np.isfinite(settings.top) or settings.top <= 0:
+        raise InputError(f"box height (--top) must be positive, got {settings.top} m")
+    if settings.top < settings.resolution[2]:
+        raise InputError(f"box height {settings.top} m is lower than one z cell ({settings.resolution[2]} m)")
+    if settings.noise_decay_length <= 0:
+        raise InputError(f"noise_decay_length must be positive, got {settings.noise_decay_length}")
+
+
+def check_bbox(bbox: Any) -> tuple[float, float, float, float]:
+    """A (W, S, E, N) box in degrees, or `InputError` saying what is wrong with it."""
+    try:
+        w, s, e, n = (float(v) for v in bbox)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"bbox must be four numbers W,S,E,N in degrees, got {bbox!r}") from exc
+    if not all(np.isfinite([w, s, e, n])):
+        raise InputError(f"bbox W,S,E,N = {bbox!r} has a non-finite value")
+    if not (-180 <= w <= 180 and -180 <= e <= 180 and -90 <= s <= 90 and -90 <= n <= 90):
+        raise InputError(f"bbox W,S,E,N = {w},{s},{e},{n} is outside the lon/lat range")
+    if not (w < e and s < n):
+        raise InputError(f"bbox W,S,E,N = {w},{s},{e},{n}: need W < E and S < N (a box of positive size)")
+    return w, s, e, n
+
+
+def frame_for(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAULT) -> LocalFrame:
+    """The local frame of the planning box (see the module docstring for how the box is chosen)."""
+    check_settings(settings)
+    if bbox is None:
+        bbox = city.bounds if city.bounds is not None else city.extent()
+    w, s, e, n = check_bbox(bbox)
+    data_box = _data_extent(city)
+    if data_box is not None:
+        dw, ds, de, dn = data_box
+        if e <= dw or w >= de or n <= ds or s >= dn:
+            raise DataError(f"box W,S,E,N = {w},{s},{e},{n} does not overlap the data of {city.name} "
+                            f"(W,S,E,N = {dw:.5f},{ds:.5f},{de:.5f},{dn:.5f})")
+    try:
+        return LocalFrame.from_bbox(west=w, south=s, east=e, north=n, top=settings.top,
+                                    multiple_of=tuple(settings.resolution[:2]))
+    except ValueError as exc:
+        raise InputError(str(exc)) from exc
+
+
+def _data_extent(city: CityModel) -> tuple[float, float, float, float] | None:
+    boxes = [g.total_bounds for g in (city.buildings, city.streets, city.areas) if len(g)]
+    if city.bounds is not None:
+        boxes.append(np.array(city.bounds))
+    if not boxes:
+        return None
+    b = np.vstack(boxes)
+    return float(b[:, 0].min()), float(b[:, 1].min()), float(b[:, 2].max()), float(b[:, 3].max())
+
+
+def project(frame: LocalFrame, geoms: Any) -> np.ndarray:
+    """lon/lat shapely geometries → local metres (one vectorised pyproj call for all coordinates)."""
+    arr = np.asarray(geoms, dtype=object)
+    if not len(arr):
+        return arr
+
+    def fwd(xy: np.ndarray) -> np.ndarray:
+        x, y, _ = frame.to_local(xy[:, 1], xy[:, 0])
+        return np.column_stack([x, y])
+
+    return shapely.transform(arr, fwd)
+
+
+def _in_box(geoms: np.ndarray, frame: LocalFrame, margin: float) -> np.ndarray:
+    lx, ly, _ = frame.size
+    b = shapely.bounds(geoms)
+    return (b[:, 2] >= -margin) & (b[:, 0] <= lx + margin) & (b[:, 3] >= -margin) & (b[:, 1] <= ly + margin)
+
+
+def street_width(highway: str, settings: Settings) -> float:
+    """Carriageway width of a highway class, metres (links as their class)."""
+    widths = dict(settings.street_widths)
+    return float(widths.get(highway.removesuffix("_link"), settings.default_street_width))
+
+
+def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAULT,
+               progress: bool = False) -> MapSet:
+    """All objective and constraint maps of one box.
+
+    Parameters
+    ----------
+    city
+        The loaded city.
+    bbox
+        (W, S, E, N) degrees; default: the city's declared bounds, else its buildings' extent.
+    settings
+        Resolution, box height and the map constants.
+    progress
+        Show a progress bar on stderr.
+
+    Raises
+    ------
+    InputError
+        Bad box or non-positive sizes/resolutions.
+    DataError
+        A box that does not overlap the data, or with no buildings or streets in it.
+    """
+    timings: dict[str, float] = {}
+    bar = _bar(progress, total=7, desc="maps")
+
+    def step(name: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        timings[name] = round(t1 - t0, 4)
+        bar.set_postfix_str(name)
+        bar.update(1)
+        return t1
+
+    t = time.perf_counter()
+    frame = frame_for(city, bbox=bbox, settings=settings)
+    spec = GridSpec.from_size(size=frame.size, resolution=tuple(settings.resolution))
+    margin = 2.0 * max(spec.resolution[:2])
+
+    b = city.buildings
+    bgeo = project(frame, b.geometry.values) if len(b) else np.array([], dtype=object)
+    keep = _in_box(bgeo, frame, margin) if len(b) else np.zeros(0, dtype=bool)
+    bgeo, bh = bgeo[keep], b["height"].to_numpy(dtype=np.float32)[keep]
+    bsens = b["sensitive"].to_numpy(dtype=bool)[keep]
+    if not keep.any():
+        raise DataError(f"box W,S,E,N = {', '.join(f'{v:.5f}' for v in frame.bbox)} has no buildings of "
+                        f"{city.name} in it; choose a box that covers part of the city")
+    o = city.obstacles
+    ogeo = project(frame, o.geometry.values) if len(o) else np.array([], dtype=object)
+    okeep = _in_box(ogeo, frame, margin) if len(o) else np.zeros(0, dtype=bool)
+    ogeo, oh = ogeo[okeep], o["height"].to_numpy(dtype=np.float32)[okeep]
+    t = step("project", t)
+
+    normal = rasterize_polygons(bgeo[~bsens], spec, all_touched=True)
+    sensitive = rasterize_polygons(bgeo[bsens], spec, all_touched=True)
+    obst = rasterize_polygons(ogeo, spec, all_touched=True) if len(ogeo) else np.zeros(spec.shape[:2], bool)
+    built = normal | sensitive | obst
+    height = height_map(np.concatenate([bgeo, ogeo]), np.concatenate([bh, oh]), spec)
+    t = step("buildings", t)
+
+    kind_masks = _area_masks(city, frame, spec, margin)
+    s = city.streets
+    street_mask = np.zeros(spec.shape[:2], dtype=bool)
+    n_streets = 0
+    if len(s):
+        sel = s["highway"].isin(settings.noise_street_classes).to_numpy()
+        sgeo = project(frame, s.geometry.values[sel])
+        skeep = _in_box(sgeo, frame, margin) if len(sgeo) else np.zeros(0, dtype=bool)
+        sgeo = sgeo[skeep]
+        widths = np.array([street_width(h, settings) for h in s["highway"].to_numpy()[sel][skeep]])
+        n_streets = int(len(sgeo))
+        if n_streets:
+            street_mask = rasterize_lines(sgeo, spec, width=widths)
+    t = step("areas+streets", t)
+
+    layer_r = risk_layer(normal, sensitive=sensitive, water=kind_masks["water"], settings=settings)
+    risk = risk_map(layer_r, spec)
+    t = step("risk", t)
+
+    layer_n = noise_layer(street_mask, quiet=kind_masks["water"] | kind_masks["industrial"],
+                          loud=kind_masks["park"] | kind_masks["residential"], settings=settings)
+    noise = noise_map(layer_n, spec, min_flight_height=settings.min_flight_height, settings=settings)
+    t = step("noise", t)
+
+    tw = city.towers
+    tx, ty, _ = frame.to_local(tw["lat"].to_numpy(), tw["lon"].to_numpy())
+    txyz = np.column_stack([tx, ty, np.full(len(tx), settings.radio_tower_height)])
+    radio = radio_map(txyz, spec, settings=settings)
+    t = step("radio", t)
+
+    obstacle = obstacle_map(built, spec)
+    t = step("obstacle", t)
+    bar.close()
+
+    inside = frame.contains(tx, ty)
+    counts = {"buildings": int(len(bgeo)), "sensitive_buildings": int(bsens.sum()),
+              "obstacles": int(len(ogeo)), "streets": n_streets,
+              "towers": int(len(tx)), "towers_inside": int(inside.sum()),
+              "building_cells": int(built.sum()), "street_cells": int(street_mask.sum()),
+              "sensitive_cells": int(sensitive.sum()),
+              **{f"{k}_cells": int(v.sum()) for k, v in kind_masks.items()},
+              "max_height": float(height.data.max())}
+    metadata = {"maps_version": MAPS_VERSION, "city": city.name, "source_hash": city.source_hash,
+                "bbox": list(frame.bbox), "requested_bbox": None if bbox is None else list(check_bbox(bbox)),
+                "counts": counts, "city_report": _jsonable(city.report), "settings": map_settings(settings),
+                "timings": timings, "towers_local": txyz.tolist()}
+    return MapSet(frame=frame, spec=spec, objectives={"risk": risk, "radio": radio, "noise": noise},
+                  height=height, obstacle=obstacle, buildings=built,
+                  min_flight_height=float(settings.min_flight_height), metadata=metadata)
+
+
+def _area_masks(city: CityModel, frame: LocalFrame, spec: GridSpec, margin: float) -> dict[str, np.ndarray]:
+    out = {k: np.zeros(spec.shape[:2], dtype=bool) for k in ("water", "industrial", "park", "residential")}
+    a = city.areas
+    if not len(a):
+        return out
+    geo = project(frame, a.geometry.values)
+    keep = _in_box(geo, frame, margin)
+    kinds = a["kind"].to_numpy()
+    for k in out:
+        sel = keep & (kinds == k)
+        if sel.any():
+            out[k] = rasterize_polygons(geo[sel], spec)
+    return out
+
+
+def _jsonable(obj: Any) -> Any:
+    return json.loads(json.dumps(obj, default=lambda v: v.item() if hasattr(v, "item") else str(v)))
+
+
+def _bar(enabled: bool, *, total: int, desc: str) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not enabled, leave=False)
+
+
+# --- files and cache ----------------------------------------------------------------------------------
+
+def save_maps(maps: MapSet, path: str | Path) -> Path:
+    """Write a map set as one compressed ``.npz`` (arrays plus a JSON metadata record), atomically:
+    a temporary file in the same folder, renamed when complete."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"frame": maps.frame.as_dict(), "spec": maps.spec.as_dict(),
+            "min_flight_height": maps.min_flight_height, "metadata": _jsonable(maps.metadata),
+            "map_metadata": {k: _jsonable(m.metadata) for k, m in
+                             [*maps.objectives.items(), ("height", maps.height), ("obstacle", maps.obstacle)]}}
+    arrays = {k: m.data for k, m in maps.objectives.items()}
+    arrays.update(height=maps.height.data, obstacle=maps.obstacle.data, buildings=maps.buildings)
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez_compressed(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_maps(path: str | Path) -> MapSet:
+    """Read a map set written by `save_maps`.
+
+    Raises
+    ------
+    DataError
+        Missing, truncated or foreign file.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(bytes(z["meta"]).decode())
+            arrays = {k: z[k] for k in ARRAYS}
+    except FileNotFoundError as exc:
+        raise DataError(f"map file {path} does not exist") from exc
+    except (OSError, KeyError, ValueError, EOFError) as exc:
+        raise DataError(f"map file {path} is not a map set written by save_maps ({exc})") from exc
+    spec = GridSpec(resolution=tuple(meta["spec"]["resolution"]), shape=tuple(meta["spec"]["shape"]))
+    mm = meta["map_metadata"]
+    objectives = {k: GridMap(name=k, spec=spec, data=arrays[k], metadata=mm.get(k, {}))
+                  for k in ("risk", "radio", "noise")}
+    return MapSet(frame=LocalFrame.from_dict(meta["frame"]), spec=spec, objectives=objectives,
+                  height=GridMap(name="height", spec=spec, data=arrays["height"], metadata=mm.get("height", {})),
+                  obstacle=GridMap(name="obstacle", spec=spec, data=arrays["obstacle"],
+                                   metadata=mm.get("obstacle", {})),
+                  buildings=arrays["buildings"].astype(bool), min_flight_height=float(meta["min_flight_height"]),
+                  metadata=meta["metadata"])
+
+
+def cache_key(*, source_hash: str, bbox: Any, settings: Settings) -> str:
+    """Hash of everything the maps depend on: input file(s), box, map settings, code version."""
+    payload = {"v": MAPS_VERSION, "source": source_hash,
+               "bbox": None if bbox is None else [round(v, 9) for v in check_bbox(bbox)],
+               "settings": map_settings(settings)}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
+
+
+def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | None = None,
+                       settings: Settings = DEFAULT, cache_dir: Path = Path("maps/cache"),
+                       progress: bool = False,
+                       on_city: Callable[[CityModel], None] | None = None) -> MapSet:
+    """The maps of a city, from the cache when the same input file(s), box and settings were built
+    before, else built and cached (online sources are not cached).
+
+    Parameters
+    ----------
+    on_city
+        Called with the city model when it had to be loaded (the CLI prints its summary).
+    """
+    check_settings(settings)
+    if bbox is not None:
+        bbox = check_bbox(bbox)
+    kind, path = resolve_source(source)
+    if towers is not None and not Path(towers).is_file():
+        raise InputError(f"towers file {towers} does not exist")
+    if kind == "online":
+        city = load_city(source, bbox=bbox, towers=towers, settings=settings, progress=progress)
+        if on_city:
+            on_city(city)
+        maps = build_maps(city, bbox=bbox, settings=settings, progress=progress)
+        maps.metadata["cache"] = "none (online)"
+        return maps
+    assert path is not None
+    digest = file_hash(path)
+    if towers is not None:
+        digest = hashlib.sha256((digest + file_hash(Path(towers))).encode()).hexdigest()
+    key = cache_key(source_hash=digest, bbox=bbox, settings=settings)
+    stem = path.name.split(".")[0]
+    cache_file = Path(cache_dir) / f"{stem}-{key}.npz"
+    if cache_file.is_file():
+        try:
+            maps = load_maps(cache_file)
+            maps.metadata["cache"] = f"hit {cache_file}"
+            return maps
+        except DataError:
+            cache_file.unlink(missing_ok=True)  # a damaged cache entry is rebuilt, not trusted
+    t0 = time.perf_counter()
+    city = load_city(source, bbox=bbox, towers=towers, settings=settings, progress=progress)
+    t_parse = time.perf_counter() - t0
+    if on_city:
+        on_city(city)
+    maps = build_maps(city, bbox=bbox, settings=settings, progress=progress)
+    maps.metadata["timings"]["parse"] = round(t_parse, 4)
+    maps.metadata["cache_file"] = str(cache_file)
+    save_maps(maps, cache_file)
+    maps.metadata["cache"] = f"miss, saved {cache_file}"
+    return maps
+
+
+def settings_with(settings: Settings, **changes: Any) -> Settings:
+    """``dataclasses.replace`` that turns a bad value into `InputError` (for CLI options)."""
+    try:
+        return dataclasses.replace(settings, **changes)
+    except TypeError as exc:
+        raise InputError(str(exc)) from exc
+
+
+# --- picture ------------------------------------------------------------------------------------------
+
+def plot_maps(maps: MapSet, path: str | Path, *, altitude: float | None = None) -> Path:
+    """A PNG with each objective map at one altitude (default as the paper's Figs. 3-5: risk and noise
+    at z = 0 m, radio at the antenna height z_R), the height map F_H, the obstacle map F_O and the
+    buildings with the radio towers, with colour bars and metre axes. Written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.patches
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise InputError(f"plot file {path}: expected a .png name")
+    spec = maps.spec
+    lx, ly = spec.extent[:2]
+    extent = (0.0, lx, 0.0, ly)
+    # the paper's Figs. 3-5: risk and noise at z = 0 m, radio at the antenna height z_R
+    z_obj = 0.0 if altitude is None else float(altitude)
+    z_radio = float(maps.metadata.get("settings", {}).get("radio_tower_height", z_obj)) if altitude is None \
+        else z_obj
+
+    def layer(m: GridMap, z: float) -> tuple[np.ndarray, float]:
+        k = int(np.clip(round(z / spec.resolution[2]), 0, spec.shape[2] - 1))
+        return m.data[:, :, k], k * spec.resolution[2]
+
+    panels = []
+    for name, z, cmap in (("risk", z_obj, "Reds"), ("noise", z_obj, "Reds"), ("radio", z_radio, "Reds")):
+        data, zk = layer(maps.objectives[name], z)
+        panels.append((f"{name} F̃ at z = {zk:.0f} m", data, cmap, maps.objectives[name].metadata.get("unit", "")))
+    panels.append(("building heights F_H (eq. 10)", maps.height.data, "viridis", "m"))
+    panels.append(("obstacle map F_O (eq. 11)", maps.obstacle.data, "magma", "cells"))
+    fig, axes = plt.subplots(2, 3, figsize=(16, 10), constrained_layout=True)
+    for ax, (title, data, cmap, unit) in zip(axes.flat, panels, strict=False):
+        im = ax.imshow(data.T, origin="lower", extent=extent, cmap=cmap, interpolation="nearest")
+        ax.set_title(title)
+        ax.set_xlabel("x east [m]")
+        ax.set_ylabel("y north [m]")
+        fig.colorbar(im, ax=ax, shrink=0.85, label=unit)
+    ax = axes.flat[5]
+    ax.imshow(maps.buildings.T, origin="lower", extent=extent, cmap="Greys", interpolation="nearest")
+    towers = np.asarray(maps.metadata.get("towers_local", []), dtype=float).reshape(-1, 3)
+    ax.scatter(towers[:, 0], towers[:, 1], marker="^", color="tab:blue", label="radio towers", zorder=3)
+    xs = np.concatenate([[0.0, lx], towers[:, 0]])
+    ys = np.concatenate([[0.0, ly], towers[:, 1]])
+    pad = 0.05 * max(lx, ly)
+    ax.set_xlim(xs.min() - pad, xs.max() + pad)
+    ax.set_ylim(ys.min() - pad, ys.max() + pad)
+    ax.add_patch(matplotlib.patches.Rectangle((0, 0), lx, ly, fill=False, edgecolor="tab:red", label="box"))
+    ax.set_title("buildings and towers in the box")
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.legend(loc="upper right")
+    fig.suptitle(f"{maps.metadata.get('city', '')}: {lx:.0f} × {ly:.0f} × {spec.extent[2]:.0f} m, "
+                 f"cells {' × '.join(f'{r:g}' for r in spec.resolution)} m   (© OpenStreetMap contributors)")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buf.getvalue())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
