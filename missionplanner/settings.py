@@ -149,6 +149,8 @@ class Settings:
     vehicle_upload_timeout: float = _s(
         8.0, "s", "ArduPilot upload_timeout_ms", "simulated ArduPilot cancels a stalled upload after this")
     vehicle_capacity: int = _s(700, "items", "ours", "items per mission_type the simulated vehicle stores")
+    transfer_attempts: int = _s(
+        3, "-", "ours", "whole upload/download restarts after a stalled transfer (vehicle keeps its old one)")
 
     def replace(self, **changes: Any) -> Settings:
         """A copy with some values changed; unknown names raise ``TypeError``."""

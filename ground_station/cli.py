@@ -1,0 +1,403 @@
+"""``ground-station``: upload, download, clear and set the current item of missions over MAVLink, or run a
+simulated vehicle.
+
+Every subcommand has ``--help``, a progress bar on stderr (``--no-progress`` hides it), ``--json`` (one
+JSON object on stdout, also on failure) and the exit codes below, so scripts can tell failures apart.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from missionplanner.errors import InputError, MissionPlannerError
+from missionplanner.settings import DEFAULT, Settings
+
+EXIT_CODES = {
+    0: "success",
+    1: "other error",
+    2: "bad command line or input (option, file name, empty mission)",
+    3: "mission file corrupt or not valid for its format",
+    9: "other MAVLink protocol error",
+    10: "connection cannot be opened (bad connection string, port in use, no device)",
+    11: "no vehicle heartbeat (vehicle off, wrong address or system id)",
+    12: "transfer timed out (vehicle stopped answering; it keeps its previous mission)",
+    13: "vehicle rejected the transfer (MISSION_ACK error code: see the message / --json 'result')",
+    14: "verification failed (the vehicle holds something else than what was uploaded)",
+    15: "vehicle refused a command (set-current, mission start)",
+    130: "interrupted (Ctrl-C)",
+}
+
+TYPES = {"mission": 0, "fence": 1, "rally": 2}
+DEFAULT_CONNECT = "udpout:127.0.0.1:14550"
+DEFAULT_LISTEN = "udpin:127.0.0.1:14550"
+
+
+def _epilog() -> str:
+    return "exit codes:\n" + "\n".join(f"  {k:>3}  {v}" for k, v in EXIT_CODES.items())
+
+
+# --- shared options -------------------------------------------------------------------------------
+
+def _add_output_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print one JSON object with the result on stdout")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def _add_timing_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("timing (defaults from missionplanner.settings)")
+    g.add_argument("--item-timeout", type=float, metavar="S",
+                   help=f"wait for one request/item before retrying (default {DEFAULT.item_timeout})")
+    g.add_argument("--transfer-timeout", type=float, metavar="S",
+                   help=f"silence that ends a transfer (default {DEFAULT.transfer_timeout})")
+    g.add_argument("--retries", type=int, metavar="N", help=f"re-sends of one message (default {DEFAULT.max_retries})")
+    g.add_argument("--heartbeat-timeout", type=float, metavar="S",
+                   help=f"wait for the vehicle's heartbeat (default {DEFAULT.heartbeat_timeout})")
+    g.add_argument("--deadline", type=float, metavar="S",
+                   help=f"overall bound of one transfer (default {DEFAULT.transfer_deadline})")
+
+
+def _add_client_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--connect", "-c", default=DEFAULT_CONNECT, metavar="URL",
+                   help="pymavlink connection string: udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT, "
+                        f"or a serial device (default {DEFAULT_CONNECT})")
+    p.add_argument("--baud", type=int, default=57600, help="serial baud rate (default 57600)")
+    p.add_argument("--target-system", type=int, metavar="ID", help="talk only to this system id")
+    p.add_argument("--source-system", type=int, default=255, metavar="ID", help="our system id (default 255)")
+    _add_timing_options(p)
+    _add_output_options(p)
+
+
+def _settings(args: argparse.Namespace) -> Settings:
+    changes: dict[str, Any] = {}
+    for opt, name in (("item_timeout", "item_timeout"), ("transfer_timeout", "transfer_timeout"),
+                      ("retries", "max_retries"), ("heartbeat_timeout", "heartbeat_timeout"),
+                      ("deadline", "transfer_deadline")):
+        value = getattr(args, opt, None)
+        if value is not None:
+            if value < 0 or (name == "max_retries" and value > 1000):
+                raise InputError(f"--{opt.replace('_', '-')} must be ≥ 0 (got {value})")
+            changes[name] = value
+    return DEFAULT.replace(**changes)
+
+
+def _types(value: str) -> list[int]:
+    return list(TYPES.values()) if value == "all" else [TYPES[value]]
+
+
+class _Bar:
+    """A tqdm bar fed by the protocol's progress(done, total) callbacks."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.enabled = not args.no_progress
+        self.bar: Any = None
+
+    def progress(self, desc: str) -> Callable[[int, int], None]:
+        def update(done: int, total: int) -> None:
+            if not self.enabled:
+                return
+            from tqdm import tqdm
+
+            if self.bar is None or self.bar.desc != desc or self.bar.total != total:
+                self.close()
+                self.bar = tqdm(total=total, desc=desc, unit="item", file=sys.stderr, leave=True)
+            self.bar.n = done
+            self.bar.refresh()
+        return update
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+@contextmanager
+def _client(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from ground_station.link import open_link
+    from ground_station.protocol import MissionClient
+
+    link = open_link(args.connect, source_system=args.source_system, baud=args.baud)
+    try:
+        client = MissionClient(link, settings=_settings(args), target_system=args.target_system)
+        client.wait_heartbeat()
+        yield client
+    finally:
+        link.close()
+
+
+# --- subcommands ------------------------------------------------------------------------------------
+
+def cmd_upload(args: argparse.Namespace) -> dict[str, Any]:
+    from missionplanner.mission.files import read_mission_file
+
+    path = Path(args.file)
+    if path.suffix.lower() not in (".plan", ".waypoints", ".txt"):
+        raise InputError(f"{path}: upload takes a .plan or .waypoints file")
+    plan = read_mission_file(path)
+    types = _types(args.type)
+    if not any(plan.items(t) for t in types):
+        raise InputError(f"{path}: no {args.type} items to upload (to delete a mission use "
+                         "`ground-station clear`)")
+    bar = _Bar(args)
+    try:
+        with _client(args) as client:
+            reports = {}
+            for t in types:
+                if not plan.items(t):
+                    continue
+                name = next(k for k, v in TYPES.items() if v == t)
+                reports[t] = client.upload_plan(plan, mission_types=(t,), progress=bar.progress(f"upload {name}"))[t]
+                if args.verify:
+                    import dataclasses
+
+                    wire = dataclasses.replace(plan, firmware=client.vehicle.firmware).wire_items(t)
+                    client.verify(wire, mission_type=t, progress=bar.progress(f"verify {name}"))
+            if args.start:
+                client.start_mission()
+            vehicle = client.vehicle.as_dict()
+    finally:
+        bar.close()
+    return {"file": str(path), "vehicle": vehicle, "verified": bool(args.verify), "started": bool(args.start),
+            "transfers": [r.as_dict() for r in reports.values()]}
+
+
+def cmd_download(args: argparse.Namespace) -> dict[str, Any]:
+    from missionplanner.mission.files import MISSION_SUFFIXES, write_mission_file
+
+    out = Path(args.output)
+    if out.suffix.lower() not in MISSION_SUFFIXES:
+        raise InputError(f"{out}: unknown mission file type; use one of {', '.join(MISSION_SUFFIXES)}")
+    if not out.parent.is_dir():
+        raise InputError(f"{out}: folder {out.parent} does not exist")
+    kind = args.type or ("all" if out.suffix.lower() in (".plan", ".geojson") else "mission")
+    bar = _Bar(args)
+    try:
+        with _client(args) as client:
+            plan = client.download_plan(mission_types=_types(kind), progress=bar.progress(f"download {kind}"))
+            vehicle = client.vehicle.as_dict()
+    finally:
+        bar.close()
+    write_mission_file(plan, out)
+    return {"file": str(out), "vehicle": vehicle, "mission": len(plan.mission), "fence": len(plan.fence),
+            "rally": len(plan.rally), "home": plan.home}
+
+
+def cmd_clear(args: argparse.Namespace) -> dict[str, Any]:
+    from ground_station.link import mavlink
+
+    mtype = mavlink.MAV_MISSION_TYPE_ALL if args.type == "all" else TYPES[args.type]
+    with _client(args) as client:
+        client.clear(mission_type=mtype)
+        return {"cleared": args.type, "vehicle": client.vehicle.as_dict()}
+
+
+def cmd_set_current(args: argparse.Namespace) -> dict[str, Any]:
+    if args.seq < 0:
+        raise InputError(f"set-current: seq must be ≥ 0, got {args.seq}")
+    with _client(args) as client:
+        client.set_current(args.seq)
+        return {"current": args.seq, "vehicle": client.vehicle.as_dict()}
+
+
+def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
+    from ground_station.flight import FlightProfile
+    from ground_station.link import FaultyLink, open_link
+    from ground_station.vehicle import SimVehicle
+
+    for name in ("drop", "dup", "reorder", "delay"):
+        v = getattr(args, name)
+        if not 0.0 <= v <= 1.0:
+            raise InputError(f"--{name} must be a rate in [0, 1], got {v}")
+    if args.time_scale <= 0:
+        raise InputError(f"--time-scale must be > 0, got {args.time_scale}")
+    home = None
+    if args.home:
+        try:
+            home = tuple(float(v) for v in args.home.split(","))
+        except ValueError:
+            home = ()
+        if len(home) != 3 or not (-90 <= home[0] <= 90 and -180 <= home[1] <= 180):
+            raise InputError(f"--home must be LAT,LON,ALT_AMSL in degrees and metres, got {args.home!r}")
+    base = FlightProfile.from_settings(DEFAULT)
+    profile = FlightProfile(args.cruise_speed or base.cruise_speed, args.climb_speed or base.climb_speed,
+                            args.descent_speed or base.descent_speed)
+    if args.log is not None and Path(args.log).suffix.lower() != ".mcap":
+        raise InputError(f"--log {args.log}: the flight log is an .mcap file")
+    link = open_link(args.listen, source_system=args.system_id, source_component=1, baud=args.baud)
+    vlink = link
+    if args.drop or args.dup or args.reorder or args.delay:
+        vlink = FaultyLink(link, drop=args.drop, duplicate=args.dup, reorder=args.reorder, delay=args.delay,
+                           seed=args.seed)
+    flights: list[str | None] = []
+    vehicle = SimVehicle(vlink, firmware=args.firmware, settings=_settings(args), home=home, profile=profile,
+                         fly=args.fly, time_scale=args.time_scale, log=args.log,
+                         on_flight_end=lambda p: flights.append(None if p is None else str(p)))
+    if not args.json:
+        print(f"simulated {args.firmware} vehicle (system {args.system_id}) listening on {args.listen}",
+              file=sys.stderr)
+    bar: Any = None
+    t_end = None if args.duration is None else time.monotonic() + args.duration
+    vehicle.start()
+    try:
+        while t_end is None or time.monotonic() < t_end:
+            time.sleep(0.05)
+            if vehicle.error is not None:
+                break
+            f = vehicle.flight
+            if f is not None and bar is None and not args.no_progress:
+                from tqdm import tqdm
+
+                from ground_station.flight import NAV_COMMANDS
+                bar = tqdm(total=sum(it.command in NAV_COMMANDS for it in f.items[f.current:]),
+                           desc="flight", unit="wp", file=sys.stderr)
+            if bar is not None:
+                if bar.n != len(vehicle.reached):
+                    bar.n = len(vehicle.reached)
+                    bar.refresh()
+                if f is None:
+                    bar.close()
+                    bar = None
+            if args.exit_after_flight and flights:
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+        vehicle.stop()
+        vlink.close()
+    for path in flights:
+        if path and not args.json:
+            print(f"flight track written to {path}", file=sys.stderr)
+    return {"firmware": args.firmware, "listen": args.listen, "flights": flights,
+            "mission_items": len(vehicle.stored(0)), "counts": vehicle.counts,
+            "faults": dict(getattr(vlink, "counts", {}))}
+
+
+# --- parser -----------------------------------------------------------------------------------------
+
+def _parser_upload(sub: Any) -> None:
+    p = sub.add_parser("upload", help="upload a .plan or .waypoints file", epilog=_epilog(),
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Upload a mission (and/or its fence and rally points) with the MAVLink "
+                                   "mission protocol; items are numbered for the firmware the vehicle's "
+                                   "heartbeat reports (ArduPilot: home at seq 0).")
+    p.add_argument("file", help="mission file (.plan, .waypoints)")
+    p.add_argument("--type", choices=[*TYPES, "all"], default="mission", help="what to upload (default mission)")
+    p.add_argument("--verify", action="store_true", help="download again and compare after the upload")
+    p.add_argument("--start", action="store_true", help="send MAV_CMD_MISSION_START after the upload")
+    _add_client_options(p)
+    p.set_defaults(func=cmd_upload)
+
+
+def _parser_download(sub: Any) -> None:
+    p = sub.add_parser("download", help="download the vehicle's mission to a file", epilog=_epilog(),
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Download mission, fence and rally points into a .plan, .waypoints or "
+                                   ".geojson file (written atomically).")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file (.plan, .waypoints, .geojson)")
+    p.add_argument("--type", choices=[*TYPES, "all"],
+                   help="what to download (default: all for .plan/.geojson, mission for .waypoints)")
+    _add_client_options(p)
+    p.set_defaults(func=cmd_download)
+
+
+def _parser_clear(sub: Any) -> None:
+    p = sub.add_parser("clear", help="delete the vehicle's mission (MISSION_CLEAR_ALL)", epilog=_epilog(),
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Delete mission, fence, rally or all with MISSION_CLEAR_ALL.")
+    p.add_argument("--type", choices=[*TYPES, "all"], default="mission", help="what to delete (default mission)")
+    _add_client_options(p)
+    p.set_defaults(func=cmd_clear)
+
+
+def _parser_set_current(sub: Any) -> None:
+    p = sub.add_parser("set-current", help="make item SEQ the current mission item", epilog=_epilog(),
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="MISSION_SET_CURRENT, confirmed by the vehicle's MISSION_CURRENT.")
+    p.add_argument("seq", type=int, help="wire seq of the item (ArduPilot: 1 is the first item)")
+    _add_client_options(p)
+    p.set_defaults(func=cmd_set_current)
+
+
+def _parser_vehicle(sub: Any) -> None:
+    p = sub.add_parser("vehicle", help="run a simulated vehicle (ArduPilot- or PX4-like)", epilog=_epilog(),
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="A SITL-free vehicle that speaks the mission protocol like ArduPilot or PX4, "
+                                   "optionally over a lossy link, and flies its mission kinematically on "
+                                   "MAV_CMD_MISSION_START (or --fly), logging the track to MCAP.")
+    p.add_argument("--listen", "-l", default=DEFAULT_LISTEN, metavar="URL",
+                   help=f"pymavlink connection string to serve (default {DEFAULT_LISTEN})")
+    p.add_argument("--baud", type=int, default=57600, help="serial baud rate")
+    p.add_argument("--firmware", choices=("ardupilot", "px4"), default="ardupilot")
+    p.add_argument("--system-id", type=int, default=1, help="MAVLink system id (default 1)")
+    p.add_argument("--home", metavar="LAT,LON,ALT", help="home position (AMSL); default the firmware's SITL home")
+    g = p.add_argument_group("lossy link (rates per frame, both directions)")
+    g.add_argument("--drop", type=float, default=0.0, help="drop rate")
+    g.add_argument("--dup", type=float, default=0.0, help="duplicate rate")
+    g.add_argument("--reorder", type=float, default=0.0, help="reorder rate")
+    g.add_argument("--delay", type=float, default=0.0, help="delay rate (50 ms)")
+    g.add_argument("--seed", type=int, default=0, help="fault RNG seed")
+    f = p.add_argument_group("flight")
+    f.add_argument("--fly", action="store_true", help="fly every accepted mission upload right away")
+    f.add_argument("--log", metavar="FILE.mcap", help="flight track log (default sim_logs/flights/flight-*.mcap)")
+    f.add_argument("--time-scale", type=float, default=1.0, metavar="N", help="fly N times faster than real time")
+    f.add_argument("--cruise-speed", type=float, help=f"m/s (default {DEFAULT.cruise_speed})")
+    f.add_argument("--climb-speed", type=float, help=f"m/s (default {DEFAULT.climb_speed})")
+    f.add_argument("--descent-speed", type=float, help=f"m/s (default {DEFAULT.descent_speed})")
+    f.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: run until Ctrl-C)")
+    f.add_argument("--exit-after-flight", action="store_true", help="stop when the first flight has ended")
+    _add_timing_options(p)
+    _add_output_options(p)
+    p.set_defaults(func=cmd_vehicle)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ground-station", description=__doc__, epilog=_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in (_parser_upload, _parser_download, _parser_clear, _parser_set_current, _parser_vehicle):
+        add(sub)
+    return parser
+
+
+def _error_payload(exc: BaseException, code: int) -> dict[str, Any]:
+    payload: dict[str, Any] = {"ok": False, "error": type(exc).__name__, "message": str(exc), "exit_code": code}
+    for attr in ("result", "result_name", "mission_type", "seq", "differences"):
+        if hasattr(exc, attr):
+            payload[attr] = getattr(exc, attr)
+    return payload
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``ground-station`` command; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2)
+        return int(exc.code or 0)
+    try:
+        result = args.func(args)
+    except MissionPlannerError as exc:
+        code = int(getattr(exc, "exit_code", 1))
+        if getattr(args, "json", False):
+            print(json.dumps(_error_payload(exc, code)))
+        print(f"ground-station {args.command}: error: {exc}", file=sys.stderr)
+        return code
+    except KeyboardInterrupt:
+        print(f"ground-station {args.command}: interrupted", file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps({"ok": True, "command": args.command, **result}, default=str))
+    elif args.command != "vehicle":
+        print(f"{args.command}: ok", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

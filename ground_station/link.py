@@ -1,0 +1,403 @@
+"""MAVLink links: one small interface over pymavlink connections, an in-memory pair and a lossy wrapper.
+
+Every link encodes and decodes with pymavlink's MAVLink 2 class, so both ends of the in-memory pair
+parse real frames, exactly as they would off a socket. A link only moves frames; the mission protocol
+lives in `ground_station.protocol`.
+
+>>> gcs, vehicle = memory_pair()
+>>> gcs.send(gcs.mav.heartbeat_encode(6, 8, 0, 0, 0))
+>>> vehicle.recv(timeout=0.1).get_type()
+'HEARTBEAT'
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import queue
+import random
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")  # mission_type only exists in MAVLink 2
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from missionplanner.errors import MissionPlannerError  # noqa: E402
+
+__all__ = [
+    "FaultyLink",
+    "Link",
+    "LinkError",
+    "MemoryLink",
+    "PymavlinkLink",
+    "memory_pair",
+    "mavlink",
+    "open_link",
+]
+
+#: Called with ("tx" | "rx", raw frame bytes, time.time()) for every frame a link moves.
+Tap = Callable[[str, bytes, float], None]
+
+# The largest MAVLink 2 frame is 280 bytes; a UDP datagram may carry several.
+_READ_SIZE = 65535
+
+
+class LinkError(MissionPlannerError):
+    """A connection cannot be opened or has failed (bad connection string, port in use, device gone)."""
+
+    exit_code = 10
+
+
+class Link:
+    """A bidirectional MAVLink 2 link: send messages, receive messages with a timeout.
+
+    Subclasses implement `_write` (raw bytes out) and `_read` (raw bytes in, waiting at most
+    ``timeout``). Messages are packed and parsed here with pymavlink's own MAVLink class.
+
+    Parameters
+    ----------
+    source_system, source_component
+        The MAVLink identity of this end (stamped into every frame it sends).
+    """
+
+    def __init__(self, *, source_system: int, source_component: int) -> None:
+        self.mav = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self.mav.robust_parsing = True  # skip garbage instead of raising, as on a noisy radio
+        self._pending: collections.deque[Any] = collections.deque()
+        self._taps: list[Tap] = []
+        self._send_lock = threading.Lock()
+        self.closed = False
+
+    # --- identity ---------------------------------------------------------------------------
+    @property
+    def source_system(self) -> int:
+        return int(self.mav.srcSystem)
+
+    @property
+    def source_component(self) -> int:
+        return int(self.mav.srcComponent)
+
+    # --- raw hook ---------------------------------------------------------------------------
+    def add_tap(self, tap: Tap) -> None:
+        """Call ``tap(direction, frame_bytes, unix_time)`` for every frame sent ("tx") or received ("rx")."""
+        self._taps.append(tap)
+
+    def _tap(self, direction: str, data: bytes) -> None:
+        if self._taps:
+            now = time.time()
+            for tap in self._taps:
+                tap(direction, bytes(data), now)
+
+    # --- sending ----------------------------------------------------------------------------
+    def pack(self, msg: Any) -> bytes:
+        """Encode one message as a MAVLink 2 frame with this end's identity and next sequence number."""
+        with self._send_lock:
+            buf = msg.pack(self.mav)
+            self.mav.seq = (self.mav.seq + 1) % 256
+        return bytes(buf)
+
+    def send(self, msg: Any) -> None:
+        """Send one pymavlink message (build it with ``link.mav.<name>_encode(...)``)."""
+        self.send_bytes(self.pack(msg))
+
+    def send_bytes(self, frame: bytes) -> None:
+        """Send an already packed frame."""
+        if self.closed:
+            raise LinkError(f"{self!r} is closed")
+        self._tap("tx", frame)
+        self._write(frame)
+
+    # --- receiving --------------------------------------------------------------------------
+    def recv(self, timeout: float = 0.0) -> Any | None:
+        """The next message, or None when none arrives within ``timeout`` seconds."""
+        deadline = time.monotonic() + max(0.0, timeout)
+        while True:
+            if self._pending:
+                return self._pending.popleft()
+            if self.closed:
+                return None
+            data = self._read(max(0.0, deadline - time.monotonic()))
+            if data:
+                self._tap("rx", data)
+                msgs = self.mav.parse_buffer(data)
+                if msgs:
+                    self._pending.extend(m for m in msgs if m.get_type() != "BAD_DATA")
+                continue
+            if time.monotonic() >= deadline:
+                return None
+
+    def close(self) -> None:
+        self.closed = True
+
+    def __enter__(self) -> Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- transport --------------------------------------------------------------------------
+    def _write(self, frame: bytes) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _read(self, timeout: float) -> bytes:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class MemoryLink(Link):
+    """One end of an in-memory link (see `memory_pair`); thread-safe, byte-exact frames."""
+
+    def __init__(self, *, source_system: int, source_component: int, name: str = "memory") -> None:
+        super().__init__(source_system=source_system, source_component=source_component)
+        self.inbox: queue.Queue[bytes] = queue.Queue()
+        self.peer: MemoryLink | None = None
+        self.name = name
+
+    def _write(self, frame: bytes) -> None:
+        if self.peer is not None and not self.peer.closed:
+            self.peer.inbox.put(frame)
+
+    def _read(self, timeout: float) -> bytes:
+        try:
+            return self.inbox.get(timeout=timeout) if timeout > 0 else self.inbox.get_nowait()
+        except queue.Empty:
+            return b""
+
+    def __repr__(self) -> str:
+        return f"MemoryLink({self.name}, sysid={self.source_system})"
+
+
+def memory_pair(
+    *, gcs: tuple[int, int] = (255, 190), vehicle: tuple[int, int] = (1, 1)
+) -> tuple[MemoryLink, MemoryLink]:
+    """Two connected in-memory ends: (ground-station end, vehicle end).
+
+    Parameters
+    ----------
+    gcs, vehicle
+        (system id, component id) of each end; 190 is MAV_COMP_ID_MISSIONPLANNER.
+    """
+    a = MemoryLink(source_system=gcs[0], source_component=gcs[1], name="gcs")
+    b = MemoryLink(source_system=vehicle[0], source_component=vehicle[1], name="vehicle")
+    a.peer, b.peer = b, a
+    return a, b
+
+
+class PymavlinkLink(Link):
+    """A pymavlink connection (``udpin:``, ``udpout:``, ``tcp:``, ``tcpin:``, serial device) as a `Link`.
+
+    pymavlink opens the transport and resolves the address; framing stays here so every kind of
+    link packs and parses the same way.
+    """
+
+    def __init__(self, url: str, *, source_system: int, source_component: int, baud: int = 57600) -> None:
+        super().__init__(source_system=source_system, source_component=source_component)
+        self.url = url
+        try:
+            self.conn = mavutil.mavlink_connection(
+                url, baud=baud, source_system=source_system, source_component=source_component,
+                dialect="ardupilotmega", autoreconnect=False)
+        except Exception as exc:  # pymavlink raises OSError, ValueError, SerialException...
+            raise LinkError(f"cannot open MAVLink connection {url!r}: {exc}") from exc
+        if not hasattr(self.conn, "write") or not hasattr(self.conn, "recv"):
+            raise LinkError(f"connection {url!r} is not a live link (a log file?)")
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        """(host, port) the socket is bound to, e.g. to learn the port of ``udpin:127.0.0.1:0``."""
+        port = getattr(self.conn, "port", None)
+        try:
+            return port.getsockname()  # type: ignore[union-attr]
+        except (AttributeError, OSError):
+            return None
+
+    def _write(self, frame: bytes) -> None:
+        try:
+            self.conn.write(frame)
+        except OSError as exc:
+            raise LinkError(f"cannot write to {self.url!r}: {exc}") from exc
+
+    def _read(self, timeout: float) -> bytes:
+        try:
+            data = self.conn.recv(_READ_SIZE)
+            if not data and timeout > 0:
+                self.conn.select(timeout)
+                data = self.conn.recv(_READ_SIZE)
+        except OSError as exc:
+            if self.closed:
+                return b""
+            raise LinkError(f"cannot read from {self.url!r}: {exc}") from exc
+        if isinstance(data, str):  # pymavlink returns "" for "nothing yet"
+            return data.encode() if data else b""
+        return bytes(data)
+
+    def close(self) -> None:
+        if not self.closed:
+            super().close()
+            try:
+                self.conn.close()
+            except OSError:
+                pass
+
+    def __repr__(self) -> str:
+        return f"PymavlinkLink({self.url!r}, sysid={self.source_system})"
+
+
+def open_link(
+    url: str, *, source_system: int = 255, source_component: int = 190, baud: int = 57600
+) -> PymavlinkLink:
+    """Open any pymavlink connection string as a `Link`.
+
+    Parameters
+    ----------
+    url
+        ``udpin:HOST:PORT`` (listen), ``udpout:HOST:PORT`` (send to), ``tcp:HOST:PORT``,
+        ``tcpin:HOST:PORT`` or a serial device such as ``/dev/ttyUSB0`` (with ``baud``).
+    source_system, source_component
+        This end's MAVLink identity; the defaults are a ground station (255, MAV_COMP_ID_MISSIONPLANNER).
+    """
+    if not url or not isinstance(url, str):
+        raise LinkError(f"empty MAVLink connection string {url!r}")
+    return PymavlinkLink(url, source_system=source_system, source_component=source_component, baud=baud)
+
+
+class FaultyLink(Link):
+    """Wraps a link and drops, duplicates, delays and reorders its frames, each at a rate, seeded.
+
+    Faults apply to sent frames, received messages, or both (``direction``), so the wrapper works on
+    either end of a link. Duplicates are byte-identical (same sequence number), as a radio repeats them.
+
+    Parameters
+    ----------
+    inner
+        The link to wrap; it keeps its identity and taps.
+    drop, duplicate, delay, reorder
+        Probabilities per frame, each in [0, 1].
+    delay_s
+        How long a delayed frame is held, seconds.
+    reorder_s
+        How long a frame held back for reordering waits for a later frame to overtake it.
+    seed
+        Seed of the fault RNG, so a lossy run can be repeated exactly.
+    direction
+        ``"both"``, ``"tx"`` or ``"rx"``.
+    """
+
+    def __init__(
+        self,
+        inner: Link,
+        *,
+        drop: float = 0.0,
+        duplicate: float = 0.0,
+        delay: float = 0.0,
+        reorder: float = 0.0,
+        delay_s: float = 0.05,
+        reorder_s: float = 0.05,
+        seed: int | None = 0,
+        direction: str = "both",
+    ) -> None:
+        for name, rate in (("drop", drop), ("duplicate", duplicate), ("delay", delay), ("reorder", reorder)):
+            if not 0.0 <= rate <= 1.0:
+                raise ValueError(f"FaultyLink: {name} rate must be in [0, 1], got {rate}")
+        if direction not in ("both", "tx", "rx"):
+            raise ValueError(f"FaultyLink: direction must be 'both', 'tx' or 'rx', got {direction!r}")
+        # no super().__init__: identity, encoder and taps are the inner link's
+        self.inner = inner
+        self.mav = inner.mav
+        self.closed = False
+        self.rates = {"drop": drop, "duplicate": duplicate, "delay": delay, "reorder": reorder}
+        self.delay_s, self.reorder_s = delay_s, reorder_s
+        self.direction = direction
+        self.rng = random.Random(seed)
+        self._lock = threading.Lock()
+        self._rx_ready: collections.deque[Any] = collections.deque()
+        # held frames: [release_time, payload, kind]; kind "reorder" is released by the next frame too
+        self._held: dict[str, list[list[Any]]] = {"tx": [], "rx": []}
+        self.counts = collections.Counter()
+
+    def add_tap(self, tap: Tap) -> None:
+        self.inner.add_tap(tap)
+
+    def pack(self, msg: Any) -> bytes:
+        return self.inner.pack(msg)
+
+    def _fault(self, side: str, payload: Any) -> list[Any]:
+        """What passes now for one frame; may hold it back. Caller holds the lock."""
+        if self.direction not in ("both", side):
+            return [payload]
+        r = self.rng
+        if r.random() < self.rates["drop"]:
+            self.counts[f"{side}_drop"] += 1
+            return []
+        out = [payload]
+        if r.random() < self.rates["duplicate"]:
+            self.counts[f"{side}_duplicate"] += 1
+            out.append(payload)
+        now = time.monotonic()
+        if r.random() < self.rates["delay"]:
+            self.counts[f"{side}_delay"] += 1
+            self._held[side].append([now + self.delay_s, out.pop(), "delay"])
+        elif r.random() < self.rates["reorder"]:
+            self.counts[f"{side}_reorder"] += 1
+            self._held[side].append([now + self.reorder_s, out.pop(), "reorder"])
+        elif out:
+            # a frame that passes overtakes every frame held back for reordering
+            overtaken = [h for h in self._held[side] if h[2] == "reorder"]
+            self._held[side] = [h for h in self._held[side] if h[2] != "reorder"]
+            out.extend(h[1] for h in overtaken)
+        return out
+
+    def _due(self, side: str) -> list[Any]:
+        now = time.monotonic()
+        due = [h for h in self._held[side] if h[0] <= now]
+        if due:
+            self._held[side] = [h for h in self._held[side] if h[0] > now]
+        return [h[1] for h in due]
+
+    def _flush_tx(self) -> None:
+        with self._lock:
+            frames = self._due("tx")
+        for frame in frames:
+            self.inner.send_bytes(frame)
+
+    def send(self, msg: Any) -> None:
+        self.send_bytes(self.pack(msg))
+
+    def send_bytes(self, frame: bytes) -> None:
+        with self._lock:
+            frames = self._due("tx") + self._fault("tx", frame)
+        for f in frames:
+            self.inner.send_bytes(f)
+
+    def recv(self, timeout: float = 0.0) -> Any | None:
+        deadline = time.monotonic() + max(0.0, timeout)
+        polled = False
+        while True:
+            self._flush_tx()  # held outgoing frames must leave even while this end only listens
+            with self._lock:
+                self._rx_ready.extend(self._due("rx"))
+                if self._rx_ready:
+                    return self._rx_ready.popleft()
+                soonest = min((h[0] for h in self._held["rx"] + self._held["tx"]), default=None)
+            now = time.monotonic()
+            if now >= deadline and polled:
+                return None
+            wait = max(0.0, deadline - now)
+            if soonest is not None:
+                wait = min(wait, max(0.0, soonest - now))
+            msg = self.inner.recv(timeout=wait)
+            polled = True
+            if msg is not None:
+                with self._lock:
+                    self._rx_ready.extend(self._fault("rx", msg))
+
+    def close(self) -> None:
+        self.closed = True
+        self.inner.close()
+
+    def __repr__(self) -> str:
+        rates = ", ".join(f"{k}={v}" for k, v in self.rates.items() if v)
+        return f"FaultyLink({self.inner!r}, {rates})"
