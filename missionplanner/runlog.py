@@ -1008,13 +1008,17 @@ class RunLogError(DataError):
 _Decoded = dict[str, list[tuple[int, Any]]]
 
 
+class _NotOurs(ValueError):
+    """An intact file whose channels are not what this project writes (not damage)."""
+
+
 def _decode(schema: Schema | None, channel: Channel, message: Message, out: _Decoded) -> None:
     expected = TOPICS.get(channel.topic)
     if expected is not None and (schema is None or schema.name != expected):
         got = None if schema is None else schema.name
-        raise ValueError(f"topic {channel.topic} has schema {got}, expected {expected}")
+        raise _NotOurs(f"topic {channel.topic} has schema {got}, expected {expected}")
     if channel.message_encoding != "json":
-        raise ValueError(f"topic {channel.topic} has message encoding {channel.message_encoding!r}, not json")
+        raise _NotOurs(f"topic {channel.topic} has message encoding {channel.message_encoding!r}, not json")
     out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
 
 
@@ -1144,6 +1148,8 @@ def read_messages(path: str | Path) -> dict[str, list[tuple[int, Any]]]:
     data = path.read_bytes()
     try:
         return _read_clean(data)
+    except _NotOurs as exc:
+        raise DataError(f"{path}: not a log of this project's format: {exc}") from exc
     except Exception as exc:  # noqa: BLE001 - every failure of the clean path is reported below
         reason = str(exc) or type(exc).__name__
     salvaged, problems, expected = _read_salvage(data)

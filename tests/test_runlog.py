@@ -377,3 +377,19 @@ def test_a_datagram_with_several_frames_is_logged_frame_by_frame(tmp_path):
     assert frames[2].data == b"\x00\x01garbage" and frames[2].msgid == -1
     parsed = mavlink.MAVLink(None).parse_buffer(frames[1].data)
     assert parsed[0].get_type() == "MISSION_COUNT" and parsed[0].count == 5
+
+
+def test_an_intact_foreign_log_is_not_called_corrupt(tmp_path):
+    from mcap.writer import Writer
+
+    path = tmp_path / "foreign.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("other.Fix", "jsonschema", b"{}")
+        cid = w.register_channel("/vehicle/location", "json", sid)
+        w.add_message(cid, log_time=1, data=b"{}", publish_time=1)
+        w.finish()
+    with pytest.raises(DataError, match="not a log of this project's format: topic /vehicle/location") as info:
+        read_run_log(path)
+    assert not isinstance(info.value, RunLogError)
