@@ -280,48 +280,61 @@ def resample_parameters(u_dense: NDArray[np.floating], cumulative: NDArray[np.fl
     Evaluating the curves at the result (`evaluate_curves_at`) gives points exactly on the curves.
     """
     ud = np.asarray(u_dense, dtype=np.float64)
-    seg, frac = arc_length_positions(cumulative, n_samples)
+    cum = np.asarray(cumulative, dtype=np.float64)
+    seg, frac = arc_length_positions(cum, n_samples)
+    p_count, m = cum.shape
+    # Flat indices: one gather per quantity instead of take_along_axis's index tuples.
+    g = seg + (np.arange(p_count, dtype=np.int64) * m)[:, None]
     if ud.ndim == 1:
         lo, hi = ud[seg], ud[seg + 1]
     else:
-        lo, hi = np.take_along_axis(ud, seg, axis=1), np.take_along_axis(ud, seg + 1, axis=1)
-    if speed is None:
-        return lo + frac * (hi - lo)
-    cum = np.asarray(cumulative, dtype=np.float64)
-    v = np.asarray(speed, dtype=np.float64)
-    h_s = np.take_along_axis(cum, seg + 1, axis=1) - np.take_along_axis(cum, seg, axis=1)
+        flat_u = np.ascontiguousarray(ud).reshape(-1)
+        lo, hi = flat_u[g], flat_u[g + 1]
     h_u = hi - lo
+    if speed is None:
+        return lo + frac * h_u
+    flat_c = cum.reshape(-1)
+    flat_v = np.asarray(speed, dtype=np.float64).reshape(-1)
+    h_s = flat_c[g + 1] - flat_c[g]
     mean = np.divide(h_s, h_u, out=np.zeros_like(h_s), where=h_u > 0)      # chord speed of the interval
-    v0, v1 = np.take_along_axis(v, seg, axis=1), np.take_along_axis(v, seg + 1, axis=1)
+    v0, v1 = flat_v[g], flat_v[g + 1]
     # Slopes of the normalised u(τ): mean speed / end speed, limited to [0, 3] (monotone cubic).
-    m0 = np.divide(mean, v0, out=np.full_like(mean, 3.0), where=v0 > 0).clip(0.0, 3.0)
-    m1 = np.divide(mean, v1, out=np.full_like(mean, 3.0), where=v1 > 0).clip(0.0, 3.0)
+    m0 = np.divide(mean, v0, out=np.full_like(mean, 3.0), where=v0 > 0)
+    m1 = np.divide(mean, v1, out=np.full_like(mean, 3.0), where=v1 > 0)
+    np.clip(m0, 0.0, 3.0, out=m0)
+    np.clip(m1, 0.0, 3.0, out=m1)
     t = frac
-    g = t + t * (1.0 - t) * ((m0 - 1.0) * (1.0 - t) - (m1 - 1.0) * t)
-    return lo + g * h_u
+    g_t = t + t * (1.0 - t) * ((m0 - 1.0) * (1.0 - t) - (m1 - 1.0) * t)
+    return lo + g_t * h_u
 
 
 def dense_parameters(n_control: int, weights: NDArray[np.floating], n_points: int, *,
                      degree: int = DEGREE, floor: float = 0.3) -> NDArray[np.float64]:
-    """``n_points`` parameters in [0, 1] spaced so that any curve of these weights moves about
-    equally far between neighbours.
+    """``n_points`` parameters in [0, 1] placed so that linear/Hermite arc-length inversion between
+    neighbours is accurate for any curve of these weights.
 
-    A curve's speed is bounded by Σ_i |R_i'(u)| times the size of its control polygon, so the
-    parameters equidistribute that basis variation (plus ``floor`` of uniform spacing). This matters
-    for heavy weights: with w = 100 the vertical take-off leg is traversed within u < 1e-3, which a
-    uniform grid would cover with a single point.
+    A curve's speed is bounded by V(u) = Σ_i |R_i'(u)| times the size of its control polygon, and
+    its relative change follows that of V. The parameters equidistribute half V (each interval
+    covers a similar share of the curve) and half |d ln V| (the speed changes by a similar factor
+    within each interval), plus ``floor`` of uniform spacing. Heavy weights need this: with
+    w = 100 the vertical take-off leg is traversed within u < 1e-3 and the speed then drops by
+    orders of magnitude around the locked point, which a uniform grid would miss.
     """
     w = _check_weights(weights, n_control)
+    if w.ndim != 1:
+        raise InputError(f"dense_parameters: weights must be one vector of {n_control}")
     if n_points < 2:
         raise InputError(f"dense_parameters: need at least 2 points, got {n_points}")
     fine_u = np.linspace(0.0, 1.0, max(1 << 17, 8 * n_points))
     r = rational_basis(n_control, fine_u, w, degree=degree)
-    variation = np.abs(np.diff(r, axis=0)).sum(axis=1)
-    total = variation.sum()
-    density = variation + floor * total / variation.size
+    variation = np.abs(np.diff(r, axis=0)).sum(axis=1)                   # ≈ V(u) du per fine step
+    log_v = np.log(variation + 1e-300)
+    relative = np.abs(np.diff(log_v, prepend=log_v[0]))
+    density = 0.5 * variation / variation.mean() + floor
+    if relative.mean() > 0:
+        density += 0.5 * relative / relative.mean()
     cum = np.concatenate([[0.0], np.cumsum(density)])
-    levels = np.linspace(0.0, cum[-1], n_points)
-    out = np.interp(levels, cum, fine_u)
+    out = np.interp(np.linspace(0.0, cum[-1], n_points), cum, fine_u)
     out[0], out[-1] = 0.0, 1.0
     return out
 

@@ -105,7 +105,7 @@ class Settings:
     sample_spacing: float = _s(
         0.5, "cells", "ours (as VIAS)", "largest path-sample spacing, in finest map cells")
     dense_points_per_span: int = _s(
-        256, "points", "ours", "curve points per knot span behind the arc-length resampling")
+        96, "points", "ours", "curve points per knot span behind the arc-length resampling")
 
     # --- planner (IV, V-A) ------------------------------------------------------------------
     algorithm: str = _s("nsga3", "-", "paper V-A2", "nsga3, rvea or smsemoa")

@@ -88,13 +88,24 @@ class GridStack:
         i0 = q.astype(np.int64)                      # q ≥ 0, so truncation is floor
         np.minimum(i0, self._upper, out=i0)
         t = (q - i0).astype(np.float32)
-        base = i0 @ self._strides
+        base = i0[:, 0] * self._strides[0]
+        for k in range(1, nd):
+            base += i0[:, k] * self._strides[k]
         corners = [self._gather(base + off) for off in self._offsets]
         # Corner order is binary in (x, y[, z]) with the last axis fastest: lerp it away first.
+        # The gathered arrays are fresh copies, so the lerps work in place.
         for k in range(nd - 1, -1, -1):
             tk = t[:, k:k + 1]
-            corners = [a + tk * (b - a) for a, b in zip(corners[0::2], corners[1::2], strict=True)]
-        out = corners[0][:, :self._channels]
+            nxt = []
+            for a, b in zip(corners[0::2], corners[1::2], strict=True):
+                b -= a
+                b *= tk
+                b += a
+                nxt.append(b)
+            corners = nxt
+        out = corners[0]
+        if self._width != self._channels:
+            out = out[:, :self._channels]
         return out.reshape(lead + (self._channels,))
 
     def _gather(self, idx: NDArray[np.int64]) -> NDArray[np.float32]:

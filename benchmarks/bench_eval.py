@@ -1,0 +1,202 @@
+"""Speed of one population evaluation (paper size) against the obvious reference, in one run.
+
+One population of 100 paths × 15 control points on maps of 501 × 501 × 31 nodes at 4 × 4 × 10 m:
+the real San Francisco maps (`missionplanner.maps.load_or_build_maps`) when they build, else
+synthetic random maps of the same shape (the output says which). The reference evaluator does it
+the obvious way: one geomdl curve per path, evaluated at the same sample parameters, and
+`scipy.interpolate.RegularGridInterpolator` per map on the same points, then the same sums.
+
+Run: ``python benchmarks/bench_eval.py [--repeat 20] [--population 100] [--control 15]
+[--synthetic] [--spread 0.05]``. Prints both times, the ratio and the largest relative difference
+of F (and the largest absolute difference of G).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from missionplanner.evaluation import PathEvaluator  # noqa: E402
+from missionplanner.grids import GridMap, GridSpec, MapSet  # noqa: E402
+from missionplanner.objectives import OBJECTIVES  # noqa: E402
+from missionplanner.settings import DEFAULT, Settings  # noqa: E402
+
+SF_OSM = REPO.parent / "shared" / "maps" / "sf_downtown" / "sf_downtown.osm"
+SCENARIOS = REPO.parent / "shared" / "maps" / "scenarios.json"
+
+
+def synthetic_maps(*, shape: tuple[int, int, int] = (501, 501, 31), seed: int = 0) -> MapSet:
+    """Random maps of the paper's size with a few random blocks as buildings."""
+    from scipy import ndimage
+
+    from missionplanner.geo import LocalFrame
+    rng = np.random.default_rng(seed)
+    spec = GridSpec(resolution=DEFAULT.resolution, shape=shape)
+    objectives = {n: GridMap(name=n, spec=spec, data=1.0 + 50.0 * rng.random(shape, dtype=np.float32))
+                  for n in ("risk", "radio", "noise")}
+    height = np.zeros(shape[:2], dtype=np.float32)
+    for _ in range(400):
+        x, y = rng.integers(0, shape[0] - 20, 2)
+        w, d = rng.integers(3, 20, 2)
+        height[x:x + w, y:y + d] = np.maximum(height[x:x + w, y:y + d], rng.uniform(10, 200))
+    buildings = height > 0
+    frame = LocalFrame.from_bbox(west=-122.4117, south=37.7832, east=-122.3890, north=37.8014,
+                                 multiple_of=(4.0, 4.0))
+    return MapSet(frame=frame, spec=spec, objectives=objectives,
+                  height=GridMap(name="height", spec=spec, data=height),
+                  obstacle=GridMap(name="obstacle", spec=spec,
+                                   data=ndimage.distance_transform_edt(buildings).astype(np.float32)),
+                  buildings=buildings, min_flight_height=DEFAULT.min_flight_height,
+                  metadata={"source": "synthetic random maps"})
+
+
+def load_maps(*, synthetic: bool) -> tuple[MapSet, str]:
+    if not synthetic:
+        try:
+            from missionplanner.maps import load_or_build_maps
+            t0 = time.perf_counter()
+            maps = load_or_build_maps(SF_OSM, cache_dir=REPO / "maps" / "cache")
+            return maps, f"real SF maps ({SF_OSM.name}, {time.perf_counter() - t0:.1f} s to load/build)"
+        except Exception as exc:  # noqa: BLE001  any failure of the other module → synthetic fallback
+            print(f"# real maps unavailable ({type(exc).__name__}: {exc}); using synthetic maps")
+    return synthetic_maps(), "synthetic random maps"
+
+
+def endpoints(maps: MapSet) -> tuple[np.ndarray, np.ndarray, str]:
+    ext = np.array(maps.spec.extent)
+    try:
+        pair = json.loads(SCENARIOS.read_text())["sf_downtown"]["pairs"][0]
+        (sx, sy, _), (gx, gy, _) = (maps.frame.to_local(*pair[k]) for k in ("start", "goal"))
+        start, goal = np.array([float(sx), float(sy), 0.0]), np.array([float(gx), float(gy), 0.0])
+        if ((start >= 0) & (start <= ext)).all() and ((goal >= 0) & (goal <= ext)).all():
+            return start, goal, pair["name"]
+    except (OSError, KeyError, ValueError):
+        pass
+    return ext * [0.1, 0.15, 0.0], ext * [0.85, 0.8, 0.0], "synthetic diagonal"
+
+
+def population(ev: PathEvaluator, *, size: int, spread: float, seed: int) -> np.ndarray:
+    """Paths around the straight line at 60–150 m, control points jittered by ``spread`` × box."""
+    rng = np.random.default_rng(seed)
+    line = np.linspace(ev.start, ev.goal, ev.n_control)[ev.free]
+    line[:, 2] = 0.0
+    base = line[None] + rng.normal(0.0, spread, (size, ev.free.size, 3)) * ev.extent
+    base[..., 2] = rng.uniform(60.0, 150.0, (size, ev.free.size))
+    return np.clip(base.reshape(size, -1), ev.xl, ev.xu)
+
+
+class ReferenceEvaluator:
+    """The obvious way: geomdl per path, RegularGridInterpolator per map, Python sums per path."""
+
+    def __init__(self, maps: MapSet, ev: PathEvaluator, settings: Settings = DEFAULT) -> None:
+        from geomdl import utilities
+        from scipy.interpolate import RegularGridInterpolator
+        spec = maps.spec
+        axes3 = tuple(spec.axis(i) for i in range(3))
+        self.interp = {n: RegularGridInterpolator(axes3, maps.objectives[n].data.astype(np.float64))
+                       for n in ("risk", "radio", "noise")}
+        axes2 = axes3[:2]
+        self.height = RegularGridInterpolator(axes2, maps.height.data.astype(np.float64))
+        self.obstacle = RegularGridInterpolator(axes2, maps.obstacle.data.astype(np.float64))
+        self.hi = np.array(spec.extent)
+        self.ev, self.settings = ev, settings
+        self.knots = utilities.generate_knot_vector(2, ev.n_control)
+
+    def evaluate(self, X: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from geomdl import NURBS
+        s, ev = self.settings, self.ev
+        control = ev.control_points(X)
+        F = np.zeros((len(X), 4))
+        G = np.zeros((len(X), 3))
+        for p in range(len(X)):
+            c = NURBS.Curve()
+            c.degree = 2
+            c.ctrlpts = control[p].tolist()
+            c.weights = ev.weights.tolist()
+            c.knotvector = self.knots
+            pts = np.array(c.evaluate_list(u[p].tolist()))
+            q = np.clip(pts, 0.0, self.hi)
+            seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+            for j, name in enumerate(OBJECTIVES):
+                if name == "energy":
+                    d = np.diff(pts, axis=0)
+                    dz = d[:, 2]
+                    F[p, j] = (0.5 * s.mass * s.cruise_speed ** 2 + s.energy_per_metre * (
+                        np.hypot(d[:, 0], d[:, 1]).sum() + s.climb_factor * dz[dz > 0].sum()
+                        - s.descent_factor * dz[dz < 0].sum()))
+                else:
+                    v = self.interp[name](q)
+                    F[p, j] = np.sum((v[1:] + v[:-1]) / 2 * seg)
+            G[p, 0] = np.clip(ev.maps.min_flight_height - control[p, ev.free, 2], 0, None).sum()
+            h = self.height(q[:, :2])
+            unsafe = pts[:, 2] < h
+            G[p, 1] = (h - pts[:, 2])[unsafe].sum()
+            G[p, 2] = self.obstacle(q[:, :2])[unsafe].sum()
+        return F, G
+
+
+def timed(fn, repeat: int) -> tuple[float, object]:
+    out = fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=20, help="timed repetitions of the fast evaluator")
+    ap.add_argument("--population", type=int, default=100)
+    ap.add_argument("--control", type=int, default=15)
+    ap.add_argument("--spread", type=float, default=0.05, help="control-point jitter, fraction of the box")
+    ap.add_argument("--synthetic", action="store_true", help="skip the real maps")
+    args = ap.parse_args(argv)
+
+    maps, source = load_maps(synthetic=args.synthetic)
+    start, goal, pair = endpoints(maps)
+    ev = PathEvaluator(maps, start=start, goal=goal, n_control=args.control)
+    X = population(ev, size=args.population, spread=args.spread, seed=1)
+    print(f"maps: {source}; grid {maps.spec.shape} at {maps.spec.resolution} m")
+    print(f"scenario: {pair}, start {np.round(start, 1).tolist()} → goal {np.round(goal, 1).tolist()} m")
+
+    t_sample, pts = timed(lambda: ev.sample(X), args.repeat)
+    t_fast, (F, G) = timed(lambda: ev.evaluate(X), args.repeat)
+    k = pts.shape[1]
+    lengths = np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1)
+    print(f"population: {len(X)} paths x {ev.n_control} control points (n_var {ev.n_var}), "
+          f"K = {k} samples per path ({len(X) * k:,} points), path length {lengths.min():.0f}–{lengths.max():.0f} m, "
+          f"{int((G.sum(axis=1) == 0).sum())} feasible")
+
+    ref = ReferenceEvaluator(maps, ev)
+    u = ev.sample_parameters(X)
+    t0 = time.perf_counter()
+    F_ref, G_ref = ref.evaluate(X, u)
+    t_ref = time.perf_counter() - t0
+
+    rel = np.abs(F - F_ref) / np.maximum(np.abs(F_ref), 1e-300)
+    print(f"fast evaluator:      {t_fast * 1e3:8.1f} ms per population (median of {args.repeat}; "
+          f"sampling alone {t_sample * 1e3:.1f} ms)")
+    print(f"reference evaluator: {t_ref * 1e3:8.1f} ms per population (geomdl + RegularGridInterpolator)")
+    print(f"speed-up: {t_ref / t_fast:.1f}x")
+    print(f"largest relative difference of F: {rel.max():.2e} (per objective "
+          + ", ".join(f"{n} {r:.1e}" for n, r in zip(OBJECTIVES, rel.max(axis=0), strict=True)) + ")")
+    print(f"largest absolute difference of G: {np.abs(G - G_ref).max():.2e} "
+          f"(G max {G_ref.max(axis=0).round(2).tolist()})")
+    ok = t_fast <= 0.1 and t_ref / t_fast >= 10 and rel.max() <= 1e-4
+    print("targets (<= 100 ms, >= 10x, <= 1e-4):", "met" if ok else "NOT met")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
