@@ -2,6 +2,10 @@
 
     missionplanner maps --city helsinki|FILE [--bbox W,S,E,N] [--top 300] [--resolution 4,4,10]
                         [--towers CSV] [--plot FILE.png] [--cache-dir maps/cache] [--no-cache]
+    missionplanner plan --city helsinki|FILE [--start LAT,LON[,ALT] --goal LAT,LON[,ALT]]
+                        [--algorithm nsga3|rvea|smsemoa] [--standard] [--evaluations N] [--seed N]
+                        [--select knee|weights:NAME=W,...|index:K] [--plot FILE.png] [--json]
+                        [--export FILE.plan|.waypoints|.geojson]
 
 Each subcommand has one ``add_<name>_parser`` function that declares its options and one
 ``run_<name>`` function that does the work; `build_parser` collects them. Errors the user can fix are
@@ -123,6 +127,136 @@ def summarize_maps(maps: object) -> str:
     return "\n".join(lines)
 
 
+# --- plan ---------------------------------------------------------------------------------------------
+
+def add_plan_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Declare ``missionplanner plan``."""
+    p = sub.add_parser("plan", help="plan a Pareto set of 3-D paths between two points and pick one",
+                       description="Hybrid many-objective planning (Dijkstra seeds, ANCP, niching, NSGA-III/"
+                                   "RVEA/SMS-EMOA) over the maps of a city; prints the Pareto set and the "
+                                   "selected path, optionally as JSON, a picture or a mission file.")
+    p.add_argument("--city", required=True, metavar="helsinki|FILE", help="'helsinki' or an .osm/.pbf file")
+    p.add_argument("--bbox", metavar="W,S,E,N", help="planning box in degrees (default: the file's bounds)")
+    p.add_argument("--top", type=float, default=DEFAULT.top, metavar="M", help="box height in metres")
+    p.add_argument("--resolution", default=",".join(f"{r:g}" for r in DEFAULT.resolution), metavar="X,Y,Z",
+                   help="map cell size in metres (default %(default)s)")
+    p.add_argument("--towers", type=Path, metavar="CSV", help="OpenCelliD CSV of radio towers")
+    p.add_argument("--cache-dir", type=Path, default=Path("maps/cache"), help="map cache folder")
+    p.add_argument("--start", metavar="LAT,LON[,ALT]", help="start, ALT metres above ground (default 0)")
+    p.add_argument("--goal", metavar="LAT,LON[,ALT]", help="goal (default: the city's public pair)")
+    p.add_argument("--algorithm", default=DEFAULT.algorithm, metavar="nsga3|rvea|smsemoa",
+                   help="many-objective algorithm (default %(default)s)")
+    p.add_argument("--standard", action="store_true",
+                   help="the paper's baseline: no seeds, straight-line initial paths")
+    p.add_argument("--evaluations", type=int, default=DEFAULT.evaluations, metavar="N",
+                   help="evaluation budget (default %(default)s)")
+    p.add_argument("--population", type=int, default=DEFAULT.population, metavar="N",
+                   help="population size (default %(default)s)")
+    p.add_argument("--seed", type=int, default=DEFAULT.random_seed, metavar="N", help="random seed")
+    p.add_argument("--select", default="knee", metavar="knee|weights:NAME=W,...|index:K",
+                   help="which Pareto path to pick (default knee)")
+    p.add_argument("--plot", type=Path, metavar="FILE.png", help="write a picture of the run")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
+    p.add_argument("--export", type=Path, metavar="FILE.plan|.waypoints|.geojson",
+                   help="write the selected path as a mission file")
+    p.add_argument("--vehicle", default="copter", help="mission vehicle type for --export (copter|vtol)")
+    p.add_argument("--firmware", default="ardupilot", help="mission dialect for --export (ardupilot|px4)")
+    p.add_argument("--profile", default="paper", help="vehicle speed profile for --export")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run_plan)
+    return p
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    """``missionplanner plan``: maps → endpoints → plan → select → report (text or JSON), plot, export."""
+    import json
+
+    from missionplanner.maps import load_or_build_maps, settings_with
+    from missionplanner.planner import ALGORITHMS, plan_path, plot_plan
+    from missionplanner.scenario import resolve_endpoints
+    from missionplanner.selection import parse_selection, select
+
+    # cheap checks first: nothing is loaded or planned for a typo
+    algorithm = str(args.algorithm).lower().replace("-", "").replace("_", "")
+    if algorithm not in ALGORITHMS:
+        raise InputError(f"--algorithm {args.algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
+    if args.evaluations < 1:
+        raise InputError(f"--evaluations {args.evaluations}: the budget must be at least 1 evaluation")
+    if args.population < 2:
+        raise InputError(f"--population {args.population}: need at least 2 paths")
+    if args.top <= 0 or args.top != args.top:
+        raise InputError(f"--top {args.top}: the box height must be a positive number of metres")
+    rule = parse_selection(args.select)
+    if args.plot is not None and args.plot.suffix.lower() != ".png":
+        raise InputError(f"--plot {args.plot}: expected a .png file name")
+    if args.export is not None and args.export.suffix.lower() not in (".plan", ".waypoints", ".txt", ".geojson"):
+        raise InputError(f"--export {args.export}: expected a .plan, .waypoints or .geojson file name")
+    settings = settings_with(DEFAULT, top=float(args.top), resolution=parse_resolution(args.resolution),
+                             evaluations=int(args.evaluations), population=int(args.population),
+                             random_seed=int(args.seed), algorithm=algorithm)
+    bbox = parse_bbox(args.bbox) if args.bbox else None
+    progress = not args.quiet
+    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    t0 = time.perf_counter()
+    maps = load_or_build_maps(args.city, bbox=bbox, towers=args.towers, settings=settings,
+                              cache_dir=args.cache_dir, progress=progress)
+    t_maps = time.perf_counter() - t0
+    ends = resolve_endpoints(maps, start=args.start, goal=args.goal, city=args.city)
+    result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, algorithm=algorithm,
+                       standard=args.standard, progress=progress)
+    result.timings["maps"] = t_maps
+    chosen = select(result.F, rule, feasible=result.feasible)
+    exported = None
+    if args.export is not None:
+        from missionplanner.mission.builder import build_mission
+        from missionplanner.mission.files import write_mission_file
+
+        build = build_mission(result.points[chosen], maps=maps, start_alt=float(ends.start[2]),
+                              vehicle=args.vehicle, firmware=args.firmware, profile=args.profile,
+                              settings=settings)
+        exported = write_mission_file(build.plan, args.export)
+    if args.plot is not None:
+        plot_plan(result, maps, args.plot, selected=chosen,
+                  title=f"{Path(str(args.city)).stem}: {ends.name or 'custom pair'}")
+    if args.json:
+        doc = result.as_dict(selected=chosen)
+        doc["selection"] = str(rule)
+        doc["endpoints"] = {"name": ends.name, "start": list(ends.start_geodetic), "goal": list(ends.goal_geodetic)}
+        doc["plot"] = str(args.plot) if args.plot is not None else None
+        doc["export"] = str(exported) if exported is not None else None
+        print(json.dumps(doc, allow_nan=False, default=float))
+        return 0
+    say(summarize_plan(result, chosen, rule=str(rule), name=ends.name))
+    if args.plot is not None:
+        say(f"  picture: {args.plot}")
+    if exported is not None:
+        say(f"  mission: {exported}")
+    return 0
+
+
+def summarize_plan(result: object, chosen: int, *, rule: str, name: str | None = None) -> str:
+    """The Pareto set as a small table, the selection marked."""
+    r = result  # a PlanResult; typed loosely to keep the CLI import-light
+    F, feas, sm = r.F, r.feasible, r.summary  # type: ignore[attr-defined]
+    t = r.timings  # type: ignore[attr-defined]
+    nich = r.niching  # type: ignore[attr-defined]
+    lines = [f"{'standard' if r.standard else 'hybrid'} {r.algorithm}{f' on {name}' if name else ''}: "  # type: ignore[attr-defined]
+             f"{len(F)} Pareto paths ({int(feas.sum())} feasible), n_p = {r.n_control}, "  # type: ignore[attr-defined]
+             f"{r.evaluations} evaluations in {t.get('total', 0):.2f} s "  # type: ignore[attr-defined]
+             f"(seeds {t.get('grid', 0) + t.get('seeds', 0):.2f}, ANCP {t.get('ancp', 0):.2f}, "
+             f"evolution {t.get('evolution', 0):.2f} s)"]
+    if nich.get("still_niched"):
+        lines.append("  WARNING: the run ended still niched: some seed's niche never became feasible")
+    lines.append(f"  {'#':>3} {'risk':>10} {'radio':>10} {'energy J':>10} {'Wh':>6} {'min':>5} {'noise':>10} feasible")
+    for i in range(len(F)):
+        mark = "*" if i == chosen else " "
+        lines.append(f"{mark} {i:>3} {F[i, 0]:>10.4g} {F[i, 1]:>10.4g} {F[i, 2]:>10.4g} "
+                     f"{sm['energy_wh'][i]:>6.2f} {sm['flight_time_s'][i] / 60:>5.1f} {F[i, 3]:>10.4g} "
+                     f"{'yes' if feas[i] else 'NO'}")
+    lines.append(f"  selected #{chosen} by {rule}")
+    return "\n".join(lines)
+
+
 # --- the command --------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,6 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      description="Many-objective urban drone path planning (Hohmann et al. 2023).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     add_maps_parser(sub)
+    add_plan_parser(sub)
     return parser
 
 

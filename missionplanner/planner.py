@@ -41,6 +41,8 @@ from missionplanner.seeding import (
     adaptive_control_points,
     control_layout,
     dijkstra_grid,
+    fit_curve,
+    fit_error,
     min_control_points,
     seed_paths,
 )
@@ -291,8 +293,8 @@ def _has_feasible(pop: Any) -> bool:
 
 def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.floating],
               settings: Settings = DEFAULT, algorithm: str | None = None, standard: bool = False,
-              progress: bool = False, callback: Callable[[dict[str, Any]], None] | None = None
-              ) -> PlanResult:
+              progress: bool = False, callback: Callable[[dict[str, Any]], None] | None = None,
+              n_control: int | None = None) -> PlanResult:
     """Plan a Pareto set of 3-D paths between two local points.
 
     Parameters
@@ -311,6 +313,8 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
         Show a tqdm bar on stderr.
     callback
         Called after every generation with that generation's history entry.
+    n_control
+        A fixed n_p instead of ANCP's (the paper's Fig. 8 experiment); the seeds are fitted with it.
 
     Returns
     -------
@@ -361,10 +365,22 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
     t0 = time.perf_counter()
     zmin = float(maps.min_flight_height)
     n_min = min_control_points(start=start, goal=goal, min_height=zmin)
-    ancp = adaptive_control_points(
-        seeds, min_n_control=n_min, settings=settings, min_height=zmin,
-        layout_for=lambda n: control_layout(start=start, goal=goal, n_control=n, size=extent,
-                                            min_height=zmin, settings=settings))
+    if n_control is None:
+        ancp = adaptive_control_points(
+            seeds, min_n_control=n_min, settings=settings, min_height=zmin,
+            layout_for=lambda n: control_layout(start=start, goal=goal, n_control=n, size=extent,
+                                                min_height=zmin, settings=settings))
+    else:
+        if int(n_control) < n_min:
+            raise InputError(f"n_control={n_control} leaves no free control point (need at least {n_min})")
+        lay = control_layout(start=start, goal=goal, n_control=int(n_control), size=extent,
+                             min_height=zmin, settings=settings)
+        for s in seeds:
+            fit = fit_curve(s.smoothed, lay, min_height=zmin)
+            s.control = fit.control
+            s.chamfer = fit_error(s, fit, lay.weights, cell=settings.dijkstra_resolution,
+                                  reference=settings.ancp_reference)
+        ancp = AncpResult(n_control=int(n_control), per_seed={}, reached=True)
     n_p = ancp.n_control
     evaluator = PathEvaluator(maps, start=start, goal=goal, n_control=n_p, settings=settings)
     problem = PathProblem(evaluator, soft_constraints=settings.soft_constraints)
@@ -374,7 +390,10 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
     # --- initial populations ---------------------------------------------------------------------
     t_evo = time.perf_counter()
     pop_size = min(int(settings.population), budget_total)
-    sigma = settings.seed_mutation_sigma * np.tile(extent, evaluator.free.size)
+    # one Dijkstra cell by default: copies stay in the seed's corridor (a 2 %-of-the-box spread made
+    # every copy of a seed that grazes a building collide more, so its niche never got feasible)
+    sigma = settings.seed_mutation_sigma * np.tile(np.asarray(settings.dijkstra_resolution, dtype=float),
+                                                   evaluator.free.size)
     xl, xu = evaluator.xl, evaluator.xu
     template = evaluator.control_points(np.zeros((1, evaluator.n_var)))[0]
     budget = _Budget(problem, budget_total, progress)
@@ -527,3 +546,114 @@ def _pareto_indices(raw_F: NDArray[np.float64], opt_F: NDArray[np.float64],
     nd = pool[non_dominated(F)]
     _, first = np.unique(np.round(raw_F[nd], 9), axis=0, return_index=True)
     return np.sort(nd[first])
+
+
+def plot_plan(result: PlanResult, maps: MapSet, path: Any, *, selected: int | None = None,
+              title: str | None = None) -> Any:
+    """Picture of a run: the Pareto front as parallel coordinates (selection highlighted), the paths
+    over the building height map (top view) and their altitude profiles, the selection's figures
+    (energy also in Wh and as flight time). Written to a temporary name, then renamed.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    import os
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(path)
+    fig = plt.figure(figsize=(15, 11), layout="constrained")
+    gs = fig.add_gridspec(2, 2, width_ratios=[1.0, 1.0], height_ratios=[1.3, 1.0])
+    ax_pc = fig.add_subplot(gs[0, 0])
+    ax_top = fig.add_subplot(gs[0, 1])
+    ax_prof = fig.add_subplot(gs[1, 0])
+    ax_txt = fig.add_subplot(gs[1, 1])
+    M = len(result)
+    sel = selected if selected is not None and 0 <= selected < M else None
+    # parallel coordinates over the Pareto set (+ seeds for reference), min-max per objective
+    allF = np.vstack([result.F, result.seed_F]) if not result.standard else result.F
+    lo, hi = allF.min(axis=0), allF.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    xs = np.arange(len(OBJECTIVES))
+    for i in range(M):
+        color = "tab:blue" if result.feasible[i] else "tab:orange"
+        ax_pc.plot(xs, (result.F[i] - lo) / span, color=color, alpha=0.35, lw=0.8)
+    if not result.standard:
+        for k, f in enumerate(result.seed_F):
+            ax_pc.plot(xs, (f - lo) / span, color="k", ls="--", lw=1.0, label="Dijkstra seeds" if k == 0 else None)
+    if sel is not None:
+        ax_pc.plot(xs, (result.F[sel] - lo) / span, color="crimson", lw=3, label=f"selected #{sel}")
+    ax_pc.set_xticks(xs, [f"{n}\n{lo[i]:.4g}\n… {hi[i]:.4g}" for i, n in enumerate(OBJECTIVES)], fontsize=8)
+    ax_pc.set_ylabel("normalised objective (0 = best in the plot)")
+    ax_pc.set_title(f"Pareto set: {M} paths ({int(result.feasible.sum())} feasible)")
+    ax_pc.legend(loc="upper right", fontsize=8)
+
+    # top view over the building height map
+    ex, ey, _top = maps.spec.extent
+    im = ax_top.imshow(maps.height.data.T, origin="lower", extent=(0, ex, 0, ey), cmap="Greys",
+                       vmin=0, vmax=max(float(maps.height.data.max()), 1.0))
+    fig.colorbar(im, ax=ax_top, shrink=0.8, label="building height F_H (m)")
+    for i in range(M):
+        ax_top.plot(result.points[i, :, 0], result.points[i, :, 1], color="tab:blue", alpha=0.25, lw=0.8)
+    for s in result.seeds:
+        ax_top.plot(s.nodes[:, 0], s.nodes[:, 1], ls="--", lw=1.0, label=f"seed {s.objective}")
+    if sel is not None:
+        p = result.points[sel]
+        ax_top.plot(p[:, 0], p[:, 1], color="crimson", lw=2.5, label="selected")
+    ax_top.plot(*result.start[:2], "g^", ms=10, label="start")
+    ax_top.plot(*result.goal[:2], "rv", ms=10, label="goal")
+    ax_top.set_xlabel("x east (m)")
+    ax_top.set_ylabel("y north (m)")
+    ax_top.set_title("top view")
+    ax_top.legend(loc="upper left", fontsize=7)
+
+    # altitude profiles over the distance flown (horizontal), with the obstacles under the selection
+    for i in range(M):
+        p = result.points[i]
+        d = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))])
+        ax_prof.plot(d, p[:, 2], color="tab:blue", alpha=0.25, lw=0.8)
+    if sel is not None:
+        p = result.points[sel]
+        d = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))])
+        ax_prof.fill_between(d, 0, maps.height.sample(p[:, :2]), color="0.6", step="mid",
+                             label="buildings under the selection")
+        ax_prof.plot(d, p[:, 2], color="crimson", lw=2.5, label="selected")
+    ax_prof.axhline(maps.min_flight_height, color="k", ls=":", lw=1, label="min flight height")
+    ax_prof.set_xlabel("horizontal distance flown (m)")
+    ax_prof.set_ylabel("altitude above ground (m)")
+    ax_prof.set_title("altitude profile")
+    ax_prof.legend(loc="upper right", fontsize=8)
+
+    # figures of the selection
+    ax_txt.axis("off")
+    lines = [title or "mission planning run", "",
+             f"algorithm {result.algorithm}{' (standard)' if result.standard else ' (hybrid)'}",
+             f"n_p = {result.n_control} control points, {result.evaluations} evaluations",
+             f"niching: {result.niching.get('generations', 0)} niche generations"
+             + (", still niched" if result.niching.get("still_niched") else ""), ""]
+    if sel is not None:
+        f, g, sm = result.F[sel], result.G[sel], result.summary
+        lines += [f"selected #{sel} ({'feasible' if result.feasible[sel] else 'INFEASIBLE'})",
+                  f"  risk    {f[0]:.4g}", f"  radio   {f[1]:.4g}",
+                  f"  energy  {f[2]:.4g} J = {sm['energy_wh'][sel]:.2f} Wh",
+                  f"  noise   {f[3]:.4g}",
+                  f"  length  {sm['length_m'][sel]:.0f} m, climb {sm['climb_m'][sel]:.0f} m",
+                  f"  flight time ≈ {sm['flight_time_s'][sel] / 60:.1f} min",
+                  f"  violations G = {', '.join(f'{v:.3g}' for v in g)}"]
+    lines += ["", "timings (s): " + ", ".join(f"{k} {v:.2f}" for k, v in list(result.timings.items())[:3]),
+              "  " + ", ".join(f"{k} {v:.2f}" for k, v in list(result.timings.items())[3:])]
+    ax_txt.text(0.02, 0.98, "\n".join(lines), va="top", family="monospace", fontsize=10)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.tmp{os.getpid()}.png")
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, out)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
+    return out

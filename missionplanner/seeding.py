@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from missionplanner.errors import PlanningError
 from missionplanner.grids import GridSpec, MapSet
@@ -92,12 +93,30 @@ class Seed:
         Adjusted Chamfer distance (eq. 13) of the fit, Dijkstra cells².
     own_n_control
         Smallest control-point count for which this seed alone meets τ.
+    head, tail
+        Number of take-off / landing leg nodes at the start / end of ``nodes`` (before / after the
+        flight part that ``smoothed`` smooths, node for node).
     """
+
+    @property
+    def body(self) -> NDArray[np.float64]:
+        """The raw flight part of ``nodes`` (same length as ``smoothed``)."""
+        return self.nodes[self.head:len(self.nodes) - self.tail]
+
+    def reference(self, kind: str) -> NDArray[np.float64]:
+        """The nodes ANCP measures against: ``"grid"`` (raw) or ``"smoothed"`` (legs + smoothed)."""
+        if kind == "grid":
+            return self.nodes
+        if kind == "smoothed":
+            return np.vstack([self.nodes[:self.head], self.smoothed, self.nodes[len(self.nodes) - self.tail:]])
+        raise ValueError(f"unknown ANCP reference {kind!r}: 'grid' or 'smoothed'")
 
     objective: str
     nodes: NDArray[np.float64]
     smoothed: NDArray[np.float64]
     grid_cost: float
+    head: int = 0
+    tail: int = 0
     control: NDArray[np.float64] | None = None
     chamfer: float = float("nan")
     own_n_control: int | None = None
@@ -142,12 +161,18 @@ class ControlLayout:
 
 @dataclass
 class AncpResult:
-    """Outcome of ANCP (IV-B): the common number of control points and the search trace."""
+    """Outcome of ANCP (IV-B): the common number of control points and the search trace.
+
+    ``per_seed`` holds each seed's own smallest count meeting τ; for the seeds named in ``bounded``
+    it is an upper bound (they met τ at the running maximum, so were not scanned below it).
+    ``reached`` is False when some seed missed τ up to ``ancp_max_points``.
+    """
 
     n_control: int
     per_seed: dict[str, int]
     trace: list[dict[str, Any]] = field(default_factory=list)
     reached: bool = True
+    bounded: list[str] = field(default_factory=list)
 
 
 def layout_from_evaluator(evaluator: Any) -> ControlLayout:
@@ -399,13 +424,15 @@ def seed_paths(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.fl
                           inner[1:-1] if len(inner) > 2 else np.empty((0, 3)),
                           _column(above_g[0], above_g[1], inner[-1, 2], above_g[2], dz), above_g])
         body = _dedupe(body)
+        # a leg point may coincide with the body's end; dedupe keeps node-for-node correspondence
         take_off = _column(start[0], start[1], start[2], above_s[2], dz)
         landing = _column(goal[0], goal[1], above_g[2], goal[2], dz)
         head = np.vstack([start[None], take_off]) if start[2] < zmin else np.empty((0, 3))
         tail = np.vstack([landing, goal[None]]) if goal[2] < zmin else np.empty((0, 3))
-        nodes = _dedupe(np.vstack([head, body, tail]))
+        nodes = np.vstack([head, body, tail])
         smoothed = smooth_path(body, passes=settings.smoothing_passes)
-        seeds.append(Seed(objective=name, nodes=nodes, smoothed=smoothed, grid_cost=cost))
+        seeds.append(Seed(objective=name, nodes=nodes, smoothed=smoothed, grid_cost=cost,
+                          head=len(head), tail=len(tail)))
     return seeds
 
 
@@ -423,49 +450,75 @@ def chord_parameters(points: NDArray[np.floating]) -> NDArray[np.float64]:
     return u / u[-1] if u[-1] > 0 else np.linspace(0.0, 1.0, len(points))
 
 
+@dataclass
+class CurveFit:
+    """A least-squares NURBS fit: control points and the curve parameter of every target point."""
+
+    control: NDArray[np.float64]
+    u: NDArray[np.float64]
+
+
 def fit_curve(points: NDArray[np.floating], layout: ControlLayout, *,
-              min_height: float | None = None) -> NDArray[np.float64]:
+              min_height: float | None = None, iterations: int = 3) -> CurveFit:
     """Least-squares NURBS fit of a polyline with the fixed control points held (IV-B).
 
     The rational basis is linear in the control points for fixed weights, so the free points solve
-    one linear least-squares problem per axis at the polyline's chord-length parameters. They are then
-    clipped to the decision bounds (and to ``min_height``, eq. 9 holds for the seed by construction).
+    one linear least-squares problem at given parameters. The parameters start as chord lengths and
+    are then corrected ``iterations`` times by projecting every target point onto the fitted curve
+    (Hoschek's parameter correction): a weight-100 locked point holds the curve near itself over much
+    of its basis support, where chord-length parameters would pull target points onto it. The free
+    points are finally clipped to the decision bounds (and z to ``min_height``: eq. 9 holds).
 
-    Returns
-    -------
-    ``(n_control, 3)`` control points, metres.
+    Parameters
+    ----------
+    points
+        ``(M, 3)`` target polyline from the first to the last non-leg point (locked point or start).
+    layout
+        Fixed points, weights and bounds.
+    min_height
+        Lower bound of the free points' z.
+    iterations
+        Parameter-correction rounds.
     """
-    from missionplanner.curve import rational_basis
+    from missionplanner.curve import evaluate_curves, rational_basis
 
     q = np.asarray(points, dtype=np.float64)
-    u = chord_parameters(q)
-    # A locked end (weight 100) is passed within u < 1e-3, so the curve's parameter range maps onto
-    # the flight part only: the polyline starts at the locked point, whose own row is left out (the
-    # curve is at the ground there).
-    keep = np.ones(len(q), dtype=bool)
     n = layout.n_control
-    if n > 3 and 1 in layout.fixed and np.allclose(q[0], layout.template[1]):
-        keep[0] = False
-    if n > 3 and n - 2 in layout.fixed and np.allclose(q[-1], layout.template[-2]):
-        keep[-1] = False
-    q, u = q[keep], u[keep]
-    basis = rational_basis(n, u, layout.weights)
+    u = chord_parameters(q)
+    # The polyline starts at a locked point or the start; their rows are exact by construction and
+    # the curve reaches a locked point only approximately, so they are left out of the fit.
+    fit_rows = np.ones(len(q), dtype=bool)
+    fit_rows[0] = fit_rows[-1] = False
+    if fit_rows.sum() == 0:
+        fit_rows[:] = True
     fixed, free = layout.fixed, layout.free
-    rhs = q - basis[:, fixed] @ layout.template[fixed]
-    sol, *_ = np.linalg.lstsq(basis[:, free], rhs, rcond=None)
-    control = layout.template.copy()
     lower = layout.lower.copy()
     if min_height is not None:
         lower[2] = max(lower[2], min_height)
-    control[free] = np.clip(sol, lower, layout.upper)
-    return control
+    dense_u = _dense_u(max(20 * len(q), 2000))
+    control = layout.template.copy()
+    for it in range(iterations + 1):
+        basis = rational_basis(n, u[fit_rows], layout.weights)
+        rhs = q[fit_rows] - basis[:, fixed] @ layout.template[fixed]
+        sol, *_ = np.linalg.lstsq(basis[:, free], rhs, rcond=None)
+        control = layout.template.copy()
+        control[free] = np.clip(sol, lower, layout.upper)
+        if it == iterations:
+            break
+        dense = evaluate_curves(control[None], layout.weights, dense_u)[0]
+        new_u = dense_u[cKDTree(dense).query(q)[1]]
+        new_u[0], new_u[-1] = u[0], u[-1]
+        u = np.maximum.accumulate(new_u)  # the order along the path is kept
+    return CurveFit(control=control, u=u)
 
 
 def chamfer_distance(a: NDArray[np.floating], b: NDArray[np.floating]) -> float:
     """Adjusted Chamfer distance of eq. 13: the larger of the two directed sums of squared
     nearest-neighbour distances, in the points' units (squared)."""
-    d2 = ((np.asarray(a)[:, None, :] - np.asarray(b)[None, :, :]) ** 2).sum(axis=-1)
-    return float(max(d2.min(axis=1).sum(), d2.min(axis=0).sum()))
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    ab = cKDTree(b).query(a)[0]
+    ba = cKDTree(a).query(b)[0]
+    return float(max(np.square(ab).sum(), np.square(ba).sum()))
 
 
 def _dense_u(n_points: int) -> NDArray[np.float64]:
@@ -475,24 +528,42 @@ def _dense_u(n_points: int) -> NDArray[np.float64]:
     return np.unique(np.concatenate([np.linspace(0.0, 1.0, n_points), ends, 1.0 - ends]))
 
 
-def fit_error(seed_nodes: NDArray[np.floating], control: NDArray[np.floating],
-              weights: NDArray[np.floating], *, cell: Sequence[float]) -> float:
-    """Eq. 13 between the seed's grid nodes and as many curve points, in Dijkstra cells.
+def curve_correspondents(seed: Seed, fit: CurveFit, weights: NDArray[np.floating]) -> NDArray[np.float64]:
+    """One curve point per seed node: ``C(u_k)`` at the fit's (corrected) parameter of each flight
+    node, and for the vertical legs the curve point at the node's distance from start (goal).
 
-    Curve point k sits at the arc-length fraction of node k along the seed polyline (not at equal
-    spacing): grid paths mix 10, 14 and 17 m steps, and equidistant points would be charged for that
-    sampling phase rather than for the shape of the fit.
+    These are "the same number of curve points" of eq. 13; pairing them with the nodes the fit was
+    made for keeps the sampling phase out of the error (equidistant points would be charged up to
+    half a 14–17 m diagonal step per node, a floor far above τ for long paths).
     """
     from missionplanner.curve import evaluate_curves
 
-    nodes = np.asarray(seed_nodes, dtype=float)
+    ctrl = np.asarray(fit.control, dtype=float)
     w = np.asarray(weights, dtype=float)
-    curve = evaluate_curves(np.asarray(control, dtype=float)[None], w, _dense_u(max(20 * len(nodes), 400)))[0]
-    s_curve = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
-    s_nodes = chord_parameters(nodes) * s_curve[-1]
-    pts = np.column_stack([np.interp(s_nodes, s_curve, curve[:, k]) for k in range(3)])
+    body = evaluate_curves(ctrl[None], w, fit.u)[0]
+    parts = [body]
+    if seed.head or seed.tail:
+        dense = evaluate_curves(ctrl[None], w, _dense_u(2000))[0]
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
+        if seed.head:
+            legs = seed.nodes[:seed.head + 1]
+            d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(legs, axis=0), axis=1))])[:-1]
+            parts.insert(0, np.column_stack([np.interp(d, s, dense[:, k]) for k in range(3)]))
+        if seed.tail:
+            legs = seed.nodes[len(seed.nodes) - seed.tail - 1:][::-1]
+            d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(legs, axis=0), axis=1))])[:-1]
+            back = s[-1] - d
+            parts.append(np.column_stack([np.interp(back, s, dense[:, k]) for k in range(3)])[::-1])
+    return np.vstack(parts)
+
+
+def fit_error(seed: Seed, fit: CurveFit, weights: NDArray[np.floating], *,
+              cell: Sequence[float], reference: str = "smoothed") -> float:
+    """Eq. 13 between the seed's nodes and as many curve points (`curve_correspondents`), in
+    Dijkstra cells (coordinates divided by the Dijkstra resolution per axis)."""
     scale = np.asarray(cell, dtype=float)
-    return chamfer_distance(pts / scale, nodes / scale)
+    pts = curve_correspondents(seed, fit, weights)
+    return chamfer_distance(pts / scale, seed.reference(reference) / scale)
 
 
 def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_control: int,
@@ -517,6 +588,7 @@ def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_con
     if not seeds:
         raise PlanningError("ANCP needs at least one seed")
     tau, cap = settings.ancp_tau, max(settings.ancp_max_points, min_n_control)
+    reference = settings.ancp_reference
     cell = settings.dijkstra_resolution
     layouts: dict[int, ControlLayout] = {}
 
@@ -527,33 +599,53 @@ def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_con
 
     trace: list[dict[str, Any]] = []
     per_seed: dict[str, int] = {}
+    bounded: list[str] = []
     reached = True
+    n_p = min_n_control
+    n_fixed = layout(min_n_control).fixed.size
+
+    def error_at(i: int, seed: Seed, n: int) -> float:
+        lay = layout(n)
+        err = fit_error(seed, fit_curve(seed.smoothed, lay, min_height=min_height), lay.weights,
+                        cell=cell, reference=reference)
+        trace.append({"seed": i, "objective": seed.objective, "n_control": n, "chamfer": err})
+        return err
+
     for i, seed in enumerate(seeds):
+        key = f"{i}:{seed.objective}"
         # more free points than target points would make the fit underdetermined
-        n_fixed = layout(min_n_control).fixed.size
         seed_cap = max(min_n_control, min(cap, len(seed.smoothed) + n_fixed - 2))
+        first = min_n_control
+        if i > 0 and n_p > min_n_control:
+            # n_p is a maximum: a seed that meets τ at the current n_p has its own count ≤ n_p and
+            # cannot raise it, so only seeds that fail there are scanned further (from n_p + 1)
+            if error_at(i, seed, n_p) < tau:
+                seed.own_n_control = n_p
+                per_seed[key] = n_p
+                bounded.append(key)
+                continue
+            first = n_p + 1
         best: tuple[float, int] | None = None
-        for n in range(min_n_control, seed_cap + 1):
-            lay = layout(n)
-            ctrl = fit_curve(seed.smoothed, lay, min_height=min_height)
-            err = fit_error(seed.nodes, ctrl, lay.weights, cell=cell)
-            trace.append({"seed": i, "objective": seed.objective, "n_control": n, "chamfer": err})
+        n = first
+        for n in range(first, max(first, seed_cap) + 1):
+            err = error_at(i, seed, n)
             if best is None or err < best[0]:
                 best = (err, n)
             if err < tau:
                 break
         assert best is not None
         if best[0] >= tau:
-            # τ out of reach (a long seed: eq. 13 sums over its nodes): the best fit found stands
+            # τ out of reach below the cap: the best fit found stands
             reached = False
         seed.own_n_control = n if best[0] < tau else best[1]
-        per_seed[f"{i}:{seed.objective}"] = seed.own_n_control
-    n_p = max(s.own_n_control for s in seeds)  # type: ignore[type-var]
+        per_seed[key] = seed.own_n_control
+        n_p = max(n_p, seed.own_n_control)
     lay = layout(n_p)
     for seed in seeds:
-        seed.control = fit_curve(seed.smoothed, lay, min_height=min_height)
-        seed.chamfer = fit_error(seed.nodes, seed.control, lay.weights, cell=cell)
-    return AncpResult(n_control=int(n_p), per_seed=per_seed, trace=trace, reached=reached)
+        fit = fit_curve(seed.smoothed, lay, min_height=min_height)
+        seed.control = fit.control
+        seed.chamfer = fit_error(seed, fit, lay.weights, cell=cell, reference=reference)
+    return AncpResult(n_control=int(n_p), per_seed=per_seed, trace=trace, reached=reached, bounded=bounded)
 
 
 def timed(fn: Any, *args: Any, **kwargs: Any) -> tuple[Any, float]:
