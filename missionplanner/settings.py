@@ -118,9 +118,13 @@ class Settings:
     smoothing_passes: int = _s(3, "-", "paper IV-B", "passes of the [1 2 1]/4 kernel over a seed")
     ancp_tau: float = _s(7.0, "Dijkstra cells^2", "paper Table 1", "tau_ANCP: adjusted Chamfer threshold")
     ancp_max_points: int = _s(60, "control points", "ours", "ANCP gives up above this many")
+    ancp_reference: str = _s(
+        "smoothed", "-", "ours (paper IV-B open)",
+        "eq. 13 against the smoothed seed nodes (the fit's target) or 'grid' (raw Dijkstra nodes)")
     niching: bool = _s(True, "-", "paper IV-C", "evolve one niche per seed until each is feasible")
     seed_mutation_sigma: float = _s(
-        0.02, "box fraction", "ours", "std of the perturbation that fills a niche around its seed")
+        1.0, "Dijkstra cells", "ours",
+        "std of the perturbation that fills a niche around its seed (and the standard run's lines)")
     random_seed: int = _s(1, "-", "ours", "seed of every random choice of a run")
 
     # --- mission (issue 5) ------------------------------------------------------------------
