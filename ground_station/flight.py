@@ -24,10 +24,8 @@ the profile). Other commands are passed over.
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -36,6 +34,7 @@ from typing import Any
 
 from missionplanner.errors import InputError
 from missionplanner.mission.items import MissionItem
+from missionplanner.runlog import SCHEMAS
 from missionplanner.settings import DEFAULT, Settings
 
 __all__ = [
@@ -262,32 +261,8 @@ class Flight:
 
 # --- MCAP track log ------------------------------------------------------------------------------
 
-#: JSON schema of foxglove.LocationFix (https://docs.foxglove.dev/docs/visualization/message-schemas/location-fix).
-LOCATION_FIX_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.LocationFix",
-    "description": "A navigation satellite fix for any Global Navigation Satellite System",
-    "type": "object",
-    "properties": {
-        "timestamp": {"type": "object", "title": "time",
-                      "properties": {"sec": {"type": "integer", "minimum": 0},
-                                     "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}},
-        "frame_id": {"type": "string"},
-        "latitude": {"type": "number", "description": "Latitude in degrees"},
-        "longitude": {"type": "number", "description": "Longitude in degrees"},
-        "altitude": {"type": "number", "description": "Altitude in meters"},
-        "position_covariance": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9},
-        "position_covariance_type": {"type": "integer", "enum": [0, 1, 2, 3]},
-        "color": {"type": "object", "properties": {c: {"type": "number"} for c in "rgba"}},
-    },
-}
-
-_EVENT_SCHEMA: dict[str, Any] = {
-    "title": "ground_station.MissionEvent",
-    "type": "object",
-    "properties": {"timestamp": LOCATION_FIX_SCHEMA["properties"]["timestamp"],
-                   "event": {"type": "string", "enum": ["reached", "current"]},
-                   "seq": {"type": "integer", "minimum": 0}},
-}
+#: JSON schema of foxglove.LocationFix, as the run and flight logs write it (`missionplanner.runlog`).
+LOCATION_FIX_SCHEMA: dict[str, Any] = SCHEMAS["foxglove.LocationFix"]
 
 
 def default_flight_log(folder: os.PathLike[str] | str = FLIGHTS_DIR) -> Path:
@@ -296,14 +271,12 @@ def default_flight_log(folder: os.PathLike[str] | str = FLIGHTS_DIR) -> Path:
     return Path(folder) / f"flight-{stamp}.mcap"
 
 
-def _stamp(ns: int) -> dict[str, int]:
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-
 def write_track_mcap(track: Sequence[TrackPoint], path: os.PathLike[str] | str, *, start_ns: int,
-                     events: Sequence[tuple[float, str, int]] = (), metadata: dict[str, str] | None = None) -> Path:
-    """Write a flown track as MCAP: ``/vehicle/location`` (foxglove.LocationFix, JSON) and
-    ``/vehicle/mission`` (reached/current events), with chunk indexes and a summary.
+                     events: Sequence[tuple[float, str, int]] = (), metadata: dict[str, str] | None = None,
+                     home: tuple[float, float, float] | None = None) -> Path:
+    """Write a flown track as a flight log (`missionplanner.runlog.FlightLogWriter`): ``/vehicle/home``
+    and ``/vehicle/location`` (foxglove.LocationFix, JSON, altitude AMSL) and ``/vehicle/mission``
+    (reached/current events), chunked with indexes and a summary.
 
     Parameters
     ----------
@@ -317,43 +290,25 @@ def write_track_mcap(track: Sequence[TrackPoint], path: os.PathLike[str] | str, 
         (t, "reached" | "current", seq).
     metadata
         Written as an MCAP metadata record ``flight``.
+    home
+        (lat, lon, alt AMSL) of home, so readers get heights above home.
     """
-    from mcap.writer import Writer  # imported here so the protocol works without mcap installed
+    from missionplanner.runlog import FlightLogWriter  # mcap only when a log is written
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            w = Writer(f)
-            w.start(profile="", library="ground_station")
-            fix_schema = w.register_schema("foxglove.LocationFix", "jsonschema",
-                                           json.dumps(LOCATION_FIX_SCHEMA).encode())
-            ev_schema = w.register_schema("ground_station.MissionEvent", "jsonschema",
-                                          json.dumps(_EVENT_SCHEMA).encode())
-            fix_ch = w.register_channel("/vehicle/location", "json", fix_schema)
-            ev_ch = w.register_channel("/vehicle/mission", "json", ev_schema)
-            if metadata:
-                w.add_metadata("flight", {k: str(v) for k, v in metadata.items()})
-            rows: list[tuple[int, int, bytes]] = []
-            for p in track:
-                ns = start_ns + int(round(p.t * 1e9))
-                rows.append((ns, fix_ch, json.dumps({
-                    "timestamp": _stamp(ns), "frame_id": "wgs84", "latitude": p.lat, "longitude": p.lon,
-                    "altitude": p.alt, "position_covariance": [0.0] * 9, "position_covariance_type": 0,
-                }).encode()))
-            for t, kind, seq in events:
-                ns = start_ns + int(round(t * 1e9))
-                rows.append((ns, ev_ch, json.dumps({"timestamp": _stamp(ns), "event": kind, "seq": int(seq)}).encode()))
-            rows.sort(key=lambda r: r[0])
-            for k, (ns, ch, data) in enumerate(rows):
-                w.add_message(ch, log_time=ns, data=data, publish_time=ns, sequence=k)
-            w.finish()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; a log is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    t0 = start_ns * 1e-9
+    rows: list[tuple[float, int, Any]] = [(p.t, 0, p) for p in track]
+    rows += [(t, 1, (kind, seq)) for t, kind, seq in events]
+    rows.sort(key=lambda r: (r[0], r[1]))
+    with FlightLogWriter(Path(path)) as log:
+        if metadata:
+            log.metadata("flight", {k: str(v) for k, v in metadata.items()})
+        if home is not None:
+            log.log_home(*home, t=t0)
+        for t, kind, row in rows:
+            if kind == 0:
+                log.log_fix(row.lat, row.lon, row.alt, t0 + t)
+            elif row[0] == "reached":
+                log.log_mission_reached(row[1], t0 + t)
+            else:
+                log.log_mission_current(row[1], t0 + t)
+    return Path(path)

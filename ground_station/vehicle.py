@@ -462,7 +462,7 @@ class SimVehicle:
         if self.log is False:
             return None
         path = default_flight_log() if self.log is None or self.log is True else Path(self.log)
-        write_track_mcap(f.track, path, start_ns=self._flight_unix0, events=self._flight_events, metadata={
+        write_track_mcap(f.track, path, start_ns=self._flight_unix0, events=self._flight_events, home=self.home, metadata={
             "firmware": self.firmware, "home": ",".join(map(repr, self.home)),
             "cruise_speed": repr(self.profile.cruise_speed), "climb_speed": repr(self.profile.climb_speed),
             "descent_speed": repr(self.profile.descent_speed), "time_scale": repr(self.time_scale),

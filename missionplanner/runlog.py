@@ -173,6 +173,7 @@ _FOXGLOVE: dict[str, dict[str, Any]] = {
         "position_covariance": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9},
         "position_covariance_type": _enum("foxglove.PositionCovarianceType",
                                           ["UNKNOWN", "APPROXIMATED", "DIAGONAL_KNOWN", "KNOWN"]),
+        "color": _COLOR,
     }, desc="A navigation satellite fix for any Global Navigation Satellite System"),
     "foxglove.GeoJSON": _obj("foxglove.GeoJSON", {
         "geojson": {"type": "string", "description": "GeoJSON data encoded as a UTF-8 string"}},
@@ -513,8 +514,12 @@ class _JsonMcapWriter:
         self._writer.add_message(channel_id=channel_id, log_time=ns, publish_time=ns, data=data, sequence=seq)
         self.messages += 1
 
+    def metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """An MCAP metadata record (string key-value pairs)."""
+        self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+
     def log_mission(self, plan: MissionPlan, t: float | None = None, *, topic: str = "/run/mission") -> None:
-        """The mission plan (all item types, home, firmware), plus its map layers."""
+        """The mission plan (all item types, home, firmware)."""
         t = time.time() if t is None else t
         self.write(topic, "missionplanner.Mission", _plan_dict(plan, t), t)
 

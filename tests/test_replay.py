@@ -157,3 +157,21 @@ def test_replay_cli_errors(logs, tmp_path, capsys):
     assert "not a flight log" in capsys.readouterr().err
     assert replay.main([str(run), "--export", str(tmp_path / "x.kml")]) == 2
     assert "unknown mission file type" in capsys.readouterr().err and not (tmp_path / "x.kml").exists()
+
+
+def test_the_simulated_vehicles_track_log_replays(tmp_path):
+    from ground_station.flight import Flight, FlightProfile, write_track_mcap
+
+    plan = _plan("px4")
+    flight = Flight(plan.wire_items(0), home=HOME, profile=FlightProfile(cruise_speed=10.0))
+    track = flight.run(dt=0.1)
+    events = [(track[-1].t, "reached", s) for s in flight.reached]
+    path = write_track_mcap(track, tmp_path / "sim.mcap", start_ns=int(T0 * 1e9), events=events, home=HOME,
+                            metadata={"firmware": "px4"})
+    flown = read_flight_log(path)
+    assert flown.home == HOME and len(flown.t) == len(track)
+    assert flown.relative_alt.max() == pytest.approx(70.0, abs=1e-3)
+    comp, _ = compare_flight(plan, flown)
+    assert comp.max_cross_track < 0.01 and comp.max_alt_error < 0.01
+    assert comp.waypoints_reached == comp.waypoints_planned == 4
+    assert comp.duration == pytest.approx(track[-1].t - track[0].t)
