@@ -242,14 +242,25 @@ def rasterize_polygons(geometries: Any, spec: GridSpec, *, values: Any = None, a
         i1 = np.clip(np.floor(bounds[:, 2] / rx + 1e-9), -1, nx - 1).astype(np.int64)
         j0 = np.clip(np.ceil(bounds[:, 1] / ry - 1e-9), 0, ny).astype(np.int64)
         j1 = np.clip(np.floor(bounds[:, 3] / ry + 1e-9), -1, ny - 1).astype(np.int64)
-        for g in np.flatnonzero(polygonal & (i1 >= i0) & (j1 >= j0)):
-            ii, jj = np.meshgrid(np.arange(i0[g], i1[g] + 1), np.arange(j0[g], j1[g] + 1), indexing="ij")
-            geom = geoms[g]
-            shapely.prepare(geom)
-            inside = shapely.contains_xy(geom, ii.ravel() * rx, jj.ravel() * ry)
-            if inside.any():
-                sub = out[ii.ravel()[inside], jj.ravel()[inside]]
-                out[ii.ravel()[inside], jj.ravel()[inside]] = np.maximum(sub, vals[g])
+        sel = np.flatnonzero(polygonal & (i1 >= i0) & (j1 >= j0))
+        # every candidate node of every window at once; one broadcast contains_xy call per batch
+        ni, nj = (i1 - i0 + 1)[sel], (j1 - j0 + 1)[sel]
+        counts = ni * nj
+        batch = 4_000_000
+        start = 0
+        while start < len(sel):
+            stop = start + max(1, int(np.searchsorted(np.cumsum(counts[start:]), batch)))
+            part = slice(start, stop)
+            owner = np.repeat(np.arange(start, stop), counts[part])
+            first = np.repeat(np.cumsum(counts[part]) - counts[part], counts[part])
+            k = np.arange(len(owner)) - first
+            ii = i0[sel][owner] + k // nj[owner]
+            jj = j0[sel][owner] + k % nj[owner]
+            g = geoms[sel[owner]]
+            shapely.prepare(geoms[sel[part]])
+            inside = shapely.contains_xy(g, ii * rx, jj * ry)
+            np.maximum.at(out, (ii[inside], jj[inside]), vals[sel[owner[inside]]])
+            start = stop
         # outlines (all_touched), lines and points: the cells their densified coordinates fall in
         edge_like = ~polygonal
         if all_touched or edge_like.any():
