@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -144,14 +145,16 @@ class ReferenceEvaluator:
         return F, G
 
 
-def timed(fn, repeat: int) -> tuple[float, object]:
+def timed(fn, repeat: int) -> tuple[float, float, float, object]:
+    """Median and best wall time and best CPU time (all threads) of ``repeat`` calls after a warm-up."""
     out = fn()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), min(wall), min(cpu), out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -170,8 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"maps: {source}; grid {maps.spec.shape} at {maps.spec.resolution} m")
     print(f"scenario: {pair}, start {np.round(start, 1).tolist()} → goal {np.round(goal, 1).tolist()} m")
 
-    t_sample, pts = timed(lambda: ev.sample(X), args.repeat)
-    t_fast, (F, G) = timed(lambda: ev.evaluate(X), args.repeat)
+    t_sample, _, _, pts = timed(lambda: ev.sample(X), args.repeat)
+    t_fast, t_best, t_cpu, (F, G) = timed(lambda: ev.evaluate(X), args.repeat)
     k = pts.shape[1]
     lengths = np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1)
     print(f"population: {len(X)} paths x {ev.n_control} control points (n_var {ev.n_var}), "
@@ -185,14 +188,15 @@ def main(argv: list[str] | None = None) -> int:
     t_ref = time.perf_counter() - t0
 
     rel = np.abs(F - F_ref) / np.maximum(np.abs(F_ref), 1e-300)
-    print(f"fast evaluator:      {t_fast * 1e3:8.1f} ms per population (median of {args.repeat}; "
-          f"sampling alone {t_sample * 1e3:.1f} ms)")
+    print(f"fast evaluator:      {t_fast * 1e3:8.1f} ms per population (median of {args.repeat}; best "
+          f"{t_best * 1e3:.1f} ms, best CPU {t_cpu * 1e3:.1f} ms; sampling alone {t_sample * 1e3:.1f} ms)")
     print(f"reference evaluator: {t_ref * 1e3:8.1f} ms per population (geomdl + RegularGridInterpolator)")
     print(f"speed-up: {t_ref / t_fast:.1f}x")
     print(f"largest relative difference of F: {rel.max():.2e} (per objective "
           + ", ".join(f"{n} {r:.1e}" for n, r in zip(OBJECTIVES, rel.max(axis=0), strict=True)) + ")")
     print(f"largest absolute difference of G: {np.abs(G - G_ref).max():.2e} "
           f"(G max {G_ref.max(axis=0).round(2).tolist()})")
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} (other work inflates wall times)")
     ok = t_fast <= 0.1 and t_ref / t_fast >= 10 and rel.max() <= 1e-4
     print("targets (<= 100 ms, >= 10x, <= 1e-4):", "met" if ok else "NOT met")
     return 0

@@ -176,12 +176,11 @@ class PathEvaluator:
         self.u_dense = curve.dense_parameters(n, self.weights, m)
         r = curve.rational_basis(n, self.u_dense, self.weights)
         fixed = np.setdiff1d(np.arange(n), self.free)
-        # The fixed points' share of every dense point is the same for all paths: precompute it.
-        self._basis_free = np.ascontiguousarray(r[:, self.free])
-        self._dense_fixed = r[:, fixed] @ template[fixed]
         dr = curve.rational_basis_derivative(n, self.u_dense, self.weights)
-        self._dbasis_free = np.ascontiguousarray(dr[:, self.free])
-        self._ddense_fixed = dr[:, fixed] @ template[fixed]
+        # Points and tangents at the dense parameters in one product: [R; R'] of the free points,
+        # plus the fixed points' share, which is the same for every path.
+        self._dense_basis = np.ascontiguousarray(np.vstack([r[:, self.free], dr[:, self.free]]))
+        self._dense_fixed = np.vstack([r[:, fixed], dr[:, fixed]]) @ template[fixed]
         self.grid_names = registry.grid_maps()
         self._grid_stack, self._surface_stack = _stacks(maps, self.grid_names)
         self.n_evaluations = 0
@@ -228,15 +227,17 @@ class PathEvaluator:
         p = control.shape[0]
         free = control[:, self.free]                                       # (P, f, 3)
         flat = free.transpose(1, 0, 2).reshape(self.free.size, 3 * p)
-        dense = (self._basis_free @ flat).reshape(-1, p, 3)                # (M, P, 3)
-        dense += self._dense_fixed[:, None, :]
+        # einsum, not @: a multi-threaded BLAS spends 10-30x longer on this small product when the
+        # cores are busy, and one C loop is fast enough.
+        both = np.einsum("mf,fq->mq", self._dense_basis, flat).reshape(-1, p, 3)
+        both += self._dense_fixed[:, None, :]
+        m = self.u_dense.size
+        dense, tangent = both[:m], both[m:]                                # (M, P, 3) each
         d = np.diff(dense, axis=0)
         seg = np.sqrt(np.einsum("mpc,mpc->pm", d, d))                      # (P, M − 1)
-        cum = np.zeros((p, dense.shape[0]))
+        cum = np.zeros((p, m))
         np.cumsum(seg, axis=1, out=cum[:, 1:])
         k = self.n_samples(float(cum[:, -1].max()))
-        tangent = (self._dbasis_free @ flat).reshape(-1, p, 3)
-        tangent += self._ddense_fixed[:, None, :]
         speed = np.sqrt(np.einsum("mpc,mpc->pm", tangent, tangent))      # (P, M) |C'(u)|
         u = curve.resample_parameters(self.u_dense, cum, k, speed=speed)
         points = curve.evaluate_curves_at(control, self.weights, u)
