@@ -119,6 +119,11 @@ def summarize_maps(maps: object) -> str:
              f"  in the box: {c.get('buildings', 0)} buildings ({c.get('sensitive_buildings', 0)} sensitive), "
              f"{c.get('obstacles', 0)} tall obstacles, {c.get('streets', 0)} streets, tallest {c.get('max_height', 0):.0f} m; "
              f"{c.get('towers', 0)} radio towers ({c.get('towers_inside', 0)} inside)"]
+    cr = meta.get("city_report", {})
+    if cr:
+        rules = ", ".join(f"{k} {v}" for k, v in cr.get("height_rules", {}).items())
+        lines.append(f"  city data: {cr.get('buildings', 0)} buildings (height rule: {rules}), "
+                     f"{cr.get('sensitive', 0)} sensitive; towers from {cr.get('tower_source', '?')}")
     for name, g in m.objectives.items():  # type: ignore[attr-defined]
         lines.append(f"  {name:6s} F̃ in [{float(g.data.min()):.3g}, {float(g.data.max()):.3g}] "
                      f"(shift {g.metadata.get('shift', 0):.3g})")
