@@ -150,7 +150,7 @@ def test_reduced_legs_pass_constraint_recheck_and_tolerance(maps: MapSet, path: 
     w = build.waypoints
     assert build.report.waypoint_count == len(w) - 1 < len(path) / 20  # few waypoints for 1000+ points
     for a, b in zip(w[1:-2], w[2:-1], strict=True):  # every leg but the vertical take-off and landing
-        s = _leg_samples(a, b)
+        s = _leg_samples(a, b, 0.05)
         assert (s[:, 2] >= Z_MIN - 1e-9).all()
         assert (s[:, 2] >= maps.height.sample(s) - 1e-9).all()
         assert (s[:, 2] <= maps.frame.size[2]).all()
@@ -275,9 +275,27 @@ def test_unreducible_path_says_where(maps: MapSet) -> None:
     around = city_path(cruise_z=55.0)  # at 55 m around the 80 m tower: fine
     straight = equidistant(np.array([[60, 60, 0], [60, 60, 55], [380, 340, 55], [380, 340, 0]], dtype=float))
     assert build_mission(around, maps=maps).report.waypoint_count > 2
-    with pytest.raises(PlanningError, match=r"full density: leg \d+→\d+ is inside a building \(height map [\d.]+ m\) "
-                                           r"at lat 48\.\d+, lon 2\.\d+, z 55\.0 m"):
+    with pytest.raises(PlanningError, match=r"25\.0 m inside a building \(height map 80\.0 m\) outside the vertical "
+                                           r".* at lat 48\.\d+, lon 2\.\d+, z 55\.0 m"):
         build_mission(straight, maps=maps)
+
+
+def _over_tower(z: float) -> np.ndarray:
+    return equidistant(np.array([[60, 200, 0], [60, 200, 50], [140, 200, z], [300, 200, z], [380, 200, 60],
+                                 [380, 200, 0]], dtype=float))
+
+
+def test_grazing_path_is_lifted_within_tolerance(maps: MapSet) -> None:
+    # 0.4 m inside the 80 m tower (a planner sample between two of its checks): raised, not refused
+    build = build_mission(_over_tower(79.6), maps=maps)
+    assert any("raised by up to 0.40 m" in w for w in build.report.warnings)
+    w = build.waypoints
+    for a, b in zip(w[1:-2], w[2:-1], strict=True):
+        s = _leg_samples(a, b, 0.1)
+        assert (s[:, 2] >= maps.height.sample(s) - 1e-9).all()
+    assert build.report.max_deviation <= DEFAULT.waypoint_tolerance
+    with pytest.raises(PlanningError, match=r"3\.0 m inside a building \(height map 80\.0 m\)"):
+        build_mission(_over_tower(77.0), maps=maps)
 
 
 def test_path_below_min_height_outside_vertical_legs(maps: MapSet) -> None:

@@ -1,5 +1,12 @@
 """Missions: the `MissionItem` type, its files (.plan, QGC WPL 110, GeoJSON) and the path → items builder."""
 
+from missionplanner.mission.builder import (
+    MissionBuild,
+    MissionReport,
+    build_mission,
+    check_rate_limits,
+    px4_feasibility,
+)
 from missionplanner.mission.files import (
     export_mission,
     read_geojson_file,
@@ -12,10 +19,19 @@ from missionplanner.mission.files import (
     write_waypoints_file,
 )
 from missionplanner.mission.items import MissionItem, MissionPlan
+from missionplanner.mission.profiles import PROFILES, VehicleProfile, vehicle_profile
 
 __all__ = [
+    "PROFILES",
+    "MissionBuild",
     "MissionItem",
     "MissionPlan",
+    "MissionReport",
+    "VehicleProfile",
+    "build_mission",
+    "check_rate_limits",
+    "px4_feasibility",
+    "vehicle_profile",
     "export_mission",
     "read_geojson_file",
     "read_mission_file",

@@ -7,11 +7,16 @@ to the minimum flight height, the cruise, a vertical descent over the goal) into
   altitude, cruise NAV_WAYPOINTs, a last waypoint straight above the goal and NAV_LAND / NAV_VTOL_LAND;
 * altitude relative to home (frame 3, the default; home is where the vehicle takes off, so the
   altitude is z − ``start_alt``) or AMSL (frame 0) given ``home_amsl``;
+* first every cruise point is raised, by at most the tolerance, to the floor its two adjacent legs
+  need (z_f,min — the curve only approaches its locked control points — and the height map under
+  those legs, sampled at every grid-line crossing: planner samples can sit a few dm inside a roof
+  edge); a deeper dip is a `PlanningError` saying where;
 * as few waypoints as possible: greedy farthest reach (galloping then binary search) along the dense
   path, accepting a straight leg only if every dense point it replaces lies within
   ``settings.waypoint_tolerance`` (3-D) **and** the leg itself, sampled every
-  ``settings.sample_spacing`` height-map cells, stays above the minimum flight height, above the
-  height map F_H (eq. 10, sampled bilinearly as the planner does) and under the ceiling;
+  ``settings.sample_spacing`` height-map cells and at every grid-line crossing, stays above the
+  minimum flight height, above the height map F_H (eq. 10, bilinear as the planner samples it) and
+  under the ceiling;
 * speeds within the profile: a sloped leg's vertical speed at the commanded ground speed is
   ``v · |dz| / horizontal length``; where that exceeds the climb or descent rate the leg gets a lower
   ground speed through DO_CHANGE_SPEED (speed type 1), and a leg that would need less than
@@ -179,6 +184,27 @@ def _allowed_speed(h: float, dz: float, profile: VehicleProfile) -> float:
     return min(profile.cruise_speed, _floor_speed(v))
 
 
+def leg_samples(a: NDArray[np.float64], b: NDArray[np.float64], *, spacing: float,
+                resolution: tuple[float, float]) -> NDArray[np.float64]:
+    """Points along each leg a[i]–b[i] (shapes (n, 3) → (n, L, 3)): every ``spacing`` m, where the leg
+    crosses a grid line of the 2-D maps (the kinks of the bilinear height map, so a roof edge between
+    two samples is not missed), and halfway between those (a bilinear cell can bulge inside)."""
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    d = b - a
+    n_lin = max(int(math.ceil(float(np.linalg.norm(d, axis=1).max(initial=0.0)) / spacing)), 1) + 1
+    parts = [np.broadcast_to(np.linspace(0.0, 1.0, n_lin), (len(a), n_lin))]
+    for axis, res in zip((0, 1), resolution, strict=True):
+        lo = np.minimum(a[:, axis], b[:, axis])
+        n_cross = int(np.ceil(float(np.abs(d[:, axis]).max(initial=0.0)) / res)) + 1
+        k = np.floor(lo / res)[:, None] + 1 + np.arange(n_cross)[None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (k * res - a[:, axis, None]) / d[:, axis, None]
+        parts.append(np.where(np.isfinite(t) & (t > 0) & (t < 1), t, 0.0))
+    t = np.sort(np.concatenate(parts, axis=1), axis=1)
+    t = np.concatenate([t, (t[:, 1:] + t[:, :-1]) / 2], axis=1)
+    return a[:, None, :] + t[..., None] * d[:, None, :]
+
+
 class _LegChecker:
     """The leg test of the waypoint reduction: deviation from the dense path, minimum height, height
     map, ceiling and the slowest speed, each vectorised over the leg's samples."""
@@ -191,8 +217,8 @@ class _LegChecker:
         self.profile, self.min_speed = profile, min_speed
 
     def samples(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-        n = max(int(math.ceil(float(np.linalg.norm(b - a)) / self.spacing)), 1) + 1
-        return a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+        s = leg_samples(a, b, spacing=self.spacing, resolution=self.maps.height.spec.resolution[:2])[0]
+        return s[np.argsort(np.linalg.norm(s - a, axis=1), kind="stable")]
 
     def straight(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> str | None:
         """Why the straight leg a–b breaks a map constraint (None if it does not)."""
@@ -238,6 +264,18 @@ def _vertical_column(path: NDArray[np.float64], *, tol: float, z_min: float, min
                 "plan with locked take-off/landing control points (paper III-D1)")
         top = max(top, z_min)
     return i, max(top, float(path[0, 2]) + min_climb)
+
+
+def _clearance_floor(pts: NDArray[np.float64], *, maps: Any, z_min: float, spacing: float
+                     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Per point, the lowest z at which both legs to its neighbours clear z_min and the height map
+    (sampled every ``spacing`` m along the legs, all legs in one call), and whether a building sets it."""
+    seg = leg_samples(pts[:-1], pts[1:], spacing=spacing, resolution=maps.height.spec.resolution[:2])
+    seg_top = maps.height.sample(seg).max(axis=1)
+    near = np.full(len(pts), -np.inf)
+    near[:-1] = seg_top
+    near[1:] = np.maximum(near[1:], seg_top)
+    return np.maximum(near, z_min), near > z_min
 
 
 def _reduce(checker: _LegChecker, frame: Any) -> tuple[list[NDArray[np.float64]], int]:
@@ -550,14 +588,20 @@ def build_mission(path: NDArray[np.floating], *, maps: Any, start_alt: float = 0
     pts = orig.copy()
     pts[0] = (p[0, 0], p[0, 1], z_up)
     pts[-1] = (p[-1, 0], p[-1, 1], z_down)
-    # the curve only approaches its locked control points: lift cruise points that dip under z_min by
-    # less than the tolerance, refuse the path if it goes deeper
-    deficit = z_min - pts[1:-1, 2]
-    if deficit.size and deficit.max() > tol:
-        k = int(np.argmax(deficit)) + 1
-        raise PlanningError(f"the path is {deficit.max():.1f} m below the minimum flight height {z_min:g} m "
-                            f"outside the vertical take-off/landing legs, at {_where(frame, orig[k])}")
-    pts[1:-1, 2] = np.maximum(pts[1:-1, 2], z_min)
+    # Lift, by at most the tolerance, every point to the floor its two adjacent legs need: z_min (the
+    # curve only approaches its locked control points) and the height map under those legs (samples a
+    # few dm inside a building edge between or at the planner's points). After that even the densest
+    # legs are valid; a deeper dip is refused.
+    floor, building = _clearance_floor(pts, maps=maps, z_min=z_min, spacing=spacing)
+    lift = floor - pts[:, 2]
+    if lift.max() > tol:
+        k = int(np.argmax(lift))
+        what = (f"inside a building (height map {floor[k]:.1f} m)" if building[k]
+                else f"below the minimum flight height {z_min:g} m")
+        raise PlanningError(f"the path is {lift[k]:.1f} m {what} outside the vertical take-off/landing legs, "
+                            f"more than the tolerance {tol:g} m, at {_where(frame, orig[k])}")
+    lifted = lift > 1e-9
+    pts[:, 2] = np.maximum(pts[:, 2], floor)
     over = p[:, 2] > ceiling + 1e-6
     if over.any():
         raise PlanningError(f"the path exceeds the ceiling {ceiling:g} m at {_where(frame, p[int(np.argmax(over))])}")
@@ -635,6 +679,9 @@ def build_mission(path: NDArray[np.floating], *, maps: Any, start_alt: float = 0
     if home_amsl is None:
         warnings.append("home altitude AMSL unknown: the plan's home altitude is written as 0 "
                         "(relative altitudes are unaffected)")
+    if lifted.any():
+        warnings.append(f"{int(lifted.sum())} path points raised by up to {float(lift.max()):.2f} m (within "
+                        f"the tolerance) so that every leg clears the minimum height and the height map")
     if deviation > tol + 1e-6:
         warnings.append(f"max deviation {deviation:.2f} m exceeds the tolerance {tol:g} m")
     report = MissionReport(
