@@ -326,8 +326,18 @@ def dense_parameters(n_control: int, weights: NDArray[np.floating], n_points: in
     if n_points < 2:
         raise InputError(f"dense_parameters: need at least 2 points, got {n_points}")
     fine_u = np.linspace(0.0, 1.0, max(1 << 17, 8 * n_points))
-    r = rational_basis(n_control, fine_u, w, degree=degree)
-    variation = np.abs(np.diff(r, axis=0)).sum(axis=1)                   # ≈ V(u) du per fine step
+    # Σ_i |ΔR_i| between neighbours from the degree + 1 live functions only (O(len(fine_u))).
+    span, vals = basis_functions(n_control, fine_u, degree=degree)
+    cols = span[:, None] - degree + np.arange(degree + 1)
+    r = vals * w[cols]
+    r /= r.sum(axis=1, keepdims=True)
+    shift = span[1:] - span[:-1]                                          # 0 or 1 on a fine grid
+    window = np.zeros((fine_u.size - 1, degree + 2))
+    window[:, :degree + 1] -= r[:-1]
+    rows = np.arange(fine_u.size - 1)
+    for j in range(degree + 1):
+        window[rows, shift + j] += r[1:, j]
+    variation = np.abs(window).sum(axis=1)                                # ≈ V(u) du per fine step
     log_v = np.log(variation + 1e-300)
     relative = np.abs(np.diff(log_v, prepend=log_v[0]))
     density = 0.5 * variation / variation.mean() + floor

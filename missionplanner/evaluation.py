@@ -13,10 +13,12 @@ into F (objectives, in `OBJECTIVES` order) and G (constraint violations, pymoo's
 5. every registered term (`objectives.registry`) on the batch: the grid maps are sampled
    together in one trilinear pass, the two constraint maps in one bilinear pass.
 
->>> import numpy as np
->>> from missionplanner.evaluation import PathEvaluator
->>> # ev = PathEvaluator(maps, start=np.array([10., 10, 0]), goal=np.array([900., 700, 0]), n_control=15)
->>> # F, G = ev.evaluate(X)        # X: (P, ev.n_var) within ev.xl, ev.xu
+Usage (``maps`` from `missionplanner.maps.load_or_build_maps`, points in the local frame)::
+
+    ev = PathEvaluator(maps, start=np.array([10.0, 10, 0]), goal=np.array([900.0, 700, 0]), n_control=15)
+    F, G = ev.evaluate(X)              # X: (P, ev.n_var) within ev.xl, ev.xu
+    F_soft = ev.penalised(F, G)        # eq. 8
+    ev.summary(X)["energy_wh"]         # and length, climb, descent, flight time per path
 """
 
 from __future__ import annotations
@@ -32,8 +34,8 @@ from numpy.typing import NDArray
 from . import curve
 from .errors import DataError, InputError
 from .grids import MapSet
-from .objectives import CONSTRAINTS, OBJECTIVES, registry
 from .objectives import energy as energy_mod
+from .objectives import registry
 from .objectives.line_integral import GridStack, line_integral, segment_lengths
 from .settings import DEFAULT, Settings
 
@@ -287,10 +289,11 @@ class PathEvaluator:
         """
         f = np.asarray(F, dtype=np.float64)
         g = np.asarray(G, dtype=np.float64)
-        if f.ndim != 2 or f.shape[1] != len(OBJECTIVES):
-            raise InputError(f"F must be (P, {len(OBJECTIVES)}), got shape {f.shape}")
-        if g.shape != (f.shape[0], len(CONSTRAINTS)):
-            raise InputError(f"G must be ({f.shape[0]}, {len(CONSTRAINTS)}), got shape {g.shape}")
+        n_f, n_g = len(registry.OBJECTIVE_TERMS), len(registry.CONSTRAINT_TERMS)
+        if f.ndim != 2 or f.shape[1] != n_f:
+            raise InputError(f"F must be (P, {n_f}), got shape {f.shape}")
+        if g.shape != (f.shape[0], n_g):
+            raise InputError(f"G must be ({f.shape[0]}, {n_g}), got shape {g.shape}")
         return f + self.settings.penalty_xi * np.clip(g, 0.0, None).sum(axis=1, keepdims=True)
 
     def summary(self, X: NDArray[np.floating]) -> dict[str, NDArray[np.float64]]:

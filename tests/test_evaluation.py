@@ -248,3 +248,16 @@ def test_map_set_without_an_objective_map_raises() -> None:
     del maps.objectives["radio"]
     with pytest.raises(DataError, match="radio"):
         PathEvaluator(maps, start=np.array([20.0, 20, 60]), goal=np.array([180.0, 20, 60]), n_control=5)
+
+
+def test_a_new_term_is_one_registry_row(monkeypatch: pytest.MonkeyPatch) -> None:
+    # A fifth objective (path length) and a fourth constraint (ceiling at 90 m) as rows only.
+    length = registry.Term("length", lambda b: b.components["length"], "m", "test")
+    ceiling = registry.Term("ceiling", lambda b: np.clip(b.points[..., 2] - 90.0, 0, None).sum(axis=1), "m", "test")
+    monkeypatch.setattr(registry, "OBJECTIVE_TERMS", registry.OBJECTIVE_TERMS + (length,))
+    monkeypatch.setattr(registry, "CONSTRAINT_TERMS", registry.CONSTRAINT_TERMS + (ceiling,))
+    ev = PathEvaluator(make_maps(), start=np.array([20.0, 20, 60]), goal=np.array([180.0, 20, 100]), n_control=5)
+    F, G = ev.evaluate(line_decision(ev, ev.start, ev.goal))
+    assert F.shape == (1, 5) and G.shape == (1, 4)
+    np.testing.assert_allclose(F[0, 4], np.hypot(160, 40), rtol=1e-9)
+    assert G[0, 3] > 0 and ev.penalised(F, G).shape == (1, 5)
