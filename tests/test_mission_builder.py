@@ -248,8 +248,8 @@ def test_px4_feasibility_flags(maps: MapSet, path: np.ndarray) -> None:
     flags = build.report.px4_flags
     # the paper's 1 m/s descent is slower than PX4's default MPC_Z_V_AUTO_DN 1.5 m/s
     assert any("MPC_Z_V_AUTO_DN" in f for f in flags) and not any("take-off" in f for f in flags)
-    assert not any("MPC_" in f for f in build_mission(path, maps=maps, firmware="px4", profile="px4").report.px4_flags
-                   if "MPC_LAND_SPEED" not in f and "MPC_TKO_SPEED" not in f)
+    # the px4 preset is PX4's own defaults: nothing to set
+    assert build_mission(path, maps=maps, firmware="px4", profile="px4").report.px4_flags == []
     plan = build.plan
     far_home = (plan.home[0] + 0.02, plan.home[1])  # the vehicle sits ~2.2 km away
     assert any("MIS_DIST_1WP" in f for f in px4_feasibility(plan, home=far_home))

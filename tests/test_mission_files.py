@@ -137,7 +137,8 @@ def test_geojson_round_trip_and_shape(tmp_path: Path, firmware: str) -> None:
     assert doc["type"] == "FeatureCollection"
     line = [f for f in doc["features"] if f["geometry"] and f["geometry"]["type"] == "LineString"]
     assert len(line) == 1 and all(len(c) == 3 for c in line[0]["geometry"]["coordinates"])
-    assert line[0]["geometry"]["coordinates"][0] == [LON, LAT, 50.123456789]  # GeoJSON is lon, lat
+    # GeoJSON is lon, lat; the line starts on the ground at home (relative altitude 0), then the take-off
+    assert line[0]["geometry"]["coordinates"][:2] == [[LON, LAT, 0.0], [LON, LAT, 50.123456789]]
     items = [f for f in doc["features"] if f["properties"].get("role") == "item"]
     assert len(items) == len(plan.mission) + len(plan.fence) + len(plan.rally)
     speed = next(f for f in items if f["properties"]["command"] == MAV_CMD.DO_CHANGE_SPEED)

@@ -46,6 +46,7 @@ from pyproj import Geod
 from scipy import ndimage
 
 from missionplanner.errors import InputError, PlanningError
+from missionplanner.grids import MapSet
 from missionplanner.mission.files import export_mission, fence_items, has_location, rally_items
 from missionplanner.mission.items import FIRMWARES, MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
 from missionplanner.mission.profiles import VehicleProfile, vehicle_profile
@@ -509,7 +510,7 @@ def _check_path(path: Any, frame: Any, start_alt: float) -> NDArray[np.float64]:
     return p
 
 
-def build_mission(path: NDArray[np.floating], *, maps: Any, start_alt: float = 0.0, vehicle: str = "copter",
+def build_mission(path: NDArray[np.floating], *, maps: MapSet, start_alt: float = 0.0, vehicle: str = "copter",
                   firmware: str = "ardupilot", profile: str | VehicleProfile = "paper",
                   home_amsl: float | None = None, altitude_frame: str = "relative",
                   settings: Settings = DEFAULT) -> MissionBuild:
@@ -634,7 +635,11 @@ def build_mission(path: NDArray[np.floating], *, maps: Any, start_alt: float = 0
         return MissionItem(seq=0, command=command, frame=mframe,
                            params=(0, 0, 0, nan, float(lat[k]), float(lon[k]), float(alt[k])))
 
-    items: list[MissionItem] = [nav(1, _TAKEOFF[vehicle])]  # take-off: over the start, to the column top
+    takeoff = nav(1, _TAKEOFF[vehicle])  # over the start, to the column top
+    if vehicle == "vtol":  # param2 VTOL_TRANSITION_HEADING_NEXT_WAYPOINT: transition towards the route
+        takeoff = MissionItem(seq=0, command=takeoff.command, frame=takeoff.frame,
+                              params=(0, 1, 0, nan, *takeoff.params[4:]))
+    items: list[MissionItem] = [takeoff]
     first = next((s for s in speeds if not math.isnan(s)), prof.cruise_speed)
     if firmware == "ardupilot":
         items += [_speed_item(0, SPEED_CLIMB, prof.climb_rate), _speed_item(0, SPEED_DESCENT, prof.descent_rate)]

@@ -262,6 +262,12 @@ def rally_items(points: list[tuple[float, float, float]]) -> list[MissionItem]:
 
 # --- QGroundControl .plan -----------------------------------------------------------------------
 
+def _global_altitude_mode(items: list[MissionItem]) -> int:
+    """QGroundControl's plan-wide AltMode: the items' common mode, else 0 (mixed)."""
+    modes = {_ALTITUDE_MODE.get(int(it.frame), 1) for it in items if has_location(it.command)}
+    return modes.pop() if len(modes) == 1 else (1 if not modes else 0)
+
+
 def plan_to_json(plan: MissionPlan, *, ground_station: str = "missionplanner") -> dict[str, Any]:
     """The .plan document of ``plan`` as a JSON-ready dict."""
     items = []
@@ -286,7 +292,7 @@ def plan_to_json(plan: MissionPlan, *, ground_station: str = "missionplanner") -
             "vehicleType": VEHICLE_TYPE[plan.vehicle],
             "cruiseSpeed": float(plan.cruise_speed),
             "hoverSpeed": float(plan.hover_speed),
-            "globalPlanAltitudeMode": 1,
+            "globalPlanAltitudeMode": _global_altitude_mode(plan.mission),
             "plannedHomePosition": [float(h) for h in home],
             "items": items,
         },
@@ -469,7 +475,12 @@ def _position(it: MissionItem) -> list[float] | None:
 def geojson_from_plan(plan: MissionPlan) -> dict[str, Any]:
     """The GeoJSON FeatureCollection of ``plan`` as a JSON-ready dict."""
     features: list[dict[str, Any]] = []
-    path = [p for p in (_position(it) for it in plan.mission) if p is not None and (p[0], p[1]) != (0, 0)]
+    located = [it for it in plan.mission if (p := _position(it)) is not None and (p[0], p[1]) != (0, 0)]
+    path = [_position(it) for it in located]
+    if path and plan.home is not None:
+        # the flight starts on the ground at home: show the vertical take-off leg too
+        ground = plan.home[2] if located[0].frame in (MAV_FRAME.GLOBAL, MAV_FRAME.GLOBAL_INT) else 0.0
+        path.insert(0, [plan.home[1], plan.home[0], ground])
     if len(path) >= 2:
         features.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": path},
                          "properties": {"role": "path"}})
