@@ -192,7 +192,7 @@ class PathEvaluator:
         """``(P, n_var)`` decision matrix → ``(P, n_control, 3)`` control points."""
         x = self._check_decision(X)
         out = np.broadcast_to(self._template, (x.shape[0],) + self._template.shape).copy()
-        out[:, self.free] = x.reshape(x.shape[0], -1, 3)
+        out[:, self.free] = x.reshape(x.shape[0], self.free.size, 3)
         return out
 
     def decision_vector(self, control: NDArray[np.floating]) -> NDArray[np.float64]:
@@ -204,7 +204,7 @@ class PathEvaluator:
             raise InputError(f"control points must be (P, {self.n_control}, 3), got shape {np.shape(control)}")
         if not np.isfinite(c).all():
             raise InputError("control points contain NaN or infinity")
-        return np.ascontiguousarray(c[:, self.free].reshape(c.shape[0], -1))
+        return np.ascontiguousarray(c[:, self.free].reshape(c.shape[0], self.n_var))
 
     # --- sampling ------------------------------------------------------------------------------
     def n_samples(self, length: float) -> int:
@@ -227,6 +227,8 @@ class PathEvaluator:
     def _sample(self, control: NDArray[np.float64]
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         p = control.shape[0]
+        if p == 0:
+            return control, np.zeros((0, 2)), np.zeros((0, 2, 3))
         free = control[:, self.free]                                       # (P, f, 3)
         flat = free.transpose(1, 0, 2).reshape(self.free.size, 3 * p)
         # einsum, not @: a multi-threaded BLAS spends 10-30x longer on this small product when the
@@ -246,7 +248,7 @@ class PathEvaluator:
         # Stations drift slightly off equal spacing where a dense interval is long or turns fast;
         # if that pushes a chord past the limit, take proportionally more samples (rarely needed).
         for _ in range(3):
-            worst = float(segment_lengths(points).max()) if k > 1 else 0.0
+            worst = float(segment_lengths(points).max())
             if worst <= self.spacing:
                 break
             k = int(math.ceil((k - 1) * worst / self.spacing * (1.0 + _LENGTH_MARGIN))) + 1

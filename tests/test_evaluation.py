@@ -261,3 +261,9 @@ def test_a_new_term_is_one_registry_row(monkeypatch: pytest.MonkeyPatch) -> None
     assert F.shape == (1, 5) and G.shape == (1, 4)
     np.testing.assert_allclose(F[0, 4], np.hypot(160, 40), rtol=1e-9)
     assert G[0, 3] > 0 and ev.penalised(F, G).shape == (1, 5)
+
+
+def test_empty_population_gives_empty_results() -> None:
+    ev = PathEvaluator(make_maps(), start=np.array([20.0, 20, 0]), goal=np.array([180.0, 20, 0]), n_control=7)
+    F, G = ev.evaluate(np.zeros((0, ev.n_var)))
+    assert F.shape == (0, 4) and G.shape == (0, 3) and ev.n_evaluations == 0
