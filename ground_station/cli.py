@@ -1,5 +1,6 @@
-"""``ground-station``: upload, download, clear and set the current item of missions over MAVLink, or run a
-simulated vehicle.
+"""``ground-station``: upload, download, clear and set the current item of missions over MAVLink, run a
+simulated vehicle, run the main job end to end (``run``: plan → mission → upload → fly → MCAP logs) and
+replay its logs (``replay``).
 
 Every subcommand has ``--help``, a progress bar on stderr (``--no-progress`` hides it), ``--json`` (one
 JSON object on stdout, also on failure) and the exit codes below, so scripts can tell failures apart.
@@ -23,7 +24,8 @@ EXIT_CODES = {
     0: "success",
     1: "other error",
     2: "bad command line or input (option, file name, empty mission)",
-    3: "mission file corrupt or not valid for its format",
+    3: "mission file or MCAP log corrupt or not valid for its format",
+    4: "planning failed (no seed path between start and goal, mission cannot be built)",
     9: "other MAVLink protocol error",
     10: "connection cannot be opened (bad connection string, port in use, no device)",
     11: "no vehicle heartbeat (vehicle off, wrong address or system id)",
@@ -137,9 +139,14 @@ def cmd_upload(args: argparse.Namespace) -> dict[str, Any]:
     from missionplanner.mission.files import read_mission_file
 
     path = Path(args.file)
-    if path.suffix.lower() not in (".plan", ".waypoints", ".txt"):
-        raise InputError(f"{path}: upload takes a .plan or .waypoints file")
-    plan = read_mission_file(path)
+    if path.suffix.lower() == ".mcap":  # re-upload the mission of a logged run (ground_station.replay)
+        from missionplanner.runlog import mission_plan_from_log
+
+        plan = mission_plan_from_log(path)
+    elif path.suffix.lower() not in (".plan", ".waypoints", ".txt"):
+        raise InputError(f"{path}: upload takes a .plan or .waypoints file, or a run log .mcap")
+    else:
+        plan = read_mission_file(path)
     types = _types(args.type)
     if not any(plan.items(t) for t in types):
         raise InputError(f"{path}: no {args.type} items to upload (to delete a mission use "
@@ -281,12 +288,12 @@ def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
 # --- parser -----------------------------------------------------------------------------------------
 
 def _parser_upload(sub: Any) -> None:
-    p = sub.add_parser("upload", help="upload a .plan or .waypoints file", epilog=_epilog(),
+    p = sub.add_parser("upload", help="upload a .plan or .waypoints file (or a run log's mission)", epilog=_epilog(),
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Upload a mission (and/or its fence and rally points) with the MAVLink "
                                    "mission protocol; items are numbered for the firmware the vehicle's "
                                    "heartbeat reports (ArduPilot: home at seq 0).")
-    p.add_argument("file", help="mission file (.plan, .waypoints)")
+    p.add_argument("file", help="mission file (.plan, .waypoints) or run log (.mcap, its chosen mission)")
     p.add_argument("--type", choices=[*TYPES, "all"], default="mission", help="what to upload (default mission)")
     p.add_argument("--verify", action="store_true", help="download again and compare after the upload")
     p.add_argument("--start", action="store_true", help="send MAV_CMD_MISSION_START after the upload")
@@ -361,7 +368,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ground-station", description=__doc__, epilog=_epilog(),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_parser_upload, _parser_download, _parser_clear, _parser_set_current, _parser_vehicle):
+    from ground_station import replay, run  # the main job and its replay (MCAP run logs)
+
+    for add in (_parser_upload, _parser_download, _parser_clear, _parser_set_current, _parser_vehicle,
+                run.add_parser, replay.add_parser):
         add(sub)
     return parser
 

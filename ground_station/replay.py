@@ -17,7 +17,6 @@ on it).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -30,13 +29,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from missionplanner.errors import DataError, InputError, MissionPlannerError
+from missionplanner.errors import DataError, InputError
 from missionplanner.geo import LocalFrame
 from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
 from missionplanner.runlog import FlightTrack, RunLog, mission_plan_from_log, read_flight_log, read_run_log
 
 __all__ = ["FlightComparison", "planned_polyline", "compare_flight", "summarize_run", "format_summary",
-           "plot_comparison", "export_mission", "mission_plan_from_log", "configure_parser", "run_replay", "main"]
+           "plot_comparison", "export_mission", "mission_plan_from_log", "add_parser", "configure_parser",
+           "cmd_replay", "main"]
 
 _TAKEOFF = {MAV_CMD.NAV_TAKEOFF, MAV_CMD.NAV_VTOL_TAKEOFF}
 _LAND = {MAV_CMD.NAV_LAND, MAV_CMD.NAV_VTOL_LAND}
@@ -334,12 +334,21 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
     parser.add_argument("--flight", metavar="FLIGHT.mcap", help="flight log to compare planned vs flown")
     parser.add_argument("--plot", metavar="FILE.png", help="with --flight: top view and altitude plot")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    parser.set_defaults(func=run_replay)
+    parser.set_defaults(func=cmd_replay)
     return parser
 
 
-def run_replay(args: argparse.Namespace) -> int:
-    """Run ``replay`` with parsed arguments; errors propagate as `MissionPlannerError`."""
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Register ``replay`` on the ``ground-station`` subcommands."""
+    return configure_parser(sub.add_parser(
+        "replay", help="summarise a run log, re-export its mission, compare planned vs flown",
+        description=__doc__.split("\n\n")[0] + " Re-upload a logged mission with `ground-station upload "
+                    "RUN.mcap --connect URL`.", formatter_class=argparse.RawDescriptionHelpFormatter))
+
+
+def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
+    """Run ``replay`` with parsed arguments: prints the text summary (unless ``--json``) and returns the
+    JSON-ready result; errors propagate as `MissionPlannerError`."""
     if args.plot and not args.flight:
         raise InputError("--plot needs --flight FLIGHT.mcap (it draws planned vs flown)")
     log = read_run_log(args.run)
@@ -357,25 +366,18 @@ def run_replay(args: argparse.Namespace) -> int:
         comparison, series = compare_flight(log.mission, track)
         if args.plot:
             files["plot"] = str(plot_comparison(series, args.plot, title=Path(args.run).name))
-    if args.json:
-        out = {**summary, "flight": None if comparison is None else asdict(comparison), "files": files}
-        print(json.dumps(out, allow_nan=False, default=str))
-    else:
+    if not args.json:
         print(format_summary(summary, comparison))
         for what, f in files.items():
             print(f"{what:<12} {f}")
-    return 0
+    return {**summary, "flight": None if comparison is None else asdict(comparison), "files": files}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m ground_station.replay RUN.mcap ...``"""
-    parser = configure_parser(argparse.ArgumentParser(prog="ground-station replay", description=__doc__.split("\n")[0]))
-    args = parser.parse_args(argv)
-    try:
-        return run_replay(args)
-    except MissionPlannerError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return exc.exit_code
+    """``python -m ground_station.replay RUN.mcap ...`` = ``ground-station replay RUN.mcap ...``"""
+    from ground_station.cli import main as cli_main
+
+    return cli_main(["replay", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -1,0 +1,419 @@
+"""The main job, end to end: plan → select → mission → upload with verify → fly → logs.
+
+``ground-station run`` plans on ``--city`` (default: the embedded Helsinki extract) between the given
+or default start and goal, selects a Pareto member (``--select``, default knee), builds the mission,
+uploads it with verify to ``--connect URL`` — or, without a URL, to a simulated vehicle it starts on
+UDP loopback, which then flies it — and writes the run log (``sim_logs/runs/``), the flight log
+(``sim_logs/flights/``) and a picture of the chosen path. ``--dry-run`` stops before the upload.
+
+A real vehicle (``--connect``) only receives and verifies the mission: the job never arms or starts
+a real aircraft. Every MAVLink frame of the ground-station end is logged in the run log (``/mavlink``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from missionplanner.errors import InputError, MissionPlannerError
+from missionplanner.objectives import OBJECTIVES
+from missionplanner.runlog import (
+    FLIGHTS_DIR,
+    RUNS_DIR,
+    RunLogWriter,
+    default_run_log_path,
+    read_flight_log,
+)
+from missionplanner.settings import DEFAULT, Settings
+
+__all__ = ["JobResult", "run_job", "format_job", "add_parser", "configure_parser", "cmd_run", "main"]
+
+# Simulated seconds per real second of the simulated flight: a 5-minute city flight takes 3 s.
+DEFAULT_TIME_SCALE = 100.0
+
+
+@dataclass
+class JobResult:
+    """What `run_job` did.
+
+    Attributes
+    ----------
+    scenario
+        Name of the start/goal pair (or "custom").
+    start, goal
+        (lat, lon, alt above ground).
+    selected, method
+        Index into the Pareto set and the selection rule.
+    objectives
+        The chosen path's objective values by name (energy in J), plus ``energy_wh``, ``length_m``,
+        ``flight_time_s``.
+    pareto_size, feasible
+        Members of the Pareto set and how many are feasible.
+    waypoints, items
+        Positional waypoints and all mission items of the mission.
+    upload
+        Per mission type, the transfer reports (None on ``dry_run``); ``verified`` tells if the
+        download after the upload matched.
+    flight
+        The planned-vs-flown comparison of the simulated flight (`FlightComparison` as a dict), or None.
+    files
+        ``run_log``, ``flight_log``, ``picture``.
+    timings
+        Wall seconds per stage.
+    warnings
+        The mission builder's warnings.
+    """
+
+    scenario: str
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    selected: int
+    method: str
+    objectives: dict[str, float]
+    pareto_size: int
+    feasible: int
+    waypoints: int
+    items: int
+    upload: dict[str, Any] | None = None
+    verified: bool = False
+    flight: dict[str, Any] | None = None
+    files: dict[str, str | None] = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _log_plan_result(log: RunLogWriter, result: Any) -> None:
+    log.log_seeds({s.objective: s.nodes for s in result.seeds})
+    log.log_pareto(control_points=result.control, paths=result.points, F=result.F, G=result.G,
+                   feasible=result.feasible, objectives=OBJECTIVES, n_p=result.n_control,
+                   weights=[result.weights] * len(result.F))
+
+
+def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settings: Settings,
+                    time_scale: float, flight_log: Path, say: Callable[[str], None]
+                    ) -> tuple[dict[str, Any], Path | None]:
+    """Upload with verify (and fly, on the simulated vehicle). Returns the transfer reports and the
+    flight log path (None for a real vehicle)."""
+    from ground_station.flight import FlightProfile
+    from ground_station.link import open_link
+    from ground_station.protocol import MissionClient
+    from ground_station.vehicle import SimVehicle
+
+    vehicle = None
+    vehicle_link = None
+    done = threading.Event()
+    written: list[Path | None] = []
+    if connect is None:
+        port = _free_udp_port()
+        vehicle_link = open_link(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
+        home = plan.home if plan.home is not None else None
+        profile = FlightProfile(cruise_speed=plan.cruise_speed, climb_speed=settings.climb_speed,
+                                descent_speed=settings.descent_speed)
+
+        def ended(p: Path | None) -> None:
+            written.append(p)
+            done.set()
+
+        vehicle = SimVehicle(vehicle_link, firmware=plan.firmware, settings=settings, home=home,
+                             profile=profile, time_scale=time_scale, log=flight_log, on_flight_end=ended)
+        vehicle.start()
+        connect = f"udpout:127.0.0.1:{port}"
+        say(f"simulated {plan.firmware} vehicle on udp 127.0.0.1:{port}")
+    link = open_link(connect)
+    link.add_tap(lambda direction, raw, t: log.log_mavlink(raw, direction, t))
+    try:
+        client = MissionClient(link, settings=settings)
+        info = client.wait_heartbeat()
+        say(f"vehicle {info.system}/{info.component} ({info.firmware}) heard")
+        reports = client.upload_plan(plan, verify=True)
+        out = {str(k): r.as_dict() for k, r in reports.items()}
+        say("uploaded and verified: " + ", ".join(f"{r['mission_type_name']} {r['count']} items in "
+                                                 f"{r['seconds']:.2f} s" for r in out.values()))
+        if vehicle is None:
+            return out, None
+        client.start_mission()
+        # the flight's simulated length is unknown here: wait while the vehicle still reports progress
+        limit = time.monotonic() + max(60.0, 3 * 3600.0 / time_scale)
+        while not done.is_set():
+            link.recv(timeout=0.05)  # keeps the telemetry flowing into the log
+            if time.monotonic() > limit:
+                raise MissionPlannerError(f"the simulated flight did not end within {limit:.0f} s")
+        return out, written[0] if written else None
+    finally:
+        link.close()
+        if vehicle is not None:
+            vehicle.stop()
+        if vehicle_link is not None:
+            vehicle_link.close()
+
+
+def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | None = None,
+            goal: str | Sequence[float] | None = None, bbox: Sequence[float] | None = None,
+            towers: Path | None = None, select: str = "knee", algorithm: str | None = None,
+            evaluations: int | None = None, population: int | None = None, seed: int | None = None,
+            top: float | None = None, resolution: Sequence[float] | None = None, standard: bool = False, vehicle: str = "copter", firmware: str = "ardupilot", profile: str = "paper",
+            connect: str | None = None, dry_run: bool = False, time_scale: float = DEFAULT_TIME_SCALE,
+            run_log: str | Path | None = None, flight_log: str | Path | None = None,
+            picture: str | Path | None = None, runs_dir: str | Path = RUNS_DIR,
+            flights_dir: str | Path = FLIGHTS_DIR, cache_dir: str | Path = Path("maps/cache"),
+            settings: Settings = DEFAULT, progress: bool = False,
+            say: Callable[[str], None] = lambda _msg: None) -> JobResult:
+    """Plan, select, build, upload (with verify), fly on the simulated vehicle, log; see the module doc.
+
+    Parameters
+    ----------
+    city
+        ``helsinki`` (embedded), an ``.osm``/``.pbf`` file or ``place:NAME``.
+    start, goal
+        ``"LAT,LON[,ALT]"`` (or tuples); both None = the city's default pair.
+    select
+        ``knee``, ``weights:risk=2,...`` or ``index:K``.
+    algorithm, evaluations, population, seed, top, resolution
+        Override the settings' planner and map values.
+    vehicle, firmware, profile
+        Mission builder options.
+    connect
+        A pymavlink connection string of a real vehicle (upload and verify only); None = the simulated
+        vehicle on UDP loopback, which flies the mission.
+    dry_run
+        Stop after the run log is written (no upload).
+    time_scale
+        Simulated seconds per wall second of the simulated flight.
+    run_log, flight_log, picture
+        Output files; defaults under ``runs_dir`` / ``flights_dir`` named by UTC time and scenario.
+    say
+        Called with one line per stage (the CLI prints them).
+
+    Raises
+    ------
+    MissionPlannerError
+        Any failure (bad input, data, planning, link, protocol), with its own exit code. The run log
+        is still written, with status "failed" and the error.
+    """
+    from ground_station.replay import compare_flight
+    from missionplanner.maps import load_or_build_maps, settings_with
+    from missionplanner.mission.builder import build_mission
+    from missionplanner.planner import ALGORITHMS, plan_path, plot_plan
+    from missionplanner.scenario import resolve_endpoints
+    from missionplanner.selection import parse_selection
+    from missionplanner.selection import select as choose
+
+    # cheap checks first: nothing is loaded or planned for a typo
+    if not (time_scale > 0 and np.isfinite(time_scale)):
+        raise InputError(f"--time-scale {time_scale}: must be a positive number")
+    rule = parse_selection(select)
+    changes: dict[str, Any] = {}
+    if algorithm is not None:
+        changes["algorithm"] = str(algorithm).lower().replace("-", "").replace("_", "")
+        if changes["algorithm"] not in ALGORITHMS:
+            raise InputError(f"--algorithm {algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
+    if evaluations is not None:
+        if evaluations < 1:
+            raise InputError(f"--evaluations {evaluations}: the budget must be at least 1 evaluation")
+        changes["evaluations"] = int(evaluations)
+    if population is not None:
+        if population < 2:
+            raise InputError(f"--population {population}: need at least 2 paths")
+        changes["population"] = int(population)
+    if seed is not None:
+        changes["random_seed"] = int(seed)
+    if top is not None:
+        if not top > 0:
+            raise InputError(f"--top {top}: the box height must be a positive number of metres")
+        changes["top"] = float(top)
+    if resolution is not None:
+        changes["resolution"] = tuple(float(r) for r in resolution)
+    for what, f, suffix in (("--run-log", run_log, ".mcap"), ("--flight-log", flight_log, ".mcap"),
+                            ("--plot", picture, ".png")):
+        if f is not None and Path(f).suffix.lower() != suffix:
+            raise InputError(f"{what} {f}: expected a {suffix} file name")
+    settings = settings_with(settings, **changes) if changes else settings
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    maps = load_or_build_maps(city, bbox=bbox, towers=towers, settings=settings, cache_dir=Path(cache_dir),
+                              progress=progress)
+    timings["maps"] = time.perf_counter() - t0
+    say(f"maps {maps.spec.shape[0]}×{maps.spec.shape[1]}×{maps.spec.shape[2]} nodes "
+        f"({maps.metadata.get('cache', 'built')}) in {timings['maps']:.1f} s")
+    ends = resolve_endpoints(maps, start=start, goal=goal, city=city)
+    name = ends.name or "custom"
+    stamp_path = default_run_log_path(name, root=runs_dir)
+    run_path = Path(run_log) if run_log is not None else stamp_path
+    flight_path = Path(flight_log) if flight_log is not None else Path(flights_dir) / stamp_path.name
+    picture_path = Path(picture) if picture is not None else run_path.with_suffix(".png")
+    with RunLogWriter(run_path, frame=maps.frame) as log:
+        log.log_settings(settings, city=str(city), start=ends.start_geodetic, goal=ends.goal_geodetic,
+                         algorithm=settings.algorithm, seed=settings.random_seed, bbox=bbox, name=name,
+                         select=str(rule), standard=standard, vehicle=vehicle, firmware=firmware, profile=profile,
+                         connect=connect, dry_run=dry_run)
+        log.log_maps(maps)
+        t1 = time.perf_counter()
+
+        def generation(h: dict[str, Any]) -> None:
+            feas = h.get("feasible")
+            log.log_generation(int(h["generation"]), int(h["evaluations"]), h["F"],
+                               n_feasible=None if feas is None else int(np.count_nonzero(feas)),
+                               niched=h.get("niched"))
+
+        result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, standard=standard,
+                           progress=progress, callback=generation)
+        timings["plan"] = time.perf_counter() - t1
+        _log_plan_result(log, result)
+        index = choose(result.F, rule, feasible=result.feasible)
+        log.log_selection(method=rule.kind, index=index,
+                          weights=None if rule.weights is None else dict(zip(OBJECTIVES, rule.weights, strict=True)))
+        say(f"planned {len(result)} Pareto paths ({int(result.feasible.sum())} feasible) with "
+            f"{result.evaluations} evaluations in {timings['plan']:.1f} s; chosen #{index} ({rule})")
+        t2 = time.perf_counter()
+        build = build_mission(result.points[index], maps=maps, start_alt=float(ends.start[2]), vehicle=vehicle,
+                              firmware=firmware, profile=profile, settings=settings)
+        timings["mission"] = time.perf_counter() - t2
+        plan = build.plan
+        log.log_mission(plan)
+        rep = build.report
+        say(f"mission: {rep.waypoint_count} waypoints, {rep.item_count} items, max deviation "
+            f"{rep.max_deviation:.2f} m" + "".join(f"\n  warning: {w}" for w in rep.warnings))
+        objectives = {n: float(v) for n, v in zip(OBJECTIVES, result.F[index], strict=True)}
+        for key in ("energy_wh", "length_m", "flight_time_s"):
+            if key in result.summary:
+                objectives[key] = float(result.summary[key][index])
+        job = JobResult(scenario=name, start=tuple(ends.start_geodetic), goal=tuple(ends.goal_geodetic),
+                        selected=int(index), method=str(rule), objectives=objectives, pareto_size=len(result),
+                        feasible=int(result.feasible.sum()), waypoints=rep.waypoint_count, items=rep.item_count,
+                        timings=timings, warnings=list(rep.warnings))
+        job.files["picture"] = str(plot_plan(result, maps, picture_path, selected=index,
+                                             title=f"{Path(str(city)).stem}: {name}, chosen #{index} ({rule})"))
+        if not dry_run:
+            t3 = time.perf_counter()
+            upload, flown = _upload_and_fly(plan, log=log, connect=connect, settings=settings,
+                                            time_scale=time_scale, flight_log=flight_path, say=say)
+            timings["upload_fly"] = time.perf_counter() - t3
+            job.upload, job.verified = upload, True
+            if flown is not None:
+                job.files["flight_log"] = str(flown)
+                comparison, _ = compare_flight(plan, read_flight_log(flown))
+                job.flight = asdict(comparison)
+                say(f"flown in {comparison.duration:.0f} s simulated: max cross-track "
+                    f"{comparison.max_cross_track:.2f} m, max altitude error {comparison.max_alt_error:.2f} m, "
+                    f"{comparison.waypoints_reached}/{comparison.waypoints_planned} waypoints reached")
+    job.files["run_log"] = str(log.path)
+    timings["total"] = time.perf_counter() - t0
+    return job
+
+
+# --- CLI -----------------------------------------------------------------------------------------
+
+
+def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the ``run`` options to a (sub)parser."""
+    p.add_argument("--city", default="helsinki", metavar="helsinki|FILE|place:NAME",
+                   help="city: 'helsinki' (embedded sample, default), an .osm/.pbf file, or place:NAME (online)")
+    p.add_argument("--start", metavar="LAT,LON[,ALT]", help="take-off point, ALT m above ground (default: the "
+                                                           "city's default pair)")
+    p.add_argument("--goal", metavar="LAT,LON[,ALT]", help="landing point")
+    p.add_argument("--bbox", metavar="W,S,E,N", help="planning box in degrees (default: the data's extent)")
+    p.add_argument("--top", type=float, metavar="M", help=f"box height in metres (default {DEFAULT.top:g})")
+    p.add_argument("--resolution", metavar="X,Y,Z",
+                   help="map cell size in metres (default " + ",".join(f"{r:g}" for r in DEFAULT.resolution) + ")")
+    p.add_argument("--towers", type=Path, metavar="CSV", help="OpenCelliD CSV of radio towers")
+    p.add_argument("--cache-dir", type=Path, default=Path("maps/cache"), help="map cache (default %(default)s)")
+    p.add_argument("--select", default="knee", metavar="knee|weights:NAME=W,...|index:K",
+                   help="which Pareto path to fly (default knee)")
+    p.add_argument("--algorithm", metavar="nsga3|rvea|smsemoa", help=f"default {DEFAULT.algorithm}")
+    p.add_argument("--evaluations", type=int, metavar="N", help=f"evaluation budget (default {DEFAULT.evaluations})")
+    p.add_argument("--population", type=int, metavar="N", help=f"population (default {DEFAULT.population})")
+    p.add_argument("--seed", type=int, metavar="N", help=f"random seed (default {DEFAULT.random_seed})")
+    p.add_argument("--standard", action="store_true", help="the paper's baseline: no seeds, straight initial paths")
+    p.add_argument("--vehicle", choices=("copter", "vtol"), default="copter")
+    p.add_argument("--firmware", choices=("ardupilot", "px4"), default="ardupilot")
+    p.add_argument("--profile", default="paper", metavar="paper|arducopter|px4", help="speed/climb/descent preset")
+    p.add_argument("--connect", metavar="URL",
+                   help="a real vehicle (udpin:/udpout:/tcp:/serial): upload and verify only, never started; "
+                        "default: a simulated vehicle on UDP loopback that also flies the mission")
+    p.add_argument("--dry-run", action="store_true", help="stop before the upload (plan, mission, run log, picture)")
+    p.add_argument("--time-scale", type=float, default=DEFAULT_TIME_SCALE, metavar="X",
+                   help="simulated flight speed-up (default %(default)g)")
+    p.add_argument("--run-log", type=Path, metavar="FILE.mcap", help="default sim_logs/runs/<UTC>_<scenario>.mcap")
+    p.add_argument("--flight-log", type=Path, metavar="FILE.mcap", help="default sim_logs/flights/<same name>")
+    p.add_argument("--plot", type=Path, metavar="FILE.png", help="picture of the run (default: beside the run log)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout instead of text")
+    p.add_argument("--no-progress", "--quiet", dest="no_progress", action="store_true",
+                   help="no progress bar or stage lines on stderr")
+    p.set_defaults(func=cmd_run)
+    return p
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Register ``run`` on the ``ground-station`` subcommands."""
+    return configure_parser(sub.add_parser(
+        "run", help="the main job: plan, select, build the mission, upload with verify, fly, log",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter))
+
+
+def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
+    """Run ``ground-station run`` with parsed arguments: prints the summary (unless ``--json``) and
+    returns the JSON-ready result; errors propagate as `MissionPlannerError`."""
+    from missionplanner.cli import parse_bbox, parse_resolution
+
+    bbox = parse_bbox(args.bbox) if args.bbox else None
+    resolution = parse_resolution(args.resolution) if args.resolution else None
+    quiet = args.no_progress or args.json
+    say = (lambda _m: None) if quiet else (lambda m: print(m, file=sys.stderr))
+    job = run_job(city=args.city, start=args.start, goal=args.goal, bbox=bbox, towers=args.towers,
+                  select=args.select, algorithm=args.algorithm, evaluations=args.evaluations,
+                  population=args.population, seed=args.seed, top=args.top, resolution=resolution,
+                  standard=args.standard, vehicle=args.vehicle, firmware=args.firmware, profile=args.profile,
+                  connect=args.connect, dry_run=args.dry_run, time_scale=args.time_scale, run_log=args.run_log,
+                  flight_log=args.flight_log, picture=args.plot, cache_dir=args.cache_dir, progress=not quiet,
+                  say=say)
+    if not args.json:
+        print(format_job(job))
+    return job.as_dict()
+
+
+def format_job(job: JobResult) -> str:
+    """The job's summary: chosen path's objectives, waypoint count, upload, flight, files written."""
+    o = job.objectives
+    lines = [f"scenario   {job.scenario}: {job.start[0]:.6f},{job.start[1]:.6f} → {job.goal[0]:.6f},{job.goal[1]:.6f}",
+             f"chosen     #{job.selected} of {job.pareto_size} Pareto paths ({job.feasible} feasible) by {job.method}",
+             "objectives " + ", ".join(f"{n} {o[n]:.5g}" for n in OBJECTIVES)
+             + (f"; {o['energy_wh']:.2f} Wh, {o['length_m']:.0f} m, {o['flight_time_s']:.0f} s"
+                if "energy_wh" in o else ""),
+             f"mission    {job.waypoints} waypoints, {job.items} items"
+             + (", not uploaded (dry run)" if job.upload is None else ", uploaded and verified")]
+    if job.flight is not None:
+        f = job.flight
+        lines.append(f"flight     {f['duration']:.0f} s simulated, max cross-track {f['max_cross_track']:.2f} m, "
+                     f"max altitude error {f['max_alt_error']:.2f} m, {f['waypoints_reached']}/"
+                     f"{f['waypoints_planned']} waypoints reached")
+    lines += [f"{key:<10} {value}" for key, value in job.files.items() if value]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m ground_station.run ...`` = ``ground-station run ...``"""
+    from ground_station.cli import main as cli_main
+
+    return cli_main(["run", *(sys.argv[1:] if argv is None else argv)])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

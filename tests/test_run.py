@@ -1,0 +1,144 @@
+"""The main job end to end on a small box of the embedded Helsinki city: plan → select → mission →
+upload with verify to the simulated vehicle on UDP loopback → fly → run and flight logs; replay's
+re-export and re-upload of the logged mission."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import socket
+import time
+
+import pytest
+
+from ground_station import cli
+from ground_station.link import open_link
+from ground_station.protocol import HeartbeatTimeout
+from ground_station.run import run_job
+from ground_station.vehicle import SimVehicle
+from missionplanner import runlog
+from missionplanner.errors import InputError
+from missionplanner.mission.files import read_mission_file
+from missionplanner.runlog import read_flight_log, read_run_log
+from missionplanner.settings import DEFAULT
+
+# ~500 × 900 m around the city's default pair, small budget: the pipeline, not the optimiser, is tested
+SMALL = dict(city="helsinki", bbox=(24.945, 60.169, 24.954, 60.177), evaluations=300, population=20, seed=3)
+
+pytestmark = pytest.mark.slow
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def job(tmp_path_factory: pytest.TempPathFactory):
+    root = tmp_path_factory.mktemp("job")
+    lines: list[str] = []
+    result = run_job(**SMALL, time_scale=400.0, runs_dir=root / "runs", flights_dir=root / "flights",
+                     cache_dir=root / "cache", say=lines.append)
+    return result, root, lines
+
+
+def test_job_plans_uploads_flies_and_logs(job):
+    result, root, lines = job
+    assert result.scenario == "north-to-south-east" and result.method == "knee"
+    assert result.verified and set(result.upload) == {"0", "1", "2"}
+    assert result.pareto_size >= 2 and 0 <= result.selected < result.pareto_size
+    assert result.waypoints >= 2 and result.items > result.waypoints
+    assert set(result.objectives) >= {"risk", "radio", "energy", "noise", "energy_wh"}
+    files = {k: root / "x" if v is None else v for k, v in result.files.items()}
+    assert files["run_log"].startswith(str(root / "runs")) and files["run_log"].endswith("_north-to-south-east.mcap")
+    assert files["flight_log"].startswith(str(root / "flights"))
+    assert files["picture"].endswith(".png")
+    flight = result.flight
+    assert flight["waypoints_reached"] == flight["waypoints_planned"] == result.waypoints
+    assert flight["max_cross_track"] < 0.5 and flight["max_alt_error"] < 0.5
+    assert any("uploaded and verified" in line for line in lines)
+
+
+def test_run_log_of_the_job_is_complete_and_valid(job):
+    result, root, _ = job
+    path = result.files["run_log"]
+    assert list(runlog.iter_schema_violations(path)) == []
+    log = read_run_log(path)
+    assert log.status["status"] == "ok"
+    for topic in ("/run/settings", "/run/maps", "/run/seeds", "/run/generations", "/run/pareto", "/run/selection",
+                  "/run/mission", "/mavlink", "/geo/pareto", "/geo/chosen", "/geo/fence", "/scene/paths", "/tf"):
+        assert log.topics.get(topic, 0) > 0, topic
+    assert log.scenario["city"] == "helsinki" and log.scenario["seed"] == 3
+    assert log.settings["evaluations"] == 300
+    assert log.chosen_index == result.selected
+    assert list(log.chosen_objectives.values()) == pytest.approx([result.objectives[n] for n in
+                                                                   ("risk", "radio", "energy", "noise")])
+    assert log.generations[-1]["evaluations"] <= 300 and len(log.generations) >= 2
+    directions = {f.direction for f in log.mavlink}
+    names = {f.msg for f in log.mavlink}
+    assert directions == {"tx", "rx"} and {"MISSION_COUNT", "MISSION_ACK", "HEARTBEAT"} <= names
+    track = read_flight_log(result.files["flight_log"])
+    assert track.home is not None and track.duration > 0
+
+
+def test_logged_mission_equals_the_exported_one_and_reuploads_with_verify(job, tmp_path):
+    result, _, _ = job
+    run_path = result.files["run_log"]
+    plan = read_run_log(run_path).mission
+    exported = tmp_path / "again.plan"
+    assert cli.main(["replay", run_path, "--export", str(exported), "--json"]) == 0
+    assert read_mission_file(exported) == plan
+    port = _free_port()
+    vehicle_link = open_link(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
+    vehicle = SimVehicle(vehicle_link, firmware="px4", home=plan.home, log=False).start()
+    try:
+        code = cli.main(["upload", run_path, "--connect", f"udpout:127.0.0.1:{port}", "--type", "all",
+                         "--verify", "--no-progress", "--json"])
+    finally:
+        vehicle.stop()
+        vehicle_link.close()
+    assert code == 0
+    stored = vehicle.stored(0)
+    px4 = dataclasses.replace(plan, firmware="px4").wire_items(0)  # the vehicle's numbering: seq 0 = first item
+    assert [(i.command, i.x_int, i.y_int) for i in stored] == [(i.command, i.x_int, i.y_int) for i in px4]
+    assert len(vehicle.stored(1)) == len(plan.fence) and len(vehicle.stored(2)) == len(plan.rally)
+
+
+def test_dry_run_stops_before_upload(tmp_path, capsys):
+    code = cli.main(["run", "--bbox", "24.945,60.169,24.954,60.177", "--evaluations", "100", "--population", "10",
+                     "--cache-dir", str(tmp_path / "cache"), "--run-log", str(tmp_path / "dry.mcap"),
+                     "--dry-run", "--no-progress"])
+    out = capsys.readouterr().out
+    assert code == 0 and "not uploaded (dry run)" in out and "flight_log" not in out
+    log = read_run_log(tmp_path / "dry.mcap")
+    assert log.mission is not None and log.mavlink == [] and log.scenario["dry_run"] is True
+    assert (tmp_path / "dry.png").stat().st_size > 0
+
+
+def test_bad_input_fails_early_without_a_log(tmp_path, capsys):
+    base = ["run", "--cache-dir", str(tmp_path / "cache"), "--run-log", str(tmp_path / "r.mcap"), "--no-progress"]
+    assert cli.main([*base, "--select", "best"]) == 2
+    assert "unknown selection" in capsys.readouterr().err
+    assert cli.main([*base, "--time-scale", "0"]) == 2
+    assert cli.main([*base, "--algorithm", "ga"]) == 2
+    assert cli.main([*base, "--evaluations", "0"]) == 2
+    assert cli.main([*base, "--plot", str(tmp_path / "p.jpg")]) == 2
+    assert cli.main([*base, "--bbox", "24.945,60.169,24.954,60.177", "--start", "60.0,24.0", "--goal", "60.17,24.95"]) == 2
+    assert "outside the planning box" in capsys.readouterr().err
+    assert not (tmp_path / "r.mcap").exists() and not list(tmp_path.glob("*.part"))
+    with pytest.raises(InputError):
+        run_job(city="helsinki", select="knee", time_scale=-1)
+
+
+def test_no_vehicle_fails_clearly_and_the_log_says_so(tmp_path):
+    settings = DEFAULT.replace(heartbeat_timeout=0.3)
+    t0 = time.monotonic()
+    with pytest.raises(HeartbeatTimeout):
+        run_job(**{**SMALL, "evaluations": 100, "population": 10}, connect=f"udpout:127.0.0.1:{_free_port()}",
+                settings=settings, run_log=tmp_path / "r.mcap", cache_dir=tmp_path / "cache")
+    assert time.monotonic() - t0 < 60
+    log = read_run_log(tmp_path / "r.mcap")
+    assert log.status["status"] == "failed" and "heartbeat" in log.status["error"]
+    assert log.mission is not None  # everything up to the upload is kept
+    assert json.loads(json.dumps(log.scenario))["connect"].startswith("udpout:")
