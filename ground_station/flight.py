@@ -205,9 +205,10 @@ class Flight:
         self._advance_to_nav()
 
     # --- kinematics ------------------------------------------------------------------------------
-    def _record(self, ve: float, vn: float, vu: float) -> None:
+    def _record(self, ve: float, vn: float, vu: float, t: float | None = None) -> None:
         lat, lon = self.enu.to_latlon(self.e, self.n)
-        self.track.append(TrackPoint(self.t, lat, lon, self.home[2] + self.u, self.u, ve, vn, vu, self.current))
+        self.track.append(TrackPoint(self.t if t is None else t, lat, lon, self.home[2] + self.u, self.u,
+                                     ve, vn, vu, self.current))
 
     def step(self, dt: float) -> list[tuple[str, int]]:
         """Fly ``dt`` seconds; returns the events ("reached", seq) and ("current", seq) that happened."""
@@ -233,6 +234,8 @@ class Flight:
                     ve, vn, vu = de / need, dn / need, du / need
                 self.e, self.n, self.u = te, tn, tu
                 left -= need
+                if left > 1e-9:  # the exact corner, so the track shows every waypoint it passed
+                    self._record(ve, vn, vu, t=self.t + dt - left)
                 self._targets.pop(0)
                 if not self._targets:
                     if self._pending_hold > 0:

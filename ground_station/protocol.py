@@ -532,12 +532,13 @@ class MissionClient:
                 continue
             if msg.mission_type != mtype:
                 continue
-            last_heard = time.monotonic()
-            silent_periods = 0
             if msg.get_type() in REQUEST_TYPES:
                 seq = int(msg.seq)
                 if seq >= count:
                     continue  # a request beyond our count is stale (an earlier transfer); ignore it
+                # only requests count as the vehicle going on: a stream of NACKs must still end the transfer
+                last_heard = time.monotonic()
+                silent_periods = 0
                 nacked_sequence = False
                 report.requests += 1
                 if seq in served:

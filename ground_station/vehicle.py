@@ -168,6 +168,7 @@ class SimVehicle:
         self.upload: _Upload | None = None
         self._last_upload: tuple[int, int, tuple[int, int], int] | None = None  # type, count, partner, result
         self.flight: Flight | None = None
+        self.last_flight: Flight | None = None
         self.flight_logs: list[Path] = []
         self.reached: list[int] = []
         self.counts: dict[str, int] = {}
@@ -453,6 +454,7 @@ class SimVehicle:
             self._position()
         if f.done:
             path = self._write_track(f)
+            self.last_flight = f
             self.flight = None
             self._mission_current()
             if self.on_flight_end is not None:
