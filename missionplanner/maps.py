@@ -442,7 +442,7 @@ def plot_maps(maps: MapSet, path: str | Path, *, altitude: float | None = None) 
     ax.set_title("buildings and towers in the box")
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
-    ax.legend(loc="upper right")
+    ax.legend(loc="best", fontsize=8, framealpha=0.8)
     fig.suptitle(f"{maps.metadata.get('city', '')}: {lx:.0f} × {ly:.0f} × {spec.extent[2]:.0f} m, "
                  f"cells {' × '.join(f'{r:g}' for r in spec.resolution)} m   (© OpenStreetMap contributors)")
     buf = io.BytesIO()
