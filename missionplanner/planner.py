@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from missionplanner.errors import InputError
 from missionplanner.grids import MapSet
 from missionplanner.objectives import CONSTRAINTS, OBJECTIVES
-from missionplanner.problem import PathProblem
+from missionplanner.problem import PathProblem, is_feasible
 from missionplanner.seeding import (
     AncpResult,
     Seed,
@@ -521,8 +521,22 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
     X, F, G, feas = X[idx], rawF[idx], rawG[idx], feas[idx]
     order = np.lexsort(F.T[::-1])  # deterministic order: by risk, then radio, ...
     X, F, G, feas = X[order], F[order], G[order], feas[order]
+    # Report each path's own values: the evaluator samples a population with one K (set by its
+    # longest path), so values from inside a population depend slightly on the other members.
+    # Each Pareto path is re-evaluated alone (not counted in the budget) and the set is filtered
+    # again on those values, so F, G, the flags and the points all describe the same sampling.
+    t0 = time.perf_counter()
+    own = [evaluator.evaluate(X[i:i + 1]) for i in range(len(X))]
+    evaluator.n_evaluations -= len(X)
+    F = np.vstack([f for f, _ in own])
+    G = np.vstack([g for _, g in own])
+    feas = is_feasible(G)
+    keep = _pareto_indices(F, evaluator.penalised(F, G) if settings.soft_constraints else F, feas)
+    X, F, G, feas = X[keep], F[keep], G[keep], feas[keep]
     control = evaluator.control_points(X)
+    # one K for the set (its longest path at the evaluator's spacing): points exactly on the curves
     points = evaluator.sample(X)
+    timings["final_evaluation"] = time.perf_counter() - t0
     lat, lon, alt = maps.frame.to_geodetic(points[..., 0], points[..., 1], points[..., 2])
     geodetic = np.stack([lat, lon, alt], axis=-1)
     summary = path_summary(points, settings=settings)

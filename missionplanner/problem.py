@@ -16,6 +16,10 @@ from pymoo.core.problem import Problem
 
 from missionplanner.objectives import CONSTRAINTS, OBJECTIVES
 
+# Violations below this count as satisfied: a sample exactly on the ground or a roof can come out of
+# the curve evaluation 1e-13 m too low.
+FEASIBILITY_TOLERANCE = 1e-9
+
 
 class PathProblem(Problem):
     """Many-objective path problem over a `missionplanner.evaluation.PathEvaluator`.
@@ -54,7 +58,7 @@ class PathProblem(Problem):
             ``feasible`` (all violations zero).
         """
         F, G = self.path_evaluator.evaluate(np.asarray(X, dtype=float))
-        out = {"raw_F": F, "raw_G": G, "feasible": ~(G > 0).any(axis=1)}
+        out = {"raw_F": F, "raw_G": G, "feasible": is_feasible(G)}
         if self.soft_constraints:
             out["F"] = self.path_evaluator.penalised(F, G)
         else:
@@ -67,3 +71,8 @@ class PathProblem(Problem):
         out["F"] = res["F"]
         if not self.soft_constraints:
             out["G"] = res["G"]
+
+
+def is_feasible(G: NDArray[np.floating]) -> NDArray[np.bool_]:
+    """Rows of violations that are all (numerically) zero."""
+    return ~(np.asarray(G) > FEASIBILITY_TOLERANCE).any(axis=1)

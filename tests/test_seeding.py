@@ -1,0 +1,168 @@
+"""Seeds (grid Dijkstra per objective), smoothing, NURBS fit, eq. 13 and ANCP on the synthetic city."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from planner_city import GOAL, START, synthetic_maps
+
+from missionplanner import seeding
+from missionplanner.errors import PlanningError
+from missionplanner.evaluation import PathEvaluator
+from missionplanner.settings import DEFAULT
+
+
+@pytest.fixture(scope="module")
+def maps():
+    return synthetic_maps()
+
+
+@pytest.fixture(scope="module")
+def seeds(maps):
+    return seeding.seed_paths(maps, start=START, goal=GOAL)
+
+
+def _layout(maps, n):
+    return seeding.control_layout(start=START, goal=GOAL, n_control=n, size=maps.spec.extent,
+                                  min_height=maps.min_flight_height)
+
+
+def _eq5_length(p):
+    d = np.diff(p, axis=0)
+    dz = d[:, 2]
+    return (np.linalg.norm(d[:, :2], axis=1).sum() + DEFAULT.climb_factor * dz[dz > 0].sum()
+            - DEFAULT.descent_factor * dz[dz < 0].sum())
+
+
+def test_one_seed_per_objective_from_start_to_goal(seeds):
+    assert [s.objective for s in seeds] == ["risk", "radio", "energy", "noise"]
+    for s in seeds:
+        np.testing.assert_allclose(s.nodes[0], START)
+        np.testing.assert_allclose(s.nodes[-1], GOAL)
+        # vertical legs straight above start and goal up to the minimum flight height
+        np.testing.assert_allclose(s.nodes[:s.head + 1, :2], np.tile(START[:2], (s.head + 1, 1)))
+        assert s.nodes[s.head, 2] == pytest.approx(50.0)
+        assert len(s.smoothed) == len(s.body)
+        np.testing.assert_allclose(s.smoothed[[0, -1]], s.body[[0, -1]])
+
+
+def test_seed_grid_paths_are_feasible(maps, seeds):
+    for s in seeds:
+        body = s.body
+        assert body[:, 2].min() >= maps.min_flight_height - 1e-9
+        # every node and every edge midpoint clears the buildings
+        mids = np.vstack([body, 0.5 * (body[1:] + body[:-1])])
+        assert (mids[:, 2] > maps.height.sample(mids[:, :2])).all(), s.objective
+        # consecutive nodes are 26-neighbours on the 10 m grid (up to the exact end points)
+        steps = np.abs(np.diff(body[1:-1], axis=0)) / 10.0
+        assert steps.max() <= 1.0 + 1e-9
+
+
+def test_fitted_seeds_are_feasible(maps, seeds):
+    anc = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+                                          min_height=maps.min_flight_height)
+    ev = PathEvaluator(maps, start=START, goal=GOAL, n_control=anc.n_control)
+    F, G = ev.evaluate(ev.decision_vector(np.stack([s.control for s in seeds])))
+    assert np.isfinite(F).all()
+    assert (G < 1e-9).all(), G
+
+
+def test_energy_seed_minimises_eq5(seeds):
+    by = {s.objective: _eq5_length(s.nodes) for s in seeds}
+    assert by["energy"] <= min(by.values()) + 1e-6
+    energy = next(s for s in seeds if s.objective == "energy")
+    # its grid cost is eq. 5's weighted length of the flight part (climb = descent between equal heights)
+    assert energy.grid_cost == pytest.approx(_eq5_length(energy.body), rel=0.05)
+
+
+def test_cut_off_start_and_goal_raise_planning_error():
+    walled = synthetic_maps(wall=True)
+    with pytest.raises(PlanningError, match="cut off"):
+        seeding.seed_paths(walled, start=START, goal=GOAL)
+
+
+def test_smoothing_kernel_and_fixed_ends():
+    p = np.array([[0.0, 0, 0], [1, 0, 0], [2, 4, 0], [3, 0, 0], [4, 0, 0]])
+    once = seeding.smooth_path(p, passes=1)
+    np.testing.assert_allclose(once[2], 0.25 * p[1] + 0.5 * p[2] + 0.25 * p[3])
+    three = seeding.smooth_path(p, passes=3)
+    np.testing.assert_allclose(three[[0, -1]], p[[0, -1]])
+    assert three[2, 1] < once[2, 1] < p[2, 1]
+
+
+def test_chamfer_distance_eq13():
+    a = np.array([[0.0, 0, 0], [1, 0, 0]])
+    b = np.array([[0.0, 0, 0], [1, 0, 0], [3, 0, 0]])
+    # a→b: 0 + 0; b→a: 0 + 0 + 2² = 4; the maximum of the two sums
+    assert seeding.chamfer_distance(a, b) == pytest.approx(4.0)
+    assert seeding.chamfer_distance(b, a) == pytest.approx(4.0)
+
+
+def test_fit_recovers_a_nurbs_curve(maps):
+    from scipy.spatial import cKDTree
+
+    from missionplanner.curve import evaluate_curves
+
+    # rooftop start and goal (no locked points): the fit must reproduce a curve of its own family
+    start, goal = START + [0, 0, 60], GOAL + [0, 0, 70]
+    lay = seeding.control_layout(start=start, goal=goal, n_control=7, size=maps.spec.extent, min_height=50.0)
+    ctrl = lay.template.copy()
+    ctrl[lay.free] = [[60, 60, 80], [150, 90, 100], [240, 150, 90], [320, 230, 75], [370, 270, 72]]
+    u = np.linspace(0.0, 1.0, 4000)
+    dense = evaluate_curves(ctrl[None], lay.weights, u)[0]
+    fit = seeding.fit_curve(dense[::50], lay, min_height=50.0, iterations=6)
+    again = evaluate_curves(fit.control[None], lay.weights, u)[0]
+    # within 1.5 m everywhere on a 500 m curve (foot-point parameter correction, not exact)
+    assert cKDTree(dense).query(again)[0].max() < 1.5
+    assert cKDTree(again).query(dense)[0].max() < 1.5
+    assert (fit.control[lay.free, 2] >= 50.0).all()
+
+
+def test_control_layout_matches_the_evaluator(maps):
+    for start, goal in ((START, GOAL), (START + [0, 0, 60], GOAL), (START, GOAL + [0, 0, 70])):
+        for n in (6, 9):
+            ours = _layout_for(maps, start, goal, n)
+            ev = seeding.layout_from_evaluator(PathEvaluator(maps, start=start, goal=goal, n_control=n))
+            np.testing.assert_array_equal(ours.free, ev.free)
+            np.testing.assert_allclose(ours.weights, ev.weights)
+            np.testing.assert_allclose(ours.template, ev.template)
+
+
+def _layout_for(maps, start, goal, n):
+    return seeding.control_layout(start=start, goal=goal, n_control=n, size=maps.spec.extent,
+                                  min_height=maps.min_flight_height)
+
+
+def test_ancp_picks_the_smallest_count_meeting_tau(maps):
+    seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
+    anc = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+                                          min_height=maps.min_flight_height)
+    tau = DEFAULT.ancp_tau
+    assert anc.reached
+    assert anc.n_control == max(anc.per_seed.values())
+
+    def err(seed, n):
+        lay = _layout(maps, n)
+        fit = seeding.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
+        return seeding.fit_error(seed, fit, lay.weights, cell=DEFAULT.dijkstra_resolution)
+
+    # the seed that sets n_p meets τ there and at no smaller count
+    decisive = [s for s in seeds if s.own_n_control == anc.n_control and f"{seeds.index(s)}:{s.objective}"
+                not in anc.bounded]
+    assert decisive
+    for s in decisive:
+        assert err(s, anc.n_control) < tau
+        assert all(err(s, n) >= tau for n in range(5, anc.n_control))
+    # every seed meets τ at or below n_p
+    for s in seeds:
+        assert min(err(s, n) for n in range(5, anc.n_control + 1)) < tau
+    assert all(s.control is not None and s.control.shape == (anc.n_control, 3) for s in seeds)
+
+
+def test_ancp_tau_controls_the_count(maps):
+    seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
+    loose = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+                                            settings=DEFAULT.replace(ancp_tau=200.0), min_height=50.0)
+    tight = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+                                            settings=DEFAULT.replace(ancp_tau=2.0), min_height=50.0)
+    assert loose.n_control < tight.n_control
