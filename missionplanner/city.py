@@ -799,3 +799,79 @@ def _bar(enabled: bool, *, total: int, desc: str) -> Any:
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc=desc, disable=not enabled, leave=False, file=None)
+
+
+def repair_osm_file(source: str | Path, target: str | Path) -> dict[str, int]:
+    """Write a copy of an OSM file that osmnx's readers accept: the pyosmium pre-filter of
+    ``../shared/maps/PROVENANCE.md``. Drops ways with fewer than two node refs or with a ref to a node
+    not in the file, then relations with a member not in the file (repeated until stable, since
+    dropping a relation can orphan a parent). The target is written atomically; its format follows
+    its suffix (``.osm`` XML, ``.pbf``).
+
+    `load_city` does not need this (it repairs on the fly); it is for osmnx's ``features_from_xml`` and
+    ``graph_from_xml``, which fail on clipped extracts.
+
+    Returns
+    -------
+    dict
+        ``ways_dropped``, ``relations_dropped`` and what was kept.
+    """
+    import os
+    import tempfile
+
+    import osmium
+
+    src, dst = Path(source), Path(target)
+    if not src.is_file():
+        raise InputError(f"OSM file {src} does not exist")
+    nodes: set[int] = set()
+    ways: dict[int, bool] = {}
+    rels: dict[int, list[tuple[str, int]]] = {}
+
+    def node(n: Any) -> None:
+        nodes.add(n.id)
+
+    def way(w: Any) -> None:
+        refs = [r.ref for r in w.nodes]
+        ways[w.id] = len(refs) >= 2 and all(r in nodes for r in refs)
+
+    def relation(r: Any) -> None:
+        rels[r.id] = [(m.type, m.ref) for m in r.members]
+
+    try:
+        osmium.make_simple_handler(node=node, way=way, relation=relation).apply_file(str(src))
+    except RuntimeError as exc:
+        raise DataError(f"{src}: not a readable OSM file ({exc})") from exc
+    keep_rel = dict.fromkeys(rels, True)
+    changed = True
+    while changed:
+        changed = False
+        for rid, members in rels.items():
+            if not keep_rel[rid]:
+                continue
+            ok = all((t == "n" and ref in nodes) or (t == "w" and ways.get(ref, False))
+                     or (t == "r" and keep_rel.get(ref, False)) for t, ref in members)
+            if not ok:
+                keep_rel[rid] = False
+                changed = True
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=dst.name + ".", suffix="".join(dst.suffixes) or ".osm", dir=dst.parent)
+    os.close(fd)
+    os.unlink(tmp)  # osmium refuses to overwrite; it creates the file itself
+    try:
+        writer = osmium.SimpleWriter(tmp)
+        try:
+            for obj in osmium.FileProcessor(str(src)):
+                if obj.is_way() and not ways.get(obj.id, False):
+                    continue
+                if obj.is_relation() and not keep_rel.get(obj.id, False):
+                    continue
+                writer.add(obj)
+        finally:
+            writer.close()
+        os.replace(tmp, dst)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return {"ways_dropped": sum(not v for v in ways.values()), "ways_kept": sum(ways.values()),
+            "relations_dropped": sum(not v for v in keep_rel.values()), "relations_kept": sum(keep_rel.values())}

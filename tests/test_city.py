@@ -311,3 +311,18 @@ def test_paris_clipped_extract_loads(paris_osm, paris_csv):
     assert r["area_kinds"].get("water", 0) >= 1             # the Seine, closed along the cut
     assert len(city.towers) == 6
     assert np.isfinite(city.buildings.height).all()
+
+
+def test_repaired_copy_loads_in_osmnx(paris_osm, tmp_path):
+    """The pre-filter of PROVENANCE.md: osmnx fails on the raw clipped file, loads the repaired copy."""
+    import osmnx
+
+    from missionplanner.city import repair_osm_file
+
+    counts = repair_osm_file(paris_osm, tmp_path / "fixed.osm")
+    assert counts["ways_dropped"] == 12 and counts["relations_dropped"] >= 27
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fixed.osm"]
+    gdf = osmnx.features_from_xml(tmp_path / "fixed.osm", tags={"building": True})
+    assert len(gdf) == 178
+    with pytest.raises(InputError):
+        repair_osm_file(tmp_path / "missing.osm", tmp_path / "x.osm")
