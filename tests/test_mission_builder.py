@@ -19,6 +19,7 @@ from missionplanner.mission.profiles import PROFILES, VehicleProfile, vehicle_pr
 from missionplanner.settings import DEFAULT
 
 Z_MIN = 50.0
+NAN = float("nan")
 # footprints (x0, x1, y0, y1) and heights of the synthetic city's buildings
 TOWER = (180, 260, 160, 240, 80.0)  # taller than the cruise: the path goes around it
 LOW = (284, 316, 104, 136, 30.0)  # under the path: flown over
@@ -267,6 +268,40 @@ def test_rate_check_catches_a_too_fast_leg(maps: MapSet, path: np.ndarray) -> No
                        home=plan.home, firmware="px4", cruise_speed=14.0)
     bad = [leg for leg in check_rate_limits(fast, profile="paper") if not leg.ok]
     assert bad and all(leg.vertical_rate > leg.limit for leg in bad)
+
+
+def test_rate_check_models_when_each_firmware_applies_do_items() -> None:
+    # home, take-off to 10 m, a level leg, then a climbing leg of 100 m horizontally and 20 m up, with one
+    # DO_CHANGE_SPEED 8 m/s between the two waypoints
+    lat, lon = 48.86, 2.29
+    dlat = 100.0 / 111_200.0  # ~100 m north per step
+    wp = [MissionItem(seq=0, command=MAV_CMD.NAV_TAKEOFF, params=(0, 0, 0, NAN, lat, lon, 10)),
+          MissionItem(seq=1, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, lat + dlat, lon, 10)),
+          MissionItem(seq=2, command=MAV_CMD.DO_CHANGE_SPEED, frame=MAV_FRAME.MISSION, params=(1, 8, -1, 0, 0, 0, 0)),
+          MissionItem(seq=3, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, lat + 2 * dlat, lon, 30)),
+          MissionItem(seq=4, command=MAV_CMD.NAV_LAND, params=(0, 0, 0, 0, lat + 2 * dlat, lon, 0))]
+    slow = VehicleProfile("custom", 20.0, 2.0, 20.0)
+    ardu = check_rate_limits(MissionPlan(mission=wp, home=(lat, lon, 0.0), firmware="ardupilot", cruise_speed=20.0),
+                             profile=slow)
+    px4 = check_rate_limits(MissionPlan(mission=wp, home=(lat, lon, 0.0), firmware="px4", cruise_speed=20.0),
+                            profile=slow)
+    # ArduPilot starts the DO right when waypoint 1 becomes active: the level leg flies at 8 and so does
+    # the climb (1.6 m/s, ok); PX4 runs it after waypoint 1 is reached: the climb at 8 m/s too, same
+    assert [leg.ground_speed for leg in ardu[1:3]] == [8.0, 8.0] and all(leg.ok for leg in ardu)
+    assert [leg.ground_speed for leg in px4[1:3]] == [20.0, 8.0] and all(leg.ok for leg in px4)
+    # move the DO after waypoint 3: ArduPilot applies it to the climb into 3, PX4 only to the landing
+    late = [wp[0], wp[1], wp[3], wp[2], wp[4]]
+    ardu = check_rate_limits(MissionPlan(mission=late, home=(lat, lon, 0.0), firmware="ardupilot",
+                                         cruise_speed=20.0), profile=slow)
+    px4 = check_rate_limits(MissionPlan(mission=late, home=(lat, lon, 0.0), firmware="px4", cruise_speed=20.0),
+                            profile=slow)
+    assert ardu[2].ground_speed == 8.0 and ardu[2].ok
+    assert px4[2].ground_speed == 20.0 and not px4[2].ok and px4[2].vertical_rate == pytest.approx(4.0, rel=0.01)
+    # an ArduPilot climb rate set above the profile makes the vertical take-off too fast
+    fast = [wp[0], MissionItem(seq=1, command=MAV_CMD.DO_CHANGE_SPEED, frame=MAV_FRAME.MISSION,
+                               params=(2, 5, -1, 0, 0, 0, 0))] + wp[1:]
+    legs = check_rate_limits(MissionPlan(mission=fast, home=(lat, lon, 0.0), firmware="ardupilot"), profile=slow)
+    assert legs[0].kind == "takeoff" and legs[0].vertical_rate == 5.0 and not legs[0].ok
 
 
 # --- bad input -----------------------------------------------------------------------------------
