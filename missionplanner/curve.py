@@ -42,19 +42,26 @@ def basis_functions(n_control: int, u: NDArray[np.floating], *, degree: int = DE
         ``span[...]`` is the knot span index s (``u`` in [t_s, t_s+1), the last span for u = 1) and
         ``values[..., j]`` is N_{s-degree+j, degree}(u), j = 0..degree; all other N are zero.
     """
-    knots = clamped_uniform_knots(n_control, degree)
     uu = _check_parameters(u)
+    _check_counts(n_control, degree)
     # Uniform inner knots: the span follows from arithmetic, no search needed.
     span = np.floor(uu * (n_control - degree)).astype(np.int64) + degree
     np.clip(span, degree, n_control - 1, out=span)
-    vals = np.empty(uu.shape + (degree + 1,), dtype=np.float64)
+    return _basis_functions_in_span(n_control, uu, span, degree=degree)
+
+
+def _basis_functions_in_span(n_control: int, u: NDArray[np.float64], span: NDArray[np.int64], *,
+                             degree: int = DEGREE) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """A2.2 for given spans (the polynomial pieces, also at the span's closing knot)."""
+    knots = clamped_uniform_knots(n_control, degree)
+    vals = np.empty(u.shape + (degree + 1,), dtype=np.float64)
     vals[..., 0] = 1.0
     left = np.empty_like(vals)
     right = np.empty_like(vals)
-    for j in range(1, degree + 1):  # A2.2, the loop runs over the degree only (2 passes)
-        left[..., j] = uu - knots[span + 1 - j]
-        right[..., j] = knots[span + j] - uu
-        saved = np.zeros(uu.shape)
+    for j in range(1, degree + 1):
+        left[..., j] = u - knots[span + 1 - j]
+        right[..., j] = knots[span + j] - u
+        saved = np.zeros(u.shape)
         for r in range(j):
             temp = vals[..., r] / (right[..., r + 1] + left[..., j - r])
             vals[..., r] = saved + right[..., r + 1] * temp
@@ -153,30 +160,64 @@ def evaluate_curves(control: NDArray[np.floating], weights: NDArray[np.floating]
     return np.ascontiguousarray(out[0] if single else out)
 
 
-def evaluate_curves_at(control: NDArray[np.floating], weights: NDArray[np.floating],
-                       u: NDArray[np.floating]) -> NDArray[np.float64]:
-    """Points of each curve at its own parameters: ``u`` is ``(P, K)``, the result ``(P, K, 3)``.
+def span_polynomials(control: NDArray[np.floating], weights: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Each curve's homogeneous form (w x, w y, w z, w) as a polynomial on every knot span.
 
-    Only the ``degree + 1`` non-zero basis functions are computed and gathered, so the cost is
-    O(P K) whatever the number of control points.
+    On span j (u from j/(n−p) to (j+1)/(n−p)) a degree-p NURBS numerator and denominator are
+    polynomials of degree p in the local parameter t ∈ [0, 1]; their coefficients are fitted
+    exactly through p + 1 points per span.
+
+    Returns
+    -------
+    ndarray
+        ``(P, n − p, p + 1, 4)``: coefficient k of t^k on span j of curve P.
     """
     ctrl, _ = _check_control(control)
     p_count, n, _ = ctrl.shape
     w = _check_weights(weights, n)
-    uu = _check_parameters(u)
-    if uu.ndim != 2 or uu.shape[0] != p_count:
-        raise InputError(f"evaluate_curves_at: u must be (P, K) with P = {p_count}, got {uu.shape}")
-    span, vals = basis_functions(n, uu)
-    # Homogeneous points (w x, w y, w z, w): gather the degree + 1 live ones, sum, divide.
+    spans = n - DEGREE
+    nodes = np.arange(DEGREE + 1) / DEGREE                                 # local t of the fit
+    u = ((np.arange(spans)[:, None] + nodes[None, :]) / spans).reshape(-1)
+    # The end node t = 1 of a span is the next span's start: the fit must still use this span's
+    # polynomial pieces, so the span is given, not looked up.
+    own = np.repeat(np.arange(spans) + DEGREE, DEGREE + 1)
+    _, vals = _basis_functions_in_span(n, u, own)
     wp = np.broadcast_to(w, (p_count, n))
     hom = np.empty((p_count, n, 4))
     hom[..., :3] = ctrl * wp[..., None]
     hom[..., 3] = wp
-    flat = hom.reshape(-1, 4)
-    rows = span - DEGREE + (np.arange(p_count) * n)[:, None]
-    acc = vals[..., 0, None] * np.take(flat, rows, axis=0)
-    for j in range(1, DEGREE + 1):
-        acc += vals[..., j, None] * np.take(flat, rows + j, axis=0)
+    cols = own[:, None] - DEGREE + np.arange(DEGREE + 1)                   # (S·(p+1), p+1)
+    values = np.einsum("rj,prjc->prc", vals, hom[:, cols])                 # (P, S·(p+1), 4)
+    vander = nodes[:, None] ** np.arange(DEGREE + 1)[None, :]
+    coef = np.einsum("ki,psic->pskc", np.linalg.inv(vander),
+                     values.reshape(p_count, spans, DEGREE + 1, 4))
+    return np.ascontiguousarray(coef)
+
+
+def evaluate_curves_at(control: NDArray[np.floating], weights: NDArray[np.floating],
+                       u: NDArray[np.floating], *, polynomials: NDArray[np.float64] | None = None
+                       ) -> NDArray[np.float64]:
+    """Points of each curve at its own parameters: ``u`` is ``(P, K)``, the result ``(P, K, 3)``.
+
+    Each point costs one gather of its span's polynomial (`span_polynomials`, pass them in when
+    already computed) and a Horner step, O(P K) whatever the number of control points.
+    """
+    ctrl, _ = _check_control(control)
+    p_count, n, _ = ctrl.shape
+    uu = _check_parameters(u)
+    if uu.ndim != 2 or uu.shape[0] != p_count:
+        raise InputError(f"evaluate_curves_at: u must be (P, K) with P = {p_count}, got {uu.shape}")
+    coef = span_polynomials(ctrl, weights) if polynomials is None else polynomials
+    spans = n - DEGREE
+    x = uu * spans
+    j = np.minimum(x.astype(np.int64), spans - 1)                           # u ≥ 0: truncation is floor
+    t = (x - j)[..., None]
+    j += (np.arange(p_count, dtype=np.int64) * spans)[:, None]
+    c = np.take(coef.reshape(-1, DEGREE + 1, 4), j, axis=0)                # (P, K, p+1, 4)
+    acc = c[..., DEGREE, :].copy()
+    for k in range(DEGREE - 1, -1, -1):
+        acc *= t
+        acc += c[..., k, :]
     return acc[..., :3] / acc[..., 3:]
 
 
@@ -203,23 +244,30 @@ def arc_length_positions(cumulative: NDArray[np.floating], n_samples: int
         raise InputError(f"arc_length_positions: need at least 2 vertices per polyline, got {m}")
     if n_samples < 2:
         raise InputError(f"arc_length_positions: need at least 2 samples, got {n_samples}")
+    cum = cum - cum[:, :1]
     total = cum[:, -1:]
+    if not np.isfinite(total).all() or (np.diff(cum, axis=1) < 0).any():
+        raise InputError("arc_length_positions: cumulative lengths must be finite and non-decreasing")
     # A zero-length polyline has no arc length to follow; spread its stations over the vertices.
     degenerate = total[:, 0] <= 0.0
     norm = np.divide(cum, total, out=np.zeros_like(cum), where=total > 0)
     if degenerate.any():
         norm[degenerate] = np.linspace(0.0, 1.0, m)
-    # Row p lives in [2p, 2p + 1] of one flat sorted array: one searchsorted for the population.
-    offset = 2.0 * np.arange(p_count)[:, None]
-    flat = (norm + offset).reshape(-1)
-    targets = (np.linspace(0.0, 1.0, n_samples)[None, :] + offset).reshape(-1)
-    idx = np.searchsorted(flat, targets, side="right") - 1
-    first = (np.arange(p_count, dtype=np.int64) * m)[:, None]
-    local = np.clip(idx.reshape(p_count, n_samples) - first, 0, m - 2)
-    g = local + first
+    # Station k sits at t_k = k / (K − 1) of the normalised length. ceil(norm_j (K − 1)) counts the
+    # stations before vertex j, so each segment's station count is a difference and one np.repeat
+    # assigns all stations of the population (no search, no per-path loop). The last station
+    # (t = 1) closes the last segment.
+    before = np.ceil(norm * (n_samples - 1)).astype(np.int64)
+    per_segment = np.diff(before, axis=1)
+    per_segment[:, -1] += 1
+    local = np.repeat(np.tile(np.arange(m - 1, dtype=np.int64), p_count), per_segment.reshape(-1))
+    local = local.reshape(p_count, n_samples)
+    flat = norm.reshape(-1)
+    g = local + (np.arange(p_count, dtype=np.int64) * m)[:, None]
     lo, hi = flat[g], flat[g + 1]
     span = hi - lo
-    frac = np.divide(targets.reshape(p_count, n_samples) - lo, span, out=np.zeros_like(lo), where=span > 0)
+    targets = np.broadcast_to(np.linspace(0.0, 1.0, n_samples), lo.shape)
+    frac = np.divide(targets - lo, span, out=np.zeros_like(lo), where=span > 0)
     return local, np.clip(frac, 0.0, 1.0)
 
 

@@ -244,7 +244,8 @@ class PathEvaluator:
         k = self.n_samples(float(cum[:, -1].max()))
         speed = np.sqrt(np.einsum("mpc,mpc->pm", tangent, tangent))      # (P, M) |C'(u)|
         u = curve.resample_parameters(self.u_dense, cum, k, speed=speed)
-        points = curve.evaluate_curves_at(control, self.weights, u)
+        poly = curve.span_polynomials(control, self.weights)
+        points = curve.evaluate_curves_at(control, self.weights, u, polynomials=poly)
         # Stations drift slightly off equal spacing where a dense interval is long or turns fast;
         # if that pushes a chord past the limit, take proportionally more samples (rarely needed).
         for _ in range(3):
@@ -253,7 +254,7 @@ class PathEvaluator:
                 break
             k = int(math.ceil((k - 1) * worst / self.spacing * (1.0 + _LENGTH_MARGIN))) + 1
             u = curve.resample_parameters(self.u_dense, cum, k, speed=speed)
-            points = curve.evaluate_curves_at(control, self.weights, u)
+            points = curve.evaluate_curves_at(control, self.weights, u, polynomials=poly)
         return control, u, points
 
     # --- evaluation -----------------------------------------------------------------------------

@@ -175,3 +175,12 @@ def test_hermite_parameters_space_samples_more_evenly_than_linear() -> None:
         chords = np.linalg.norm(np.diff(curve.evaluate_curves_at(control, w, u), axis=1), axis=2)
         spread[name] = chords.max() / chords.mean() - 1.0
     assert spread["hermite"] < spread["linear"] and spread["hermite"] < 2e-3
+
+
+def test_arc_length_positions_any_offset_and_repeated_vertices() -> None:
+    cum = np.array([[5.0, 5.0, 6.0, 8.0, 8.0, 9.0]])       # starts at 5, two zero-length segments
+    seg, frac = curve.arc_length_positions(cum, 5)
+    s = cum[0, seg[0]] + frac[0] * (cum[0, seg[0] + 1] - cum[0, seg[0]])
+    np.testing.assert_allclose(s, [5.0, 6.0, 7.0, 8.0, 9.0])
+    with pytest.raises(InputError, match="non-decreasing"):
+        curve.arc_length_positions(np.array([[0.0, 2.0, 1.0]]), 3)
