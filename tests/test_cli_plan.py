@@ -1,0 +1,124 @@
+"""``missionplanner plan``: JSON output, picture, export, and every bad input with its exit code.
+
+The map loader is replaced by the synthetic city (fast); one slow test runs the real SF extract.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from planner_city import GOAL, START, synthetic_maps
+
+from missionplanner import cli
+
+MAPS = synthetic_maps()
+WALLED = synthetic_maps(wall=True)
+
+
+def geo(p, maps=MAPS):
+    lat, lon, alt = maps.frame.to_geodetic(*p)
+    return f"{float(lat):.8f},{float(lon):.8f},{float(alt):g}"
+
+
+@pytest.fixture
+def synthetic(monkeypatch):
+    import missionplanner.maps as maps_mod
+
+    def fake(source, **kw):
+        return WALLED if "walled" in str(source) else MAPS
+
+    monkeypatch.setattr(maps_mod, "load_or_build_maps", fake)
+
+
+def run(capsys, *args):
+    code = cli.main(["plan", *args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+BASE = ["--city", "synthetic.osm", "--start", geo(START), "--goal", geo(GOAL), "--quiet",
+        "--evaluations", "200", "--population", "20"]
+
+
+def test_json_is_one_object(synthetic, capsys, tmp_path):
+    png = tmp_path / "run.png"
+    code, out, err = run(capsys, *BASE, "--json", "--plot", str(png), "--select", "weights:risk=2,noise=1")
+    assert code == 0, err
+    doc = json.loads(out)      # exactly one object, nothing else on stdout
+    assert doc["objectives"] == ["risk", "radio", "energy", "noise"]
+    assert doc["evaluations"] == 200 and doc["n_p"] >= 5
+    assert 0 <= doc["selected"] < len(doc["pareto"])
+    m = doc["pareto"][doc["selected"]]
+    assert set(m) >= {"F", "G", "feasible", "energy_wh", "flight_time_s"}
+    assert set(doc["timings"]) >= {"seeds", "ancp", "evolution", "evaluation", "total"}
+    assert png.stat().st_size > 10_000
+
+
+def test_text_report(synthetic, capsys):
+    code, out, _ = run(capsys, *BASE, "--select", "index:0")
+    assert code == 0
+    assert "Pareto paths" in out and "selected #0 by index:0" in out
+
+
+def test_export_mission(synthetic, capsys, tmp_path):
+    pytest.importorskip("missionplanner.mission.builder")
+    target = tmp_path / "mission.plan"
+    code, _, err = run(capsys, *BASE, "--export", str(target))
+    assert code == 0, err
+    doc = json.loads(target.read_text())
+    assert doc["fileType"] == "Plan" and doc["mission"]["items"]
+
+
+@pytest.mark.parametrize("extra, code, match", [
+    (["--algorithm", "moead"], 2, "--algorithm 'moead'"),
+    (["--evaluations", "0"], 2, "at least 1 evaluation"),
+    (["--select", "weights:safety=1"], 2, "unknown objective 'safety'"),
+    (["--select", "best"], 2, "unknown selection"),
+    (["--plot", "run.jpg"], 2, "expected a .png"),
+    (["--export", "m.kml"], 2, "--export"),
+])
+def test_bad_options(synthetic, capsys, extra, code, match):
+    rc, out, err = run(capsys, *BASE, *extra)
+    assert rc == code and match in err and out == ""
+
+
+def test_start_outside_the_box(synthetic, capsys):
+    w, s, e, n = MAPS.frame.bbox
+    rc, _, err = run(capsys, "--city", "synthetic.osm", "--start", f"{s - 0.01},{w}", "--goal", geo(GOAL),
+                     "--quiet")
+    assert rc == 2 and "outside the planning box" in err
+
+
+def test_start_inside_a_building(synthetic, capsys):
+    rc, _, err = run(capsys, "--city", "synthetic.osm", "--start", geo(np.array([200.0, 160, 0])),
+                     "--goal", geo(GOAL), "--quiet")
+    assert rc == 2 and "below its roof" in err
+
+
+def test_equal_points(synthetic, capsys):
+    rc, _, err = run(capsys, "--city", "synthetic.osm", "--start", geo(START), "--goal", geo(START), "--quiet")
+    assert rc == 2 and "same point" in err
+
+
+def test_cut_off(synthetic, capsys):
+    rc, _, err = run(capsys, "--city", "walled.osm", "--start", geo(START, WALLED), "--goal",
+                     geo(GOAL, WALLED), "--quiet", "--evaluations", "100")
+    assert rc == 4 and "cut off" in err
+
+
+def test_no_default_pair(synthetic, capsys):
+    rc, _, err = run(capsys, "--city", "synthetic.osm", "--quiet")
+    assert rc == 2 and "no default start/goal" in err
+
+
+@pytest.mark.slow
+def test_sf_default_pair_json(sf_osm, capsys, tmp_path_factory):
+    cache = tmp_path_factory.mktemp("cache")
+    rc, out, err = run(capsys, "--city", str(sf_osm), "--json", "--quiet", "--evaluations", "300",
+                       "--cache-dir", str(cache))
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["endpoints"]["name"] == "soma-to-embarcadero"
+    assert any(m["feasible"] for m in doc["pareto"])
