@@ -193,12 +193,14 @@ def test_evaluation_counter_counts_rows() -> None:
     assert ev.n_evaluations == 5
 
 
-def test_grid_stack_matches_grid_map_sample() -> None:
-    rng = np.random.default_rng(0)
+@pytest.mark.parametrize("n_maps", [1, 2, 3, 5])
+def test_grid_stack_matches_grid_map_sample(n_maps: int) -> None:
+    rng = np.random.default_rng(n_maps)
     spec = GridSpec(resolution=RES, shape=SHAPE)
-    maps = [GridMap(name=f"m{k}", spec=spec, data=rng.random(SHAPE)) for k in range(3)]
+    maps = [GridMap(name=f"m{k}", spec=spec, data=rng.random(SHAPE)) for k in range(n_maps)]
     pts = rng.uniform([-10, -10, -10], [210, 170, 110], (500, 3))   # some outside: clamped
     got = GridStack(maps).sample(pts)
+    assert got.shape == (500, n_maps)
     for k, m in enumerate(maps):
         np.testing.assert_allclose(got[:, k], m.sample(pts), rtol=1e-5, atol=1e-6)
     flat = [GridMap(name=f"f{k}", spec=spec, data=rng.random(SHAPE[:2])) for k in range(2)]
