@@ -372,7 +372,6 @@ def _stacks(maps: MapSet, names: tuple[str, ...]) -> tuple[GridStack | None, Gri
         raise DataError("height and obstacle maps must be 2-D")
     grid = GridStack([maps.objectives[n] for n in names]) if names else None
     surface = GridStack([maps.height, maps.obstacle])
-    for k in [k for k, v in _STACKS.items() if v[0]() is None]:
-        del _STACKS[k]
     _STACKS[key] = (weakref.ref(maps), grid, surface)
+    weakref.finalize(maps, _STACKS.pop, key, None)   # free the copies with the map set
     return grid, surface

@@ -269,3 +269,17 @@ def test_empty_population_gives_empty_results() -> None:
     ev = PathEvaluator(make_maps(), start=np.array([20.0, 20, 0]), goal=np.array([180.0, 20, 0]), n_control=7)
     F, G = ev.evaluate(np.zeros((0, ev.n_var)))
     assert F.shape == (0, 4) and G.shape == (0, 3) and ev.n_evaluations == 0
+
+
+def test_evaluators_of_one_map_set_share_the_map_copies() -> None:
+    import gc
+
+    from missionplanner import evaluation
+    maps = make_maps()
+    a = PathEvaluator(maps, start=np.array([20.0, 20, 0]), goal=np.array([180.0, 20, 0]), n_control=7)
+    b = PathEvaluator(maps, start=np.array([20.0, 20, 0]), goal=np.array([180.0, 20, 0]), n_control=12)
+    assert a._grid_stack is b._grid_stack and a._surface_stack is b._surface_stack
+    before = len(evaluation._STACKS)
+    del a, b, maps
+    gc.collect()
+    assert len(evaluation._STACKS) == before - 1
