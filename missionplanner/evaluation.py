@@ -96,7 +96,8 @@ class PathBatch:
         if "grid" not in self._cache:
             if self.grid_stack is None:
                 raise DataError("no grid-objective maps were stacked for this evaluator")
-            values = self.grid_stack.sample(self.points)               # (P, K, C) float32
+            values = self.grid_stack.sample_located(*self._located).reshape(
+                self.points.shape[:2] + (len(self.grid_stack.names),))
             self._cache["grid"] = line_integral(values, self.segments)   # (P, C) float64
         stack = self.grid_stack
         if stack is None or name not in stack.names:
@@ -104,10 +105,22 @@ class PathBatch:
         return self._cache["grid"][:, stack.names.index(name)]
 
     @property
+    def _located(self) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
+        """Cells and fractions of the samples on the 3-D grid, shared by both samplers."""
+        if "located" not in self._cache:
+            self._cache["located"] = self.grid_stack.locate(self.points)
+        return self._cache["located"]
+
+    @property
     def surface(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """Height map (m) and obstacle map (cells) at every sample, each ``(P, K)``."""
         if "surface" not in self._cache:
-            v = self.surface_stack.sample(self.points)
+            if self.grid_stack is not None and self.surface_stack.shares_axes(self.grid_stack):
+                v = self.surface_stack.sample_located(*self._located)        # same x, y cells
+            else:
+                i0, t = self.surface_stack.locate(self.points)
+                v = self.surface_stack.sample_located(i0, t)
+            v = v.reshape(self.points.shape[:2] + (2,))
             self._cache["surface"] = (v[..., 0], v[..., 1])
         return self._cache["surface"]
 

@@ -279,7 +279,8 @@ def test_evaluators_of_one_map_set_share_the_map_copies() -> None:
     a = PathEvaluator(maps, start=np.array([20.0, 20, 0]), goal=np.array([180.0, 20, 0]), n_control=7)
     b = PathEvaluator(maps, start=np.array([20.0, 20, 0]), goal=np.array([180.0, 20, 0]), n_control=12)
     assert a._grid_stack is b._grid_stack and a._surface_stack is b._surface_stack
-    before = len(evaluation._STACKS)
+    keys = [k for k, v in evaluation._STACKS.items() if v[0]() is maps]
+    assert len(keys) == 1
     del a, b, maps
     gc.collect()
-    assert len(evaluation._STACKS) == before - 1
+    assert keys[0] not in evaluation._STACKS

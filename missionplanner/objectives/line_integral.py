@@ -81,13 +81,28 @@ class GridStack:
         Points outside the box are clamped to its edge, as `GridMap.sample` does.
         """
         pts = np.asarray(points)
-        lead = pts.shape[:-1]
-        nd = self.ndim
-        q = pts.reshape(-1, pts.shape[-1])[:, :nd] * self.inv_res
+        i0, t = self.locate(pts)
+        return self.sample_located(i0, t).reshape(pts.shape[:-1] + (self._channels,))
+
+    def locate(self, points: NDArray[np.floating]) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
+        """Lower cell corner ``(N, ndim)`` and fractions ``(N, ndim)`` of flattened points (clamped)."""
+        pts = np.asarray(points)
+        q = pts.reshape(-1, pts.shape[-1])[:, :self.ndim] * self.inv_res
         np.clip(q, 0.0, self.shape - 1.0, out=q)
         i0 = q.astype(np.int64)                      # q ≥ 0, so truncation is floor
         np.minimum(i0, self._upper, out=i0)
-        t = (q - i0).astype(np.float32)
+        return i0, (q - i0).astype(np.float32)
+
+    def shares_axes(self, other: GridStack) -> bool:
+        """Whether this stack's axes are the leading axes of ``other`` (so its `locate` can be reused)."""
+        nd = self.ndim
+        return (nd <= other.ndim and bool((self.shape == other.shape[:nd]).all())
+                and bool((self.inv_res == other.inv_res[:nd]).all()))
+
+    def sample_located(self, i0: NDArray[np.int64], t: NDArray[np.float32]) -> NDArray[np.float32]:
+        """``(N, C)`` values from `locate` output (of this stack, or of one it `shares_axes` with:
+        the leading columns are used)."""
+        nd = self.ndim
         base = i0[:, 0] * self._strides[0]
         for k in range(1, nd):
             base += i0[:, k] * self._strides[k]
@@ -106,7 +121,7 @@ class GridStack:
         out = corners[0]
         if self._width != self._channels:
             out = out[:, :self._channels]
-        return out.reshape(lead + (self._channels,))
+        return out
 
     def _gather(self, idx: NDArray[np.int64]) -> NDArray[np.float32]:
         return np.take(self._wide, idx).view(np.float32).reshape(-1, self._width)
