@@ -25,8 +25,6 @@ from missionplanner.settings import DEFAULT
 # ~500 × 900 m around the city's default pair, small budget: the pipeline, not the optimiser, is tested
 SMALL = dict(city="helsinki", bbox=(24.945, 60.169, 24.954, 60.177), evaluations=300, population=20, seed=3)
 
-pytestmark = pytest.mark.slow
-
 
 def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -35,11 +33,17 @@ def _free_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def job(tmp_path_factory: pytest.TempPathFactory):
+def cache(tmp_path_factory: pytest.TempPathFactory):
+    """One map cache for the module: the small box is built once."""
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture(scope="module")
+def job(tmp_path_factory: pytest.TempPathFactory, cache):
     root = tmp_path_factory.mktemp("job")
     lines: list[str] = []
     result = run_job(**SMALL, time_scale=400.0, runs_dir=root / "runs", flights_dir=root / "flights",
-                     cache_dir=root / "cache", say=lines.append)
+                     cache_dir=cache, say=lines.append)
     return result, root, lines
 
 
@@ -105,9 +109,9 @@ def test_logged_mission_equals_the_exported_one_and_reuploads_with_verify(job, t
     assert len(vehicle.stored(1)) == len(plan.fence) and len(vehicle.stored(2)) == len(plan.rally)
 
 
-def test_dry_run_stops_before_upload(tmp_path, capsys):
+def test_dry_run_stops_before_upload(tmp_path, cache, capsys):
     code = cli.main(["run", "--bbox", "24.945,60.169,24.954,60.177", "--evaluations", "100", "--population", "10",
-                     "--cache-dir", str(tmp_path / "cache"), "--run-log", str(tmp_path / "dry.mcap"),
+                     "--cache-dir", str(cache), "--run-log", str(tmp_path / "dry.mcap"),
                      "--dry-run", "--no-progress"])
     out = capsys.readouterr().out
     assert code == 0 and "not uploaded (dry run)" in out and "flight_log" not in out
@@ -131,12 +135,12 @@ def test_bad_input_fails_early_without_a_log(tmp_path, capsys):
         run_job(city="helsinki", select="knee", time_scale=-1)
 
 
-def test_no_vehicle_fails_clearly_and_the_log_says_so(tmp_path):
+def test_no_vehicle_fails_clearly_and_the_log_says_so(tmp_path, cache):
     settings = DEFAULT.replace(heartbeat_timeout=0.3)
     t0 = time.monotonic()
     with pytest.raises(HeartbeatTimeout):
         run_job(**{**SMALL, "evaluations": 100, "population": 10}, connect=f"udpout:127.0.0.1:{_free_port()}",
-                settings=settings, run_log=tmp_path / "r.mcap", cache_dir=tmp_path / "cache")
+                settings=settings, run_log=tmp_path / "r.mcap", cache_dir=cache)
     assert time.monotonic() - t0 < 60
     log = read_run_log(tmp_path / "r.mcap")
     assert log.status["status"] == "failed" and "heartbeat" in log.status["error"]
