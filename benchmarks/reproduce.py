@@ -1,0 +1,1253 @@
+"""Reproduce the paper's section V on a real city: Table 2, Fig. 6/8/9 and Table 3, with a report.
+
+Per scenario (a street-level start/goal pair outside buildings) the script runs
+
+* Table 2 / Fig. 6 — NSGA-III, RVEA and SMS-EMOA, hybrid (Dijkstra seeds, ANCP, niching) and standard
+  (straight-line initialisation at the same n_p), ``--evaluations`` each;
+* Fig. 8 — H-NSGA-III at the ANCP n_p + (−10, −5, +5, +10) control points (counts below the minimum
+  are skipped), the n_p + 0 run being Table 2's H-NSGA-III;
+* Fig. 9 — H-NSGA-III without niching (the run with niching is Table 2's H-NSGA-III);
+
+and writes ``REPORT.md`` (tables beside the paper's values, acceptance checks, wall times), PNG plots,
+``results.json`` and ``SUMMARY.md`` under ``--out`` (default ``benchmarks/results``).
+
+Metric bookkeeping (paper V-A4, V-B1): a run's front is the non-dominated set of its *feasible* final
+members; a run without a feasible member has an empty front, HV 0 and no GD/IGD (ranked worst in the
+Mann–Whitney test). Objectives are normalised per scenario by the ideal and nadir of the union of the
+compared fronts, HV uses the reference point 1.1 in every objective, and HVs are then scaled to the
+worst (0) and best (1) of the compared runs. GD and IGD use the front with the highest HV as the
+reference set.
+
+Runs go to a process pool (``--workers``, each worker loads the cached maps once); every finished
+run is stored under ``OUT/runs/`` keyed by its inputs and the planner's source, so an interrupted
+benchmark resumes where it stopped (``--fresh`` ignores stored runs).
+
+Usage::
+
+    python benchmarks/reproduce.py --quick                     # 2 scenarios, smoke run
+    python benchmarks/reproduce.py --map sf --scenarios 10     # the default full run
+    python benchmarks/reproduce.py --map helsinki --scenario-file ../shared/maps/scenarios.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import pickle
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # run as a script from anywhere
+    sys.path.insert(0, str(REPO))
+
+from missionplanner.errors import InputError, MissionPlannerError  # noqa: E402
+from missionplanner.metrics import (  # noqa: E402
+    REFERENCE_POINT,
+    generational_distance,
+    hypervolume,
+    inverted_generational_distance,
+    non_dominated,
+)
+from missionplanner.objectives import OBJECTIVES  # noqa: E402
+
+SHARED_MAPS = Path(os.environ.get("MISSIONPLANNER_SHARED_MAPS", REPO.parent / "shared" / "maps"))
+MAP_ALIASES = {"sf": "sf_downtown", "sf_downtown": "sf_downtown", "helsinki": "helsinki"}
+#: start–goal distance of generated scenarios per map key (issue 8), metres
+MIN_DISTANCE = {"sf_downtown": 1000.0, "helsinki": 500.0}
+MIN_CLEARANCE = 12.0
+INNER_FRACTION = 0.8
+
+ALGORITHMS = (("nsga3", "NSGA-III"), ("rvea", "RVEA"), ("smsemoa", "SMS-EMOA"))
+SOLVERS = tuple(n for _, label in ALGORITHMS for n in (f"H-{label}", label))
+ANCP_OFFSETS = (-10, -5, 5, 10)
+NO_NICHE = "H-NSGA-III (no niching)"
+
+# --- the paper's numbers (Hohmann et al. 2023, section V) -------------------------------------------
+PAPER_TABLE2 = {  # normalised HV mean, sd; GD mean, sd; IGD mean, sd
+    "H-NSGA-III": (0.99, 0.00, 0.034, 0.00, 0.046, 0.10),
+    "NSGA-III": (0.23, 0.17, 2.641, 25.10, 2.77, 25.13),
+    "H-RVEA": (0.96, 0.10, 0.075, 0.00, 0.109, 0.00),
+    "RVEA": (0.05, 0.14, 0.132, 0.00, 0.244, 0.14),
+    "H-SMS-EMOA": (0.98, 0.10, 0.031, 0.00, 0.027, 0.00),
+    "SMS-EMOA": (0.17, 0.14, 2.628, 25.09, 2.773, 25.12),
+}
+PAPER_FIG8 = "max 0.96 at offset 0; +10 control points: −4.2 %; −10 control points: −10.4 %"
+PAPER_FIG9 = ("niching ends 0.19 higher in mean normalised HV after 5000 evaluations (29 % better) and "
+              "needs 2300 fewer evaluations to reach the same HV")
+TABLE3_ORDER = ("radio", "risk", "energy", "noise")  # the paper's column order
+PAPER_TABLE3 = {  # rows: best radio, risk, energy, noise solution, knee point; columns TABLE3_ORDER, %
+    "radio": (0, 212, 32, 22), "risk": (204, 0, 20, 2143), "energy": (210, 0, 0, 3094),
+    "noise": (349, 920, 512, 0), "knee": (11, 103, 35, 17),
+}
+
+# planner sources whose change invalidates stored runs
+CODE_FILES = ("planner.py", "seeding.py", "evaluation.py", "problem.py", "curve.py", "grids.py",
+              "settings.py", "objectives")
+
+
+class ScenarioError(InputError):
+    """A scenario file or generated scenario that cannot be used (what, where, why)."""
+
+
+# ==================================================================================================
+# scenarios
+# ==================================================================================================
+
+@dataclass(frozen=True)
+class Scenario:
+    """One start/goal pair: local metres (z above ground) and geodetic (lat, lon, alt)."""
+
+    name: str
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    start_geodetic: tuple[float, float, float]
+    goal_geodetic: tuple[float, float, float]
+    clearance: tuple[float, float]
+    seed: int
+
+    @property
+    def distance(self) -> float:
+        return float(np.linalg.norm(np.subtract(self.start[:2], self.goal[:2])))
+
+    def as_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["distance_m"] = round(self.distance, 1)
+        return d
+
+
+def clearance_map(buildings: NDArray[np.bool_], resolution: Sequence[float]) -> NDArray[np.float64]:
+    """Metres from every node to the nearest building footprint (0 inside).
+
+    The mask is node-centred, so a footprint edge lies half a cell before the nearest building node:
+    the distance between nodes minus half the (larger) cell size is a lower bound of the clearance.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    b = np.asarray(buildings, dtype=bool)
+    if not b.any():
+        return np.full(b.shape, np.inf)
+    d = distance_transform_edt(~b, sampling=tuple(float(r) for r in resolution[:2]))
+    return np.where(b, 0.0, np.maximum(d - 0.5 * max(resolution[:2]), 0.0))
+
+
+def generate_pairs(buildings: NDArray[np.bool_], *, resolution: Sequence[float], n: int,
+                   min_distance: float, min_clearance: float = MIN_CLEARANCE,
+                   inner: float = INNER_FRACTION, seed: int = 0, max_tries: int = 1000
+                   ) -> list[tuple[NDArray[np.float64], NDArray[np.float64], float, float]]:
+    """``n`` random start/goal pairs at street level (z = 0) on grid nodes.
+
+    Both points lie in the inner ``inner`` fraction of the box (centred), at least ``min_clearance``
+    metres from every building footprint, and at least ``min_distance`` metres apart (horizontally).
+
+    Returns
+    -------
+    list
+        ``(start, goal, start_clearance, goal_clearance)``, local metres.
+
+    Raises
+    ------
+    ScenarioError
+        When no such pair exists (or ``max_tries`` draws found none).
+    """
+    if n < 1:
+        raise ScenarioError(f"the number of scenarios must be at least 1, got {n}")
+    if not 0 < inner <= 1:
+        raise ScenarioError(f"the inner fraction of the box must lie in (0, 1], got {inner}")
+    res = np.asarray(resolution[:2], dtype=float)
+    clear = clearance_map(buildings, res)
+    nx, ny = clear.shape
+    size = (np.array([nx, ny]) - 1) * res
+    lo, hi = 0.5 * (1 - inner) * size, 0.5 * (1 + inner) * size
+    ii, jj = np.nonzero(clear >= min_clearance)
+    xy = np.column_stack([ii, jj]) * res
+    keep = np.all((xy >= lo) & (xy <= hi), axis=1)
+    xy, cl = xy[keep], clear[ii[keep], jj[keep]]
+    if len(xy) < 2:
+        raise ScenarioError(f"no street-level point at least {min_clearance:g} m from buildings in the inner "
+                            f"{inner:.0%} of the {size[0]:g} x {size[1]:g} m box")
+    rng = np.random.default_rng(seed)
+    pairs: list[tuple[NDArray[np.float64], NDArray[np.float64], float, float]] = []
+    seen: set[tuple[int, int]] = set()
+    tries = 0
+    while len(pairs) < n:
+        tries += 1
+        if tries > max_tries * n:
+            raise ScenarioError(f"found only {len(pairs)} of {n} start/goal pairs ≥ {min_distance:g} m apart "
+                                f"with {min_clearance:g} m clearance in the inner {inner:.0%} of the box")
+        a = int(rng.integers(len(xy)))
+        far = np.flatnonzero(np.linalg.norm(xy - xy[a], axis=1) >= min_distance)
+        if not len(far):
+            continue
+        b = int(far[rng.integers(len(far))])
+        if (a, b) in seen:
+            continue
+        seen.add((a, b))
+        pairs.append((np.array([*xy[a], 0.0]), np.array([*xy[b], 0.0]), float(cl[a]), float(cl[b])))
+    return pairs
+
+
+def generated_scenarios(maps: Any, *, n: int, min_distance: float, seed: int) -> list[Scenario]:
+    """`generate_pairs` on a map set, with geodetic coordinates and one planner seed per scenario."""
+    pairs = generate_pairs(maps.buildings, resolution=maps.spec.resolution, n=n, min_distance=min_distance,
+                           seed=seed)
+    out = []
+    for k, (s, g, cs, cg) in enumerate(pairs):
+        out.append(Scenario(name=f"s{k:02d}", start=tuple(map(float, s)), goal=tuple(map(float, g)),
+                            start_geodetic=_geodetic(maps, s), goal_geodetic=_geodetic(maps, g),
+                            clearance=(round(cs, 1), round(cg, 1)), seed=1000 * seed + k))
+    return out
+
+
+def _geodetic(maps: Any, p: NDArray[np.float64]) -> tuple[float, float, float]:
+    lat, lon, alt = maps.frame.to_geodetic(p[0], p[1], p[2])
+    return float(np.round(lat, 7)), float(np.round(lon, 7)), float(alt)
+
+
+def read_scenario_file(path: Path, *, map_key: str) -> list[dict[str, Any]]:
+    """The pairs of a JSON scenario file: ``{"pairs": [...]}`` or ``{MAP: {"pairs": [...]}, ...}`` as in
+    ``../shared/maps/scenarios.json``; each pair has ``start`` and ``goal`` = [lat, lon(, alt)] and an
+    optional ``name``.
+
+    Raises
+    ------
+    ScenarioError
+        Missing or unreadable file, invalid JSON, no pairs for the map, a malformed pair.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"scenario file {path} cannot be read: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"scenario file {path} is not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario file {path}: expected a JSON object with 'pairs' or per-map entries")
+    block = data if "pairs" in data else data.get(map_key)
+    if not isinstance(block, dict) or "pairs" not in block:
+        maps_named = sorted(k for k, v in data.items() if isinstance(v, dict) and "pairs" in v)
+        raise ScenarioError(f"scenario file {path} has no pairs for map {map_key!r} "
+                            f"(it has: {', '.join(maps_named) or 'none'})")
+    pairs = block["pairs"]
+    if not isinstance(pairs, list) or not pairs:
+        raise ScenarioError(f"scenario file {path}: 'pairs' of {map_key!r} must be a non-empty list")
+    out = []
+    for i, p in enumerate(pairs):
+        where = f"scenario file {path}, {map_key} pair {i}"
+        if not isinstance(p, dict) or "start" not in p or "goal" not in p:
+            raise ScenarioError(f"{where}: expected an object with 'start' and 'goal'")
+        pts = []
+        for key in ("start", "goal"):
+            v = p[key]
+            if (not isinstance(v, list) or len(v) not in (2, 3)
+                    or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v)):
+                raise ScenarioError(f"{where}: {key} must be [lat, lon] or [lat, lon, alt], got {v!r}")
+            if not (-90 <= v[0] <= 90 and -180 <= v[1] <= 180) or (len(v) == 3 and v[2] < 0):
+                raise ScenarioError(f"{where}: {key} {v!r} is not a latitude, longitude(, altitude ≥ 0)")
+            pts.append((float(v[0]), float(v[1]), float(v[2]) if len(v) == 3 else 0.0))
+        out.append({"name": str(p.get("name", f"pair{i}")), "start": pts[0], "goal": pts[1]})
+    return out
+
+
+def file_scenarios(maps: Any, pairs: Sequence[dict[str, Any]], *, seed: int, where: str) -> list[Scenario]:
+    """Scenarios from `read_scenario_file` pairs, each point checked against the box and buildings."""
+    from missionplanner.scenario import check_point
+
+    clear = clearance_map(maps.buildings, maps.spec.resolution)
+    res = np.asarray(maps.spec.resolution[:2])
+    out = []
+    for k, p in enumerate(pairs):
+        try:
+            s = check_point(maps, p["start"], what=f"{where} {p['name']} start")
+            g = check_point(maps, p["goal"], what=f"{where} {p['name']} goal")
+        except InputError as exc:
+            raise ScenarioError(str(exc)) from None
+        if np.linalg.norm(s - g) < 1.0:
+            raise ScenarioError(f"{where} {p['name']}: start and goal are the same point")
+        cl = []
+        for q in (s, g):
+            i, j = np.clip(np.rint(q[:2] / res).astype(int), 0, np.array(clear.shape) - 1)
+            cl.append(round(float(clear[i, j]), 1))
+        out.append(Scenario(name=p["name"], start=tuple(map(float, s)), goal=tuple(map(float, g)),
+                            start_geodetic=p["start"], goal_geodetic=p["goal"], clearance=(cl[0], cl[1]),
+                            seed=1000 * seed + k))
+    return out
+
+
+# ==================================================================================================
+# metric bookkeeping
+# ==================================================================================================
+
+def feasible_front(F: NDArray[np.floating], feasible: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """The non-dominated feasible members of a final set (empty ``(0, E)`` when none is feasible)."""
+    ok = np.asarray(feasible, dtype=bool).reshape(-1)
+    F = np.asarray(F, dtype=float).reshape(len(ok), -1) if len(ok) else np.empty((0, len(OBJECTIVES)))
+    G = F[ok]
+    return G[non_dominated(G)] if len(G) else G
+
+
+def scenario_metrics(fronts: dict[str, NDArray[np.floating]]) -> dict[str, Any]:
+    """Table 2's numbers for the runs of one scenario.
+
+    Parameters
+    ----------
+    fronts
+        run name → feasible front (``(M, E)``, possibly empty).
+
+    Returns
+    -------
+    dict
+        ``runs``: name → ``{"hv", "hv_norm", "gd", "igd", "size"}`` (GD/IGD NaN for an empty front;
+        ``hv_norm`` NaN for every run when no front is non-empty), ``best`` (name of the reference
+        front, or None), ``ideal``, ``nadir`` (lists, or None).
+    """
+    names = list(fronts)
+    sets = {n: np.asarray(fronts[n], dtype=float) for n in names}
+    nonempty = [sets[n] for n in names if len(sets[n])]
+    out: dict[str, Any] = {"runs": {}, "best": None, "ideal": None, "nadir": None}
+    if not nonempty:
+        for n in names:
+            out["runs"][n] = {"hv": 0.0, "hv_norm": math.nan, "gd": math.nan, "igd": math.nan, "size": 0}
+        return out
+    stack = np.vstack(nonempty)
+    ideal, nadir = stack.min(axis=0), stack.max(axis=0)
+    hv = {n: (hypervolume(sets[n], ideal=ideal, nadir=nadir, reference=REFERENCE_POINT)
+              if len(sets[n]) else 0.0) for n in names}
+    lo, hi = min(hv.values()), max(hv.values())
+    best = max(names, key=lambda n: hv[n])
+    ref = sets[best]
+    for n in names:
+        F = sets[n]
+        out["runs"][n] = {
+            "hv": hv[n],
+            "hv_norm": (hv[n] - lo) / (hi - lo) if hi > lo else 1.0,
+            "gd": generational_distance(F, ref, ideal=ideal, nadir=nadir) if len(F) else math.nan,
+            "igd": inverted_generational_distance(F, ref, ideal=ideal, nadir=nadir) if len(F) else math.nan,
+            "size": int(len(F)),
+        }
+    out.update(best=best, ideal=ideal.tolist(), nadir=nadir.tolist())
+    return out
+
+
+def hv_trace(history: Sequence[dict[str, Any]], *, ideal: Sequence[float], nadir: Sequence[float]
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Evaluations and HV of every generation's feasible non-dominated members (0 without any), on a
+    fixed normalisation; points beyond the reference point add nothing."""
+    ev = np.array([h["evaluations"] for h in history], dtype=float)
+    hv = np.zeros(len(history))
+    for i, h in enumerate(history):
+        front = feasible_front(np.asarray(h["F"]), np.asarray(h["feasible"], dtype=bool))
+        if len(front):
+            hv[i] = hypervolume(front, ideal=ideal, nadir=nadir, reference=REFERENCE_POINT)
+    return ev, hv
+
+
+def step_on_grid(ev: NDArray[np.floating], values: NDArray[np.floating], grid: NDArray[np.floating]
+                 ) -> NDArray[np.float64]:
+    """A per-generation trace read at ``grid`` evaluations: the last value reached by then (0 before
+    the first generation)."""
+    idx = np.searchsorted(np.asarray(ev), np.asarray(grid), side="right") - 1
+    v = np.asarray(values, dtype=float)
+    return np.where(idx >= 0, v[np.clip(idx, 0, len(v) - 1)], 0.0)
+
+
+def normalised_traces(traces: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]
+                      ) -> dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """Scale HV traces to the worst (0) and best (1) HV over all generations of all given runs."""
+    allv = np.concatenate([v for _, v in traces.values()]) if traces else np.zeros(1)
+    lo, hi = float(allv.min()), float(allv.max())
+    span = hi - lo if hi > lo else 1.0
+    return {k: (e, (v - lo) / span) for k, (e, v) in traces.items()}
+
+
+def first_feasible(history: Sequence[dict[str, Any]]) -> float:
+    """Evaluations spent when the population first held a feasible path (NaN: never)."""
+    for h in history:
+        if np.any(h["feasible"]):
+            return float(h["evaluations"])
+    return math.nan
+
+
+def evaluations_saved(on: NDArray[np.floating], off: NDArray[np.floating], grid: NDArray[np.floating]
+                      ) -> float:
+    """Evaluations the first curve saves to reach the second one's final value (the paper's "2300
+    fewer evaluations", Fig. 9). Negative when the second curve ends higher: then minus what the
+    second saves to reach the first's final value. Curves are read at ``grid`` evaluations."""
+    on, off, grid = np.asarray(on, dtype=float), np.asarray(off, dtype=float), np.asarray(grid, dtype=float)
+    if not len(grid):
+        return math.nan
+
+    def reach(curve: NDArray[np.float64], target: float) -> float:
+        hit = np.flatnonzero(curve >= target - 1e-12)
+        return float(grid[hit[0]]) if len(hit) else math.nan
+
+    if on[-1] >= off[-1]:
+        return float(grid[-1] - reach(on, off[-1]))
+    return -float(grid[-1] - reach(off, on[-1]))
+
+
+def ancp_counts(n_p: int, *, n_min: int, offsets: Sequence[int] = ANCP_OFFSETS) -> dict[int, int]:
+    """offset → control-point count of Fig. 8's runs, without counts below the minimum ``n_min``."""
+    return {d: n_p + d for d in offsets if n_p + d >= n_min}
+
+
+def knee_deviations(F: NDArray[np.floating]) -> dict[str, NDArray[np.float64]]:
+    """Table 3 for one front: relative deviation (%) of each extreme point and the knee point from the
+    best value in each objective (rows ``OBJECTIVES`` + ``"knee"``, columns in `OBJECTIVES` order).
+
+    The objectives are positive (shifted maps, energy in J), so the deviation is (f − f*) / f*.
+    """
+    from missionplanner.selection import knee_point
+
+    F = np.asarray(F, dtype=float)
+    if len(F) == 0:
+        raise ValueError("Table 3 needs a non-empty front")
+    best = F.min(axis=0)
+    scale = np.where(np.abs(best) > 0, np.abs(best), 1.0)
+    rows = {name: 100.0 * (F[int(np.argmin(F[:, j]))] - best) / scale for j, name in enumerate(OBJECTIVES)}
+    rows["knee"] = 100.0 * (F[knee_point(F)] - best) / scale
+    return rows
+
+
+def mann_whitney(a: Sequence[float], b: Sequence[float], *, higher_is_better: bool) -> dict[str, float]:
+    """Two-sided Mann–Whitney U (`scipy.stats.mannwhitneyu`) of two samples.
+
+    NaN entries (runs without a feasible front) count as worse than every real value; the test is
+    rank-based, so it runs on the joint ranks, where that ordering is exact.
+    """
+    from scipy.stats import mannwhitneyu, rankdata
+
+    worst = -np.inf if higher_is_better else np.inf
+    x = np.where(np.isnan(np.asarray(a, dtype=float)), worst, np.asarray(a, dtype=float))
+    y = np.where(np.isnan(np.asarray(b, dtype=float)), worst, np.asarray(b, dtype=float))
+    if len(x) == 0 or len(y) == 0:
+        return {"U": math.nan, "p": math.nan, "n1": len(x), "n2": len(y)}
+    r = rankdata(np.concatenate([x, y]))
+    if np.all(r == r[0]):
+        return {"U": len(x) * len(y) / 2, "p": 1.0, "n1": len(x), "n2": len(y)}
+    res = mannwhitneyu(r[:len(x)], r[len(x):], alternative="two-sided")
+    return {"U": float(res.statistic), "p": float(res.pvalue), "n1": len(x), "n2": len(y)}
+
+
+def mean_sd(values: Iterable[float]) -> tuple[float, float, int]:
+    """Mean, sample standard deviation (ddof 0 for one value) and count of the non-NaN values."""
+    v = np.asarray([x for x in values if not math.isnan(x)], dtype=float)
+    if not len(v):
+        return math.nan, math.nan, 0
+    return float(v.mean()), float(v.std(ddof=1) if len(v) > 1 else 0.0), len(v)
+
+
+# ==================================================================================================
+# runs
+# ==================================================================================================
+
+@dataclass(frozen=True)
+class RunTask:
+    """One planner run of one scenario."""
+
+    scenario: Scenario
+    label: str
+    algorithm: str
+    standard: bool = False
+    niching: bool = True
+    n_control: int | None = None
+    offset: int | None = None  # Fig. 8: control points relative to the ANCP count
+
+    def key(self, *, evaluations: int, map_id: str, code: str) -> str:
+        payload = {"start": self.scenario.start, "goal": self.scenario.goal, "seed": self.scenario.seed,
+                   "algorithm": self.algorithm, "standard": self.standard, "niching": self.niching,
+                   "n_control": self.n_control, "evaluations": evaluations, "map": map_id, "code": code}
+        return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(source: str, cache_dir: str) -> None:
+    """Pool initialiser: load the cached maps once per worker process."""
+    from missionplanner.maps import load_or_build_maps
+
+    _WORKER["maps"] = load_or_build_maps(source, cache_dir=Path(cache_dir))
+
+
+def run_task(task: RunTask, evaluations: int) -> dict[str, Any]:
+    """Run one task in this process (the maps come from `_init_worker`); errors are returned, not
+    raised, so one failing run does not stop the benchmark."""
+    from missionplanner.planner import plan_path
+    from missionplanner.seeding import min_control_points
+    from missionplanner.settings import DEFAULT
+
+    maps = _WORKER["maps"]
+    s = task.scenario
+    settings = DEFAULT.replace(evaluations=int(evaluations), random_seed=int(s.seed), niching=task.niching)
+    t0 = time.perf_counter()
+    base = {"scenario": s.name, "label": task.label, "algorithm": task.algorithm, "standard": task.standard,
+            "niching": task.niching, "offset": task.offset, "pid": os.getpid()}
+    try:
+        r = plan_path(maps, start=np.array(s.start), goal=np.array(s.goal), settings=settings,
+                      algorithm=task.algorithm, standard=task.standard, n_control=task.n_control)
+    except MissionPlannerError as exc:
+        return dict(base, error=f"{type(exc).__name__}: {exc}", wall=time.perf_counter() - t0)
+    wall = time.perf_counter() - t0
+    history = [{"evaluations": int(h["evaluations"]), "niched": bool(h["niched"]),
+                "F": np.asarray(h["F"], dtype=np.float64), "feasible": np.asarray(h["feasible"], dtype=bool)}
+               for h in r.history]
+    return dict(base, error=None, wall=wall, F=np.asarray(r.F, dtype=float),
+                feasible=np.asarray(r.feasible, dtype=bool), n_control=int(r.n_control),
+                n_min=int(min_control_points(start=np.array(s.start), goal=np.array(s.goal),
+                                             min_height=float(maps.min_flight_height))),
+                evaluations=int(r.evaluations), niching_info=dict(r.niching), timings=dict(r.timings),
+                history=history, seed_F=np.asarray(r.seed_F, dtype=float),
+                seed_G=np.asarray(r.seed_G, dtype=float), ancp_reached=bool(r.ancp.reached))
+
+
+def _pool_run(task: RunTask, evaluations: int) -> dict[str, Any]:
+    return run_task(task, evaluations)
+
+
+def code_version() -> str:
+    """Hash of the planner sources (a change makes stored runs stale)."""
+    h = hashlib.sha256()
+    root = REPO / "missionplanner"
+    for name in CODE_FILES:
+        p = root / name
+        for f in sorted(p.rglob("*.py")) if p.is_dir() else [p]:
+            if f.is_file():
+                h.update(f.name.encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def table2_tasks(s: Scenario) -> list[RunTask]:
+    tasks = []
+    for alg, label in ALGORITHMS:
+        tasks.append(RunTask(s, f"H-{label}", alg))
+        tasks.append(RunTask(s, label, alg, standard=True))
+    return tasks
+
+
+def fig8_tasks(s: Scenario, *, n_p: int, n_min: int) -> list[RunTask]:
+    return [RunTask(s, f"n_p{d:+d}", "nsga3", n_control=n, offset=d)
+            for d, n in ancp_counts(n_p, n_min=n_min).items()]
+
+
+@dataclass
+class Runner:
+    """Runs tasks in a process pool (or in-process with one worker), storing every finished run."""
+
+    source: str
+    cache_dir: Path
+    store: Path
+    evaluations: int
+    workers: int
+    fresh: bool = False
+    log: Callable[[str], None] = print
+    code: str = field(default_factory=code_version)
+    map_id: str = ""
+
+    def path(self, task: RunTask) -> Path:
+        return self.store / f"{task.scenario.name}-{task.label.replace(' ', '_')}-" \
+                            f"{task.key(evaluations=self.evaluations, map_id=self.map_id, code=self.code)}.pkl"
+
+    def stored(self, task: RunTask) -> dict[str, Any] | None:
+        p = self.path(task)
+        if self.fresh or not p.is_file():
+            return None
+        try:
+            out = pickle.loads(p.read_bytes())
+        except Exception:  # a damaged file is re-run, not trusted
+            return None
+        out["cached"] = True
+        return out
+
+    def run(self, scenarios: Sequence[Scenario]) -> list[dict[str, Any]]:
+        """Table 2 and Fig. 9 runs, then each scenario's Fig. 8 runs once its H-NSGA-III run has
+        told the ANCP count."""
+        results: list[dict[str, Any]] = []
+        queue: list[RunTask] = []
+        for s in scenarios:
+            queue.extend(table2_tasks(s))
+        for s in scenarios:
+            queue.append(RunTask(s, NO_NICHE, "nsga3", niching=False))
+        total = len(queue) + len(scenarios) * len(ANCP_OFFSETS)
+        t0 = time.perf_counter()
+
+        def done(task: RunTask, res: dict[str, Any]) -> list[RunTask]:
+            if not res.get("cached"):
+                _atomic_write(self.path(task), pickle.dumps(res))
+            results.append(res)
+            tag = "stored" if res.get("cached") else f"{res['wall']:6.1f} s"
+            state = (res["error"] if res["error"] else
+                     f"n_p {res['n_control']:2d}, front {int(np.sum(res['feasible']))} feasible / "
+                     f"{len(res['feasible'])}, first feasible at {first_feasible(res['history']):.0f}")
+            self.log(f"[{len(results):3d}/{total:3d} {time.perf_counter() - t0:7.0f} s] {task.scenario.name} "
+                     f"{task.label:<24} {tag}  {state}")
+            if task.label == "H-NSGA-III" and not res["error"]:
+                return fig8_tasks(task.scenario, n_p=res["n_control"], n_min=res["n_min"])
+            return []
+
+        if self.workers <= 1:
+            _init_worker(self.source, str(self.cache_dir))
+            todo = list(queue)
+            while todo:
+                t = todo.pop(0)
+                r = self.stored(t) or run_task(t, self.evaluations)
+                todo.extend(done(t, r))
+            return results
+        with ProcessPoolExecutor(max_workers=self.workers, initializer=_init_worker,
+                                 initargs=(self.source, str(self.cache_dir)),
+                                 mp_context=_mp_context()) as pool:
+            pending: dict[Future[dict[str, Any]], RunTask] = {}
+
+            def launch(t: RunTask) -> None:
+                r = self.stored(t)
+                if r is None:
+                    pending[pool.submit(_pool_run, t, self.evaluations)] = t
+                else:
+                    for nxt in done(t, r):
+                        launch(nxt)
+
+            for t in queue:
+                launch(t)
+            while pending:
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    t = pending.pop(f)
+                    for nxt in done(t, f.result()):
+                        launch(nxt)
+        return results
+
+
+def _mp_context() -> Any:
+    import multiprocessing as mp
+
+    return mp.get_context("spawn")
+
+
+# ==================================================================================================
+# analysis
+# ==================================================================================================
+
+def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *, evaluations: int
+            ) -> dict[str, Any]:
+    """All tables of the report from the runs."""
+    by: dict[str, dict[str, dict[str, Any]]] = {s.name: {} for s in scenarios}
+    for r in results:
+        by[r["scenario"]][r["label"]] = r
+    errors = [f"{r['scenario']} {r['label']}: {r['error']}" for r in results if r.get("error")]
+
+    def ok(r: dict[str, Any] | None) -> bool:
+        return r is not None and not r.get("error")
+
+    def front(r: dict[str, Any]) -> NDArray[np.float64]:
+        return feasible_front(r["F"], r["feasible"])
+
+    # --- Table 2 / Fig. 6 ------------------------------------------------------------------------
+    per_scenario: dict[str, Any] = {}
+    grid = np.arange(100, evaluations + 1, 100, dtype=float)
+    fig6: dict[str, list[NDArray[np.float64]]] = {n: [] for n in SOLVERS}
+    for s in scenarios:
+        runs = by[s.name]
+        if not all(ok(runs.get(n)) for n in SOLVERS):
+            continue
+        m = scenario_metrics({n: front(runs[n]) for n in SOLVERS})
+        if m["best"] is None:
+            per_scenario[s.name] = m
+            continue
+        traces = {n: hv_trace(runs[n]["history"], ideal=m["ideal"], nadir=m["nadir"]) for n in SOLVERS}
+        for n, (e, v) in normalised_traces(traces).items():
+            fig6[n].append(step_on_grid(e, v, grid))
+        per_scenario[s.name] = m
+    usable = [k for k, m in per_scenario.items() if m["best"] is not None]
+    table2: dict[str, Any] = {}
+    for n in SOLVERS:
+        vals = {k: [per_scenario[sc]["runs"][n][k] for sc in usable] for k in ("hv_norm", "gd", "igd")}
+        table2[n] = {k: mean_sd(v) for k, v in vals.items()}
+        table2[n]["values"] = vals
+        table2[n]["infeasible"] = sum(per_scenario[sc]["runs"][n]["size"] == 0 for sc in usable)
+        walls = [by[sc][n]["wall"] for sc in by if ok(by[sc].get(n)) and not by[sc][n].get("cached")]
+        table2[n]["wall"] = mean_sd(walls)
+    tests: dict[str, Any] = {}
+    for _, label in ALGORITHMS:
+        h, st = table2[f"H-{label}"]["values"], table2[label]["values"]
+        tests[label] = {"hv_norm": mann_whitney(h["hv_norm"], st["hv_norm"], higher_is_better=True),
+                        "gd": mann_whitney(h["gd"], st["gd"], higher_is_better=False),
+                        "igd": mann_whitney(h["igd"], st["igd"], higher_is_better=False)}
+
+    # --- Fig. 8 ----------------------------------------------------------------------------------
+    fig8_rows: dict[int, list[float]] = {0: [], **{d: [] for d in ANCP_OFFSETS}}
+    fig8_scen: dict[str, Any] = {}
+    for s in scenarios:
+        runs = by[s.name]
+        base = runs.get("H-NSGA-III")
+        if not ok(base):
+            continue
+        assert base is not None
+        group = {0: base}
+        for d in ANCP_OFFSETS:
+            r = runs.get(f"n_p{d:+d}")
+            if ok(r):
+                group[d] = r
+        if len(group) < 2:
+            continue
+        m = scenario_metrics({str(d): front(r) for d, r in group.items()})
+        if m["best"] is None:
+            continue
+        fig8_scen[s.name] = {"n_p": base["n_control"], "n_min": base["n_min"],
+                             "hv_norm": {d: m["runs"][str(d)]["hv_norm"] for d in group}}
+        for d in group:
+            fig8_rows[d].append(m["runs"][str(d)]["hv_norm"])
+    fig8 = {d: mean_sd(v) for d, v in fig8_rows.items()}
+
+    # --- Fig. 9 ----------------------------------------------------------------------------------
+    fig9_curves: dict[str, list[NDArray[np.float64]]] = {"on": [], "off": []}
+    fig9_scen: dict[str, Any] = {}
+    for s in scenarios:
+        on, off = by[s.name].get("H-NSGA-III"), by[s.name].get(NO_NICHE)
+        if not (ok(on) and ok(off)):
+            continue
+        assert on is not None and off is not None
+        m = scenario_metrics({"on": front(on), "off": front(off)})
+        if m["best"] is None:
+            continue
+        tr = normalised_traces({k: hv_trace(r["history"], ideal=m["ideal"], nadir=m["nadir"])
+                                for k, r in (("on", on), ("off", off))})
+        curves = {k: step_on_grid(e, v, grid) for k, (e, v) in tr.items()}
+        for k in curves:
+            fig9_curves[k].append(curves[k])
+        fig9_scen[s.name] = {
+            "final_on": float(curves["on"][-1]), "final_off": float(curves["off"][-1]),
+            "hv_norm_on": m["runs"]["on"]["hv_norm"], "hv_norm_off": m["runs"]["off"]["hv_norm"],
+            "first_feasible_on": first_feasible(on["history"]), "first_feasible_off": first_feasible(off["history"]),
+            "merged_at": on["niching_info"].get("merged_at"), "still_niched": on["niching_info"].get("still_niched"),
+            "saved": evaluations_saved(curves["on"], curves["off"], grid)}
+    fig9 = {
+        "final_on": mean_sd(v["final_on"] for v in fig9_scen.values()),
+        "final_off": mean_sd(v["final_off"] for v in fig9_scen.values()),
+        "first_on": mean_sd(v["first_feasible_on"] for v in fig9_scen.values()),
+        "first_off": mean_sd(v["first_feasible_off"] for v in fig9_scen.values()),
+        "saved": mean_sd(v["saved"] for v in fig9_scen.values()),
+        "saved_mean_curve": (evaluations_saved(np.mean(fig9_curves["on"], axis=0),
+                                               np.mean(fig9_curves["off"], axis=0), grid)
+                             if fig9_curves["on"] else math.nan),
+        "still_niched": sum(bool(v["still_niched"]) for v in fig9_scen.values()),
+        "merged": mean_sd(float(v["merged_at"]) for v in fig9_scen.values() if v["merged_at"] is not None),
+    }
+    if fig9_scen:
+        on_v = [v["final_on"] for v in fig9_scen.values()]
+        off_v = [v["final_off"] for v in fig9_scen.values()]
+        fig9["test"] = mann_whitney(on_v, off_v, higher_is_better=True)
+
+    # --- Table 3 ---------------------------------------------------------------------------------
+    t3: dict[str, list[NDArray[np.float64]]] = {k: [] for k in (*OBJECTIVES, "knee")}
+    t3_first = None
+    for s in scenarios:
+        r = by[s.name].get("H-NSGA-III")
+        if not ok(r):
+            continue
+        assert r is not None
+        F = front(r)
+        if len(F) == 0:
+            continue
+        dev = knee_deviations(F)
+        if t3_first is None:
+            t3_first = (s.name, dev, len(F))
+        for k, v in dev.items():
+            t3[k].append(v)
+    table3 = {k: {"median": np.median(np.array(v), axis=0).tolist(), "mean": np.mean(np.array(v), axis=0).tolist()}
+              for k, v in t3.items() if v}
+
+    walls = {}
+    for r in results:
+        if ok(r) and not r.get("cached"):
+            kind = "Fig. 8" if r["label"].startswith("n_p") else r["label"]
+            walls.setdefault(kind, []).append(r["wall"])
+    return {
+        "errors": errors, "per_scenario": per_scenario, "usable": usable, "table2": table2, "tests": tests,
+        "fig6": {n: (np.mean(v, axis=0).tolist() if v else []) for n, v in fig6.items()}, "grid": grid.tolist(),
+        "fig8": fig8, "fig8_scenarios": fig8_scen, "fig8_values": fig8_rows,
+        "fig9": fig9, "fig9_scenarios": fig9_scen,
+        "fig9_curves": {k: (np.mean(v, axis=0).tolist() if v else []) for k, v in fig9_curves.items()},
+        "fig9_sd": {k: (np.std(v, axis=0).tolist() if v else []) for k, v in fig9_curves.items()},
+        "table3": table3, "table3_example": t3_first, "table3_n": len(t3["knee"]),
+        "walls": {k: mean_sd(v) + (float(np.sum(v)),) for k, v in walls.items()},
+        "n_p": {s.name: by[s.name]["H-NSGA-III"]["n_control"] for s in scenarios if ok(by[s.name].get("H-NSGA-III"))},
+        "feasible_counts": {n: [int(np.sum(by[s.name][n]["feasible"])) if ok(by[s.name].get(n)) else None
+                                for s in scenarios] for n in (*SOLVERS, NO_NICHE)},
+    }
+
+
+# ==================================================================================================
+# plots and report
+# ==================================================================================================
+
+def plots(a: dict[str, Any], out: Path) -> dict[str, Path]:
+    """The PNGs of the report (written to temp names, then renamed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files: dict[str, Path] = {}
+
+    def save(fig: Any, name: str) -> None:
+        path = out / name
+        tmp = out / f".{name}.tmp.png"
+        fig.tight_layout()
+        fig.savefig(tmp, dpi=110)
+        plt.close(fig)
+        os.replace(tmp, path)
+        files[name] = path
+
+    colours = {"H": "#1f77b4", "S": "#d62728"}
+    fig, ax = plt.subplots(figsize=(7.5, 4))
+    data = [np.nan_to_num(a["table2"][n]["values"]["hv_norm"], nan=0.0) for n in SOLVERS]
+    bp = ax.boxplot(data, patch_artist=True, widths=0.6)
+    ax.set_xticks(range(1, len(SOLVERS) + 1), SOLVERS, rotation=15)
+    for patch, n in zip(bp["boxes"], SOLVERS, strict=True):
+        patch.set_facecolor(colours["H" if n.startswith("H-") else "S"])
+        patch.set_alpha(0.6)
+    for i, d in enumerate(data, start=1):
+        ax.plot(np.full(len(d), i) + np.linspace(-0.12, 0.12, len(d)), d, "k.", ms=4)
+    ax.set_ylabel("normalised HV (per scenario)")
+    ax.set_title(f"Table 2: final HV, {len(a['usable'])} scenarios")
+    ax.set_ylim(-0.05, 1.05)
+    save(fig, "hv_boxplot.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    xs = sorted(d for d, v in a["fig8"].items() if v[2])
+    mu = [a["fig8"][d][0] for d in xs]
+    sd = [a["fig8"][d][1] for d in xs]
+    ax.errorbar(xs, mu, yerr=sd, fmt="o-", capsize=4)
+    for d in xs:
+        vals = a["fig8_values"][d]
+        ax.plot(np.full(len(vals), d) + np.linspace(-0.4, 0.4, len(vals)), vals, "k.", ms=3, alpha=0.5)
+    ax.set_xlabel("n_p − n_p(ANCP)")
+    ax.set_ylabel("normalised HV (H-NSGA-III)")
+    ax.set_title("Fig. 8: number of control points")
+    ax.set_ylim(-0.05, 1.05)
+    save(fig, "ancp_hv.png")
+
+    grid = np.asarray(a["grid"])
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for k, label, c in (("on", "H-NSGA-III with niching", "#1f77b4"), ("off", "without niching", "#ff7f0e")):
+        if a["fig9_curves"][k]:
+            m, s = np.asarray(a["fig9_curves"][k]), np.asarray(a["fig9_sd"][k])
+            ax.plot(grid, m, label=label, color=c)
+            ax.fill_between(grid, np.clip(m - s, 0, 1), np.clip(m + s, 0, 1), color=c, alpha=0.15)
+    for k, c in (("first_on", "#1f77b4"), ("first_off", "#ff7f0e")):
+        v = a["fig9"][k][0]
+        if not math.isnan(v):
+            ax.axvline(v, color=c, ls=":", lw=1)
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("mean normalised HV")
+    ax.set_title("Fig. 9: niching (dotted: mean first feasible population)")
+    ax.legend(loc="lower right")
+    ax.set_ylim(-0.05, 1.05)
+    save(fig, "niching_convergence.png")
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for n in SOLVERS:
+        if a["fig6"][n]:
+            ax.plot(grid, a["fig6"][n], label=n, ls="-" if n.startswith("H-") else "--")
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("mean normalised HV")
+    ax.set_title("Fig. 6: hybrid vs standard over the run")
+    ax.legend(fontsize=8, ncol=2)
+    ax.set_ylim(-0.05, 1.05)
+    save(fig, "convergence.png")
+    return files
+
+
+def _f(x: float, nd: int = 3) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{nd}f}"
+
+
+def _pct(x: float) -> str:
+    return "n/a" if math.isnan(x) else f"{100 * x:.0f} %"
+
+
+def _p(p: float) -> str:
+    return "n/a" if math.isnan(p) else (f"{p:.1e}" if p < 1e-3 else f"{p:.3f}")
+
+
+def checks(a: dict[str, Any]) -> list[tuple[str, bool | None, str]]:
+    """The issue's acceptance criteria: (what, passed, evidence); None = not measurable."""
+    out: list[tuple[str, bool | None, str]] = []
+    t2, tests = a["table2"], a["tests"]
+    for _, label in ALGORITHMS:
+        h, s = t2[f"H-{label}"]["hv_norm"][0], t2[label]["hv_norm"][0]
+        p = tests[label]["hv_norm"]["p"]
+        ok = None if math.isnan(p) else bool(h > s and p < 0.05)
+        out.append((f"H-{label} beats {label} (normalised HV, Mann–Whitney p < 0.05)", ok,
+                    f"{_f(h, 2)} vs {_f(s, 2)}, p = {_p(p)}"))
+    f8 = a["fig8"]
+    for d in ANCP_OFFSETS:
+        if f8[d][2]:
+            ok = bool(f8[0][0] > f8[d][0])
+            out.append((f"ANCP n_p beats n_p{d:+d} (paper: lower HV off the ANCP count)", ok,
+                        f"{_f(f8[0][0], 2)} vs {_f(f8[d][0], 2)} (n = {f8[d][2]})"))
+        else:
+            out.append((f"ANCP n_p beats n_p{d:+d}", None, "no run (count below the minimum)"))
+    f9 = a["fig9"]
+    if f9["final_on"][2]:
+        out.append(("niching ends with higher normalised HV (paper: +0.19)",
+                    bool(f9["final_on"][0] > f9["final_off"][0]),
+                    f"{_f(f9['final_on'][0], 2)} vs {_f(f9['final_off'][0], 2)}, "
+                    f"p = {_p(f9.get('test', {}).get('p', math.nan))}"))
+        fo, ff = f9["first_on"][0], f9["first_off"][0]
+        out.append(("niching reaches a feasible population no later (evaluations)",
+                    None if math.isnan(fo) or math.isnan(ff) else bool(fo <= ff),
+                    f"{_f(fo, 0)} vs {_f(ff, 0)}"))
+    return out
+
+
+def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, Any], files: dict[str, Path]
+           ) -> tuple[str, str]:
+    """REPORT.md and SUMMARY.md texts."""
+    n_use = len(a["usable"])
+    quick = meta["quick"] or n_use < 5
+    L: list[str] = []
+    L.append(f"# Reproducing Hohmann et al. 2023, section V — {meta['map']}\n")
+    state = "complete" if meta["complete"] else "**PARTIAL** (not every run finished; see the run counts)"
+    L.append(f"Generated {meta['date']} by `benchmarks/reproduce.py` at commit `{meta['commit']}`; run state: "
+             f"{state}.\n")
+    L.append(f"Command: `{meta['command']}`  \nWall time of the whole benchmark: **{meta['wall'] / 60:.1f} min** "
+             f"with {meta['workers']} worker process(es) on {meta['machine']}.\n")
+    if quick:
+        L.append(f"> **{n_use} scenario(s) only: far too few for significance** (with 2 scenarios per group "
+                 "the exact two-sided Mann–Whitney p cannot go below 0.33; with ties scipy's normal "
+                 "approximation reports about 0.2). Use the default 10 or more.\n")
+    L.append("## Setup\n")
+    L.append(f"- Map: {meta['source']} (box {meta['box']}), maps from the cache `{meta['cache']}`.")
+    L.append(f"- {len(scenarios)} scenarios ({meta['scenario_origin']}); the paper used 100 on a 2 × 2 km "
+             "San Francisco box.")
+    L.append(f"- Every run: {meta['evaluations']} evaluations, population 100, the settings table's operators; "
+             "planner random seed = 1000 × `--seed` + scenario index, the same for all runs of a scenario.")
+    L.append("- Fronts: feasible non-dominated final members. A run with no feasible member has an empty "
+             "front: HV 0 (normalised 0 unless every run is empty), GD/IGD undefined — left out of the means "
+             "(the *infeasible* column counts them) and ranked worst in the Mann–Whitney tests.")
+    L.append("- HV: objectives normalised by the ideal and nadir of the union of the compared fronts, "
+             "reference point 1.1 in each objective (pymoo/moocore), scaled to the worst (0) and best (1) run "
+             "of the scenario. GD/IGD: pymoo, on the same normalisation, reference set = the front with the "
+             "highest HV (so that front scores 0).")
+    L.append("- Mann–Whitney U: `scipy.stats.mannwhitneyu`, two-sided, hybrid vs standard per algorithm over "
+             "scenarios.\n")
+    L.append("### Scenarios\n")
+    L.append("| name | start lat, lon | goal lat, lon | distance (m) | clearance (m) | ANCP n_p |")
+    L.append("|---|---|---|---:|---:|---:|")
+    for s in scenarios:
+        L.append(f"| {s.name} | {s.start_geodetic[0]:.5f}, {s.start_geodetic[1]:.5f} | "
+                 f"{s.goal_geodetic[0]:.5f}, {s.goal_geodetic[1]:.5f} | {s.distance:.0f} | "
+                 f"{s.clearance[0]:.0f} / {s.clearance[1]:.0f} | {a['n_p'].get(s.name, 'n/a')} |")
+    L.append("")
+
+    L.append("## Acceptance checks\n")
+    L.append("| check | result | evidence |")
+    L.append("|---|---|---|")
+    for what, ok, ev in checks(a):
+        L.append(f"| {what} | {'n/a' if ok is None else ('PASS' if ok else '**FAIL**')} | {ev} |")
+    L.append("")
+
+    L.append(f"## Table 2 — hybrid vs standard ({n_use} scenarios)\n")
+    L.append("| optimizer | norm. HV μ ± σ | paper | GD μ ± σ | paper | IGD μ ± σ | paper | infeasible | "
+             "wall s/run |")
+    L.append("|---|---|---|---|---|---|---|---:|---:|")
+    for n in SOLVERS:
+        t = a["table2"][n]
+        pp = PAPER_TABLE2[n]
+        L.append(f"| {n} | {_pct(t['hv_norm'][0])} ± {_f(t['hv_norm'][1], 2)} | {pp[0]:.0%} ± {pp[1]:.2f} | "
+                 f"{_f(t['gd'][0])} ± {_f(t['gd'][1])} | {pp[2]:.3f} ± {pp[3]:.2f} | "
+                 f"{_f(t['igd'][0])} ± {_f(t['igd'][1])} | {pp[4]:.3f} ± {pp[5]:.2f} | {t['infeasible']}/{n_use} | "
+                 f"{_f(t['wall'][0], 1)} |")
+    L.append("\nMann–Whitney U (two-sided; the paper reports p < 0.05 for all three metrics):\n")
+    L.append("| pair | HV U | HV p | GD p | IGD p |")
+    L.append("|---|---:|---:|---:|---:|")
+    for _, label in ALGORITHMS:
+        t = a["tests"][label]
+        L.append(f"| H-{label} vs {label} | {_f(t['hv_norm']['U'], 1)} | {_p(t['hv_norm']['p'])} | "
+                 f"{_p(t['gd']['p'])} | {_p(t['igd']['p'])} |")
+    L.append("\nFeasible members in the final front per scenario (0 = no feasible path after the budget):\n")
+    L.append("| run | " + " | ".join(s.name for s in scenarios) + " |")
+    L.append("|---|" + "---:|" * len(scenarios))
+    for n, v in a["feasible_counts"].items():
+        L.append(f"| {n} | " + " | ".join("err" if x is None else str(x) for x in v) + " |")
+    L.append("")
+    if "hv_boxplot.png" in files:
+        L.append("![HV box plots](hv_boxplot.png)\n")
+    if "convergence.png" in files:
+        L.append("Fig. 6 analogue (per scenario, HV of each generation's feasible front on the scenario's "
+                 "Table 2 normalisation, scaled to the worst/best generation of all six runs):\n")
+        L.append("![convergence](convergence.png)\n")
+
+    L.append("## Fig. 8 — adaptive number of control points (H-NSGA-III)\n")
+    L.append(f"Paper: {PAPER_FIG8}. Ours (HV normalised per scenario among its n_p runs):\n")
+    L.append("| n_p − n_p(ANCP) | mean norm. HV | σ | scenarios | change vs 0 |")
+    L.append("|---:|---:|---:|---:|---:|")
+    base = a["fig8"][0][0]
+    for d in sorted(a["fig8"]):
+        m, sd, k = a["fig8"][d]
+        ch = "—" if d == 0 or math.isnan(m) or not base else f"{100 * (m - base) / base:+.1f} %"
+        L.append(f"| {d:+d} | {_f(m, 3)} | {_f(sd, 2)} | {k} | {ch} |")
+    L.append("\n![HV vs n_p](ancp_hv.png)\n")
+
+    f9 = a["fig9"]
+    L.append("## Fig. 9 — niching (H-NSGA-III with vs without)\n")
+    L.append(f"Paper: {PAPER_FIG9}. Ours:\n")
+    L.append("| measure | with niching | without |")
+    L.append("|---|---:|---:|")
+    L.append(f"| final normalised HV (mean ± σ) | {_f(f9['final_on'][0], 2)} ± {_f(f9['final_on'][1], 2)} | "
+             f"{_f(f9['final_off'][0], 2)} ± {_f(f9['final_off'][1], 2)} |")
+    L.append(f"| evaluations to the first population with a feasible path | {_f(f9['first_on'][0], 0)} | "
+             f"{_f(f9['first_off'][0], 0)} |")
+    L.append(f"| evaluations niching saves to reach the other run's final HV (mean curves; negative: "
+             f"the run without niching is ahead) | {_f(f9['saved_mean_curve'], 0)} | — |")
+    L.append(f"| the same per scenario, mean ± σ | {_f(f9['saved'][0], 0)} ± {_f(f9['saved'][1], 0)} | — |")
+    L.append(f"| niches merged (all feasible) after, mean evaluations | {_f(f9['merged'][0], 0)} "
+             f"({f9['merged'][2]} runs) | — |")
+    L.append(f"| runs whose niches never all became feasible | {f9['still_niched']} / "
+             f"{len(a['fig9_scenarios'])} | — |")
+    if "test" in f9:
+        L.append(f"\nMann–Whitney on the final normalised HV: p = {_p(f9['test']['p'])}.")
+    L.append("\nPer scenario: " + "; ".join(
+        f"{k} {_f(v['final_on'], 2)}/{_f(v['final_off'], 2)} (first feasible {_f(v['first_feasible_on'], 0)}/"
+        f"{_f(v['first_feasible_off'], 0)}, merged {v['merged_at']})" for k, v in a["fig9_scenarios"].items()))
+    L.append("\n![niching](niching_convergence.png)\n")
+
+    L.append(f"## Table 3 — deviation from the best value found (H-NSGA-III front, {a['table3_n']} scenarios)\n")
+    L.append("Rows: the front's extreme point of each objective and its knee point (min-max normalised "
+             "distance to the ideal, `missionplanner.selection.knee_point`); columns in the paper's order; "
+             "value = (f − f_best) / f_best over the same front. Median over scenarios, paper in brackets "
+             "(one example scenario there).\n")
+    L.append("| solution | " + " | ".join(TABLE3_ORDER) + " |")
+    L.append("|---|" + "---:|" * len(TABLE3_ORDER))
+    idx = [OBJECTIVES.index(o) for o in TABLE3_ORDER]
+    for row in (*TABLE3_ORDER, "knee"):
+        if row not in a["table3"]:
+            continue
+        med = a["table3"][row]["median"]
+        title = "knee point" if row == "knee" else f"best {row}"
+        L.append(f"| {title} | " + " | ".join(f"{med[i]:.0f} % ({PAPER_TABLE3[row][c]} %)"
+                                             for c, i in enumerate(idx)) + " |")
+    if a["table3_example"]:
+        name, dev, size = a["table3_example"]
+        L.append(f"\nExample scenario {name} (front of {size}): knee point " + ", ".join(
+            f"{TABLE3_ORDER[c]} {dev['knee'][i]:.0f} %" for c, i in enumerate(idx)) + ".")
+    L.append("")
+
+    L.append("## Wall time per run\n")
+    L.append("| run | mean s | σ | runs | total s |")
+    L.append("|---|---:|---:|---:|---:|")
+    for k, (m, sd, n, tot) in sorted(a["walls"].items()):
+        L.append(f"| {k} | {m:.1f} | {sd:.1f} | {n} | {tot:.0f} |")
+    L.append(f"\nRuns finished: {meta['finished']} of {meta['expected']} "
+             f"({meta['stored']} taken from earlier stored runs, not timed again).")
+    if a["errors"]:
+        L.append("\nFailed runs:\n")
+        L.extend(f"- {e}" for e in a["errors"])
+    L.append("")
+    L.append("## Known differences from the paper's setup\n")
+    L.append("- 10 scenarios by default instead of 100; the SF extract has no landuse/park/water polygons and "
+             "no OpenCelliD cells (6 OSM communication masts south of the box instead), so the noise and radio "
+             "maps differ from the paper's Figs. 4–5.")
+    L.append("- The paper does not say how it treats fronts without feasible members; here they score HV 0.")
+    L.append("- Fig. 8 in the paper scans n_p = 5…30 absolutely; here ANCP's count ± 5 and ± 10.")
+    L.append("- Table 3 in the paper is one scenario; here the median over scenarios (and one example).")
+    text = "\n".join(L) + "\n"
+
+    S: list[str] = []
+    S.append(f"# Paper reproduction summary — {meta['map']}, {n_use} scenarios, {meta['evaluations']} evaluations\n")
+    S.append(f"{meta['date']}, commit `{meta['commit']}`, {state}; wall {meta['wall'] / 60:.1f} min with "
+             f"{meta['workers']} workers. Full report: `benchmarks/results/REPORT.md` (regenerate with "
+             f"`{meta['command']}`).")
+    if quick:
+        S.append("\n**Too few scenarios for significance.**")
+    S.append("\n| optimizer | norm. HV (ours) | paper | GD (ours) | IGD (ours) | infeasible | MWU p (HV) |")
+    S.append("|---|---:|---:|---:|---:|---:|---:|")
+    for n in SOLVERS:
+        t = a["table2"][n]
+        p = a["tests"][n]["hv_norm"]["p"] if n in a["tests"] else None
+        S.append(f"| {n} | {_pct(t['hv_norm'][0])} ± {_f(t['hv_norm'][1], 2)} | {PAPER_TABLE2[n][0]:.0%} | "
+                 f"{_f(t['gd'][0])} | {_f(t['igd'][0])} | {t['infeasible']}/{n_use} | "
+                 f"{'' if p is None else _p(p)} |")
+    S.append("\n| check | result | evidence |")
+    S.append("|---|---|---|")
+    for what, ok, ev in checks(a):
+        S.append(f"| {what} | {'n/a' if ok is None else ('PASS' if ok else 'FAIL')} | {ev} |")
+    return text, "\n".join(S) + "\n"
+
+
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    if isinstance(o, (np.floating, float)):
+        return None if math.isnan(float(o)) else float(o)
+    if isinstance(o, np.integer):
+        return int(o)
+    return o
+
+
+# ==================================================================================================
+# command line
+# ==================================================================================================
+
+def resolve_map(name: str) -> tuple[str, str]:
+    """``--map`` → (key, source for `load_or_build_maps`).
+
+    Raises
+    ------
+    InputError
+        An unknown name that is no existing file.
+    """
+    key = MAP_ALIASES.get(name.lower())
+    if key == "sf_downtown":
+        return key, str(SHARED_MAPS / "sf_downtown" / "sf_downtown.osm")
+    if key == "helsinki":
+        return key, "helsinki"
+    p = Path(name)
+    if p.is_file():
+        return p.name.split(".")[0].lower(), str(p)
+    raise InputError(f"--map {name!r}: use sf, helsinki or the path of an OSM/PBF file")
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--map", default="sf", help="sf (default), helsinki, or an OSM/PBF file")
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--scenarios", type=int, default=None, help="number of generated scenarios (default 10)")
+    g.add_argument("--scenario-file", type=Path, default=None, help="JSON start/goal pairs (scenarios.json form)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the scenarios and the planner runs")
+    ap.add_argument("--quick", action="store_true", help="2 scenarios: a smoke run, too few for significance")
+    ap.add_argument("--workers", type=int, default=2, help="process pool size (1 = in this process)")
+    ap.add_argument("--evaluations", type=int, default=5000, help="evaluation budget of every run")
+    ap.add_argument("--min-distance", type=float, default=None,
+                    help="start-goal distance of generated scenarios, m (default 1000 SF, 500 Helsinki)")
+    ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results", help="output folder")
+    ap.add_argument("--cache-dir", type=Path, default=REPO / "maps" / "cache", help="map cache folder")
+    ap.add_argument("--fresh", action="store_true", help="ignore runs stored by earlier invocations")
+    args = ap.parse_args(argv)
+    if args.workers < 1:
+        ap.error("--workers must be at least 1")
+    if args.evaluations < 100:
+        ap.error("--evaluations must be at least one population (100)")
+    if args.scenarios is not None and args.scenarios < 1:
+        ap.error("--scenarios must be at least 1")
+    if args.quick and args.scenario_file is None and args.scenarios is None:
+        args.scenarios = 2
+    if args.scenarios is None and args.scenario_file is None:
+        args.scenarios = 10
+    return args
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        return _main(args, argv)
+    except MissionPlannerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+
+
+def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    from missionplanner.maps import load_or_build_maps
+
+    t_start = time.perf_counter()
+    key, source = resolve_map(args.map)
+    pairs = read_scenario_file(args.scenario_file, map_key=key) if args.scenario_file else None
+    if args.quick and pairs is not None:
+        pairs = pairs[:2]
+    # worker processes each use one core; BLAS threads on top would oversubscribe the machine
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    maps = load_or_build_maps(source, cache_dir=args.cache_dir, progress=False)
+    cache = maps.metadata.get("cache", "")
+    if pairs is not None:
+        scenarios = file_scenarios(maps, pairs, seed=args.seed, where=f"scenario file {args.scenario_file}")
+        origin = f"from {args.scenario_file}"
+    else:
+        dmin = args.min_distance if args.min_distance is not None else MIN_DISTANCE.get(key, 1000.0)
+        scenarios = generated_scenarios(maps, n=args.scenarios, min_distance=dmin, seed=args.seed)
+        origin = (f"generated with seed {args.seed}: street level, ≥ {MIN_CLEARANCE:g} m from buildings, "
+                  f"inner {INNER_FRACTION:.0%} of the box, ≥ {dmin:g} m apart")
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    _atomic_write(out / f"scenarios_{key}.json",
+                  json.dumps([s.as_dict() for s in scenarios], indent=1).encode())
+    print(f"{len(scenarios)} scenarios on {key} ({origin}); {args.evaluations} evaluations per run; "
+          f"{args.workers} workers; maps {cache}", flush=True)
+    # the cache file name holds the hash of the map inputs and settings: stored runs follow the maps
+    map_id = Path(str(cache).split()[-1]).name if cache else key
+    runner = Runner(source=source, cache_dir=args.cache_dir, store=out / "runs" / key,
+                    evaluations=args.evaluations, workers=args.workers, fresh=args.fresh,
+                    log=lambda m: print(m, flush=True), map_id=map_id)
+    results = runner.run(scenarios)
+    wall = time.perf_counter() - t_start
+    a = analyse(scenarios, results, evaluations=args.evaluations)
+    expected = len(scenarios) * (len(SOLVERS) + 1) + sum(
+        len(ancp_counts(v["n_p"], n_min=v["n_min"])) for v in a["fig8_scenarios"].values())
+    finished = sum(1 for r in results if not r.get("error"))
+    files = plots(a, out)
+    w, s_, e, n = maps.frame.bbox
+    meta = {"map": key, "source": source, "box": f"W,S,E,N {w:.5f},{s_:.5f},{e:.5f},{n:.5f}, "
+                                                 f"{maps.spec.extent[0]:g} x {maps.spec.extent[1]:g} x "
+                                                 f"{maps.spec.extent[2]:g} m",
+            "cache": runner.map_id, "evaluations": args.evaluations, "workers": args.workers,
+            "quick": args.quick, "wall": wall, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "commit": _commit(), "machine": f"{os.cpu_count()} cores, {platform.platform(terse=True)}",
+            "command": "python benchmarks/reproduce.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "scenario_origin": origin, "finished": finished, "expected": expected,
+            "stored": sum(1 for r in results if r.get("cached")),
+            "complete": finished == expected and not a["errors"]}
+    text, summary = report(a, scenarios=scenarios, meta=meta, files=files)
+    _atomic_write(out / "REPORT.md", text.encode())
+    _atomic_write(out / "SUMMARY.md", summary.encode())
+    _atomic_write(out / "results.json", json.dumps(_jsonable({"meta": meta, "analysis": a}), indent=1).encode())
+    print(summary)
+    print(f"wall {wall / 60:.1f} min; report {out / 'REPORT.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,264 @@
+"""The paper-reproduction benchmark's bookkeeping (benchmarks/reproduce.py) on synthetic data: front
+normalisation, normalised HV, GD/IGD against the best front, the statistics, scenario generation and
+scenario files. No planner runs: fast."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def rp():
+    spec = importlib.util.spec_from_file_location("reproduce", REPO / "benchmarks" / "reproduce.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["reproduce"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _front(rng: np.random.Generator, n: int, shift: float, scale: float = 1.0) -> np.ndarray:
+    """Points on a 4-D simplex-like front, shifted away from the ideal by ``shift``."""
+    w = rng.random((n, 4))
+    w /= w.sum(axis=1, keepdims=True)
+    return scale * (w + shift)
+
+
+def _six_fronts() -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(3)
+    return {"best": _front(rng, 30, 0.0, 100.0), "b": _front(rng, 30, 0.1, 100.0),
+            "c": _front(rng, 20, 0.3, 100.0), "d": _front(rng, 10, 0.6, 100.0),
+            "worst": _front(rng, 5, 1.0, 100.0), "empty": np.empty((0, 4))}
+
+
+def test_normalisation_spans_the_union_of_the_six_fronts(rp):
+    fronts = _six_fronts()
+    m = rp.scenario_metrics(fronts)
+    union = np.vstack([f for f in fronts.values() if len(f)])
+    np.testing.assert_allclose(m["ideal"], union.min(axis=0))
+    np.testing.assert_allclose(m["nadir"], union.max(axis=0))
+    # the normalisation is shared: scaling all objectives by one factor changes nothing
+    m2 = rp.scenario_metrics({k: 7.0 * v for k, v in fronts.items()})
+    for k in fronts:
+        assert m2["runs"][k]["hv"] == pytest.approx(m["runs"][k]["hv"])
+        if len(fronts[k]):
+            assert m2["runs"][k]["gd"] == pytest.approx(m["runs"][k]["gd"])
+
+
+def test_normalised_hv_best_one_worst_zero_in_unit_interval(rp):
+    m = rp.scenario_metrics(_six_fronts())
+    hv = {k: v["hv_norm"] for k, v in m["runs"].items()}
+    assert m["best"] == "best"
+    assert hv["best"] == 1.0
+    assert hv["empty"] == 0.0  # an all-infeasible run: HV 0, the worst
+    assert all(0.0 <= v <= 1.0 for v in hv.values())
+    # nested fronts: the order of the shifts is the order of the HVs
+    assert hv["best"] > hv["b"] > hv["c"] > hv["d"] > hv["worst"] >= hv["empty"]
+    raw = {k: v["hv"] for k, v in m["runs"].items()}
+    assert raw["empty"] == 0.0 and raw["best"] <= 1.1 ** 4
+
+
+def test_without_an_empty_front_the_worst_front_scores_zero(rp):
+    fronts = {k: v for k, v in _six_fronts().items() if k != "empty"}
+    m = rp.scenario_metrics(fronts)
+    assert m["runs"]["worst"]["hv_norm"] == 0.0
+    assert m["runs"]["best"]["hv_norm"] == 1.0
+
+
+def test_gd_igd_against_the_best_front(rp):
+    ideal_pt = np.array([[0.0, 0.0, 0.0, 0.0]])
+    far = np.array([[1.0, 1.0, 1.0, 1.0]])
+    corner = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
+    m = rp.scenario_metrics({"best": ideal_pt, "far": far, "corner": corner, "none": np.empty((0, 4))})
+    runs = m["runs"]
+    assert m["best"] == "best"
+    assert runs["best"]["gd"] == 0.0 and runs["best"]["igd"] == 0.0
+    # normalised by ideal 0 / nadir 1: distances are plain Euclidean ones to the single point 0
+    assert runs["far"]["gd"] == pytest.approx(2.0)
+    assert runs["far"]["igd"] == pytest.approx(2.0)
+    assert runs["corner"]["gd"] == pytest.approx(1.0)  # mean of the two distances 1
+    assert runs["corner"]["igd"] == pytest.approx(1.0)  # the reference point's nearest member
+    assert math.isnan(runs["none"]["gd"]) and math.isnan(runs["none"]["igd"])
+    assert runs["none"]["hv"] == 0.0
+
+
+def test_no_feasible_front_at_all_is_flagged(rp):
+    m = rp.scenario_metrics({"a": np.empty((0, 4)), "b": np.empty((0, 4))})
+    assert m["best"] is None
+    assert all(math.isnan(r["hv_norm"]) for r in m["runs"].values())
+
+
+def test_feasible_front_keeps_only_feasible_non_dominated(rp):
+    F = np.array([[1.0, 1, 1, 1], [0.5, 0.5, 0.5, 0.5], [2, 0, 0, 0], [3, 3, 3, 3]])
+    feas = np.array([True, False, True, True])
+    out = rp.feasible_front(F, feas)
+    assert sorted(map(tuple, out.tolist())) == [(1.0, 1, 1, 1), (2, 0, 0, 0)]
+    assert rp.feasible_front(F, np.zeros(4, bool)).shape == (0, 4)
+
+
+def test_mann_whitney_counts_missing_as_worst(rp):
+    good = [1.0, 0.9, 0.95, 0.99, 0.97]
+    bad = [math.nan, 0.1, math.nan, 0.2, 0.0]
+    t = rp.mann_whitney(good, bad, higher_is_better=True)
+    assert t["p"] < 0.05 and t["U"] == 25.0
+    gd = rp.mann_whitney([0.01, 0.02, 0.0, 0.03, 0.01], [math.nan] * 5, higher_is_better=False)
+    assert gd["p"] < 0.05 and gd["U"] == 0.0
+    same = rp.mann_whitney([0.5, 0.5], [0.5, 0.5], higher_is_better=True)
+    assert same["p"] == 1.0
+
+
+def test_hv_trace_and_normalised_traces(rp):
+    hist = [{"evaluations": 100, "F": np.array([[1.0, 1, 1, 1]]), "feasible": np.array([False])},
+            {"evaluations": 200, "F": np.array([[1.0, 1, 1, 1]]), "feasible": np.array([True])},
+            {"evaluations": 300, "F": np.array([[0.0, 0, 0, 0]]), "feasible": np.array([True])}]
+    ev, hv = rp.hv_trace(hist, ideal=[0, 0, 0, 0], nadir=[1, 1, 1, 1])
+    np.testing.assert_allclose(ev, [100, 200, 300])
+    np.testing.assert_allclose(hv, [0.0, 0.1 ** 4, 1.1 ** 4])
+    norm = rp.normalised_traces({"a": (ev, hv)})
+    np.testing.assert_allclose(norm["a"][1], [0.0, 0.1 ** 4 / 1.1 ** 4, 1.0])
+    grid = np.array([50.0, 100, 250, 300, 400])
+    np.testing.assert_allclose(rp.step_on_grid(ev, hv, grid), [0.0, 0.0, 0.1 ** 4, 1.1 ** 4, 1.1 ** 4])
+    assert rp.first_feasible(hist) == 200.0
+    assert math.isnan(rp.first_feasible(hist[:1]))
+
+
+def test_evaluations_saved_sign(rp):
+    grid = np.array([100.0, 200, 300, 400, 500])
+    on = np.array([0.2, 0.8, 1.0, 1.0, 1.0])
+    off = np.array([0.1, 0.3, 0.5, 0.7, 0.8])
+    assert rp.evaluations_saved(on, off, grid) == 300.0  # on reaches 0.8 at 200
+    assert rp.evaluations_saved(off, on, grid) == -300.0
+
+
+def test_ancp_counts_skip_invalid(rp):
+    assert rp.ancp_counts(30, n_min=5) == {-10: 20, -5: 25, 5: 35, 10: 40}
+    assert rp.ancp_counts(12, n_min=5) == {-5: 7, 5: 17, 10: 22}
+
+
+def test_knee_deviations(rp):
+    F = np.array([[1.0, 10, 10, 10], [10, 1, 10, 10], [10, 10, 1, 10], [10, 10, 10, 1], [2, 2, 2, 2]])
+    dev = rp.knee_deviations(F)
+    np.testing.assert_allclose(dev["knee"], [100.0] * 4)
+    np.testing.assert_allclose(dev["risk"], [0, 900, 900, 900])
+    for j, name in enumerate(("risk", "radio", "energy", "noise")):
+        assert dev[name][j] == 0.0
+
+
+# --- scenarios ------------------------------------------------------------------------------------
+
+def _city() -> np.ndarray:
+    """A 101 × 101 node mask at 10 m: a grid of 60 m blocks with 40 m streets."""
+    i = np.arange(101)
+    block = (i % 10) < 6
+    return block[:, None] & block[None, :]
+
+
+def test_generated_pairs_respect_buildings_distance_and_box(rp):
+    from scipy.ndimage import distance_transform_edt
+
+    b = _city()
+    res = (10.0, 10.0)
+    pairs = rp.generate_pairs(b, resolution=res, n=25, min_distance=400.0, min_clearance=12.0, seed=5)
+    assert len(pairs) == 25
+    dist = distance_transform_edt(~b, sampling=res) - 5.0  # node-centred mask: edge half a cell out
+    for s, g, cs, cg in pairs:
+        assert s[2] == 0.0 and g[2] == 0.0
+        assert np.linalg.norm(s[:2] - g[:2]) >= 400.0
+        for p, c in ((s, cs), (g, cg)):
+            i, j = (p[:2] / 10.0).round().astype(int)
+            assert not b[i, j]
+            assert dist[i, j] >= 12.0 and c >= 12.0
+            assert 100.0 <= p[0] <= 900.0 and 100.0 <= p[1] <= 900.0  # inner 80 % of 1000 m
+    again = rp.generate_pairs(b, resolution=res, n=25, min_distance=400.0, seed=5)
+    assert all(np.array_equal(a[0], c[0]) and np.array_equal(a[1], c[1]) for a, c in zip(pairs, again, strict=True))
+    other = rp.generate_pairs(b, resolution=res, n=25, min_distance=400.0, seed=6)
+    assert any(not np.array_equal(a[0], c[0]) for a, c in zip(pairs, other, strict=True))
+
+
+def test_generated_pairs_impossible_requests_fail_clearly(rp):
+    b = _city()
+    with pytest.raises(rp.ScenarioError, match="apart"):
+        rp.generate_pairs(b, resolution=(10.0, 10.0), n=2, min_distance=5000.0, max_tries=5)
+    with pytest.raises(rp.ScenarioError, match="clearance|from buildings"):
+        rp.generate_pairs(np.ones((50, 50), bool), resolution=(10.0, 10.0), n=1, min_distance=10.0)
+    with pytest.raises(rp.ScenarioError, match="at least 1"):
+        rp.generate_pairs(b, resolution=(10.0, 10.0), n=0, min_distance=10.0)
+
+
+def test_generated_scenarios_on_a_map_set_are_outside_buildings(rp):
+    sys.path.insert(0, str(REPO / "tests"))
+    from planner_city import synthetic_maps
+
+    maps = synthetic_maps()
+    sc = rp.generated_scenarios(maps, n=3, min_distance=150.0, seed=2)
+    from missionplanner.scenario import check_point
+
+    for s in sc:
+        assert s.distance >= 150.0
+        for p, q in ((s.start_geodetic, s.start), (s.goal_geodetic, s.goal)):
+            np.testing.assert_allclose(check_point(maps, p, what="x"), q, atol=0.05)
+
+
+def test_scenario_file_reads_the_shared_format(rp, tmp_path):
+    data = {"sf_downtown": {"pairs": [{"name": "a", "start": [37.79, -122.40], "goal": [37.80, -122.39, 5]}]},
+            "helsinki": {"pairs": [{"start": [60.17, 24.94], "goal": [60.172, 24.95]}]}}
+    f = tmp_path / "s.json"
+    f.write_text(json.dumps(data))
+    sf = rp.read_scenario_file(f, map_key="sf_downtown")
+    assert sf == [{"name": "a", "start": (37.79, -122.40, 0.0), "goal": (37.80, -122.39, 5.0)}]
+    assert rp.read_scenario_file(f, map_key="helsinki")[0]["name"] == "pair0"
+    f2 = tmp_path / "flat.json"
+    f2.write_text(json.dumps({"pairs": data["helsinki"]["pairs"]}))
+    assert len(rp.read_scenario_file(f2, map_key="anything")) == 1
+
+
+@pytest.mark.parametrize("content, match", [
+    (None, "does not exist"),
+    ("{not json", "not valid JSON"),
+    ("[1, 2]", "JSON object"),
+    ('{"paris": {"pairs": []}}', "no pairs for map 'sf_downtown'.*paris"),
+    ('{"pairs": []}', "non-empty list"),
+    ('{"pairs": [{"start": [1, 2]}]}', "'start' and 'goal'"),
+    ('{"pairs": [{"start": [1], "goal": [1, 2]}]}', "start must be"),
+    ('{"pairs": [{"start": [91, 2], "goal": [1, 2]}]}', "not a latitude"),
+    ('{"pairs": [{"start": [1, 2], "goal": [1, 2, -3]}]}', "altitude"),
+])
+def test_bad_scenario_files(rp, tmp_path, content, match):
+    f = tmp_path / "bad.json"
+    if content is not None:
+        f.write_text(content)
+    with pytest.raises(rp.ScenarioError, match=match):
+        rp.read_scenario_file(f, map_key="sf_downtown")
+
+
+def test_scenario_file_point_inside_a_building_is_refused(rp):
+    sys.path.insert(0, str(REPO / "tests"))
+    from planner_city import synthetic_maps
+
+    maps = synthetic_maps()
+    lat, lon, _ = maps.frame.to_geodetic(200.0, 160.0, 0.0)  # the tower block in the middle
+    glat, glon, _ = maps.frame.to_geodetic(380.0, 280.0, 0.0)
+    pairs = [{"name": "in", "start": (float(lat), float(lon), 0.0), "goal": (float(glat), float(glon), 0.0)}]
+    with pytest.raises(rp.ScenarioError, match="inside a building"):
+        rp.file_scenarios(maps, pairs, seed=1, where="file x")
+
+
+def test_cli_bad_input_exit_codes(rp, tmp_path, capsys):
+    assert rp.main(["--map", "nowhere-city", "--out", str(tmp_path)]) == 2
+    assert "use sf, helsinki" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    assert rp.main(["--scenario-file", str(bad), "--out", str(tmp_path)]) == 2
+    assert "not valid JSON" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        rp.main(["--workers", "0"])
+    assert e.value.code != 0
+    assert not (tmp_path / "REPORT.md").exists()
