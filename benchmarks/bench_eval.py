@@ -180,6 +180,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"population: {len(X)} paths x {ev.n_control} control points (n_var {ev.n_var}), "
           f"K = {k} samples per path ({len(X) * k:,} points), path length {lengths.min():.0f}–{lengths.max():.0f} m, "
           f"{int((G.sum(axis=1) == 0).sum())} feasible")
+    chords = np.linalg.norm(np.diff(pts, axis=1), axis=2)
+    print(f"sample spacing: largest {chords.max():.3f} m (limit {ev.spacing:g} m), "
+          f"largest/mean per path {(chords.max(axis=1) / chords.mean(axis=1)).max():.4f}")
 
     ref = ReferenceEvaluator(maps, ev)
     u = ev.sample_parameters(X)
