@@ -5,13 +5,16 @@ into F (objectives, in `OBJECTIVES` order) and G (constraint violations, pymoo's
 — the body of the planner's pymoo problem. Per population it does:
 
 1. control points: the row's free points plus start, goal and the locked take-off/landing points;
-2. a dense evaluation with a precomputed rational basis (one matrix product for all paths);
+2. points and tangents of all paths at a dense parameter grid from a precomputed rational basis
+   and its derivative (one product for the population);
 3. one sample count K for the population, so the longest path is sampled at most
    ``sample_spacing`` × the finest cell apart, and each path's parameters at K stations equally
-   spaced in arc length (one searchsorted over the flattened population);
-4. the curves evaluated exactly at those parameters (points lie on the curves);
+   spaced in arc length (station counting + one ``np.repeat`` over the flattened population,
+   monotone cubic u(s) from the tangents); K grows if a chord still exceeds the limit;
+4. the curves evaluated exactly at those parameters (per-span polynomials: points lie on the
+   curves);
 5. every registered term (`objectives.registry`) on the batch: the grid maps are sampled
-   together in one trilinear pass, the two constraint maps in one bilinear pass.
+   together in one trilinear pass, the two constraint maps reuse its cell lookup.
 
 Usage (``maps`` from `missionplanner.maps.load_or_build_maps`, points in the local frame)::
 
