@@ -35,7 +35,7 @@ from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, Missio
 from missionplanner.runlog import FlightTrack, RunLog, mission_plan_from_log, read_flight_log, read_run_log
 
 __all__ = ["FlightComparison", "planned_polyline", "compare_flight", "summarize_run", "format_summary",
-           "plot_comparison", "export_mission", "mission_plan_from_log", "add_parser", "configure_parser",
+           "plot_comparison", "planned_curve", "export_mission", "mission_plan_from_log", "add_parser", "configure_parser",
            "cmd_replay", "main"]
 
 _TAKEOFF = {MAV_CMD.NAV_TAKEOFF, MAV_CMD.NAV_VTOL_TAKEOFF}
@@ -66,6 +66,10 @@ class FlightComparison:
         Number of flown fixes.
     waypoints_planned, waypoints_reached
         Positional mission items, and distinct items the vehicle reported reached.
+    max_curve_deviation
+        Largest 3-D distance of a flown fix to the planned (dense) curve the mission was built from,
+        when it is known (a run log's chosen path); the mission's legs stay within the builder's
+        tolerance of it.
     """
 
     max_cross_track: float
@@ -77,6 +81,7 @@ class FlightComparison:
     fixes: int
     waypoints_planned: int
     waypoints_reached: int
+    max_curve_deviation: float | None = None
 
 
 def _rel_alt(item: MissionItem, home_alt: float) -> float:
@@ -174,8 +179,33 @@ def _local(frame: LocalFrame, lat: Any, lon: Any, alt: Any) -> NDArray[np.float6
     return np.column_stack([x, y, z])
 
 
-def compare_flight(plan: MissionPlan, track: FlightTrack) -> tuple[FlightComparison, dict[str, NDArray[np.float64]]]:
-    """Compare a flown track with the mission's planned polyline.
+def _curve_distance(points: NDArray[np.float64], curve: NDArray[np.float64]) -> NDArray[np.float64]:
+    """3-D distance of each point to a polyline."""
+    a, ab = curve[:-1], np.diff(curve, axis=0)
+    l2 = np.einsum("ij,ij->i", ab, ab)
+    safe = np.where(l2 > 0, l2, 1.0)
+    out = np.empty(len(points))
+    for lo in range(0, len(points), 1024):
+        ap = points[lo:lo + 1024, None, :] - a[None]
+        u = np.clip(np.einsum("nsk,sk->ns", ap, ab) / safe, 0.0, 1.0)
+        out[lo:lo + 1024] = np.linalg.norm(ap - u[..., None] * ab[None], axis=2).min(axis=1)
+    return out
+
+
+def compare_flight(plan: MissionPlan, track: FlightTrack, *, curve: NDArray[np.floating] | None = None,
+                   curve_frame: LocalFrame | None = None
+                   ) -> tuple[FlightComparison, dict[str, NDArray[np.float64]]]:
+    """Compare a flown track with the mission's planned polyline (and the planned curve, if given).
+
+    Parameters
+    ----------
+    plan
+        The mission the vehicle flew.
+    track
+        The flown fixes.
+    curve, curve_frame
+        The planned dense path (local x, y, z above the start's ground, metres) and its `LocalFrame`:
+        adds ``max_curve_deviation``.
 
     Returns
     -------
@@ -203,11 +233,17 @@ def compare_flight(plan: MissionPlan, track: FlightTrack) -> tuple[FlightCompari
     wanted = {k + offset for k, it in enumerate(plan.mission)
               if int(it.command) in _TAKEOFF | _LAND | {MAV_CMD.NAV_WAYPOINT}}
     reached = {seq for _, seq in track.reached}
+    curve_dev = None
+    if curve is not None and curve_frame is not None and len(curve) >= 2:
+        c = np.asarray(curve, dtype=float)
+        # the curve's z is above the start's ground; the track's relative altitude is above home (the start)
+        in_run = _local(curve_frame, track.lat, track.lon, track.relative_alt + c[0, 2])
+        curve_dev = float(_curve_distance(in_run, c).max())
     comp = FlightComparison(
         max_cross_track=float(xte.max()), mean_cross_track=float(xte.mean()),
         max_alt_error=float(np.abs(dz).max()), duration=track.duration,
         planned_length=_length(planned), flown_length=_length(flown), fixes=len(track.t),
-        waypoints_planned=len(wanted), waypoints_reached=len(reached & wanted))
+        waypoints_planned=len(wanted), waypoints_reached=len(reached & wanted), max_curve_deviation=curve_dev)
     dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(flown, axis=0), axis=1))])
     return comp, {"planned": planned, "flown": flown, "cross_track": xte, "alt_error": dz, "distance": dist}
 
@@ -312,9 +348,20 @@ def format_summary(summary: dict[str, Any], comparison: FlightComparison | None 
         lines.append(f"flight       {c.fixes} fixes over {c.duration:.1f} s, flown {c.flown_length:.1f} m "
                      f"of {c.planned_length:.1f} m planned")
         lines.append(f"errors       max cross-track {c.max_cross_track:.2f} m (mean {c.mean_cross_track:.2f} m), "
-                     f"max altitude {c.max_alt_error:.2f} m")
+                     f"max altitude {c.max_alt_error:.2f} m"
+                     + ("" if c.max_curve_deviation is None else
+                        f", max 3-D distance to the planned curve {c.max_curve_deviation:.2f} m"))
         lines.append(f"waypoints    {c.waypoints_reached} of {c.waypoints_planned} reached")
     return "\n".join(lines)
+
+
+def planned_curve(log: RunLog) -> dict[str, Any]:
+    """``curve`` and ``curve_frame`` keyword arguments of `compare_flight` from a run log (empty if the
+    log lacks the chosen path or the map frame)."""
+    frame = (log.maps or {}).get("frame")
+    if log.chosen_path is None or not frame:
+        return {}
+    return {"curve": log.chosen_path, "curve_frame": LocalFrame.from_dict(frame)}
 
 
 def export_mission(log_path: str | Path, out: str | Path) -> Path:
@@ -363,7 +410,7 @@ def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
         if log.mission is None:
             raise DataError(f"{args.run}: the log holds no mission to compare the flight with")
         track = read_flight_log(args.flight)
-        comparison, series = compare_flight(log.mission, track)
+        comparison, series = compare_flight(log.mission, track, **planned_curve(log))
         if args.plot:
             files["plot"] = str(plot_comparison(series, args.plot, title=Path(args.run).name))
     if not args.json:

@@ -104,7 +104,7 @@ def _log_plan_result(log: RunLogWriter, result: Any) -> None:
     log.log_seeds({s.objective: s.nodes for s in result.seeds})
     log.log_pareto(control_points=result.control, paths=result.points, F=result.F, G=result.G,
                    feasible=result.feasible, objectives=OBJECTIVES, n_p=result.n_control,
-                   weights=[result.weights] * len(result.F))
+                   weights=[result.weights] * len(result.F), summary=result.summary)
 
 
 def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settings: Settings,
@@ -309,10 +309,12 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
             job.upload, job.verified = upload, True
             if flown is not None:
                 job.files["flight_log"] = str(flown)
-                comparison, _ = compare_flight(plan, read_flight_log(flown))
+                comparison, _ = compare_flight(plan, read_flight_log(flown), curve=result.points[index],
+                                               curve_frame=maps.frame)
                 job.flight = asdict(comparison)
                 say(f"flown in {comparison.duration:.0f} s simulated: max cross-track "
                     f"{comparison.max_cross_track:.2f} m, max altitude error {comparison.max_alt_error:.2f} m, "
+                    f"max distance to the planned curve {comparison.max_curve_deviation:.2f} m, "
                     f"{comparison.waypoints_reached}/{comparison.waypoints_planned} waypoints reached")
     job.files["run_log"] = str(log.path)
     timings["total"] = time.perf_counter() - t0
@@ -402,7 +404,10 @@ def format_job(job: JobResult) -> str:
     if job.flight is not None:
         f = job.flight
         lines.append(f"flight     {f['duration']:.0f} s simulated, max cross-track {f['max_cross_track']:.2f} m, "
-                     f"max altitude error {f['max_alt_error']:.2f} m, {f['waypoints_reached']}/"
+                     f"max altitude error {f['max_alt_error']:.2f} m, "
+                     + ("" if f.get("max_curve_deviation") is None
+                        else f"planned curve within {f['max_curve_deviation']:.2f} m, ")
+                     + f"{f['waypoints_reached']}/"
                      f"{f['waypoints_planned']} waypoints reached")
     lines += [f"{key:<10} {value}" for key, value in job.files.items() if value]
     return "\n".join(lines)

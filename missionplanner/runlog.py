@@ -256,6 +256,8 @@ _PROJECT: dict[str, dict[str, Any]] = {
         "paths": {"type": "array", "items": _POINTS, "description": "sampled points per member, local m"},
         "F": {"type": "array", "items": _NUMS}, "G": {"type": "array", "items": _NUMS},
         "feasible": {"type": "array", "items": {"type": "boolean"}},
+        "summary": {"type": ["object", "null"], "additionalProperties": _NUMS_OR_NULL,
+                    "description": "per-member figures by name, e.g. length_m, energy_wh, flight_time_s"},
     }, required=["objectives", "control_points", "paths", "F", "G", "feasible"]),
     "missionplanner.Selection": _obj("missionplanner.Selection", {
         "timestamp": _TIME, "method": {"type": "string"}, "index": {"type": "integer", "minimum": 0},
@@ -764,7 +766,7 @@ class RunLogWriter(_JsonMcapWriter):
 
     def log_pareto(self, *, control_points: Any, paths: Any, F: Any, G: Any, feasible: Any,
                    objectives: Sequence[str] = OBJECTIVES, weights: Any = None, n_p: int | None = None,
-                   t: float | None = None) -> None:
+                   summary: Mapping[str, Any] | None = None, t: float | None = None) -> None:
         """The final Pareto set, and its GeoJSON and 3-D scene views.
 
         Parameters
@@ -777,6 +779,10 @@ class RunLogWriter(_JsonMcapWriter):
             (P, n_obj) objective values, (P, n_con) constraint values (G ≤ 0 feasible).
         feasible
             (P,) booleans.
+        weights, n_p
+            NURBS weights per member, control points per path.
+        summary
+            Per-member figures by name, each (P,) (length, energy in Wh, flight time, ...).
         """
         t = time.time() if t is None else t
         cps = [np.asarray(c, dtype=float) for c in control_points]
@@ -793,7 +799,9 @@ class RunLogWriter(_JsonMcapWriter):
             "timestamp": _stamp(t), "frame_id": "local", "objectives": list(objectives),
             "n_p": None if n_p is None else int(n_p), "control_points": [_points3(c, 4) for c in cps],
             "weights": None if weights is None else [np.asarray(w, dtype=float) for w in weights],
-            "paths": [_points3(p) for p in pts], "F": Fa, "G": Ga, "feasible": fe.tolist()}, t)
+            "paths": [_points3(p) for p in pts], "F": Fa, "G": Ga, "feasible": fe.tolist(),
+            "summary": None if summary is None else {str(k): np.asarray(v, dtype=float).reshape(-1)
+                                                     for k, v in summary.items()}}, t)
         entities = [_entity(f"pareto/{k}", [_line(p, _PALETTE[k % len(_PALETTE)], thickness=1.0, alpha=0.5)], t,
                             {"feasible": bool(fe[k]), **dict(zip(objectives, np.round(Fa[k], 4).tolist(), strict=False))})
                     for k, p in enumerate(pts)]

@@ -85,6 +85,20 @@ def test_comparison_finds_known_offsets():
     assert np.all(np.abs(series["alt_error"][(p[:, 0] < 300) & (p[:, 1] < 1)]) < 1e-6)  # climb and east leg
 
 
+def test_comparison_with_the_planned_curve():
+    p, t = _flown()
+    legs = np.array([[0, 0, 0], [0, 0, 50], [300, 0, 50], [300, 400, 70], [300, 400, 0]], float)
+    curve = np.concatenate([a + np.linspace(0, 1, 50, endpoint=False)[:, None] * (b - a)
+                            for a, b in zip(legs[:-1], legs[1:], strict=True)] + [legs[-1:]])
+    comp, _ = compare_flight(_plan(), _track(p, t), curve=curve, curve_frame=FRAME)
+    assert comp.max_curve_deviation == pytest.approx(3.0, abs=1e-3)  # the lateral offset; the 2 m one is smaller
+    raised = curve.copy()  # a curve 6 m higher along the east leg: the offset stretch is 3 m aside, 6 m below
+    raised[(raised[:, 1] == 0) & (raised[:, 0] > 20) & (raised[:, 0] < 280), 2] += 6.0
+    comp, _ = compare_flight(_plan(), _track(p, t), curve=raised, curve_frame=FRAME)
+    assert comp.max_curve_deviation == pytest.approx(math.hypot(3, 6), abs=1e-3)
+    assert compare_flight(_plan(), _track(p, t))[0].max_curve_deviation is None
+
+
 def test_comparison_on_an_exact_flight_is_zero_and_counts_ardupilot_seqs():
     legs = np.array([[0, 0, 0], [0, 0, 50], [300, 0, 50], [300, 400, 70], [300, 400, 0]], float)
     p = np.concatenate([a + np.linspace(0, 1, 200, endpoint=False)[:, None] * (b - a)

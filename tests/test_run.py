@@ -61,6 +61,8 @@ def test_job_plans_uploads_flies_and_logs(job):
     flight = result.flight
     assert flight["waypoints_reached"] == flight["waypoints_planned"] == result.waypoints
     assert flight["max_cross_track"] < 0.5 and flight["max_alt_error"] < 0.5
+    # the mission's legs stay within the builder's tolerance of the planned curve, and so does the flight
+    assert flight["max_curve_deviation"] <= DEFAULT.waypoint_tolerance + 0.5
     assert any("uploaded and verified" in line for line in lines)
 
 
@@ -79,6 +81,7 @@ def test_run_log_of_the_job_is_complete_and_valid(job):
     assert list(log.chosen_objectives.values()) == pytest.approx([result.objectives[n] for n in
                                                                    ("risk", "radio", "energy", "noise")])
     assert log.generations[-1]["evaluations"] <= 300 and len(log.generations) >= 2
+    assert log.pareto["summary"]["energy_wh"][result.selected] == pytest.approx(result.objectives["energy_wh"])
     directions = {f.direction for f in log.mavlink}
     names = {f.msg for f in log.mavlink}
     assert directions == {"tx", "rx"} and {"MISSION_COUNT", "MISSION_ACK", "HEARTBEAT"} <= names
