@@ -240,11 +240,11 @@ class PathEvaluator:
         evaluator's)."""
         return self._sample(self.control_points(self.decision_vector(control)))[2]
 
-    def _sample(self, control: NDArray[np.float64]
-                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    def _sample(self, control: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+        """Control points, parameters ``(P, K)``, points ``(P, K, 3)``, segment lengths ``(P, K − 1)``."""
         p = control.shape[0]
         if p == 0:
-            return control, np.zeros((0, 2)), np.zeros((0, 2, 3))
+            return control, np.zeros((0, 2)), np.zeros((0, 2, 3)), np.zeros((0, 1))
         free = control[:, self.free]                                       # (P, f, 3)
         flat = free.transpose(1, 0, 2).reshape(self.free.size, 3 * p)
         # einsum, not @: a multi-threaded BLAS spends 10-30x longer on this small product when the
@@ -265,21 +265,24 @@ class PathEvaluator:
         # Stations drift slightly off equal spacing where a dense interval is long or turns fast;
         # if that pushes a chord past the limit, take proportionally more samples (rarely needed).
         for _ in range(3):
-            worst = float(segment_lengths(points).max())
+            seg = segment_lengths(points)
+            worst = float(seg.max())
             if worst <= self.spacing:
                 break
             k = int(math.ceil((k - 1) * worst / self.spacing * (1.0 + _LENGTH_MARGIN))) + 1
             u = curve.resample_parameters(self.u_dense, cum, k, speed=speed)
             points = curve.evaluate_curves_at(control, self.weights, u, polynomials=poly)
-        return control, u, points
+        else:
+            seg = segment_lengths(points)
+        return control, u, points, seg
 
     # --- evaluation -----------------------------------------------------------------------------
     def batch(self, X: NDArray[np.floating]) -> PathBatch:
         """The sampled population of ``X``, ready for any registered term."""
-        control, _, points = self._sample(self.control_points(X))
+        control, _, points, seg = self._sample(self.control_points(X))
         return PathBatch(control=control, free=self.free, points=points, maps=self.maps,
                          settings=self.settings, grid_stack=self._grid_stack,
-                         surface_stack=self._surface_stack)
+                         surface_stack=self._surface_stack, _cache={"seg": seg})
 
     def evaluate(self, X: NDArray[np.floating]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Objectives and constraint violations of a population.
