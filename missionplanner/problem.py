@@ -37,9 +37,10 @@ class PathProblem(Problem):
     values pymoo ranks by and the ones reported to the user.
     """
 
-    def __init__(self, evaluator: Any, *, soft_constraints: bool = True) -> None:
+    def __init__(self, evaluator: Any, *, soft_constraints: bool = True, max_groups: int = 3) -> None:
         self.path_evaluator = evaluator
         self.soft_constraints = bool(soft_constraints)
+        self.max_groups = int(max_groups)
         super().__init__(n_var=int(evaluator.n_var), n_obj=len(OBJECTIVES),
                          n_ieq_constr=0 if soft_constraints else len(CONSTRAINTS),
                          xl=np.asarray(evaluator.xl, dtype=float), xu=np.asarray(evaluator.xu, dtype=float))
@@ -57,7 +58,11 @@ class PathProblem(Problem):
             ``F`` and (raw mode) ``G`` as pymoo should see them, plus ``raw_F``, ``raw_G`` and
             ``feasible`` (all violations zero).
         """
-        F, G = self.path_evaluator.evaluate(np.asarray(X, dtype=float))
+        X = np.asarray(X, dtype=float)
+        F = np.empty((len(X), len(OBJECTIVES)))
+        G = np.empty((len(X), len(CONSTRAINTS)))
+        for rows in self.length_groups(X):
+            F[rows], G[rows] = self.path_evaluator.evaluate(X[rows])
         out = {"raw_F": F, "raw_G": G, "feasible": is_feasible(G)}
         if self.soft_constraints:
             out["F"] = self.path_evaluator.penalised(F, G)
@@ -65,6 +70,39 @@ class PathProblem(Problem):
             out["F"] = F
             out["G"] = G
         return out
+
+    def length_groups(self, X: NDArray[np.float64]) -> list[NDArray[np.int64]]:
+        """Split a population into at most ``max_groups`` groups of similar control-polygon length.
+
+        The evaluator samples a whole batch with one K, set by its longest path; one long, wiggly
+        offspring (SF: 5 km against a median of 2 km) would multiply everybody's samples. Sorting by
+        the control polygon's length (an upper bound of the curve's) and cutting where
+        Σ size × longest is smallest halves the samples of a typical generation; each group is still
+        one vectorised call.
+        """
+        n = len(X)
+        if n < 8 or self.max_groups < 2:
+            return [np.arange(n)]
+        c = self.path_evaluator.control_points(X)
+        length = np.linalg.norm(np.diff(c, axis=1), axis=2).sum(axis=1)
+        order = np.argsort(length, kind="stable")
+        L = length[order]
+        # a call has a fixed cost; count it as this many paths of median length
+        overhead = 0.1 * n * float(np.median(L))
+        best_cost, best_cuts = n * L[-1], []
+        i = np.arange(1, n)
+        one = i * L[i - 1] + (n - i) * L[-1] + overhead
+        k = int(np.argmin(one))
+        if one[k] < best_cost:
+            best_cost, best_cuts = float(one[k]), [int(i[k])]
+        if self.max_groups >= 3:
+            a, b = np.meshgrid(i, i, indexing="ij")
+            ok = a < b
+            two = np.where(ok, a * L[a - 1] + (b - a) * L[b - 1] + (n - b) * L[-1] + 2 * overhead, np.inf)
+            k2 = np.unravel_index(int(np.argmin(two)), two.shape)
+            if two[k2] < best_cost:
+                best_cuts = [int(a[k2]), int(b[k2])]
+        return [order[lo:hi] for lo, hi in zip([0, *best_cuts], [*best_cuts, n], strict=True)]
 
     def _evaluate(self, X: NDArray[np.floating], out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
         res = self.evaluate_population(X)

@@ -114,7 +114,7 @@ def test_run_still_niched_says_so(maps, monkeypatch):
         out = real(seeds, **kw)
         # pull one control point of the risk seed into the tower block: its niche starts infeasible
         mid = len(seeds[0].control) // 2
-        seeds[0].control[mid] = [200.0, 160.0, 110.0]
+        seeds[0].control[mid] = [200.0, 160.0, 135.0]
         return out
 
     monkeypatch.setattr(planner, "adaptive_control_points", spoiled)
