@@ -104,7 +104,8 @@ def main() -> None:
               f"{t['ancp']:>6.2f}{t['evolution']:>7.2f}{share:>5.0f}%{eps:>8.0f}{d['peak_mib']:>9.0f}"
               f"{d['n_p']:>5}{d['pareto']:>7}{d['feasible']:>5}  {niche}")
     first = next(iter(results.values()))
-    print(f"\nANCP per seed: {first['ancp']} (tau reached: {first['ancp_reached']})")
+    print(f"\nANCP per seed: {first['ancp']} (tau reached: {first['ancp_reached']}; seeds that met tau at "
+          "the running maximum show that maximum)")
 
     from missionplanner.metrics import compare_fronts
 
@@ -112,15 +113,17 @@ def main() -> None:
     fronts = {k: f for k, f in fronts.items() if len(f)}
     if fronts:
         q = compare_fronts(fronts)
-        ref = q.get("standard", {}).get("hv")
+        ref_name = "standard" if "standard" in q else next(iter(q))
+        ref = q[ref_name]["hv"]
         print("\nquality on one normalisation (feasible members; reference set = non-dominated union)")
-        print(f"{'run':<16}{'HV':>8}{'HV norm':>9}{'GD':>8}{'IGD':>8}{'HV / standard':>15}")
+        print(f"{'run':<16}{'HV':>8}{'HV norm':>9}{'GD':>8}{'IGD':>8}{'HV / ' + ref_name:>15}")
         for k, m in q.items():
             ratio = f"{m['hv'] / ref:.2f}x" if ref else "-"
             print(f"{k:<16}{m['hv']:>8.4f}{m['hv_normalised']:>9.2f}{m['gd']:>8.4f}{m['igd']:>8.4f}{ratio:>15}")
         missing = [k for k in results if k not in fronts]
-        if missing:
-            print(f"no feasible member (HV 0): {', '.join(missing)}")
+        for k in missing:
+            best = np.asarray(results[k]["F"]).min(axis=0)
+            print(f"{k}: no feasible member (HV 0); its best infeasible F = {np.round(best, 0).tolist()}")
     target = results.get("nsga3")
     if target:
         ok_t = target["wall"] <= 10.0
