@@ -17,7 +17,16 @@ eq. 5 optimum over the Dijkstra grid, not an approximation of it.
 
 Units of the adjusted Chamfer distance (eq. 13): Dijkstra-grid cells (coordinates divided by the
 Dijkstra resolution per axis), so τ = 7 means "7 squared cells summed over the path", independent of
-metres, as in the paper, whose τ is stated for its 10 m Dijkstra grid.
+metres, as in the paper, whose τ is stated for its 10 m Dijkstra grid. The curve points are "as many
+as the seed has nodes", one per node: ``C(u_k)`` at the fit's parameter of flight node k and, on the
+vertical legs, the curve point at the node's distance from start or goal (equidistant points would be
+charged for the sampling phase against 10/14/17 m grid steps, up to ~0.5 cell² per node).
+
+What eq. 13 is measured against is the setting ``ancp_reference``: ``"smoothed"`` (default) uses the
+seed's nodes after the paper's smoothing, the polyline the fit approximates; ``"grid"`` uses the raw
+Dijkstra nodes. The raw nodes put a floor under eq. 13 that no number of control points removes (the
+three [1 2 1]/4 passes themselves move staircase nodes by ~0.3 cells, ~0.1 cell² per node), so with
+τ = 7 they cap ANCP for any seed longer than ~70 nodes (SF soma-to-embarcadero: 144–172 nodes).
 """
 
 from __future__ import annotations
