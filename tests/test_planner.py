@@ -177,3 +177,20 @@ def test_cut_off_raises_planning_error():
 def test_reference_directions():
     assert planner.reference_directions(4, 100).shape == (84, 4)
     assert planner.reference_directions(4, 25).shape == (20, 4)
+
+
+def test_without_niching_and_with_callback(maps):
+    seen = []
+    s = DEFAULT.replace(population=20, evaluations=100, niching=False)
+    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s, callback=seen.append)
+    assert not r.niching["enabled"] and r.evaluations == 100
+    assert len(seen) == len(r.history) >= 2
+    assert seen[-1]["evaluations"] == 100 and seen[0]["F"].shape[1] == 4
+
+
+def test_fixed_control_point_count(maps):
+    s = DEFAULT.replace(population=20, evaluations=100)
+    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s, n_control=9)
+    assert r.n_control == 9 and r.control.shape[1] == 9
+    with pytest.raises(InputError, match="no free control point"):
+        planner.plan_path(maps, start=START, goal=GOAL, settings=s, n_control=4)
