@@ -162,10 +162,14 @@ def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
 
-@lru_cache(maxsize=16)
 def reference_directions(n_obj: int, pop_size: int) -> NDArray[np.float64]:
     """Das–Dennis directions with the largest partition count whose number of directions does not
     exceed the population (4 objectives, population 100: 6 partitions, 84 directions)."""
+    return _reference_directions(n_obj, pop_size).copy()
+
+
+@lru_cache(maxsize=16)
+def _reference_directions(n_obj: int, pop_size: int) -> NDArray[np.float64]:
     from pymoo.util.ref_dirs import get_reference_directions
 
     p = 1
