@@ -203,9 +203,14 @@ def make_algorithm(name: str, *, pop_size: int, n_var: int, settings: Settings =
     if sampling is not None:
         kw["sampling"] = sampling
     if key == "nsga3":
+        import contextlib
+
         from pymoo.algorithms.moo.nsga3 import NSGA3
 
-        return NSGA3(ref_dirs=reference_directions(len(OBJECTIVES), pop_size), **kw)
+        # pymoo prints a warning on stdout when a (niche) population is smaller than the 4 unit
+        # directions; stdout is the CLI's JSON channel
+        with contextlib.redirect_stdout(sys.stderr):
+            return NSGA3(ref_dirs=reference_directions(len(OBJECTIVES), pop_size), **kw)
     if key == "rvea":
         from pymoo.algorithms.moo.rvea import RVEA
 

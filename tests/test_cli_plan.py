@@ -122,3 +122,11 @@ def test_sf_default_pair_json(sf_osm, capsys, tmp_path_factory):
     doc = json.loads(out)
     assert doc["endpoints"]["name"] == "soma-to-embarcadero"
     assert any(m["feasible"] for m in doc["pareto"])
+
+
+def test_json_stays_clean_with_tiny_niches(synthetic, capsys):
+    # niches of 2 paths make pymoo warn about its reference directions; stdout must stay pure JSON
+    code, out, _ = run(capsys, "--city", "synthetic.osm", "--start", geo(START), "--goal", geo(GOAL),
+                       "--quiet", "--evaluations", "40", "--population", "8", "--json")
+    assert code == 0
+    assert json.loads(out)["evaluations"] == 40
