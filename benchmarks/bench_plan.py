@@ -8,6 +8,8 @@ process so that peak memory is per run.
 
     python benchmarks/bench_plan.py [--evaluations 5000] [--runs nsga3,rvea,smsemoa,standard]
 
+(``standard`` is the standard NSGA-III; ``standard-rvea`` and ``standard-smsemoa`` work too.)
+
 Prints wall and CPU seconds, the stage breakdown (seeds, ANCP, evolution, the evaluation share of
 evolution), evaluations per second, peak RSS, the Pareto-set size, and HV/GD/IGD of all runs on one
 shared normalisation (feasible members only), with each run's HV as a ratio of the standard run's.
@@ -42,8 +44,8 @@ def one_run(kind: str, evaluations: int, out: Path) -> None:
     maps = load_or_build_maps(SF, cache_dir=CACHE)
     t_maps = time.perf_counter() - t0
     ends = resolve_endpoints(maps, start=None, goal=None, city=SF)
-    standard = kind == "standard"
-    algorithm = "nsga3" if standard else kind
+    standard = kind.startswith("standard")
+    algorithm = kind.partition("-")[2] or "nsga3" if standard else kind
     settings = DEFAULT.replace(evaluations=evaluations)
     c0, w0 = time.process_time(), time.perf_counter()
     r = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, algorithm=algorithm,
@@ -99,7 +101,7 @@ def main() -> None:
         n = d["niching"]
         niche = ("off" if not n["enabled"] else
                  f"{n['generations']} gen, merged at {n['merged_at']}" if not n["still_niched"] else "STILL NICHED")
-        name = ("hybrid " if kind != "standard" else "") + (kind if kind != "standard" else "standard nsga3")
+        name = kind if kind.startswith("standard") else f"hybrid {kind}"
         print(f"{name:<16}{d['wall']:>7.2f}{'(' + format(d['cpu'], '.2f') + ')':>8}{seeds:>7.2f}"
               f"{t['ancp']:>6.2f}{t['evolution']:>7.2f}{share:>5.0f}%{eps:>8.0f}{d['peak_mib']:>9.0f}"
               f"{d['n_p']:>5}{d['pareto']:>7}{d['feasible']:>5}  {niche}")
