@@ -72,7 +72,8 @@ def normalised_hv(values: Sequence[float]) -> NDArray[np.float64]:
     """HVs scaled to the worst (0) and best (1) of the compared runs, as in the paper's Fig. 6/Table 2."""
     v = np.asarray(values, dtype=float)
     lo, hi = v.min(), v.max()
-    return np.zeros_like(v) if hi <= lo else (v - lo) / (hi - lo)
+    # all runs equal (or a single run): each is the best
+    return np.ones_like(v) if hi <= lo else (v - lo) / (hi - lo)
 
 
 def compare_fronts(fronts: dict[str, NDArray[np.floating]]) -> dict[str, dict[str, float]]:
