@@ -11,7 +11,9 @@ The client follows https://mavlink.io/en/services/mission.html for mission, fenc
   requesting (ArduPilot sends it for every stray duplicate item); every other error code ends the
   transfer with `MissionRejected`. A transfer fails with `TransferTimeout` after ``max_retries``
   silent ``item_timeout`` periods, after ``transfer_timeout`` of silence, or at the overall
-  ``transfer_deadline``, because vehicles may drop a transfer without any ACK.
+  ``transfer_deadline``, because vehicles may drop a transfer without any ACK. A stalled attempt is
+  cancelled (MISSION_ACK OPERATION_CANCELLED to the vehicle) and restarted up to
+  ``transfer_attempts`` times — safe, since a vehicle commits only complete uploads.
 * **download**: MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_REQUEST_INT per item (re-sent on
   timeout) → our MISSION_ACK.
 * **clear**: MISSION_CLEAR_ALL → MISSION_ACK (never an upload of count 0).
@@ -435,6 +437,12 @@ class MissionClient:
         raise HeartbeatTimeout(f"no vehicle heartbeat{who} within {timeout:g} s on {self.link!r}; check the "
                                "connection string, that the vehicle is on, and its system id")
 
+    def _cancel(self, mission_type: int) -> None:
+        """Tell the vehicle we gave up (MISSION_ACK OPERATION_CANCELLED), so it stops waiting for us."""
+        ts, tc = self._target()
+        self.link.send(self.link.mav.mission_ack_encode(ts, tc, mavlink.MAV_MISSION_OPERATION_CANCELLED,
+                                                        int(mission_type)))
+
     # --- upload -------------------------------------------------------------------------------
     def upload(self, items: Sequence[MissionItem], *, mission_type: int | None = None,
                progress: Progress | None = None, deadline: float | None = None) -> TransferReport:
@@ -473,6 +481,8 @@ class MissionClient:
             try:
                 self._upload_once(items, mtype, report, end, progress)
             except (TransferTimeout, MissionRejected) as exc:
+                if isinstance(exc, TransferTimeout):
+                    self._cancel(mtype)
                 # a stall (silence, cancel, final INVALID_SEQUENCE) leaves the old mission on the vehicle,
                 # so starting over is safe; a real NACK (bad item, no space, denied) is final
                 retryable = isinstance(exc, TransferTimeout) or exc.result in (
@@ -628,6 +638,7 @@ class MissionClient:
                             progress(sum(it is not None for it in got), count)
                 break
             except TransferTimeout as exc:
+                self._cancel(mtype)
                 if attempt >= n_attempts or time.monotonic() >= end:
                     if attempt > 1:
                         exc.args = (f"{exc} (attempt {attempt} of {n_attempts})",)

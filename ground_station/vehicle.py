@@ -20,7 +20,8 @@ longitude, altitude → INVALID_PARAM5_X / 6_Y / 7; params with a meaning → IN
 more than ``settings.vehicle_capacity`` items with NO_SPACE, refuse a second partner mid-transfer and
 mission changes while flying with DENIED, and commit an upload only when its last item has arrived,
 so a failed upload leaves the previous mission untouched (never a partial one). A duplicate of the
-last item after the ACK gets the ACK again, since the ground station cannot know the first one arrived.
+last item after the ACK gets the ACK again, since the ground station cannot know the first one arrived;
+a MISSION_ACK error from the uploading partner (its cancel) ends the upload the same way as a failure.
 Fence and rally transfers work the same way. Heartbeat and MISSION_CURRENT at 1 Hz.
 
 MAV_CMD_MISSION_START (COMMAND_LONG), or ``fly=True`` after each accepted mission upload, flies the
@@ -343,6 +344,14 @@ class SimVehicle:
             self._mission_current()
             if self.fly_after_upload:
                 self.start_flight()
+
+    def _on_mission_ack(self, msg: Any, partner: tuple[int, int]) -> None:
+        up = self.upload
+        # the ground station cancels (or otherwise ends) its upload: drop it, keep the old mission
+        if (up is not None and up.partner == partner and up.mission_type == int(msg.mission_type)
+                and int(msg.type) != mavlink.MAV_MISSION_ACCEPTED):
+            self.upload = None
+            self._count("cancelled_by_gcs")
 
     def _on_mission_request_list(self, msg: Any, partner: tuple[int, int]) -> None:
         mtype = int(msg.mission_type)

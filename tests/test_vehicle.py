@@ -334,3 +334,15 @@ def test_vehicle_without_home_stands_where_the_mission_starts():
         assert veh.home[:2] == pytest.approx((HOME[0] + 6e-4, HOME[1] + 4e-4))
     finally:
         veh.stop()
+
+
+def test_ground_station_cancel_ends_the_upload_and_keeps_the_old_mission():
+    gcs, veh = raw_client("px4")
+    try:
+        gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
+        assert next_of(gcs, {"MISSION_REQUEST_INT"}).seq == 0
+        gcs.send(gcs.mav.mission_ack_encode(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0))
+        time.sleep(0.05)
+        assert veh.upload is None and veh.counts["cancelled_by_gcs"] == 1 and veh.stored(0) == []
+    finally:
+        veh.stop()
