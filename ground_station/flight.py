@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from missionplanner.errors import InputError
-from missionplanner.mission.items import MissionItem
+from missionplanner.mission.items import MissionItem, MissionPlan
 from missionplanner.runlog import SCHEMAS
 from missionplanner.settings import DEFAULT, Settings
 
@@ -276,7 +276,8 @@ def default_flight_log(folder: os.PathLike[str] | str = FLIGHTS_DIR) -> Path:
 
 def write_track_mcap(track: Sequence[TrackPoint], path: os.PathLike[str] | str, *, start_ns: int,
                      events: Sequence[tuple[float, str, int]] = (), metadata: dict[str, str] | None = None,
-                     home: tuple[float, float, float] | None = None) -> Path:
+                     home: tuple[float, float, float] | None = None,
+                     plan: MissionPlan | None = None) -> Path:
     """Write a flown track as a flight log (`missionplanner.runlog.FlightLogWriter`): ``/vehicle/home``
     and ``/vehicle/location`` (foxglove.LocationFix, JSON, altitude AMSL) and ``/vehicle/mission``
     (reached/current events), chunked with indexes and a summary.
@@ -295,6 +296,8 @@ def write_track_mcap(track: Sequence[TrackPoint], path: os.PathLike[str] | str, 
         Written as an MCAP metadata record ``flight``.
     home
         (lat, lon, alt AMSL) of home, so readers get heights above home.
+    plan
+        The mission the vehicle held (``/vehicle/mission_plan``), so the log replays on its own.
     """
     from missionplanner.runlog import FlightLogWriter  # mcap only when a log is written
 
@@ -307,6 +310,8 @@ def write_track_mcap(track: Sequence[TrackPoint], path: os.PathLike[str] | str, 
             log.metadata("flight", {k: str(v) for k, v in metadata.items()})
         if home is not None:
             log.log_home(*home, t=t0)
+        if plan is not None:
+            log.log_mission(plan, t0)
         for t, kind, row in rows:
             if kind == 0:
                 log.log_fix(row.lat, row.lon, row.alt, t0 + t)

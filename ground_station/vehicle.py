@@ -41,7 +41,7 @@ from typing import Any
 
 from ground_station.flight import NAV_COMMANDS, Flight, FlightProfile, default_flight_log, write_track_mcap
 from ground_station.link import Link, mavlink
-from ground_station.protocol import decode_item, encode_item
+from ground_station.protocol import decode_item, encode_item, plan_from_wire
 from missionplanner.errors import InputError
 from missionplanner.mission.items import MISSION_TYPE, MissionItem
 from missionplanner.settings import DEFAULT, Settings
@@ -473,7 +473,8 @@ class SimVehicle:
         if self.log is False:
             return None
         path = default_flight_log() if self.log is None or self.log is True else Path(self.log)
-        write_track_mcap(f.track, path, start_ns=self._flight_unix0, events=self._flight_events, home=self.home, metadata={
+        write_track_mcap(f.track, path, start_ns=self._flight_unix0, events=self._flight_events, home=self.home,
+                         plan=plan_from_wire(self.missions, firmware=self.firmware), metadata={
             "firmware": self.firmware, "home": ",".join(map(repr, self.home)),
             "cruise_speed": repr(self.profile.cruise_speed), "climb_speed": repr(self.profile.climb_speed),
             "descent_speed": repr(self.profile.descent_speed), "time_scale": repr(self.time_scale),

@@ -471,7 +471,7 @@ class _JsonMcapWriter:
             self.close()
 
     def write(self, topic: str, schema_name: str, obj: Any, t: float | None = None, *,
-              schema: Mapping[str, Any] | None = None) -> None:
+              schema: Mapping[str, Any] | None = None, plain: bool = False) -> None:
         """Log one JSON message.
 
         Parameters
@@ -487,6 +487,9 @@ class _JsonMcapWriter:
             Log time, seconds since the Unix epoch; default now.
         schema
             JSON schema for a ``schema_name`` not in `SCHEMAS`.
+        plain
+            ``obj`` is already plain JSON (dicts, lists, str, int, finite float): skip the conversion,
+            which dominates the cost of small messages such as 10 Hz position fixes.
         """
         if self._closed:
             raise RuntimeError(f"{self.path}: log already closed")
@@ -509,7 +512,7 @@ class _JsonMcapWriter:
             channel_id = self._writer.register_channel(topic=topic, message_encoding="json",
                                                        schema_id=self._schema_ids[schema_name])
             self._channels[topic] = (channel_id, schema_name)
-        data = json.dumps(_plain(obj), separators=(",", ":"), allow_nan=False).encode()
+        data = json.dumps(obj if plain else _plain(obj), separators=(",", ":"), allow_nan=False).encode()
         ns = int(round(t * 1e9))
         seq = self._sequence.get(topic, 0)
         self._sequence[topic] = seq + 1
@@ -538,7 +541,7 @@ class _JsonMcapWriter:
             self.write("/mavlink", "missionplanner.MavlinkFrame",
                        {"timestamp": _stamp(t), "direction": direction,
                         "msg": name or _mavlink_name(msgid), "msgid": msgid, "sysid": sysid, "compid": compid,
-                        "data": base64.b64encode(frame).decode("ascii")}, t)
+                        "data": base64.b64encode(frame).decode("ascii")}, t, plain=True)
 
     def close(self, *, error: str | None = None) -> Path:
         """Finish the file (summary, indexes, statistics) and move it to its final name."""
@@ -590,8 +593,9 @@ def _mavlink_name(msgid: int) -> str:
     global _MAV_NAMES
     if _MAV_NAMES is None:
         try:
-            from pymavlink.dialects.v20 import common
-            _MAV_NAMES = {k: v.msgname for k, v in common.mavlink_map.items()}
+            from pymavlink.dialects.v20 import ardupilotmega  # common's messages and ArduPilot's own
+
+            _MAV_NAMES = {k: v.msgname for k, v in ardupilotmega.mavlink_map.items()}
         except Exception:  # pragma: no cover - pymavlink is a dependency; names are a convenience
             _MAV_NAMES = {}
     return _MAV_NAMES.get(msgid, f"MSG_{msgid}")
@@ -906,24 +910,24 @@ class FlightLogWriter(_JsonMcapWriter):
     def log_home(self, lat: float, lon: float, alt: float, t: float | None = None) -> None:
         """Home position: degrees, altitude AMSL metres."""
         t = time.time() if t is None else t
-        self.write("/vehicle/home", "foxglove.LocationFix", _fix(lat, lon, alt, t, "home"), t)
+        self.write("/vehicle/home", "foxglove.LocationFix", _fix(lat, lon, alt, t, "home"), t, plain=True)
 
     def log_fix(self, lat: float, lon: float, alt: float, t: float | None = None) -> None:
         """One position of the vehicle: degrees, altitude AMSL metres (GLOBAL_POSITION_INT.alt)."""
         t = time.time() if t is None else t
-        self.write("/vehicle/location", "foxglove.LocationFix", _fix(lat, lon, alt, t, "wgs84"), t)
+        self.write("/vehicle/location", "foxglove.LocationFix", _fix(lat, lon, alt, t, "wgs84"), t, plain=True)
 
     def log_mission_current(self, seq: int, t: float | None = None) -> None:
         """The vehicle's current mission item changed (MISSION_CURRENT)."""
         t = time.time() if t is None else t
         self.write("/vehicle/mission", "missionplanner.MissionEvent",
-                   {"timestamp": _stamp(t), "event": "current", "seq": int(seq)}, t)
+                   {"timestamp": _stamp(t), "event": "current", "seq": int(seq)}, t, plain=True)
 
     def log_mission_reached(self, seq: int, t: float | None = None) -> None:
         """The vehicle reached a mission item (MISSION_ITEM_REACHED)."""
         t = time.time() if t is None else t
         self.write("/vehicle/mission", "missionplanner.MissionEvent",
-                   {"timestamp": _stamp(t), "event": "reached", "seq": int(seq)}, t)
+                   {"timestamp": _stamp(t), "event": "reached", "seq": int(seq)}, t, plain=True)
 
     def log_mission(self, plan: MissionPlan, t: float | None = None, *, topic: str = "/vehicle/mission_plan") -> None:
         """The mission the vehicle holds."""

@@ -87,6 +87,10 @@ def test_run_log_of_the_job_is_complete_and_valid(job):
     assert directions == {"tx", "rx"} and {"MISSION_COUNT", "MISSION_ACK", "HEARTBEAT"} <= names
     track = read_flight_log(result.files["flight_log"])
     assert track.home is not None and track.duration > 0
+    held = track.mission  # the vehicle's own copy, logged with the flight
+    assert [(i.command, i.x_int, i.y_int) for i in held.mission] == [(i.command, i.x_int, i.y_int)
+                                                                     for i in log.mission.mission]
+    assert len(held.fence) == len(log.mission.fence)
 
 
 def test_logged_mission_equals_the_exported_one_and_reuploads_with_verify(job, tmp_path):
