@@ -153,3 +153,30 @@ def test_no_vehicle_fails_clearly_and_the_log_says_so(tmp_path, cache):
     assert log.status["status"] == "failed" and "heartbeat" in log.status["error"]
     assert log.mission is not None  # everything up to the upload is kept
     assert json.loads(json.dumps(log.scenario))["connect"].startswith("udpout:")
+
+
+def test_connect_to_a_vehicle_uploads_and_verifies_without_flying(tmp_path, cache):
+    port = _free_port()
+    vehicle_link = open_link(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
+    vehicle = SimVehicle(vehicle_link, firmware="px4", log=False).start()
+    try:
+        result = run_job(**{**SMALL, "evaluations": 100, "population": 10}, firmware="px4",
+                         connect=f"udpout:127.0.0.1:{port}", run_log=tmp_path / "r.mcap", cache_dir=cache)
+    finally:
+        vehicle.stop()
+        vehicle_link.close()
+    assert result.verified and result.flight is None and "flight_log" not in result.files
+    plan = read_run_log(tmp_path / "r.mcap").mission
+    assert [(i.command, i.x_int, i.y_int) for i in vehicle.stored(0)] == \
+        [(i.command, i.x_int, i.y_int) for i in plan.wire_items(0)]
+    assert vehicle.flight is None and vehicle.reached == []  # a real aircraft is never started
+
+
+def test_cli_help_and_json(tmp_path, cache, capsys):
+    assert cli.main(["run", "--help"]) == 0 and "--dry-run" in capsys.readouterr().out
+    assert cli.main(["replay", "--help"]) == 0 and "--flight" in capsys.readouterr().out
+    code = cli.main(["run", "--bbox", "24.945,60.169,24.954,60.177", "--evaluations", "100", "--population", "10",
+                     "--cache-dir", str(cache), "--run-log", str(tmp_path / "j.mcap"), "--dry-run", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 0 and doc["ok"] and doc["command"] == "run" and doc["upload"] is None
+    assert doc["files"]["run_log"] == str(tmp_path / "j.mcap") and set(doc["objectives"]) >= {"risk", "noise"}
