@@ -199,17 +199,31 @@ def cmd_clear(args: argparse.Namespace) -> dict[str, Any]:
     from ground_station.link import mavlink
 
     mtype = mavlink.MAV_MISSION_TYPE_ALL if args.type == "all" else TYPES[args.type]
-    with _client(args) as client:
-        client.clear(mission_type=mtype)
-        return {"cleared": args.type, "vehicle": client.vehicle.as_dict()}
+    bar = _Bar(args)
+    try:
+        with _client(args) as client:
+            step = bar.progress(f"clear {args.type}")
+            step(0, 1)
+            client.clear(mission_type=mtype)
+            step(1, 1)
+            return {"cleared": args.type, "vehicle": client.vehicle.as_dict()}
+    finally:
+        bar.close()
 
 
 def cmd_set_current(args: argparse.Namespace) -> dict[str, Any]:
     if args.seq < 0:
         raise InputError(f"set-current: seq must be ≥ 0, got {args.seq}")
-    with _client(args) as client:
-        client.set_current(args.seq)
-        return {"current": args.seq, "vehicle": client.vehicle.as_dict()}
+    bar = _Bar(args)
+    try:
+        with _client(args) as client:
+            step = bar.progress(f"set current {args.seq}")
+            step(0, 1)
+            client.set_current(args.seq)
+            step(1, 1)
+            return {"current": args.seq, "vehicle": client.vehicle.as_dict()}
+    finally:
+        bar.close()
 
 
 def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:

@@ -88,8 +88,10 @@ def test_upload_waypoints_file(tmp_path, capsys):
     try:
         wp_file = write_waypoints_file(the_plan(), tmp_path / "m.waypoints")
         assert main(["upload", str(wp_file), "--connect", f"udpout:127.0.0.1:{link.local_address[1]}",
-                     "--verify", *TIMING]) == 0
+                     "--verify", *TIMING[:-1]]) == 0
         assert len(veh.stored(0)) == 13
+        err = capsys.readouterr().err
+        assert "upload mission" in err and "verify mission" in err and "13/13" in err  # the progress bars
     finally:
         veh.stop()
         link.close()
@@ -153,14 +155,16 @@ def test_vehicle_subcommand_flies_and_logs(tmp_path, capsys):
     result = {}
 
     def serve():
-        result["code"] = main(["vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--firmware", "px4", "--fly",
+        # flight on MAV_CMD_MISSION_START (upload --start), so the verify download is not racing a vehicle
+        # that leaves after its flight
+        result["code"] = main(["vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--firmware", "px4",
                                "--time-scale", "500", "--log", str(log), "--exit-after-flight", "--duration", "20",
                                "--drop", "0.1", "--seed", "4", "--item-timeout", "0.05", "--no-progress"])
     t = threading.Thread(target=serve, daemon=True)
     t.start()
     f = write_plan_file(the_plan(), tmp_path / "m.plan")
-    assert main(["upload", str(f), "--connect", f"udpout:127.0.0.1:{port}", "--verify", "--retries", "10",
-                 *TIMING]) == 0
+    assert main(["upload", str(f), "--connect", f"udpout:127.0.0.1:{port}", "--verify", "--start",
+                 "--retries", "10", *TIMING]) == 0
     t.join(25)
     assert result.get("code") == 0 and log.exists()
     from mcap.reader import make_reader

@@ -346,3 +346,16 @@ def test_ground_station_cancel_ends_the_upload_and_keeps_the_old_mission():
         assert veh.upload is None and veh.counts["cancelled_by_gcs"] == 1 and veh.stored(0) == []
     finally:
         veh.stop()
+
+
+def test_fly_after_upload():
+    ended = []
+    client, veh = start("px4", log=False, fly=True, time_scale=1000.0, on_flight_end=ended.append)
+    try:
+        client.upload(route(5))
+        end = time.monotonic() + 10
+        while not ended and time.monotonic() < end:
+            time.sleep(0.02)
+        assert ended == [None] and veh.last_flight.reached == [0, 1, 2, 3, 4]
+    finally:
+        veh.stop()
