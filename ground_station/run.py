@@ -13,7 +13,6 @@ a real aircraft. Every MAVLink frame of the ground-station end is logged in the 
 from __future__ import annotations
 
 import argparse
-import socket
 import sys
 import threading
 import time
@@ -94,12 +93,6 @@ class JobResult:
         return asdict(self)
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _log_plan_result(log: RunLogWriter, result: Any) -> None:
     log.log_seeds({s.objective: s.nodes for s in result.seeds})
     log.log_pareto(control_points=result.control, paths=result.points, F=result.F, G=result.G,
@@ -122,8 +115,12 @@ def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settin
     done = threading.Event()
     written: list[Path | None] = []
     if connect is None:
-        port = _free_udp_port()
-        vehicle_link = open_link(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
+        # port 0: the OS picks a free port at bind time (no race with other processes)
+        vehicle_link = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1)
+        address = vehicle_link.local_address
+        if address is None:  # pragma: no cover - a UDP socket always has one
+            raise MissionPlannerError("the simulated vehicle's UDP socket has no local address")
+        port = int(address[1])
         home = plan.home if plan.home is not None else None
         profile = FlightProfile(cruise_speed=plan.cruise_speed, climb_speed=settings.climb_speed,
                                 descent_speed=settings.descent_speed)
