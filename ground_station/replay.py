@@ -213,7 +213,8 @@ def compare_flight(plan: MissionPlan, track: FlightTrack, *, curve: NDArray[np.f
         The figures (`FlightComparison`).
     series
         Per-fix arrays for plots: ``planned`` (V, 3) and ``flown`` (N, 3) local x, y, height above home;
-        ``cross_track``, ``alt_error``, ``distance`` (flown distance so far).
+        ``cross_track``, ``alt_error``, ``distance`` (flown distance so far); with a curve, ``curve``
+        (M, 3) in the same frame.
 
     Raises
     ------
@@ -239,13 +240,18 @@ def compare_flight(plan: MissionPlan, track: FlightTrack, *, curve: NDArray[np.f
         # the curve's z is above the start's ground; the track's relative altitude is above home (the start)
         in_run = _local(curve_frame, track.lat, track.lon, track.relative_alt + c[0, 2])
         curve_dev = float(_curve_distance(in_run, c).max())
+        clat, clon, _ = curve_frame.to_geodetic(c[:, 0], c[:, 1], c[:, 2])
+        series_curve = _local(frame, clat, clon, c[:, 2] - c[0, 2])
     comp = FlightComparison(
         max_cross_track=float(xte.max()), mean_cross_track=float(xte.mean()),
         max_alt_error=float(np.abs(dz).max()), duration=track.duration,
         planned_length=_length(planned), flown_length=_length(flown), fixes=len(track.t),
         waypoints_planned=len(wanted), waypoints_reached=len(reached & wanted), max_curve_deviation=curve_dev)
     dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(flown, axis=0), axis=1))])
-    return comp, {"planned": planned, "flown": flown, "cross_track": xte, "alt_error": dz, "distance": dist}
+    series = {"planned": planned, "flown": flown, "cross_track": xte, "alt_error": dz, "distance": dist}
+    if curve_dev is not None:
+        series["curve"] = series_curve
+    return comp, series
 
 
 def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *, title: str = "") -> Path:
@@ -261,6 +267,8 @@ def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *,
     planned, flown = series["planned"], series["flown"]
     fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw={"width_ratios": [1, 1.4]})
     top.plot(planned[:, 0], planned[:, 1], "-o", color="tab:blue", ms=3, label="planned (mission)")
+    if "curve" in series:
+        top.plot(series["curve"][:, 0], series["curve"][:, 1], "--", color="tab:green", lw=1, label="planned curve")
     top.plot(flown[:, 0], flown[:, 1], "-", color="tab:red", lw=1, label="flown")
     top.set_aspect("equal", adjustable="datalim")
     top.set_xlabel("east of home (m)")

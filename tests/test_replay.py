@@ -92,6 +92,8 @@ def test_comparison_with_the_planned_curve():
                             for a, b in zip(legs[:-1], legs[1:], strict=True)] + [legs[-1:]])
     comp, _ = compare_flight(_plan(), _track(p, t), curve=curve, curve_frame=FRAME)
     assert comp.max_curve_deviation == pytest.approx(3.0, abs=1e-3)  # the lateral offset; the 2 m one is smaller
+    series = compare_flight(_plan(), _track(p, t), curve=curve, curve_frame=FRAME)[1]
+    assert np.allclose(series["curve"], curve, atol=1e-6)  # FRAME is also home's frame here
     raised = curve.copy()  # a curve 6 m higher along the east leg: the offset stretch is 3 m aside, 6 m below
     raised[(raised[:, 1] == 0) & (raised[:, 0] > 20) & (raised[:, 0] < 280), 2] += 6.0
     comp, _ = compare_flight(_plan(), _track(p, t), curve=raised, curve_frame=FRAME)
