@@ -393,3 +393,13 @@ def test_an_intact_foreign_log_is_not_called_corrupt(tmp_path):
     with pytest.raises(DataError, match="not a log of this project's format: topic /vehicle/location") as info:
         read_run_log(path)
     assert not isinstance(info.value, RunLogError)
+
+
+def test_a_streaming_reader_validates_every_crc(full_log):
+    from mcap.reader import NonSeekingReader
+
+    path, _, _ = full_log
+    with open(path, "rb") as f:  # as from a pipe: no seeking, data-section and chunk CRCs checked
+        n = sum(1 for _ in NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False))
+    with open(path, "rb") as f:
+        assert n == make_reader(f).get_summary().statistics.message_count
