@@ -63,6 +63,7 @@ import json
 import math
 import re
 import struct
+import sys
 import time
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
@@ -215,6 +216,8 @@ _MISSION = _obj("missionplanner.Mission", {
 _PROJECT: dict[str, dict[str, Any]] = {
     "missionplanner.RunSettings": _obj("missionplanner.RunSettings", {
         "timestamp": _TIME, "version": {"type": "string"},
+        "versions": {"type": "object", "additionalProperties": {"type": ["string", "null"]},
+                     "description": "python and the libraries that shape the result, for reproducing it"},
         "settings": {"type": "object", "description": "every Settings field by name"},
         "scenario": _obj("missionplanner.Scenario", {
             "name": {"type": "string"}, "city": {"type": "string", "description": "city source: name or file"},
@@ -389,6 +392,18 @@ def default_flight_log_path(name: str = "flight", *, root: str | Path = FLIGHTS_
                             now: datetime | None = None) -> Path:
     """``root/<UTC timestamp>_<name>.mcap``."""
     return Path(root) / f"{_utc_stamp(now)}_{_slug(name)}.mcap"
+
+
+def _versions() -> dict[str, str | None]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out: dict[str, str | None] = {"python": sys.version.split()[0]}
+    for dist in ("numpy", "scipy", "pymoo", "scikit-image", "pyproj", "osmium", "pymavlink", "mcap"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            out[dist] = None
+    return out
 
 
 def _item_dict(it: MissionItem) -> dict[str, Any]:
@@ -708,7 +723,8 @@ class RunLogWriter(_JsonMcapWriter):
                     **_plain(extra)}
         values = settings.as_dict() if hasattr(settings, "as_dict") else dict(settings)
         self.write("/run/settings", "missionplanner.RunSettings",
-                   {"timestamp": _stamp(t), "version": __version__, "settings": values, "scenario": scenario}, t)
+                   {"timestamp": _stamp(t), "version": __version__, "versions": _versions(), "settings": values,
+                    "scenario": scenario}, t)
         for fid, p in (("start", s), ("goal", g)):
             self.write("/geo/endpoints", "foxglove.LocationFix", _fix(p[0], p[1], p[2], t, fid), t)
 

@@ -193,6 +193,9 @@ def test_read_back_equals_what_was_logged(full_log):
     assert log.scenario["city"] == "helsinki" and log.scenario["start"] == [60.165, 24.94, 0.0]
     assert log.scenario["select"] == "knee" and log.scenario["name"] == "demo"
     assert log.settings["min_flight_height"] == DEFAULT.min_flight_height
+    with open(path, "rb") as f:
+        raw = json.loads(next(iter(make_reader(f).iter_messages(topics=["/run/settings"])))[2].data)
+    assert raw["versions"]["pymoo"] and raw["versions"]["python"].count(".") == 2
     assert log.settings["resolution"] == list(DEFAULT.resolution)
     assert log.maps["counts"]["building_cells"] == 4 and log.maps["spec"]["shape"] == [6, 5, 4]
     assert [s["name"] for s in log.seeds] == ["risk", "noise"]
