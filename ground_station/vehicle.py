@@ -490,6 +490,11 @@ class SimVehicle:
             self._next_heartbeat = now + 1.0
             self._heartbeat()
             self._mission_current()
+            if self.flight is None:  # on the ground at home: ground stations want a position anyway
+                lat, lon, alt = self.home
+                self._send(self.link.mav.global_position_int_encode(
+                    int((now - self._t_boot) * 1000) & 0xFFFFFFFF, int(round(lat * 1e7)), int(round(lon * 1e7)),
+                    int(round(alt * 1000)), 0, 0, 0, 0, 65535))
         up = self.upload
         if up is not None:
             if self.firmware == "ardupilot" and now - up.last_rx >= self.settings.vehicle_upload_timeout:
