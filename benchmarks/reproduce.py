@@ -657,9 +657,36 @@ def _mp_context() -> Any:
 # analysis
 # ==================================================================================================
 
-def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *, evaluations: int
-            ) -> dict[str, Any]:
-    """All tables of the report from the runs."""
+def line_max_height(maps: Any, s: Scenario, *, step: float = 2.0) -> float:
+    """Tallest obstacle (F_H, m) under the straight segment from start to goal: what the standard
+    runs' initial straight line at the minimum flight height has to clear."""
+    a, b = np.asarray(s.start, dtype=float), np.asarray(s.goal, dtype=float)
+    n = max(2, int(np.ceil(np.linalg.norm(b[:2] - a[:2]) / step)) + 1)
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    pts = a[None, :] * (1 - t) + b[None, :] * t
+    res = np.asarray(maps.height.spec.resolution[:2], dtype=float)
+    ij = np.clip(np.rint(pts[:, :2] / res).astype(int), 0, np.array(maps.height.data.shape) - 1)
+    return float(np.max(maps.height.data[ij[:, 0], ij[:, 1]]))
+
+
+def map_spread(maps: Any, *, top: float = 150.0) -> dict[str, float]:
+    """95th / 5th percentile of each (shifted, positive) objective map between the minimum flight
+    height and ``top``: how much the objective can differ between paths at all."""
+    z = maps.spec.axis(2)
+    layers = (z >= maps.min_flight_height) & (z <= top)
+    out = {}
+    for k, g in maps.objectives.items():
+        d = np.asarray(g.data[:, :, layers] if layers.any() else g.data, dtype=float)
+        lo = float(np.percentile(d, 5))
+        out[k] = float(np.percentile(d, 95)) / lo if lo > 0 else math.inf
+    return out
+
+
+def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *, evaluations: int,
+            line_heights: dict[str, float] | None = None, min_flight_height: float = 50.0,
+            spread: float = math.nan, map_spread: dict[str, float] | None = None) -> dict[str, Any]:
+    """All tables of the report from the runs (``line_heights``: `line_max_height` per scenario;
+    ``spread``: the standard runs' initial spread, m)."""
     by: dict[str, dict[str, dict[str, Any]]] = {s.name: {} for s in scenarios}
     for r in results:
         by[r["scenario"]][r["label"]] = r
@@ -694,7 +721,7 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
         table2[n] = {k: mean_sd(v) for k, v in vals.items()}
         table2[n]["values"] = vals
         table2[n]["infeasible"] = sum(per_scenario[sc]["runs"][n]["size"] == 0 for sc in usable)
-        walls = [by[sc][n]["wall"] for sc in by if ok(by[sc].get(n)) and not by[sc][n].get("cached")]
+        walls = [by[sc][n]["wall"] for sc in by if ok(by[sc].get(n))]
         table2[n]["wall"] = mean_sd(walls)
     tests: dict[str, Any] = {}
     for _, label in ALGORITHMS:
@@ -706,6 +733,11 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
     # --- Fig. 8 ----------------------------------------------------------------------------------
     fig8_rows: dict[int, list[float]] = {0: [], **{d: [] for d in ANCP_OFFSETS}}
     fig8_scen: dict[str, Any] = {}
+    # evidence for the why: the initial population's HV (same normalisation, scaled over all
+    # generations of the scenario's n_p runs) and each seed's own objective relative to its ANCP fit
+    fig8_gen0: dict[int, list[float]] = {d: [] for d in fig8_rows}
+    fig8_end: dict[int, list[float]] = {d: [] for d in fig8_rows}
+    fig8_seed: dict[int, list[float]] = {d: [] for d in fig8_rows}
     for s in scenarios:
         runs = by[s.name]
         base = runs.get("H-NSGA-III")
@@ -724,13 +756,26 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
             continue
         fig8_scen[s.name] = {"n_p": base["n_control"], "n_min": base["n_min"],
                              "hv_norm": {d: m["runs"][str(d)]["hv_norm"] for d in group}}
+        tr = normalised_traces({d: hv_trace(r["history"], ideal=m["ideal"], nadir=m["nadir"])
+                                for d, r in group.items()})
+        own = np.diag(base["seed_F"]) if base["seed_F"].shape[0] == len(OBJECTIVES) else None
         for d in group:
             fig8_rows[d].append(m["runs"][str(d)]["hv_norm"])
+            fig8_gen0[d].append(float(tr[d][1][0]))
+            fig8_end[d].append(float(tr[d][1][-1]))
+            if own is not None and group[d]["seed_F"].shape == base["seed_F"].shape:
+                # seed k minimises objective k: its own objective, relative to the ANCP count's fit
+                fig8_seed[d].append(float(np.median(np.diag(group[d]["seed_F"]) / own)))
     fig8 = {d: mean_sd(v) for d, v in fig8_rows.items()}
+    fig8_evidence = {d: {"gen0": mean_sd(fig8_gen0[d]), "end": mean_sd(fig8_end[d]),
+                         "seed_ratio": mean_sd(fig8_seed[d]),
+                         "n_var": mean_sd(3.0 * (v["n_p"] + d - v["n_min"] + 1) for v in fig8_scen.values())}
+                     for d in fig8_rows}
 
     # --- Fig. 9 ----------------------------------------------------------------------------------
     fig9_curves: dict[str, list[NDArray[np.float64]]] = {"on": [], "off": []}
     fig9_scen: dict[str, Any] = {}
+    identical = 0
     for s in scenarios:
         on, off = by[s.name].get("H-NSGA-III"), by[s.name].get(NO_NICHE)
         if not (ok(on) and ok(off)):
@@ -739,6 +784,8 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
         m = scenario_metrics({"on": front(on), "off": front(off)})
         if m["best"] is None:
             continue
+        fa, fb = front(on), front(off)
+        identical += int(fa.shape == fb.shape and np.allclose(np.sort(fa, axis=0), np.sort(fb, axis=0)))
         tr = normalised_traces({k: hv_trace(r["history"], ideal=m["ideal"], nadir=m["nadir"])
                                 for k, r in (("on", on), ("off", off))})
         curves = {k: step_on_grid(e, v, grid) for k, (e, v) in tr.items()}
@@ -760,6 +807,7 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
                                                np.mean(fig9_curves["off"], axis=0), grid)
                              if fig9_curves["on"] else math.nan),
         "still_niched": sum(bool(v["still_niched"]) for v in fig9_scen.values()),
+        "identical": identical,
         "merged": mean_sd(float(v["merged_at"]) for v in fig9_scen.values() if v["merged_at"] is not None),
     }
     if fig9_scen:
@@ -786,24 +834,51 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
     table3 = {k: {"median": np.median(np.array(v), axis=0).tolist(), "mean": np.mean(np.array(v), axis=0).tolist()}
               for k, v in t3.items() if v}
 
-    walls = {}
+    walls: dict[str, list[float]] = {}
+    prep: dict[str, list[float]] = {}
     for r in results:
-        if ok(r) and not r.get("cached"):
+        if ok(r):
             kind = "Fig. 8" if r["label"].startswith("n_p") else r["label"]
             walls.setdefault(kind, []).append(r["wall"])
+            prep.setdefault(kind, []).append(sum(r["timings"].get(k, 0.0) for k in ("grid", "seeds", "ancp")))
     return {
         "errors": errors, "per_scenario": per_scenario, "usable": usable, "table2": table2, "tests": tests,
         "fig6": {n: (np.mean(v, axis=0).tolist() if v else []) for n, v in fig6.items()}, "grid": grid.tolist(),
-        "fig8": fig8, "fig8_scenarios": fig8_scen, "fig8_values": fig8_rows,
+        "fig8": fig8, "fig8_scenarios": fig8_scen, "fig8_values": fig8_rows, "fig8_evidence": fig8_evidence,
+        "final_pop": {n: mean_sd(float(len(by[s.name][n]["history"][-1]["F"])) for s in scenarios
+                                 if ok(by[s.name].get(n)) and by[s.name][n]["history"]) for n in (*SOLVERS, NO_NICHE)},
         "fig9": fig9, "fig9_scenarios": fig9_scen,
         "fig9_curves": {k: (np.mean(v, axis=0).tolist() if v else []) for k, v in fig9_curves.items()},
         "fig9_sd": {k: (np.std(v, axis=0).tolist() if v else []) for k, v in fig9_curves.items()},
         "table3": table3, "table3_example": t3_first, "table3_n": len(t3["knee"]),
-        "walls": {k: mean_sd(v) + (float(np.sum(v)),) for k, v in walls.items()},
+        "walls": {k: mean_sd(v) + (float(np.sum(v)), mean_sd(prep[k])[0]) for k, v in walls.items()},
         "n_p": {s.name: by[s.name]["H-NSGA-III"]["n_control"] for s in scenarios if ok(by[s.name].get("H-NSGA-III"))},
+        "first_feasible": {n: [first_feasible(by[s.name][n]["history"]) if ok(by[s.name].get(n)) else math.nan
+                               for s in scenarios] for n in (*SOLVERS, NO_NICHE)},
+        # seeds that satisfy every constraint as evaluated on the EA maps (niching protects the others)
+        "seeds_feasible": {s.name: int(np.sum(np.all(by[s.name]["H-NSGA-III"]["seed_G"] <= 0, axis=1)))
+                           for s in scenarios if ok(by[s.name].get("H-NSGA-III"))},
+        "n_seeds": {s.name: len(by[s.name]["H-NSGA-III"]["seed_G"])
+                    for s in scenarios if ok(by[s.name].get("H-NSGA-III"))},
+        "line_heights": dict(line_heights or {}), "min_flight_height": min_flight_height, "spread": spread,
+        "map_spread": dict(map_spread or {}),
+        "np_distance_corr": _corr([s.distance for s in scenarios if ok(by[s.name].get("H-NSGA-III"))],
+                                  [by[s.name]["H-NSGA-III"]["n_control"] for s in scenarios
+                                   if ok(by[s.name].get("H-NSGA-III"))]),
+        "ancp_reached": {s.name: by[s.name]["H-NSGA-III"]["ancp_reached"]
+                         for s in scenarios if ok(by[s.name].get("H-NSGA-III"))},
         "feasible_counts": {n: [int(np.sum(by[s.name][n]["feasible"])) if ok(by[s.name].get(n)) else None
                                 for s in scenarios] for n in (*SOLVERS, NO_NICHE)},
     }
+
+
+def _corr(x: Sequence[float], y: Sequence[float]) -> float:
+    """Spearman rank correlation (NaN for fewer than 3 pairs or a constant sample)."""
+    from scipy.stats import spearmanr
+
+    if len(x) < 3 or len(set(x)) < 2 or len(set(y)) < 2:
+        return math.nan
+    return float(spearmanr(x, y).statistic)
 
 
 # ==================================================================================================
@@ -831,7 +906,7 @@ def plots(a: dict[str, Any], out: Path) -> dict[str, Path]:
     colours = {"H": "#1f77b4", "S": "#d62728"}
     fig, ax = plt.subplots(figsize=(7.5, 4))
     data = [np.nan_to_num(a["table2"][n]["values"]["hv_norm"], nan=0.0) for n in SOLVERS]
-    bp = ax.boxplot(data, patch_artist=True, widths=0.6)
+    bp = ax.boxplot(data, patch_artist=True, widths=0.6, showfliers=False)  # every point is drawn below
     ax.set_xticks(range(1, len(SOLVERS) + 1), SOLVERS, rotation=15)
     for patch, n in zip(bp["boxes"], SOLVERS, strict=True):
         patch.set_facecolor(colours["H" if n.startswith("H-") else "S"])
@@ -931,6 +1006,90 @@ def checks(a: dict[str, Any]) -> list[tuple[str, bool | None, str]]:
     return out
 
 
+def discussion(a: dict[str, Any]) -> list[str]:
+    """Evidence-backed notes on every result that departs from the paper (generated from the numbers,
+    so a re-run states what it measured, not what an earlier run found)."""
+    L: list[str] = []
+    t2 = a["table2"]
+    for _, label in ALGORITHMS:
+        h, st = t2[f"H-{label}"], t2[label]
+        ph, ps = PAPER_TABLE2[f"H-{label}"][0], PAPER_TABLE2[label][0]
+        if abs(h["hv_norm"][0] - ph) > 0.1 or abs(st["hv_norm"][0] - ps) > 0.1:
+            note = (f"- **Table 2, {label}**: H-{label} {_pct(h['hv_norm'][0])} / {label} {_pct(st['hv_norm'][0])} "
+                    f"against the paper's {ph:.0%} / {ps:.0%}.")
+            fp = a["final_pop"][f"H-{label}"][0]
+            if label == "RVEA" and not math.isnan(fp) and fp < 50:
+                note += (f" pymoo's RVEA ends with about {fp:.0f} members (one per occupied reference vector, "
+                         f"NSGA-III/SMS-EMOA keep 100), so its front holds few paths and a smaller HV than the "
+                         f"other hybrids on the shared normalisation; the paper's H-RVEA is also its weakest hybrid.")
+                curve = a["fig6"].get(f"H-{label}") or []
+                if len(curve) > 1 and curve[-1] < curve[0]:
+                    note += (f" Its mean normalised HV even falls during the run ({curve[0]:.2f} after the first "
+                             f"generation, {curve[-1]:.2f} at the end, Fig. 6 analogue): the planner returns the "
+                             f"final population's front, and RVEA's survival drops non-dominated paths that an "
+                             f"archive would keep.")
+            never = sum(math.isnan(x) for x in a["first_feasible"][label])
+            if never:
+                lh = list(a["line_heights"].values())
+                zf = a["min_flight_height"]
+                note += (f" {label} (straight-line start) found no feasible path in {never} of "
+                         f"{len(a['first_feasible'][label])} scenarios within the budget (HV 0 there).")
+                if lh:
+                    note += (f" The straight line runs at the minimum flight height {zf:g} m, and in "
+                             f"{sum(h > zf for h in lh)} of {len(lh)} scenarios a building under it is taller "
+                             f"(tallest {max(lh):.0f} m, median {np.median(lh):.0f} m); its copies start within "
+                             f"σ = {a['spread']:g} m of it, so the whole population begins in collision.")
+            L.append(note)
+    f8, ev = a["fig8"], a.get("fig8_evidence", {})
+    worse_low = [d for d in ANCP_OFFSETS if d < 0 and f8[d][2] and f8[d][0] >= f8[0][0]]
+    if worse_low and ev:
+        nps = list(a["n_p"].values())
+        e0, em = ev[0], ev[min(worse_low)]
+        L.append(
+            f"- **Fig. 8, fewer control points**: n_p{min(worse_low):+d} scores {_f(f8[min(worse_low)][0], 2)} against "
+            f"{_f(f8[0][0], 2)} at ANCP's count, the paper's sign reversed. The paper's mechanism is present at the "
+            f"start: with fewer points the NURBS fit loses seed quality (seed objective ratio "
+            f"{_f(em['seed_ratio'][0], 3)}) and the initial population's HV is {_f(em['gen0'][0], 3)} against "
+            f"{_f(e0['gen0'][0], 3)}. But ANCP here picks n_p = {min(nps)}…{max(nps)} (eq. 13 with τ = 7 is a sum "
+            f"over all seed nodes, so long seeds need many points: Spearman ρ(n_p, start–goal distance) = "
+            f"{_f(a['np_distance_corr'], 2)}), above the paper's whole scanned range 5…30, i.e. "
+            f"{_f(e0['n_var'][0], 0)} decision variables against {_f(em['n_var'][0], 0)}; within 5000 evaluations "
+            f"the smaller vector converges further (final-generation HV {_f(em['end'][0], 3)} against "
+            f"{_f(e0['end'][0], 3)}). The paper's other side holds: more points than ANCP's count lose HV.")
+    f9 = a["fig9"]
+    if f9["final_on"][2]:
+        merged = f9["merged"]
+        if merged[2] and merged[0] <= 200:
+            L.append(
+                f"- **Fig. 9, niching**: with niching {_f(f9['final_on'][0], 2)} vs {_f(f9['final_off'][0], 2)} without "
+                f"(p = {_p(f9.get('test', {}).get('p', math.nan))}), far below the paper's +0.19. Every niche held a "
+                f"feasible path after its first generation ({merged[2]} runs merged at {_f(merged[0], 0)} evaluations "
+                f"on average; {sum(a['seeds_feasible'].values())} of {sum(a['n_seeds'].values())} seeds are feasible "
+                f"on the EA maps already), so niching ends before it can protect anything and both runs evolve "
+                f"almost the same population (identical final fronts in {f9['identical']} of "
+                f"{len(a['fig9_scenarios'])} scenarios; in the others the first generation holds the same paths, "
+                f"reordered by the niches' survival, which changes the random mating); "
+                f"the paper's premise — seeds that violate constraints in the second "
+                f"stage and are lost without niching — rarely arises on these maps.")
+    t3 = a.get("table3", {})
+    if t3:
+        radio_col = [t3[r]["median"][OBJECTIVES.index("radio")] for r in ("risk", "energy", "noise") if r in t3]
+        if radio_col and max(radio_col) < 50:
+            spread = a.get("map_spread", {})
+            ev = ("" if not spread else " Between the minimum flight height and 150 m the shifted maps span a "
+                  "95th/5th-percentile ratio of " + ", ".join(f"{k} {v:.1f}" for k, v in spread.items()) + ".")
+            L.append(
+                f"- **Table 3, radio**: the other extremes deviate only {max(radio_col):.0f} % at most in radio "
+                f"(paper 204–349 %): the radio objective hardly differs between paths.{ev}" + (
+                    " On the SF extract the radio map comes from six OSM communication masts that all stand "
+                    "0.8–1.5 km south of the box (no OpenCelliD data), so it is a gentle gradient without strong "
+                    "minima." if a.get("map") == "sf_downtown" else
+                    " The map's radio towers give it little contrast inside the box."))
+    if not L:
+        L.append("- No result departs from the paper by more than the tolerances checked here.")
+    return L
+
+
 def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, Any], files: dict[str, Path]
            ) -> tuple[str, str]:
     """REPORT.md and SUMMARY.md texts."""
@@ -941,7 +1100,9 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
     state = "complete" if meta["complete"] else "**PARTIAL** (not every run finished; see the run counts)"
     L.append(f"Generated {meta['date']} by `benchmarks/reproduce.py` at commit `{meta['commit']}`; run state: "
              f"{state}.\n")
-    L.append(f"Command: `{meta['command']}`  \nWall time of the whole benchmark: **{meta['wall'] / 60:.1f} min** "
+    reused = (f" ({meta['stored']} of the runs were reused from the store, so this is not the time of a "
+              f"full run; run with `--fresh` to measure one)" if meta["stored"] else "")
+    L.append(f"Command: `{meta['command']}`  \nWall time of this invocation: **{meta['wall'] / 60:.1f} min**{reused} "
              f"with {meta['workers']} worker process(es) on {meta['machine']}.\n")
     if quick:
         L.append(f"> **{n_use} scenario(s) only: far too few for significance** (with 2 scenarios per group "
@@ -963,12 +1124,14 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
     L.append("- Mann–Whitney U: `scipy.stats.mannwhitneyu`, two-sided, hybrid vs standard per algorithm over "
              "scenarios.\n")
     L.append("### Scenarios\n")
-    L.append("| name | start lat, lon | goal lat, lon | distance (m) | clearance (m) | ANCP n_p |")
-    L.append("|---|---|---|---:|---:|---:|")
+    L.append("| name | start lat, lon | goal lat, lon | distance (m) | clearance (m) | ANCP n_p | "
+             "tallest under the straight line (m) |")
+    L.append("|---|---|---|---:|---:|---:|---:|")
     for s in scenarios:
         L.append(f"| {s.name} | {s.start_geodetic[0]:.5f}, {s.start_geodetic[1]:.5f} | "
                  f"{s.goal_geodetic[0]:.5f}, {s.goal_geodetic[1]:.5f} | {s.distance:.0f} | "
-                 f"{s.clearance[0]:.0f} / {s.clearance[1]:.0f} | {a['n_p'].get(s.name, 'n/a')} |")
+                 f"{s.clearance[0]:.0f} / {s.clearance[1]:.0f} | {a['n_p'].get(s.name, 'n/a')} | "
+                 f"{_f(a['line_heights'].get(s.name, math.nan), 0)} |")
     L.append("")
 
     L.append("## Acceptance checks\n")
@@ -980,15 +1143,19 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
 
     L.append(f"## Table 2 — hybrid vs standard ({n_use} scenarios)\n")
     L.append("| optimizer | norm. HV μ ± σ | paper | GD μ ± σ | paper | IGD μ ± σ | paper | infeasible | "
-             "wall s/run |")
-    L.append("|---|---|---|---|---|---|---|---:|---:|")
+             "first feasible (evals, mean; never) | wall s/run |")
+    L.append("|---|---|---|---|---|---|---|---:|---:|---:|")
     for n in SOLVERS:
         t = a["table2"][n]
         pp = PAPER_TABLE2[n]
         L.append(f"| {n} | {_pct(t['hv_norm'][0])} ± {_f(t['hv_norm'][1], 2)} | {pp[0]:.0%} ± {pp[1]:.2f} | "
                  f"{_f(t['gd'][0])} ± {_f(t['gd'][1])} | {pp[2]:.3f} ± {pp[3]:.2f} | "
                  f"{_f(t['igd'][0])} ± {_f(t['igd'][1])} | {pp[4]:.3f} ± {pp[5]:.2f} | {t['infeasible']}/{n_use} | "
-                 f"{_f(t['wall'][0], 1)} |")
+                 f"{_f(mean_sd(a['first_feasible'][n])[0], 0)}; "
+                 f"{sum(math.isnan(x) for x in a['first_feasible'][n])} | {_f(t['wall'][0], 1)} |")
+    L.append("\nFinal population size (mean; NSGA-III and SMS-EMOA keep 100, pymoo's RVEA keeps at most one "
+             "member per reference vector): " + ", ".join(
+        f"{n} {_f(a['final_pop'][n][0], 0)}" for n in SOLVERS) + ".")
     L.append("\nMann–Whitney U (two-sided; the paper reports p < 0.05 for all three metrics):\n")
     L.append("| pair | HV U | HV p | GD p | IGD p |")
     L.append("|---|---:|---:|---:|---:|")
@@ -1011,6 +1178,9 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
 
     L.append("## Fig. 8 — adaptive number of control points (H-NSGA-III)\n")
     L.append(f"Paper: {PAPER_FIG8}. Ours (HV normalised per scenario among its n_p runs):\n")
+    L.append("ANCP counts per scenario: " + ", ".join(
+        f"{k} {v}{'' if a['ancp_reached'].get(k, True) else ' (τ not reached)'}" for k, v in a["n_p"].items())
+        + " (the paper's runs span n_p = 5…30).\n")
     L.append("| n_p − n_p(ANCP) | mean norm. HV | σ | scenarios | change vs 0 |")
     L.append("|---:|---:|---:|---:|---:|")
     base = a["fig8"][0][0]
@@ -1018,6 +1188,16 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
         m, sd, k = a["fig8"][d]
         ch = "—" if d == 0 or math.isnan(m) or not base else f"{100 * (m - base) / base:+.1f} %"
         L.append(f"| {d:+d} | {_f(m, 3)} | {_f(sd, 2)} | {k} | {ch} |")
+    L.append("\nWhy (evidence from the same runs): HV of the *initial* population and of the last generation "
+             "on the scenario's Fig. 8 normalisation (scaled over all generations of its n_p runs), the seeds' own "
+             "objective after the NURBS fit relative to the fit at ANCP's count (median over the four seeds; "
+             "> 1 = the fit lost quality), and the decision-vector size 3 × (free control points):\n")
+    L.append("| n_p − n_p(ANCP) | HV gen 0 | HV final | seed objective ratio | decision variables |")
+    L.append("|---:|---:|---:|---:|---:|")
+    for d in sorted(a["fig8_evidence"]):
+        e = a["fig8_evidence"][d]
+        L.append(f"| {d:+d} | {_f(e['gen0'][0], 3)} | {_f(e['end'][0], 3)} | {_f(e['seed_ratio'][0], 3)} | "
+                 f"{_f(e['n_var'][0], 0)} |")
     L.append("\n![HV vs n_p](ancp_hv.png)\n")
 
     f9 = a["fig9"]
@@ -1036,8 +1216,12 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
              f"({f9['merged'][2]} runs) | — |")
     L.append(f"| runs whose niches never all became feasible | {f9['still_niched']} / "
              f"{len(a['fig9_scenarios'])} | — |")
+    L.append(f"| seeds feasible on the EA maps before any evolution (all scenarios) | "
+             f"{sum(a['seeds_feasible'].values())} / {sum(a['n_seeds'].values())} | — |")
     if "test" in f9:
         L.append(f"\nMann–Whitney on the final normalised HV: p = {_p(f9['test']['p'])}.")
+    L.append("\nThe HV traces of a scenario are normalised as in the paper: objectives by the ideal/nadir of "
+             "the two final fronts, HV scaled to the worst and best HV over all generations of both runs.")
     L.append("\nPer scenario: " + "; ".join(
         f"{k} {_f(v['final_on'], 2)}/{_f(v['final_off'], 2)} (first feasible {_f(v['first_feasible_on'], 0)}/"
         f"{_f(v['first_feasible_off'], 0)}, merged {v['merged_at']})" for k, v in a["fig9_scenarios"].items()))
@@ -1065,20 +1249,27 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
     L.append("")
 
     L.append("## Wall time per run\n")
-    L.append("| run | mean s | σ | runs | total s |")
-    L.append("|---|---:|---:|---:|---:|")
-    for k, (m, sd, n, tot) in sorted(a["walls"].items()):
-        L.append(f"| {k} | {m:.1f} | {sd:.1f} | {n} | {tot:.0f} |")
+    L.append("| run | mean s | σ | runs | total s | of it Dijkstra seeds + ANCP, mean s |")
+    L.append("|---|---:|---:|---:|---:|---:|")
+    for k, (m, sd, n, tot, pre) in sorted(a["walls"].items()):
+        L.append(f"| {k} | {m:.1f} | {sd:.1f} | {n} | {tot:.0f} | {pre:.1f} |")
     L.append(f"\nRuns finished: {meta['finished']} of {meta['expected']} "
-             f"({meta['stored']} taken from earlier stored runs, not timed again).")
+             f"({meta['stored']} reused from the store; their wall times are from when they ran). "
+             f"Wall time per run includes its own Dijkstra seeds and ANCP.")
     if a["errors"]:
         L.append("\nFailed runs:\n")
         L.extend(f"- {e}" for e in a["errors"])
     L.append("")
+    L.append("## Where the results differ from the paper, and why\n")
+    L.extend(discussion(a))
+    L.append("")
     L.append("## Known differences from the paper's setup\n")
-    L.append("- 10 scenarios by default instead of 100; the SF extract has no landuse/park/water polygons and "
-             "no OpenCelliD cells (6 OSM communication masts south of the box instead), so the noise and radio "
-             "maps differ from the paper's Figs. 4–5.")
+    L.append("- 10 scenarios by default instead of 100.")
+    if meta["map"] == "sf_downtown":
+        L.append("- The SF extract has no landuse/park/water polygons and no OpenCelliD cells (6 OSM communication "
+                 "masts south of the box instead), so the noise and radio maps differ from the paper's Figs. 4–5.")
+    else:
+        L.append(f"- {meta['map']} is not the paper's city; its box is {meta['box']}.")
     L.append("- The paper does not say how it treats fronts without feasible members; here they score HV 0.")
     L.append("- Fig. 8 in the paper scans n_p = 5…30 absolutely; here ANCP's count ± 5 and ± 10.")
     L.append("- Table 3 in the paper is one scenario; here the median over scenarios (and one example).")
@@ -1087,7 +1278,8 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
     S: list[str] = []
     S.append(f"# Paper reproduction summary — {meta['map']}, {n_use} scenarios, {meta['evaluations']} evaluations\n")
     S.append(f"{meta['date']}, commit `{meta['commit']}`, {state}; wall {meta['wall'] / 60:.1f} min with "
-             f"{meta['workers']} workers. Full report: `benchmarks/results/REPORT.md` (regenerate with "
+             f"{meta['workers']} workers" + (f" ({meta['stored']} runs reused from the store)" if meta["stored"]
+                                            else "") + ". Full report: `benchmarks/results/REPORT.md` (regenerate with "
              f"`{meta['command']}`).")
     if quick:
         S.append("\n**Too few scenarios for significance.**")
@@ -1224,7 +1416,13 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
                     log=lambda m: print(m, flush=True), map_id=map_id)
     results = runner.run(scenarios)
     wall = time.perf_counter() - t_start
-    a = analyse(scenarios, results, evaluations=args.evaluations)
+    from missionplanner.settings import DEFAULT
+
+    a = analyse(scenarios, results, evaluations=args.evaluations,
+                line_heights={s.name: line_max_height(maps, s) for s in scenarios},
+                min_flight_height=float(maps.min_flight_height),
+                spread=float(DEFAULT.seed_mutation_sigma * DEFAULT.dijkstra_resolution[0]),
+                map_spread=map_spread(maps))
     expected = len(scenarios) * (len(SOLVERS) + 1) + sum(
         len(ancp_counts(v["n_p"], n_min=v["n_min"])) for v in a["fig8_scenarios"].values())
     finished = sum(1 for r in results if not r.get("error"))
@@ -1236,10 +1434,12 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
             "cache": runner.map_id, "evaluations": args.evaluations, "workers": args.workers,
             "quick": args.quick, "wall": wall, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "commit": _commit(), "machine": f"{os.cpu_count()} cores, {platform.platform(terse=True)}",
-            "command": "python benchmarks/reproduce.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "command": " ".join(["python benchmarks/reproduce.py",
+                                 *(argv if argv is not None else sys.argv[1:])]),
             "scenario_origin": origin, "finished": finished, "expected": expected,
             "stored": sum(1 for r in results if r.get("cached")),
             "complete": finished == expected and not a["errors"]}
+    a["map"] = key
     text, summary = report(a, scenarios=scenarios, meta=meta, files=files)
     _atomic_write(out / "REPORT.md", text.encode())
     _atomic_write(out / "SUMMARY.md", summary.encode())

@@ -207,6 +207,19 @@ def test_generated_scenarios_on_a_map_set_are_outside_buildings(rp):
             np.testing.assert_allclose(check_point(maps, p, what="x"), q, atol=0.05)
 
 
+def test_line_max_height_sees_the_tower_block(rp):
+    sys.path.insert(0, str(REPO / "tests"))
+    from planner_city import GOAL, START, synthetic_maps
+
+    maps = synthetic_maps()
+    s = rp.Scenario(name="x", start=tuple(START), goal=tuple(GOAL), start_geodetic=(0, 0, 0),
+                    goal_geodetic=(0, 0, 0), clearance=(0, 0), seed=0)
+    assert rp.line_max_height(maps, s) == pytest.approx(140.0)  # the tower block between them
+    low = rp.Scenario(name="y", start=(20.0, 10.0, 0.0), goal=(380.0, 10.0, 0.0), start_geodetic=(0, 0, 0),
+                      goal_geodetic=(0, 0, 0), clearance=(0, 0), seed=0)
+    assert rp.line_max_height(maps, low) == 0.0
+
+
 def test_scenario_file_reads_the_shared_format(rp, tmp_path):
     data = {"sf_downtown": {"pairs": [{"name": "a", "start": [37.79, -122.40], "goal": [37.80, -122.39, 5]}]},
             "helsinki": {"pairs": [{"start": [60.17, 24.94], "goal": [60.172, 24.95]}]}}
