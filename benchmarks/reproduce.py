@@ -995,10 +995,11 @@ def checks(a: dict[str, Any]) -> list[tuple[str, bool | None, str]]:
             out.append((f"ANCP n_p beats n_p{d:+d}", None, "no run (count below the minimum)"))
     f9 = a["fig9"]
     if f9["final_on"][2]:
-        out.append(("niching ends with higher normalised HV (paper: +0.19)",
+        p9 = f9.get("test", {}).get("p", math.nan)
+        out.append(("niching ends with higher normalised HV (paper: +0.19; sign checked)",
                     bool(f9["final_on"][0] > f9["final_off"][0]),
-                    f"{_f(f9['final_on'][0], 2)} vs {_f(f9['final_off'][0], 2)}, "
-                    f"p = {_p(f9.get('test', {}).get('p', math.nan))}"))
+                    f"{_f(f9['final_on'][0], 2)} vs {_f(f9['final_off'][0], 2)}, p = {_p(p9)}"
+                    + (" — not significant" if not math.isnan(p9) and p9 >= 0.05 else "")))
         fo, ff = f9["first_on"][0], f9["first_off"][0]
         out.append(("niching reaches a feasible population no later (evaluations)",
                     None if math.isnan(fo) or math.isnan(ff) else bool(fo <= ff),
@@ -1102,6 +1103,11 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
              f"{state}.\n")
     reused = (f" ({meta['stored']} of the runs were reused from the store, so this is not the time of a "
               f"full run; run with `--fresh` to measure one)" if meta["stored"] else "")
+    last = meta.get("last_full_run")
+    if meta["stored"] and last:
+        reused += (f"; the last run of all {last['expected']} runs in one invocation took "
+                   f"**{last['wall'] / 60:.1f} min** with {last['workers']} workers ({last['date']}, commit "
+                   f"`{last['commit']}`, `{last['command']}`)")
     L.append(f"Command: `{meta['command']}`  \nWall time of this invocation: **{meta['wall'] / 60:.1f} min**{reused} "
              f"with {meta['workers']} worker process(es) on {meta['machine']}.\n")
     if quick:
@@ -1277,9 +1283,11 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
 
     S: list[str] = []
     S.append(f"# Paper reproduction summary — {meta['map']}, {n_use} scenarios, {meta['evaluations']} evaluations\n")
+    last = meta.get("last_full_run")
     S.append(f"{meta['date']}, commit `{meta['commit']}`, {state}; wall {meta['wall'] / 60:.1f} min with "
-             f"{meta['workers']} workers" + (f" ({meta['stored']} runs reused from the store)" if meta["stored"]
-                                            else "") + ". Full report: `benchmarks/results/REPORT.md` (regenerate with "
+             f"{meta['workers']} workers" + (f" ({meta['stored']} runs reused from the store" + (
+                 f"; last full run {last['wall'] / 60:.1f} min, {last['date']}" if last else "") + ")"
+                 if meta["stored"] else "") + ". Full report: `benchmarks/results/REPORT.md` (regenerate with "
              f"`{meta['command']}`).")
     if quick:
         S.append("\n**Too few scenarios for significance.**")
@@ -1439,6 +1447,12 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
             "scenario_origin": origin, "finished": finished, "expected": expected,
             "stored": sum(1 for r in results if r.get("cached")),
             "complete": finished == expected and not a["errors"]}
+    fresh_file = out / "runs" / key / "last_full_run.json"
+    if meta["complete"] and meta["stored"] == 0:
+        _atomic_write(fresh_file, json.dumps({k: meta[k] for k in ("wall", "date", "commit", "workers",
+                                                                   "command", "expected")}).encode())
+    if fresh_file.is_file():
+        meta["last_full_run"] = json.loads(fresh_file.read_text())
     a["map"] = key
     text, summary = report(a, scenarios=scenarios, meta=meta, files=files)
     _atomic_write(out / "REPORT.md", text.encode())
