@@ -377,11 +377,13 @@ def normalised_traces(traces: dict[str, tuple[NDArray[np.float64], NDArray[np.fl
     return {k: (e, (v - lo) / span) for k, (e, v) in traces.items()}
 
 
-def first_feasible(history: Sequence[dict[str, Any]]) -> float:
-    """Evaluations spent when the population first held a feasible path (NaN: never)."""
-    for h in history:
+def first_feasible(history: Sequence[dict[str, Any]], *, generation: bool = False) -> float:
+    """Evaluations spent when the population first held a feasible path, or with ``generation`` the
+    index of that generation (0 = the initial population; NaN: never). Generations are the fair
+    comparison: duplicate elimination can make one run's first population a few paths smaller."""
+    for i, h in enumerate(history):
         if np.any(h["feasible"]):
-            return float(h["evaluations"])
+            return float(i) if generation else float(h["evaluations"])
     return math.nan
 
 
@@ -730,6 +732,28 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
                         "gd": mann_whitney(h["gd"], st["gd"], higher_is_better=False),
                         "igd": mann_whitney(h["igd"], st["igd"], higher_is_better=False)}
 
+    # evidence for Table 2: how good the seeds are per objective against the straight-line run's best
+    # value, and which front dominates members of the other
+    seed_vs_std: dict[str, list[NDArray[np.float64]]] = {label: [] for _, label in ALGORITHMS}
+    dominated: dict[str, list[float]] = {label: [] for _, label in ALGORITHMS}
+    for s in scenarios:
+        runs = by[s.name]
+        for _, label in ALGORITHMS:
+            h, st = runs.get(f"H-{label}"), runs.get(label)
+            if not (ok(h) and ok(st)):
+                continue
+            assert h is not None and st is not None
+            fs, fh = front(st), front(h)
+            if len(fs) and h["seed_F"].shape[0] == len(OBJECTIVES):
+                seed_vs_std[label].append(np.diag(h["seed_F"]) / fs.min(axis=0))
+            if len(fs) and len(fh):
+                dominated[label].append(float(np.mean([np.any(np.all(fs <= x, axis=1) & np.any(fs < x, axis=1))
+                                                       for x in fh])))
+    table2_evidence = {label: {"seed_vs_standard": (np.median(seed_vs_std[label], axis=0).tolist()
+                                                    if seed_vs_std[label] else None),
+                               "n": len(seed_vs_std[label]),
+                               "hybrid_dominated": mean_sd(dominated[label])} for _, label in ALGORITHMS}
+
     # --- Fig. 8 ----------------------------------------------------------------------------------
     fig8_rows: dict[int, list[float]] = {0: [], **{d: [] for d in ANCP_OFFSETS}}
     fig8_scen: dict[str, Any] = {}
@@ -795,6 +819,8 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
             "final_on": float(curves["on"][-1]), "final_off": float(curves["off"][-1]),
             "hv_norm_on": m["runs"]["on"]["hv_norm"], "hv_norm_off": m["runs"]["off"]["hv_norm"],
             "first_feasible_on": first_feasible(on["history"]), "first_feasible_off": first_feasible(off["history"]),
+            "first_gen_on": first_feasible(on["history"], generation=True),
+            "first_gen_off": first_feasible(off["history"], generation=True),
             "merged_at": on["niching_info"].get("merged_at"), "still_niched": on["niching_info"].get("still_niched"),
             "saved": evaluations_saved(curves["on"], curves["off"], grid)}
     fig9 = {
@@ -802,6 +828,8 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
         "final_off": mean_sd(v["final_off"] for v in fig9_scen.values()),
         "first_on": mean_sd(v["first_feasible_on"] for v in fig9_scen.values()),
         "first_off": mean_sd(v["first_feasible_off"] for v in fig9_scen.values()),
+        "first_gen_on": mean_sd(v["first_gen_on"] for v in fig9_scen.values()),
+        "first_gen_off": mean_sd(v["first_gen_off"] for v in fig9_scen.values()),
         "saved": mean_sd(v["saved"] for v in fig9_scen.values()),
         "saved_mean_curve": (evaluations_saved(np.mean(fig9_curves["on"], axis=0),
                                                np.mean(fig9_curves["off"], axis=0), grid)
@@ -843,6 +871,7 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
             prep.setdefault(kind, []).append(sum(r["timings"].get(k, 0.0) for k in ("grid", "seeds", "ancp")))
     return {
         "errors": errors, "per_scenario": per_scenario, "usable": usable, "table2": table2, "tests": tests,
+        "table2_evidence": table2_evidence,
         "fig6": {n: (np.mean(v, axis=0).tolist() if v else []) for n, v in fig6.items()}, "grid": grid.tolist(),
         "fig8": fig8, "fig8_scenarios": fig8_scen, "fig8_values": fig8_rows, "fig8_evidence": fig8_evidence,
         "final_pop": {n: mean_sd(float(len(by[s.name][n]["history"][-1]["F"])) for s in scenarios
@@ -1000,10 +1029,13 @@ def checks(a: dict[str, Any]) -> list[tuple[str, bool | None, str]]:
                     bool(f9["final_on"][0] > f9["final_off"][0]),
                     f"{_f(f9['final_on'][0], 2)} vs {_f(f9['final_off'][0], 2)}, p = {_p(p9)}"
                     + (" — not significant" if not math.isnan(p9) and p9 >= 0.05 else "")))
-        fo, ff = f9["first_on"][0], f9["first_off"][0]
-        out.append(("niching reaches a feasible population no later (evaluations)",
+        fo, ff = f9["first_gen_on"][0], f9["first_gen_off"][0]
+        out.append(("niching reaches a feasible population no later (generations; paper: 2300 evaluations "
+                    "fewer to the same HV)",
                     None if math.isnan(fo) or math.isnan(ff) else bool(fo <= ff),
-                    f"{_f(fo, 0)} vs {_f(ff, 0)}"))
+                    f"generation {_f(fo, 1)} vs {_f(ff, 1)} ({_f(f9['first_on'][0], 0)} vs "
+                    f"{_f(f9['first_off'][0], 0)} evaluations); evaluations saved to the same HV "
+                    f"{_f(f9.get('saved_mean_curve', math.nan), 0)}"))
     return out
 
 
@@ -1041,6 +1073,38 @@ def discussion(a: dict[str, Any]) -> list[str]:
                              f"(tallest {max(lh):.0f} m, median {np.median(lh):.0f} m); its copies start within "
                              f"σ = {a['spread']:g} m of it, so the whole population begins in collision.")
             L.append(note)
+    lh = list(a.get("line_heights", {}).values())
+    zf = a.get("min_flight_height", 50.0)
+    lost = [label for _, label in ALGORITHMS
+            if not t2[f"H-{label}"]["hv_norm"][0] > t2[label]["hv_norm"][0]
+            or not a["tests"][label]["hv_norm"]["p"] < 0.05]
+    if lost:
+        ev = a["table2_evidence"][lost[0]]
+        sv = ev["seed_vs_standard"]
+        clear = sum(h <= zf for h in lh)
+        txt = (f"- **Table 2, hybrid not significantly better ({', '.join(lost)})**: ")
+        if lh:
+            txt += (f"in {clear} of {len(lh)} scenarios every building under the straight start–goal line is "
+                    f"lower than the minimum flight height {zf:g} m (median tallest {np.median(lh):.0f} m), so the "
+                    f"standard runs start feasible and next to the shortest path. ")
+        if sv is not None:
+            worse = [o for o, v in zip(OBJECTIVES, sv, strict=True) if v > 1]
+            txt += ("The Dijkstra seeds are not the extreme points the paper relies on for every objective: each "
+                    f"seed's own objective relative to the best value of the {lost[0]} straight-line front is "
+                    + ", ".join(f"{o} {v:.2f}" for o, v in zip(OBJECTIVES, sv, strict=True))
+                    + f" (median of {ev['n']} scenarios; > 1 = the straight-line run found a better value"
+                    + (f", here {', '.join(worse)}" if worse else "") + "). ")
+            if "energy" in worse:
+                txt += ("A 10 m-grid path is longer than the straight line it approximates (grid metrication), "
+                        "which the smoothing and the NURBS fit do not fully remove, so when the straight line is "
+                        "feasible it beats the energy seed. ")
+            if "radio" in worse and a.get("map_spread", {}).get("radio", 10) < 1.5:
+                txt += ("The radio map has almost no contrast (95th/5th percentile "
+                        f"{a['map_spread']['radio']:.2f}), so radio too is minimised by the shortest path. ")
+        dm = ev["hybrid_dominated"]
+        if dm[2]:
+            txt += (f"On average {100 * dm[0]:.0f} % of the H-{lost[0]} front is dominated by the {lost[0]} front.")
+        L.append(txt)
     f8, ev = a["fig8"], a.get("fig8_evidence", {})
     worse_low = [d for d in ANCP_OFFSETS if d < 0 and f8[d][2] and f8[d][0] >= f8[0][0]]
     if worse_low and ev:
