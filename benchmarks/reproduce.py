@@ -507,6 +507,12 @@ def run_task(task: RunTask, evaluations: int) -> dict[str, Any]:
                       algorithm=task.algorithm, standard=task.standard, n_control=task.n_control)
     except MissionPlannerError as exc:
         return dict(base, error=f"{type(exc).__name__}: {exc}", wall=time.perf_counter() - t0)
+    except Exception as exc:  # a planner bug in one run is reported with the others, not fatal
+        import traceback
+
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        return dict(base, error=f"{type(exc).__name__} (bug?) at {Path(where.filename).name}:{where.lineno}: {exc}",
+                    wall=time.perf_counter() - t0)
     wall = time.perf_counter() - t0
     history = [{"evaluations": int(h["evaluations"]), "niched": bool(h["niched"]),
                 "F": np.asarray(h["F"], dtype=np.float64), "feasible": np.asarray(h["feasible"], dtype=bool)}
@@ -572,6 +578,7 @@ class Runner:
     evaluations: int
     workers: int
     fresh: bool = False
+    execute: bool = True  # False: only collect stored runs (``--report-only``)
     log: Callable[[str], None] = print
     code: str = field(default_factory=code_version)
     map_id: str = ""
@@ -604,7 +611,7 @@ class Runner:
         t0 = time.perf_counter()
 
         def done(task: RunTask, res: dict[str, Any]) -> list[RunTask]:
-            if not res.get("cached"):
+            if not res.get("cached") and not res["error"]:  # failures are retried next time
                 _atomic_write(self.path(task), pickle.dumps(res))
             results.append(res)
             tag = "stored" if res.get("cached") else f"{res['wall']:6.1f} s"
@@ -617,6 +624,14 @@ class Runner:
                 return fig8_tasks(task.scenario, n_p=res["n_control"], n_min=res["n_min"])
             return []
 
+        if not self.execute:
+            todo = list(queue)
+            while todo:
+                t = todo.pop(0)
+                r = self.stored(t)
+                if r is not None:
+                    todo.extend(done(t, r))
+            return results
         if self.workers <= 1:
             _init_worker(self.source, str(self.cache_dir))
             todo = list(queue)
@@ -975,7 +990,8 @@ def plots(a: dict[str, Any], out: Path) -> dict[str, Path]:
     ax.set_xlabel("evaluations")
     ax.set_ylabel("mean normalised HV")
     ax.set_title("Fig. 9: niching (dotted: mean first feasible population)")
-    ax.legend(loc="lower right")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower right")
     ax.set_ylim(-0.05, 1.05)
     save(fig, "niching_convergence.png")
 
@@ -986,7 +1002,8 @@ def plots(a: dict[str, Any], out: Path) -> dict[str, Path]:
     ax.set_xlabel("evaluations")
     ax.set_ylabel("mean normalised HV")
     ax.set_title("Fig. 6: hybrid vs standard over the run")
-    ax.legend(fontsize=8, ncol=2)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8, ncol=2)
     ax.set_ylim(-0.05, 1.05)
     save(fig, "convergence.png")
     return files
@@ -1021,7 +1038,7 @@ def checks(a: dict[str, Any]) -> list[tuple[str, bool | None, str]]:
             out.append((f"ANCP n_p beats n_p{d:+d} (paper: lower HV off the ANCP count)", ok,
                         f"{_f(f8[0][0], 2)} vs {_f(f8[d][0], 2)} (n = {f8[d][2]})"))
         else:
-            out.append((f"ANCP n_p beats n_p{d:+d}", None, "no run (count below the minimum)"))
+            out.append((f"ANCP n_p beats n_p{d:+d}", None, "no finished run (or the count is below the minimum)"))
     f9 = a["fig9"]
     if f9["final_on"][2]:
         p9 = f9.get("test", {}).get("p", math.nan)
@@ -1351,7 +1368,7 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
     S.append(f"{meta['date']}, commit `{meta['commit']}`, {state}; wall {meta['wall'] / 60:.1f} min with "
              f"{meta['workers']} workers" + (f" ({meta['stored']} runs reused from the store" + (
                  f"; last full run {last['wall'] / 60:.1f} min, {last['date']}" if last else "") + ")"
-                 if meta["stored"] else "") + ". Full report: `benchmarks/results/REPORT.md` (regenerate with "
+                 if meta["stored"] else "") + f". Full report: `{meta['report']}` (regenerate with "
              f"`{meta['command']}`).")
     if quick:
         S.append("\n**Too few scenarios for significance.**")
@@ -1423,6 +1440,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results", help="output folder")
     ap.add_argument("--cache-dir", type=Path, default=REPO / "maps" / "cache", help="map cache folder")
     ap.add_argument("--fresh", action="store_true", help="ignore runs stored by earlier invocations")
+    ap.add_argument("--report-only", action="store_true",
+                    help="run nothing: report the stored runs (a partial benchmark is labelled PARTIAL)")
     args = ap.parse_args(argv)
     if args.workers < 1:
         ap.error("--workers must be at least 1")
@@ -1430,11 +1449,21 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         ap.error("--evaluations must be at least one population (100)")
     if args.scenarios is not None and args.scenarios < 1:
         ap.error("--scenarios must be at least 1")
+    if args.fresh and args.report_only:
+        ap.error("--fresh and --report-only exclude each other")
     if args.quick and args.scenario_file is None and args.scenarios is None:
         args.scenarios = 2
     if args.scenarios is None and args.scenario_file is None:
         args.scenarios = 10
     return args
+
+
+def _display(path: Path) -> str:
+    """A path relative to the repository when it lies inside it (as the summary shows it)."""
+    try:
+        return str(path.resolve().relative_to(REPO))
+    except ValueError:
+        return str(path)
 
 
 def _commit() -> str:
@@ -1485,6 +1514,7 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     map_id = Path(str(cache).split()[-1]).name if cache else key
     runner = Runner(source=source, cache_dir=args.cache_dir, store=out / "runs" / key,
                     evaluations=args.evaluations, workers=args.workers, fresh=args.fresh,
+                    execute=not args.report_only,
                     log=lambda m: print(m, flush=True), map_id=map_id)
     results = runner.run(scenarios)
     wall = time.perf_counter() - t_start
@@ -1509,6 +1539,7 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
             "command": " ".join(["python benchmarks/reproduce.py",
                                  *(argv if argv is not None else sys.argv[1:])]),
             "scenario_origin": origin, "finished": finished, "expected": expected,
+            "report": _display(out / "REPORT.md"),
             "stored": sum(1 for r in results if r.get("cached")),
             "complete": finished == expected and not a["errors"]}
     fresh_file = out / "runs" / key / "last_full_run.json"

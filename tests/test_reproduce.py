@@ -275,3 +275,23 @@ def test_cli_bad_input_exit_codes(rp, tmp_path, capsys):
         rp.main(["--workers", "0"])
     assert e.value.code != 0
     assert not (tmp_path / "REPORT.md").exists()
+
+
+def test_failed_run_is_reported_not_raised(rp):
+    sys.path.insert(0, str(REPO / "tests"))
+    from planner_city import synthetic_maps
+
+    rp._WORKER["maps"] = synthetic_maps()
+    s = rp.Scenario(name="out", start=(-500.0, 0.0, 0.0), goal=(100.0, 100.0, 0.0), start_geodetic=(0, 0, 0),
+                    goal_geodetic=(0, 0, 0), clearance=(0, 0), seed=0)
+    res = rp.run_task(rp.RunTask(s, "H-NSGA-III", "nsga3"), 200)
+    assert res["error"].startswith("InputError") and "outside the box" in res["error"]
+
+
+def test_conflicting_options_exit_nonzero(rp):
+    with pytest.raises(SystemExit) as e:
+        rp.main(["--fresh", "--report-only"])
+    assert e.value.code != 0
+    with pytest.raises(SystemExit) as e:
+        rp.main(["--scenarios", "3", "--scenario-file", "x.json"])
+    assert e.value.code != 0
