@@ -852,6 +852,7 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
         "still_niched": sum(bool(v["still_niched"]) for v in fig9_scen.values()),
         "identical": identical,
         "merged": mean_sd(float(v["merged_at"]) for v in fig9_scen.values() if v["merged_at"] is not None),
+        "merged_values": [int(v["merged_at"]) for v in fig9_scen.values() if v["merged_at"] is not None],
     }
     if fig9_scen:
         on_v = [v["final_on"] for v in fig9_scen.values()]
@@ -1009,8 +1010,12 @@ def plots(a: dict[str, Any], out: Path) -> dict[str, Path]:
     return files
 
 
-def _f(x: float, nd: int = 3) -> str:
-    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{nd}f}"
+def _f(x: float | None, nd: int = 3) -> str:
+    """A number with ``nd`` decimals, "n/a" for None/NaN, never "-0"."""
+    if x is None or math.isnan(float(x)):
+        return "n/a"
+    v = round(float(x), nd)
+    return f"{(v if v != 0 else 0.0):.{nd}f}"
 
 
 def _pct(x: float) -> str:
@@ -1141,18 +1146,23 @@ def discussion(a: dict[str, Any]) -> list[str]:
     f9 = a["fig9"]
     if f9["final_on"][2]:
         merged = f9["merged"]
-        if merged[2] and merged[0] <= 200:
+        p9 = f9.get("test", {}).get("p", math.nan)
+        weak = f9["final_on"][0] <= f9["final_off"][0] or math.isnan(p9) or p9 >= 0.05
+        if merged[2] and weak:
+            mv = f9.get("merged_values", [])
+            first = sum(v <= 100 for v in mv)
             L.append(
                 f"- **Fig. 9, niching**: with niching {_f(f9['final_on'][0], 2)} vs {_f(f9['final_off'][0], 2)} without "
-                f"(p = {_p(f9.get('test', {}).get('p', math.nan))}), far below the paper's +0.19. Every niche held a "
-                f"feasible path after its first generation ({merged[2]} runs merged at {_f(merged[0], 0)} evaluations "
-                f"on average; {sum(a['seeds_feasible'].values())} of {sum(a['n_seeds'].values())} seeds are feasible "
-                f"on the EA maps already), so niching ends before it can protect anything and both runs evolve "
-                f"almost the same population (identical final fronts in {f9['identical']} of "
-                f"{len(a['fig9_scenarios'])} scenarios; in the others the first generation holds the same paths, "
-                f"reordered by the niches' survival, which changes the random mating); "
-                f"the paper's premise — seeds that violate constraints in the second "
-                f"stage and are lost without niching — rarely arises on these maps.")
+                f"(p = {_p(p9)}), against the paper's +0.19: no measurable effect. The niches merged after "
+                f"{_f(merged[0], 0)} evaluations on average (at most {max(mv) if mv else 'n/a'}; {first} of "
+                f"{len(mv)} runs right after the initial population): "
+                f"{sum(a['seeds_feasible'].values())} of {sum(a['n_seeds'].values())} seeds are feasible on the EA "
+                f"maps already and the perturbed copies of the others soon are, so niching ends before it can "
+                f"protect anything and both runs evolve almost the same population (identical final fronts in "
+                f"{f9['identical']} of {len(a['fig9_scenarios'])} scenarios; in the others the first generation "
+                f"holds the same paths, reordered by the niches' survival, which changes the random mating). "
+                f"The paper's premise — seeds that violate constraints in the second stage and are lost without "
+                f"niching — rarely arises on these maps.")
     t3 = a.get("table3", {})
     if t3:
         radio_col = [t3[r]["median"][OBJECTIVES.index("radio")] for r in ("risk", "energy", "noise") if r in t3]
