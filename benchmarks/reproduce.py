@@ -1093,7 +1093,8 @@ def discussion(a: dict[str, Any]) -> list[str]:
                     note += (f" The straight line runs at the minimum flight height {zf:g} m, and in "
                              f"{sum(h > zf for h in lh)} of {len(lh)} scenarios a building under it is taller "
                              f"(tallest {max(lh):.0f} m, median {np.median(lh):.0f} m); its copies start within "
-                             f"σ = {a['spread']:g} m of it, so the whole population begins in collision.")
+                             f"σ = {a['spread']:g} m of it, and where a feasible path appeared at all it took "
+                             f"{_f(mean_sd(a['first_feasible'][label])[0], 0)} evaluations on average.")
             L.append(note)
     lh = list(a.get("line_heights", {}).values())
     zf = a.get("min_flight_height", 50.0)
@@ -1199,8 +1200,8 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
         reused += (f"; the last run of all {last['expected']} runs in one invocation took "
                    f"**{last['wall'] / 60:.1f} min** with {last['workers']} workers ({last['date']}, commit "
                    f"`{last['commit']}`, `{last['command']}`)")
-    L.append(f"Command: `{meta['command']}`  \nWall time of this invocation: **{meta['wall'] / 60:.1f} min**{reused} "
-             f"with {meta['workers']} worker process(es) on {meta['machine']}.\n")
+    L.append(f"Command: `{meta['command']}`  \nWall time of this invocation: **{meta['wall'] / 60:.1f} min** "
+             f"with {meta['workers']} worker process(es) on {meta['machine']}{reused}.\n")
     if quick:
         L.append(f"> **{n_use} scenario(s) only: far too few for significance** (with 2 scenarios per group "
                  "the exact two-sided Mann–Whitney p cannot go below 0.33; with ties scipy's normal "
