@@ -495,10 +495,6 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
             p0 = _truncate(main.ask(), budget.left)
             budget.evaluate([p0])
             main.tell(infills=p0)
-            if not standard:
-                starts = np.cumsum([0] + [len(b) for b in blocks])[:-1]
-                for i, s in enumerate(starts[: len(seeds)]):
-                    seed_F[i], seed_G[i] = p0[int(s)].get("raw_F"), p0[int(s)].get("raw_G")
             record([main.pop], False)
 
         # --- one population -----------------------------------------------------------------------
@@ -513,11 +509,14 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
                 record([main.pop], False)
     finally:
         budget.close()
-    if standard:
-        # the seeds were only used for n_p; evaluate them once for reference (not counted)
-        sf, sg = evaluator.evaluate(seed_X)
-        evaluator.n_evaluations -= len(seed_X)
-        seed_F, seed_G = sf, sg
+    missing = np.isnan(seed_F).any(axis=1)
+    if missing.any():
+        # standard runs use the seeds only for n_p, and a population without niches may have lost a
+        # seed to pymoo's duplicate elimination or the budget: evaluate those once for reference
+        # (not counted, like the final re-evaluation below)
+        sf, sg = evaluator.evaluate(seed_X[missing])
+        evaluator.n_evaluations -= int(missing.sum())
+        seed_F[missing], seed_G[missing] = sf, sg
     timings["evolution"] = time.perf_counter() - t_evo
     timings["evaluation"] = budget.seconds
 

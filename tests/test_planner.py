@@ -194,3 +194,12 @@ def test_fixed_control_point_count(maps):
     assert r.n_control == 9 and r.control.shape[1] == 9
     with pytest.raises(InputError, match="no free control point"):
         planner.plan_path(maps, start=START, goal=GOAL, settings=s, n_control=4)
+
+
+@pytest.mark.parametrize("population,evaluations", [(6, 60), (20, 3)])
+def test_every_seed_is_reported_when_the_population_cannot_hold_them(maps, population, evaluations):
+    # too small for niches (or a budget smaller than the seeds): the seeds' own values are still reported
+    s = DEFAULT.replace(population=population, evaluations=evaluations)
+    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
+    assert not r.niching["enabled"] and r.evaluations == evaluations
+    assert np.isfinite(r.seed_F).all() and np.isfinite(r.seed_G).all()
