@@ -41,7 +41,6 @@ import pickle
 import platform
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -57,6 +56,7 @@ if str(REPO) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(REPO))
 
 from missionplanner.errors import InputError, MissionPlannerError  # noqa: E402
+from missionplanner.fileio import atomic_path, write_atomic  # noqa: E402
 from missionplanner.metrics import (  # noqa: E402
     REFERENCE_POINT,
     generational_distance,
@@ -543,18 +543,6 @@ def code_version() -> str:
     return h.hexdigest()[:16]
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def table2_tasks(s: Scenario) -> list[RunTask]:
     tasks = []
     for alg, label in ALGORITHMS:
@@ -612,7 +600,7 @@ class Runner:
 
         def done(task: RunTask, res: dict[str, Any]) -> list[RunTask]:
             if not res.get("cached") and not res["error"]:  # failures are retried next time
-                _atomic_write(self.path(task), pickle.dumps(res))
+                write_atomic(self.path(task), pickle.dumps(res))
             results.append(res)
             tag = "stored" if res.get("cached") else f"{res['wall']:6.1f} s"
             state = (res["error"] if res["error"] else
@@ -941,11 +929,10 @@ def plots(a: dict[str, Any], out: Path) -> dict[str, Path]:
 
     def save(fig: Any, name: str) -> None:
         path = out / name
-        tmp = out / f".{name}.tmp.png"
         fig.tight_layout()
-        fig.savefig(tmp, dpi=110)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110)
         plt.close(fig)
-        os.replace(tmp, path)
         files[name] = path
 
     colours = {"H": "#1f77b4", "S": "#d62728"}
@@ -1517,7 +1504,7 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
                   f"inner {INNER_FRACTION:.0%} of the box, ≥ {dmin:g} m apart")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    _atomic_write(out / f"scenarios_{key}.json",
+    write_atomic(out / f"scenarios_{key}.json",
                   json.dumps([s.as_dict() for s in scenarios], indent=1).encode())
     print(f"{len(scenarios)} scenarios on {key} ({origin}); {args.evaluations} evaluations per run; "
           f"{args.workers} workers; maps {cache}", flush=True)
@@ -1555,15 +1542,15 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
             "complete": finished == expected and not a["errors"]}
     fresh_file = out / "runs" / key / "last_full_run.json"
     if meta["complete"] and meta["stored"] == 0:
-        _atomic_write(fresh_file, json.dumps({k: meta[k] for k in ("wall", "date", "commit", "workers",
+        write_atomic(fresh_file, json.dumps({k: meta[k] for k in ("wall", "date", "commit", "workers",
                                                                    "command", "expected")}).encode())
     if fresh_file.is_file():
         meta["last_full_run"] = json.loads(fresh_file.read_text())
     a["map"] = key
     text, summary = report(a, scenarios=scenarios, meta=meta, files=files)
-    _atomic_write(out / "REPORT.md", text.encode())
-    _atomic_write(out / "SUMMARY.md", summary.encode())
-    _atomic_write(out / "results.json", json.dumps(_jsonable({"meta": meta, "analysis": a}), indent=1).encode())
+    write_atomic(out / "REPORT.md", text.encode())
+    write_atomic(out / "SUMMARY.md", summary.encode())
+    write_atomic(out / "results.json", json.dumps(_jsonable({"meta": meta, "analysis": a}), indent=1).encode())
     print(summary)
     print(f"wall {wall / 60:.1f} min; report {out / 'REPORT.md'}")
     return 0

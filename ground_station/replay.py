@@ -18,9 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -30,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from missionplanner.errors import DataError, InputError
+from missionplanner.fileio import atomic_path
 from missionplanner.geo import LocalFrame
 from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
 from missionplanner.runlog import FlightTrack, RunLog, mission_plan_from_log, read_flight_log, read_run_log
@@ -286,15 +285,11 @@ def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *,
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
     finally:
         plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
     return path
 
 

@@ -29,6 +29,7 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 
 from missionplanner.errors import DataError, InputError
+from missionplanner.fileio import atomic_path
 from missionplanner.settings import DEFAULT, Settings
 
 CRS = "EPSG:4326"
@@ -816,9 +817,6 @@ def repair_osm_file(source: str | Path, target: str | Path) -> dict[str, int]:
     dict
         ``ways_dropped``, ``relations_dropped`` and what was kept.
     """
-    import os
-    import tempfile
-
     import osmium
 
     src, dst = Path(source), Path(target)
@@ -854,12 +852,8 @@ def repair_osm_file(source: str | Path, target: str | Path) -> dict[str, int]:
             if not ok:
                 keep_rel[rid] = False
                 changed = True
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=dst.name + ".", suffix="".join(dst.suffixes) or ".osm", dir=dst.parent)
-    os.close(fd)
-    os.unlink(tmp)  # osmium refuses to overwrite; it creates the file itself
-    try:
-        writer = osmium.SimpleWriter(tmp)
+    with atomic_path(dst) as tmp:
+        writer = osmium.SimpleWriter(str(tmp))
         try:
             for obj in osmium.FileProcessor(str(src)):
                 if obj.is_way() and not ways.get(obj.id, False):
@@ -869,9 +863,5 @@ def repair_osm_file(source: str | Path, target: str | Path) -> dict[str, int]:
                 writer.add(obj)
         finally:
             writer.close()
-        os.replace(tmp, dst)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return {"ways_dropped": sum(not v for v in ways.values()), "ways_kept": sum(ways.values()),
             "relations_dropped": sum(not v for v in keep_rel.values()), "relations_kept": sum(keep_rel.values())}

@@ -15,8 +15,6 @@ import dataclasses
 import hashlib
 import io
 import json
-import os
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -27,6 +25,7 @@ import shapely
 
 from missionplanner.city import CityModel, file_hash, load_city, resolve_source
 from missionplanner.errors import DataError, InputError
+from missionplanner.fileio import atomic_path, write_atomic
 from missionplanner.geo import LocalFrame
 from missionplanner.grids import GridMap, GridSpec, MapSet, rasterize_lines, rasterize_polygons
 from missionplanner.objectives.noise import noise_layer, noise_map
@@ -281,14 +280,8 @@ def save_maps(maps: MapSet, path: str | Path) -> Path:
     arrays = {k: m.data for k, m in maps.objectives.items()}
     arrays.update(height=maps.height.data, obstacle=maps.obstacle.data, buildings=maps.buildings)
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez_compressed(f, **arrays)
     return path
 
 
@@ -448,13 +441,4 @@ def plot_maps(maps: MapSet, path: str | Path, *, altitude: float | None = None) 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.getvalue())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, buf.getvalue())

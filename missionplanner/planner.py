@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from missionplanner.errors import InputError
+from missionplanner.fileio import atomic_path
 from missionplanner.grids import MapSet
 from missionplanner.objectives import CONSTRAINTS, OBJECTIVES
 from missionplanner.problem import PathProblem, is_feasible
@@ -580,7 +581,6 @@ def plot_plan(result: PlanResult, maps: MapSet, path: Any, *, selected: int | No
     -------
     pathlib.Path
     """
-    import os
     from pathlib import Path
 
     import matplotlib
@@ -670,12 +670,9 @@ def plot_plan(result: PlanResult, maps: MapSet, path: Any, *, selected: int | No
     lines += ["", "timings (s): " + ", ".join(f"{k} {v:.2f}" for k, v in list(result.timings.items())[:3]),
               "  " + ", ".join(f"{k} {v:.2f}" for k, v in list(result.timings.items())[3:])]
     ax_txt.text(0.02, 0.98, "\n".join(lines), va="top", family="monospace", fontsize=10)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp{os.getpid()}.png")
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, out)
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
     return out

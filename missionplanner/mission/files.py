@@ -36,12 +36,12 @@ import json
 import math
 import os
 import re
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from missionplanner.errors import DataError, InputError
+from missionplanner.fileio import write_atomic
 from missionplanner.mission.items import FIRMWARES, MAV_CMD, MAV_FRAME, MISSION_TYPE, MissionItem, MissionPlan
 
 __all__ = [
@@ -87,22 +87,12 @@ def _num(value: float) -> float | None:
 
 
 def _write_atomic(path: PathLike, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+    """Write ``text`` to ``path`` atomically; a mission file never creates folders on its own."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise InputError(f"cannot write {path}: folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, text)
 
 
 def _read_text(path: PathLike) -> str:
