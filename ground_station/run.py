@@ -93,13 +93,6 @@ class JobResult:
         return asdict(self)
 
 
-def _log_plan_result(log: RunLogWriter, result: Any) -> None:
-    log.log_seeds({s.objective: s.nodes for s in result.seeds})
-    log.log_pareto(control_points=result.control, paths=result.points, F=result.F, G=result.G,
-                   feasible=result.feasible, objectives=OBJECTIVES, n_p=result.n_control,
-                   weights=[result.weights] * len(result.F), summary=result.summary)
-
-
 def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settings: Settings,
                     time_scale: float, flight_log: Path, say: Callable[[str], None]
                     ) -> tuple[dict[str, Any], Path | None]:
@@ -263,17 +256,10 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
                          connect=connect, dry_run=dry_run)
         log.log_maps(maps)
         t1 = time.perf_counter()
-
-        def generation(h: dict[str, Any]) -> None:
-            feas = h.get("feasible")
-            log.log_generation(int(h["generation"]), int(h["evaluations"]), h["F"],
-                               n_feasible=None if feas is None else int(np.count_nonzero(feas)),
-                               niched=h.get("niched"))
-
         result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, standard=standard,
-                           progress=progress, callback=generation)
+                           progress=progress, callback=log.log_history)
         timings["plan"] = time.perf_counter() - t1
-        _log_plan_result(log, result)
+        log.log_plan_result(result)
         index = choose(result.F, rule, feasible=result.feasible)
         log.log_selection(method=rule.kind, index=index,
                           weights=None if rule.weights is None else dict(zip(OBJECTIVES, rule.weights, strict=True)))

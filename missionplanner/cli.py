@@ -15,12 +15,14 @@ Each subcommand has one ``add_<name>_parser`` function that declares its options
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from missionplanner.errors import InputError, MissionPlannerError
+from missionplanner.objectives import OBJECTIVES
 from missionplanner.settings import DEFAULT
 
 
@@ -167,6 +169,9 @@ def add_plan_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--vehicle", default="copter", help="mission vehicle type for --export (copter|vtol)")
     p.add_argument("--firmware", default="ardupilot", help="mission dialect for --export (ardupilot|px4)")
     p.add_argument("--profile", default="paper", help="vehicle speed profile for --export")
+    p.add_argument("--run-log", type=Path, metavar="FILE.mcap",
+                   help="MCAP log of the run (default: sim_logs/runs/<UTC time>_<scenario>.mcap)")
+    p.add_argument("--no-run-log", action="store_true", help="do not write the MCAP run log")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run_plan)
     return p
@@ -196,6 +201,8 @@ def run_plan(args: argparse.Namespace) -> int:
         raise InputError(f"--plot {args.plot}: expected a .png file name")
     if args.export is not None and args.export.suffix.lower() not in (".plan", ".waypoints", ".txt", ".geojson"):
         raise InputError(f"--export {args.export}: expected a .plan, .waypoints or .geojson file name")
+    if args.run_log is not None and args.run_log.suffix.lower() != ".mcap":
+        raise InputError(f"--run-log {args.run_log}: expected a .mcap file name")
     settings = settings_with(DEFAULT, top=float(args.top), resolution=parse_resolution(args.resolution),
                              evaluations=int(args.evaluations), population=int(args.population),
                              random_seed=int(args.seed), algorithm=algorithm)
@@ -207,19 +214,42 @@ def run_plan(args: argparse.Namespace) -> int:
                               cache_dir=args.cache_dir, progress=progress)
     t_maps = time.perf_counter() - t0
     ends = resolve_endpoints(maps, start=args.start, goal=args.goal, city=args.city)
-    result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, algorithm=algorithm,
-                       standard=args.standard, progress=progress)
-    result.timings["maps"] = t_maps
-    chosen = select(result.F, rule, feasible=result.feasible)
-    exported = None
-    if args.export is not None:
-        from missionplanner.mission.builder import build_mission
-        from missionplanner.mission.files import write_mission_file
+    with contextlib.ExitStack() as stack:
+        log = None
+        if not args.no_run_log:
+            from missionplanner.runlog import RunLogWriter, default_run_log_path
 
-        build = build_mission(result.points[chosen], maps=maps, start_alt=float(ends.start[2]),
-                              vehicle=args.vehicle, firmware=args.firmware, profile=args.profile,
-                              settings=settings)
-        exported = write_mission_file(build.plan, args.export)
+            log_path = args.run_log or default_run_log_path(ends.name or "custom")
+            log = stack.enter_context(RunLogWriter(log_path, frame=maps.frame))
+            log.log_settings(settings, city=str(args.city), start=ends.start_geodetic, goal=ends.goal_geodetic,
+                             algorithm=algorithm, seed=settings.random_seed, bbox=bbox, name=ends.name,
+                             select=str(rule), standard=bool(args.standard))
+            log.log_maps(maps)
+        result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, algorithm=algorithm,
+                           standard=args.standard, progress=progress,
+                           callback=None if log is None else log.log_history)
+        result.timings["maps"] = t_maps
+        chosen = select(result.F, rule, feasible=result.feasible)
+        if log is not None:
+            log.log_plan_result(result)
+            log.log_selection(method=rule.kind, index=chosen, weights=None if rule.weights is None
+                              else dict(zip(OBJECTIVES, rule.weights, strict=True)))
+        exported = None
+        if args.export is not None:
+            from missionplanner.mission.builder import build_mission
+            from missionplanner.mission.files import write_mission_file
+
+            build = build_mission(result.points[chosen], maps=maps, start_alt=float(ends.start[2]),
+                                  vehicle=args.vehicle, firmware=args.firmware, profile=args.profile,
+                                  settings=settings)
+            for warning in build.report.warnings:
+                say(f"  mission warning: {warning}")
+            for flag in build.report.px4_flags:
+                say(f"  PX4 would reject or ignore: {flag}")
+            exported = write_mission_file(build.plan, args.export)
+            if log is not None:
+                log.log_mission(build.plan)
+    run_log = None if log is None else log_path
     if args.plot is not None:
         plot_plan(result, maps, args.plot, selected=chosen,
                   title=f"{Path(str(args.city)).stem}: {ends.name or 'custom pair'}")
@@ -229,6 +259,7 @@ def run_plan(args: argparse.Namespace) -> int:
         doc["endpoints"] = {"name": ends.name, "start": list(ends.start_geodetic), "goal": list(ends.goal_geodetic)}
         doc["plot"] = str(args.plot) if args.plot is not None else None
         doc["export"] = str(exported) if exported is not None else None
+        doc["run_log"] = str(run_log) if run_log is not None else None
         print(json.dumps(doc, allow_nan=False, default=float))
         return 0
     say(summarize_plan(result, chosen, rule=str(rule), name=ends.name))
@@ -236,6 +267,8 @@ def run_plan(args: argparse.Namespace) -> int:
         say(f"  picture: {args.plot}")
     if exported is not None:
         say(f"  mission: {exported}")
+    if run_log is not None:
+        say(f"  run log: {run_log}")
     return 0
 
 

@@ -784,6 +784,20 @@ class RunLogWriter(_JsonMcapWriter):
                     "objectives": self._objectives[:Fa.shape[1]], "F": _sig(Fa),
                     "n_feasible": None if n_feasible is None else int(n_feasible), "niched": niched}, t)
 
+    def log_history(self, entry: Mapping[str, Any]) -> None:
+        """One planner history entry (`plan_path`'s ``callback`` argument) as a generation."""
+        feas = entry.get("feasible")
+        self.log_generation(int(entry["generation"]), int(entry["evaluations"]), entry["F"],
+                            n_feasible=None if feas is None else int(np.count_nonzero(feas)),
+                            niched=entry.get("niched"))
+
+    def log_plan_result(self, result: Any) -> None:
+        """The seeds and the Pareto set of a `missionplanner.planner.PlanResult`."""
+        self.log_seeds({s.objective: s.nodes for s in result.seeds})
+        self.log_pareto(control_points=result.control, paths=result.points, F=result.F, G=result.G,
+                        feasible=result.feasible, objectives=OBJECTIVES, n_p=result.n_control,
+                        weights=[result.weights] * len(result.F), summary=result.summary)
+
     def log_pareto(self, *, control_points: Any, paths: Any, F: Any, G: Any, feasible: Any,
                    objectives: Sequence[str] = OBJECTIVES, weights: Any = None, n_p: int | None = None,
                    summary: Mapping[str, Any] | None = None, t: float | None = None) -> None:

@@ -23,8 +23,10 @@ def geo(p, maps=MAPS):
 
 
 @pytest.fixture
-def synthetic(monkeypatch):
+def synthetic(monkeypatch, tmp_path):
     import missionplanner.maps as maps_mod
+
+    monkeypatch.chdir(tmp_path)  # the default run log goes to ./sim_logs/runs
 
     def fake(source, **kw):
         return WALLED if "walled" in str(source) else MAPS
@@ -130,3 +132,27 @@ def test_json_stays_clean_with_tiny_niches(synthetic, capsys):
                        "--quiet", "--evaluations", "40", "--population", "8", "--json")
     assert code == 0
     assert json.loads(out)["evaluations"] == 40
+
+
+def test_every_plan_writes_a_run_log(synthetic, capsys, tmp_path):
+    from missionplanner.mission.files import read_mission_file
+    from missionplanner.runlog import read_run_log
+
+    log = tmp_path / "run.mcap"
+    code, out, _ = run(capsys, *BASE, "--json", "--run-log", str(log), "--export", str(tmp_path / "m.plan"))
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["run_log"] == str(log)
+    run_log = read_run_log(log)
+    assert run_log.selection["index"] == doc["selected"]
+    assert len(run_log.pareto["F"]) == len(doc["pareto"]) and run_log.generations
+    assert run_log.mission.mission == read_mission_file(tmp_path / "m.plan").mission
+
+
+def test_default_run_log_and_opt_out(synthetic, capsys, tmp_path):
+    assert run(capsys, *BASE)[0] == 0
+    assert len(list((tmp_path / "sim_logs" / "runs").glob("*.mcap"))) == 1
+    assert run(capsys, *BASE, "--no-run-log")[0] == 0
+    assert len(list((tmp_path / "sim_logs" / "runs").glob("*.mcap"))) == 1
+    code, _, err = run(capsys, *BASE, "--run-log", "run.txt")
+    assert code == 2 and "--run-log" in err
