@@ -56,7 +56,7 @@ if str(REPO) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(REPO))
 
 from missionplanner.errors import InputError, MissionPlannerError  # noqa: E402
-from missionplanner.fileio import atomic_path, write_atomic  # noqa: E402
+from missionplanner.fileio import save_figure, write_atomic  # noqa: E402
 from missionplanner.metrics import (  # noqa: E402
     REFERENCE_POINT,
     generational_distance,
@@ -930,10 +930,7 @@ def plots(a: dict[str, Any], out: Path) -> dict[str, Path]:
     def save(fig: Any, name: str) -> None:
         path = out / name
         fig.tight_layout()
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110)
-        plt.close(fig)
-        files[name] = path
+        files[name] = save_figure(fig, path)
 
     colours = {"H": "#1f77b4", "S": "#d62728"}
     fig, ax = plt.subplots(figsize=(7.5, 4))

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from missionplanner.errors import DataError, InputError
-from missionplanner.fileio import atomic_path
+from missionplanner.fileio import save_figure
 from missionplanner.geo import LocalFrame
 from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
 from missionplanner.runlog import FlightTrack, RunLog, mission_plan_from_log, read_flight_log, read_run_log
@@ -285,11 +285,7 @@ def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *,
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
-    finally:
-        plt.close(fig)
+    save_figure(fig, path)
     return path
 
 

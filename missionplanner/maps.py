@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import io
 import json
 import time
 from collections.abc import Callable
@@ -25,7 +24,7 @@ import shapely
 
 from missionplanner.city import CityModel, file_hash, load_city, resolve_source
 from missionplanner.errors import DataError, InputError
-from missionplanner.fileio import atomic_path, write_atomic
+from missionplanner.fileio import atomic_path, save_figure
 from missionplanner.geo import LocalFrame
 from missionplanner.grids import GridMap, GridSpec, MapSet, rasterize_lines, rasterize_polygons
 from missionplanner.objectives.noise import noise_layer, noise_map
@@ -438,7 +437,4 @@ def plot_maps(maps: MapSet, path: str | Path, *, altitude: float | None = None) 
     ax.legend(loc="best", fontsize=8, framealpha=0.8)
     fig.suptitle(f"{maps.metadata.get('city', '')}: {lx:.0f} × {ly:.0f} × {spec.extent[2]:.0f} m, "
                  f"cells {' × '.join(f'{r:g}' for r in spec.resolution)} m   (© OpenStreetMap contributors)")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
-    return write_atomic(path, buf.getvalue())
+    return save_figure(fig, path, dpi=90)

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from missionplanner.errors import InputError
-from missionplanner.fileio import atomic_path
+from missionplanner.fileio import save_figure
 from missionplanner.grids import MapSet
 from missionplanner.objectives import CONSTRAINTS, OBJECTIVES
 from missionplanner.problem import PathProblem, is_feasible
@@ -670,9 +670,4 @@ def plot_plan(result: PlanResult, maps: MapSet, path: Any, *, selected: int | No
     lines += ["", "timings (s): " + ", ".join(f"{k} {v:.2f}" for k, v in list(result.timings.items())[:3]),
               "  " + ", ".join(f"{k} {v:.2f}" for k, v in list(result.timings.items())[3:])]
     ax_txt.text(0.02, 0.98, "\n".join(lines), va="top", family="monospace", fontsize=10)
-    try:
-        with atomic_path(out) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
-    finally:
-        plt.close(fig)
-    return out
+    return save_figure(fig, out)
