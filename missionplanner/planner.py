@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from missionplanner.archive import ParetoArchive
 from missionplanner.errors import InputError
 from missionplanner.fileio import save_figure
 from missionplanner.grids import MapSet
@@ -40,10 +41,10 @@ from missionplanner.seeding import (
     AncpResult,
     Seed,
     adaptive_control_points,
+    ancp_error,
     control_layout,
     dijkstra_grid,
     fit_curve,
-    fit_error,
     min_control_points,
     seed_paths,
 )
@@ -249,8 +250,9 @@ def straight_line(layout_template: NDArray[np.floating], free: NDArray[np.int64]
 class _Budget:
     """Evaluation counter shared by the niches and the main population, with timing and progress."""
 
-    def __init__(self, problem: PathProblem, total: int, progress: bool) -> None:
-        self.problem, self.total = problem, total
+    def __init__(self, problem: PathProblem, total: int, progress: bool,
+                 archive: ParetoArchive | None = None) -> None:
+        self.problem, self.total, self.archive = problem, total, archive
         self.used = 0
         self.seconds = 0.0
         self.bar = None
@@ -273,6 +275,8 @@ class _Budget:
         out = self.problem.evaluate_population(X)
         self.seconds += time.perf_counter() - t0
         self.used += X.shape[0]
+        if self.archive is not None:
+            self.archive.add(X, out["raw_F"], out["feasible"])
         if self.bar is not None:
             self.bar.update(X.shape[0])
         at = 0
@@ -388,8 +392,7 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
         for s in seeds:
             fit = fit_curve(s.smoothed, lay, min_height=zmin)
             s.control = fit.control
-            s.chamfer = fit_error(s, fit, lay.weights, cell=settings.dijkstra_resolution,
-                                  reference=settings.ancp_reference)
+            s.chamfer = ancp_error(s, fit, lay.weights, settings=settings)
         ancp = AncpResult(n_control=int(n_control), per_seed={}, reached=True)
     n_p = ancp.n_control
     evaluator = PathEvaluator(maps, start=start, goal=goal, n_control=n_p, settings=settings)
@@ -406,7 +409,8 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
                                                    evaluator.free.size)
     xl, xu = evaluator.xl, evaluator.xu
     template = evaluator.control_points(np.zeros((1, evaluator.n_var)))[0]
-    budget = _Budget(problem, budget_total, progress)
+    archive = ParetoArchive() if settings.pareto_archive else None
+    budget = _Budget(problem, budget_total, progress, archive)
     history: list[dict[str, Any]] = []
     niche_info: dict[str, Any] = {"enabled": False, "generations": 0, "merged_at": None,
                                   "still_niched": False, "niches": 0}
@@ -522,14 +526,13 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
     timings["evaluation"] = budget.seconds
 
     # --- Pareto set --------------------------------------------------------------------------------
-    final = main.pop if main is not None else Population.merge(*[a.pop for a in niches])
-    X = final.get("X")
-    rawF, rawG = final.get("raw_F"), final.get("raw_G")
-    feas = final.get("raw_feasible").astype(bool)
-    idx = _pareto_indices(rawF, final.get("F"), feas)
-    X, F, G, feas = X[idx], rawF[idx], rawG[idx], feas[idx]
-    order = np.lexsort(F.T[::-1])  # deterministic order: by risk, then radio, ...
-    X, F, G, feas = X[order], F[order], G[order], feas[order]
+    if archive is not None and len(archive):
+        X = archive.X  # already the non-dominated feasible set of every evaluation
+    else:
+        final = main.pop if main is not None else Population.merge(*[a.pop for a in niches])
+        X = final.get("X")
+        idx = _pareto_indices(final.get("raw_F"), final.get("F"), final.get("raw_feasible").astype(bool))
+        X = X[idx]
     # Report each path's own values: the evaluator samples a population with one K (set by its
     # longest path), so values from inside a population depend slightly on the other members.
     # Each Pareto path is re-evaluated alone (not counted in the budget) and the set is filtered
@@ -542,6 +545,8 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
     feas = is_feasible(G)
     keep = _pareto_indices(F, evaluator.penalised(F, G) if settings.soft_constraints else F, feas)
     X, F, G, feas = X[keep], F[keep], G[keep], feas[keep]
+    order = np.lexsort(F.T[::-1])  # deterministic order: by risk, then radio, ...
+    X, F, G, feas = X[order], F[order], G[order], feas[order]
     control = evaluator.control_points(X)
     # one K for the set (its longest path at the evaluator's spacing): points exactly on the curves
     points = evaluator.sample(X)

@@ -22,6 +22,14 @@ as the seed has nodes", one per node: ``C(u_k)`` at the fit's parameter of fligh
 vertical legs, the curve point at the node's distance from start or goal (equidistant points would be
 charged for the sampling phase against 10/14/17 m grid steps, up to ~0.5 cell² per node).
 
+How the error is compared with τ is the setting ``ancp_normalisation``. ``"length"`` (default)
+divides eq. 13, taken in metres², by the length of the polyline it is measured against, in metres, as
+the authors' code does (VIAS ``preprocessor.get_optimal_num_cp``: ``error <= threshold * length``);
+τ = 7 is then metres² per metre of path, and n_p grows with curviness rather than with length.
+``"none"`` is eq. 13 as printed, a sum over the seed's nodes in Dijkstra cells²: every node adds
+error, so n_p grows with path length (SF, 1.1–2 km seeds: n_p 29–53, outside the paper's Fig. 8
+range of 5–30, against 13–22 with ``"length"``).
+
 What eq. 13 is measured against is the setting ``ancp_reference``: ``"smoothed"`` (default) uses the
 seed's nodes after the paper's smoothing, the polyline the fit approximates; ``"grid"`` uses the raw
 Dijkstra nodes. The raw nodes put a floor under eq. 13 that no number of control points removes (the
@@ -99,7 +107,8 @@ class Seed:
     control
         Fitted control points at the common ``n_p`` (after ANCP), metres.
     chamfer
-        Adjusted Chamfer distance (eq. 13) of the fit, Dijkstra cells².
+        ANCP error of the fit at the common ``n_p`` (`ancp_error`: eq. 13 per metre of path, or
+        Dijkstra cells² with ``ancp_normalisation="none"``).
     own_n_control
         Smallest control-point count for which this seed alone meets τ.
     head, tail
@@ -575,6 +584,21 @@ def fit_error(seed: Seed, fit: CurveFit, weights: NDArray[np.floating], *,
     return chamfer_distance(pts / scale, seed.reference(reference) / scale)
 
 
+def ancp_error(seed: Seed, fit: CurveFit, weights: NDArray[np.floating], *,
+               settings: Settings = DEFAULT) -> float:
+    """The error ANCP compares with τ: eq. 13 in metres² divided by the reference polyline's length
+    in metres (``ancp_normalisation="length"``), or eq. 13 in Dijkstra cells² (``"none"``)."""
+    reference = settings.ancp_reference
+    mode = settings.ancp_normalisation
+    if mode == "none":
+        return fit_error(seed, fit, weights, cell=settings.dijkstra_resolution, reference=reference)
+    if mode == "length":
+        ref = seed.reference(reference)
+        length = float(np.linalg.norm(np.diff(ref, axis=0), axis=1).sum())
+        return fit_error(seed, fit, weights, cell=(1.0, 1.0, 1.0), reference=reference) / max(length, 1e-9)
+    raise ValueError(f"unknown ancp_normalisation {mode!r}: 'length' or 'none'")
+
+
 def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_control: int,
                             settings: Settings = DEFAULT, min_height: float | None = None
                             ) -> AncpResult:
@@ -590,15 +614,14 @@ def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_con
     min_n_control
         Smallest count that leaves at least one free control point.
     settings
-        ``ancp_tau``, ``ancp_max_points``, ``dijkstra_resolution``.
+        ``ancp_tau``, ``ancp_max_points``, ``ancp_normalisation``, ``ancp_reference``,
+        ``dijkstra_resolution``.
     min_height
         Lower bound of the free control points' z (eq. 9).
     """
     if not seeds:
         raise PlanningError("ANCP needs at least one seed")
     tau, cap = settings.ancp_tau, max(settings.ancp_max_points, min_n_control)
-    reference = settings.ancp_reference
-    cell = settings.dijkstra_resolution
     layouts: dict[int, ControlLayout] = {}
 
     def layout(n: int) -> ControlLayout:
@@ -615,8 +638,8 @@ def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_con
 
     def error_at(i: int, seed: Seed, n: int) -> float:
         lay = layout(n)
-        err = fit_error(seed, fit_curve(seed.smoothed, lay, min_height=min_height), lay.weights,
-                        cell=cell, reference=reference)
+        err = ancp_error(seed, fit_curve(seed.smoothed, lay, min_height=min_height), lay.weights,
+                         settings=settings)
         trace.append({"seed": i, "objective": seed.objective, "n_control": n, "chamfer": err})
         return err
 
@@ -653,7 +676,7 @@ def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_con
     for seed in seeds:
         fit = fit_curve(seed.smoothed, lay, min_height=min_height)
         seed.control = fit.control
-        seed.chamfer = fit_error(seed, fit, lay.weights, cell=cell, reference=reference)
+        seed.chamfer = ancp_error(seed, fit, lay.weights, settings=settings)
     return AncpResult(n_control=int(n_p), per_seed=per_seed, trace=trace, reached=reached, bounded=bounded)
 
 

@@ -116,11 +116,17 @@ class Settings:
     pm_eta: float = _s(20.0, "-", "paper Table 1", "polynomial mutation crowding degree eta_mut")
     pm_prob: float | None = _s(None, "-", "paper Table 1", "mutation probability; None = 1/dim(z)")
     smoothing_passes: int = _s(3, "-", "paper IV-B", "passes of the [1 2 1]/4 kernel over a seed")
-    ancp_tau: float = _s(7.0, "Dijkstra cells^2", "paper Table 1", "tau_ANCP: adjusted Chamfer threshold")
+    ancp_tau: float = _s(7.0, "m^2/m", "paper Table 1",
+                         "tau_ANCP: adjusted Chamfer threshold (Dijkstra cells^2 if not normalised)")
+    ancp_normalisation: str = _s(
+        "length", "-", "ours (as VIAS)",
+        "eq. 13 per metre of the seed ('length') or the plain sum in Dijkstra cells^2 ('none')")
     ancp_max_points: int = _s(60, "control points", "ours", "ANCP gives up above this many")
     ancp_reference: str = _s(
         "smoothed", "-", "ours (paper IV-B open)",
         "eq. 13 against the smoothed seed nodes (the fit's target) or 'grid' (raw Dijkstra nodes)")
+    pareto_archive: bool = _s(
+        True, "-", "ours", "Pareto set from every feasible path evaluated, not only the final population")
     niching: bool = _s(True, "-", "paper IV-C", "evolve one niche per seed until each is feasible")
     seed_mutation_sigma: float = _s(
         1.0, "Dijkstra cells", "ours",
@@ -156,6 +162,11 @@ class Settings:
     transfer_attempts: int = _s(
         3, "-", "ours", "whole upload/download restarts after a stalled transfer (vehicle keeps its old one)")
 
+    def __post_init__(self) -> None:
+        for name, allowed in _CHOICES.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"setting {name}={getattr(self, name)!r}: choose one of {', '.join(allowed)}")
+
     def replace(self, **changes: Any) -> Settings:
         """A copy with some values changed; unknown names raise ``TypeError``."""
         return dataclasses.replace(self, **changes)
@@ -164,6 +175,11 @@ class Settings:
         """Plain values, for logs and JSON."""
         return dataclasses.asdict(self)
 
+
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "ancp_normalisation": ("length", "none"),
+    "ancp_reference": ("smoothed", "grid"),
+}
 
 DEFAULT = Settings()
 

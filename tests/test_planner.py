@@ -67,11 +67,26 @@ def test_budget_niches_and_history(hybrid):
     assert len(r.seeds) == 4 and np.isfinite(r.seed_F).all()
 
 
-def test_pareto_front_reaches_the_seeds(hybrid):
-    # the Dijkstra seeds are near the extreme points: the front is at least as good in every objective
-    best = hybrid.F[hybrid.feasible].min(axis=0)
-    seeds_ok = (hybrid.seed_G <= 1e-9).all(axis=1)
-    assert (best <= hybrid.seed_F[seeds_ok].min(axis=0) * 1.01).all()
+def test_pareto_front_reaches_the_seeds(maps):
+    # the Dijkstra seeds are near the extreme points: the front is at least as good in every objective.
+    # The printed eq. 13 fits the seeds tightly enough to keep all four feasible in this city.
+    r = planner.plan_path(maps, start=START, goal=GOAL, settings=SMALL.replace(ancp_normalisation="none"))
+    seeds_ok = (r.seed_G <= 1e-9).all(axis=1)
+    assert seeds_ok.all()
+    best = r.F[r.feasible].min(axis=0)
+    assert (best <= r.seed_F.min(axis=0) * 1.01).all()
+
+
+def test_archive_keeps_what_the_population_dropped(maps, hybrid):
+    # RVEA keeps about one member per active reference vector; the archive keeps every trade-off
+    s = SMALL.replace(evaluations=600)
+    alone = planner.plan_path(maps, start=START, goal=GOAL, settings=s.replace(pareto_archive=False),
+                              algorithm="rvea")
+    kept = planner.plan_path(maps, start=START, goal=GOAL, settings=s, algorithm="rvea")
+    assert len(kept) > len(alone)
+    ideal, nadir = metrics.common_bounds([alone.F[alone.feasible], kept.F[kept.feasible]])
+    assert metrics.hypervolume(kept.F[kept.feasible], ideal=ideal, nadir=nadir) >= metrics.hypervolume(
+        alone.F[alone.feasible], ideal=ideal, nadir=nadir)
 
 
 def test_hybrid_hypervolume_exceeds_standard(hybrid, standard):
@@ -118,7 +133,8 @@ def test_run_still_niched_says_so(maps, monkeypatch):
         return out
 
     monkeypatch.setattr(planner, "adaptive_control_points", spoiled)
-    s = DEFAULT.replace(population=40, evaluations=40, seed_mutation_sigma=0.1)
+    # the printed eq. 13 keeps the other three fitted seeds feasible here: only the spoiled one is not
+    s = DEFAULT.replace(population=40, evaluations=40, seed_mutation_sigma=0.1, ancp_normalisation="none")
     r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
     assert (r.seed_G[0] > 0).any()
     assert r.niching["still_niched"] and r.niching["merged_at"] is None

@@ -58,9 +58,12 @@ def test_seed_grid_paths_are_feasible(maps, seeds):
         assert steps.max() <= 1.0 + 1e-9
 
 
-def test_fitted_seeds_are_feasible(maps, seeds):
+def test_tightly_fitted_seeds_are_feasible(maps, seeds):
+    # eq. 13 as printed (a sum over nodes) fits closely enough to keep the seeds out of the buildings;
+    # the default per-metre error may not, which is what niching (IV-C) is there for
+    tight = DEFAULT.replace(ancp_normalisation="none")
     anc = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
-                                          min_height=maps.min_flight_height)
+                                          min_height=maps.min_flight_height, settings=tight)
     ev = PathEvaluator(maps, start=START, goal=GOAL, n_control=anc.n_control)
     F, G = ev.evaluate(ev.decision_vector(np.stack([s.control for s in seeds])))
     assert np.isfinite(F).all()
@@ -144,7 +147,7 @@ def test_ancp_picks_the_smallest_count_meeting_tau(maps):
     def err(seed, n):
         lay = _layout(maps, n)
         fit = seeding.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
-        return seeding.fit_error(seed, fit, lay.weights, cell=DEFAULT.dijkstra_resolution)
+        return seeding.ancp_error(seed, fit, lay.weights)
 
     # the seed that sets n_p meets τ there and at no smaller count
     decisive = [s for s in seeds if s.own_n_control == anc.n_control and f"{seeds.index(s)}:{s.objective}"
@@ -157,6 +160,33 @@ def test_ancp_picks_the_smallest_count_meeting_tau(maps):
     for s in seeds:
         assert min(err(s, n) for n in range(5, anc.n_control + 1)) < tau
     assert all(s.control is not None and s.control.shape == (anc.n_control, 3) for s in seeds)
+
+
+def test_ancp_error_per_metre_of_path(maps):
+    seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
+    seed = seeds[0]
+    lay = _layout(maps, 8)
+    fit = seeding.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
+    ref = seed.reference(DEFAULT.ancp_reference)
+    length = np.linalg.norm(np.diff(ref, axis=0), axis=1).sum()
+    in_m2 = seeding.fit_error(seed, fit, lay.weights, cell=(1.0, 1.0, 1.0))
+    assert seeding.ancp_error(seed, fit, lay.weights) == pytest.approx(in_m2 / length)
+    plain = DEFAULT.replace(ancp_normalisation="none")
+    assert seeding.ancp_error(seed, fit, lay.weights, settings=plain) == pytest.approx(
+        seeding.fit_error(seed, fit, lay.weights, cell=DEFAULT.dijkstra_resolution))
+    with pytest.raises(ValueError, match="ancp_normalisation"):
+        seeding.ancp_error(seed, fit, lay.weights, settings=DEFAULT.replace(ancp_normalisation="mean"))
+
+
+def test_plain_eq13_grows_n_p_with_path_length(maps):
+    # the printed eq. 13 sums over nodes, so τ is met later on a longer seed of the same shape
+    seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
+    plain = DEFAULT.replace(ancp_normalisation="none")
+    a = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+                                        min_height=maps.min_flight_height, settings=plain)
+    b = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+                                        min_height=maps.min_flight_height)
+    assert a.n_control > b.n_control
 
 
 def test_ancp_tau_controls_the_count(maps):
