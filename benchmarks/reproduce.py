@@ -482,11 +482,12 @@ class RunTask:
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(source: str, cache_dir: str) -> None:
-    """Pool initialiser: load the cached maps once per worker process."""
+def _init_worker(source: str, cache_dir: str, overrides: dict[str, Any] | None = None) -> None:
+    """Pool initialiser: load the cached maps once per worker process; keep the settings overrides."""
     from missionplanner.maps import load_or_build_maps
 
     _WORKER["maps"] = load_or_build_maps(source, cache_dir=Path(cache_dir))
+    _WORKER["overrides"] = dict(overrides or {})
 
 
 def run_task(task: RunTask, evaluations: int) -> dict[str, Any]:
@@ -498,7 +499,8 @@ def run_task(task: RunTask, evaluations: int) -> dict[str, Any]:
 
     maps = _WORKER["maps"]
     s = task.scenario
-    settings = DEFAULT.replace(evaluations=int(evaluations), random_seed=int(s.seed), niching=task.niching)
+    settings = DEFAULT.replace(**_WORKER.get("overrides", {})).replace(
+        evaluations=int(evaluations), random_seed=int(s.seed), niching=task.niching)
     t0 = time.perf_counter()
     base = {"scenario": s.name, "label": task.label, "algorithm": task.algorithm, "standard": task.standard,
             "niching": task.niching, "offset": task.offset, "pid": os.getpid()}
@@ -570,6 +572,11 @@ class Runner:
     log: Callable[[str], None] = print
     code: str = field(default_factory=code_version)
     map_id: str = ""
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.overrides:  # runs with other settings are other runs
+            self.code += "-" + hashlib.sha256(json.dumps(self.overrides, sort_keys=True).encode()).hexdigest()[:8]
 
     def path(self, task: RunTask) -> Path:
         return self.store / f"{task.scenario.name}-{task.label.replace(' ', '_')}-" \
@@ -621,7 +628,7 @@ class Runner:
                     todo.extend(done(t, r))
             return results
         if self.workers <= 1:
-            _init_worker(self.source, str(self.cache_dir))
+            _init_worker(self.source, str(self.cache_dir), self.overrides)
             todo = list(queue)
             while todo:
                 t = todo.pop(0)
@@ -629,7 +636,7 @@ class Runner:
                 todo.extend(done(t, r))
             return results
         with ProcessPoolExecutor(max_workers=self.workers, initializer=_init_worker,
-                                 initargs=(self.source, str(self.cache_dir)),
+                                 initargs=(self.source, str(self.cache_dir), self.overrides),
                                  mp_context=_mp_context()) as pool:
             pending: dict[Future[dict[str, Any]], RunTask] = {}
 
@@ -1435,6 +1442,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results", help="output folder")
     ap.add_argument("--cache-dir", type=Path, default=REPO / "maps" / "cache", help="map cache folder")
     ap.add_argument("--fresh", action="store_true", help="ignore runs stored by earlier invocations")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
+                    help="a planner setting for every run, e.g. ancp_normalisation=none (repeatable; "
+                         "the report names it, stored runs are kept apart)")
     ap.add_argument("--report-only", action="store_true",
                     help="run nothing: report the stored runs (a partial benchmark is labelled PARTIAL)")
     args = ap.parse_args(argv)
@@ -1450,7 +1460,39 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         args.scenarios = 2
     if args.scenarios is None and args.scenario_file is None:
         args.scenarios = 10
+    try:
+        args.overrides = parse_overrides(args.overrides)
+    except InputError as exc:
+        ap.error(str(exc))
     return args
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``NAME=VALUE`` strings → setting overrides; a value is read as JSON, else taken as text.
+
+    Raises
+    ------
+    InputError
+        No ``=``, an unknown setting, or a value `Settings.replace` rejects.
+    """
+    from missionplanner.settings import DEFAULT
+
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"--set {item!r}: expected NAME=VALUE")
+        try:
+            value: Any = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        out[name] = value
+    try:
+        DEFAULT.replace(**out)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"--set: {exc}") from exc
+    return out
 
 
 def _display(path: Path) -> str:
@@ -1510,7 +1552,7 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     runner = Runner(source=source, cache_dir=args.cache_dir, store=out / "runs" / key,
                     evaluations=args.evaluations, workers=args.workers, fresh=args.fresh,
                     execute=not args.report_only,
-                    log=lambda m: print(m, flush=True), map_id=map_id)
+                    log=lambda m: print(m, flush=True), map_id=map_id, overrides=args.overrides)
     results = runner.run(scenarios)
     wall = time.perf_counter() - t_start
     from missionplanner.settings import DEFAULT

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from missionplanner.errors import InputError
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -295,3 +297,11 @@ def test_conflicting_options_exit_nonzero(rp):
     with pytest.raises(SystemExit) as e:
         rp.main(["--scenarios", "3", "--scenario-file", "x.json"])
     assert e.value.code != 0
+
+
+def test_setting_overrides_are_parsed_and_checked(rp):
+    assert rp.parse_overrides(["ancp_normalisation=none", "ancp_tau=3.5", "pareto_archive=false"]) == {
+        "ancp_normalisation": "none", "ancp_tau": 3.5, "pareto_archive": False}
+    for bad in (["ancp_tau"], ["no_such_setting=1"], ["ancp_normalisation=mean"]):
+        with pytest.raises(InputError):
+            rp.parse_overrides(bad)
