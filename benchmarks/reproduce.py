@@ -1064,7 +1064,8 @@ def discussion(a: dict[str, Any]) -> list[str]:
             note = (f"- **Table 2, {label}**: H-{label} {_pct(h['hv_norm'][0])} / {label} {_pct(st['hv_norm'][0])} "
                     f"against the paper's {ph:.0%} / {ps:.0%}.")
             fp = a["final_pop"][f"H-{label}"][0]
-            if label == "RVEA" and not math.isnan(fp) and fp < 50:
+            archived = a.get("settings", {}).get("pareto_archive", False)
+            if label == "RVEA" and not math.isnan(fp) and fp < 50 and not archived:
                 note += (f" pymoo's RVEA ends with about {fp:.0f} members (one per occupied reference vector, "
                          f"NSGA-III/SMS-EMOA keep 100), so its front holds few paths and a smaller HV than the "
                          f"other hybrids on the shared normalisation; the paper's H-RVEA is also its weakest hybrid.")
@@ -1097,10 +1098,24 @@ def discussion(a: dict[str, Any]) -> list[str]:
         sv = ev["seed_vs_standard"]
         clear = sum(h <= zf for h in lh)
         txt = (f"- **Table 2, hybrid not significantly better ({', '.join(lost)})**: ")
-        if lh:
+        if lh and clear:
             txt += (f"in {clear} of {len(lh)} scenarios every building under the straight start–goal line is "
                     f"lower than the minimum flight height {zf:g} m (median tallest {np.median(lh):.0f} m), so the "
                     f"standard runs start feasible and next to the shortest path. ")
+        elif lh:
+            ff = mean_sd(a["first_feasible"][lost[0]])[0]
+            txt += (f"every straight start–goal line crosses a building taller than the minimum flight height "
+                    f"{zf:g} m (median tallest {np.median(lh):.0f} m), yet the straight-line {lost[0]} runs find a "
+                    f"feasible path after {_f(ff, 0)} evaluations on average and then converge: with ANCP's "
+                    f"{min(a['n_p'].values())}…{max(a['n_p'].values())} control points the search space is small "
+                    f"enough for that. ")
+        if a.get("settings", {}).get("ancp_normalisation") == "length":
+            txt += ("Under eq. 13 as printed (`--set ancp_normalisation=none`, n_p about 2.5 × larger) the hybrid "
+                    "wins clearly, but because the standard runs then fail, not because the hybrid gets better (every "
+                    "solver, the hybrids included, scores higher with the per-metre reading on a shared "
+                    "normalisation): "
+                    "`benchmarks/compare_settings.py` puts both benchmarks on one normalisation "
+                    "(`SETTINGS_COMPARISON.md`). ")
         if sv is not None:
             worse = [o for o, v in zip(OBJECTIVES, sv, strict=True) if v > 1]
             txt += ("The Dijkstra seeds are not the extreme points the paper relies on for every objective: each "
@@ -1129,10 +1144,14 @@ def discussion(a: dict[str, Any]) -> list[str]:
             f"{_f(f8[0][0], 2)} at ANCP's count, the paper's sign reversed. The paper's mechanism is present at the "
             f"start: with fewer points the NURBS fit loses seed quality (seed objective ratio "
             f"{_f(em['seed_ratio'][0], 3)}) and the initial population's HV is {_f(em['gen0'][0], 3)} against "
-            f"{_f(e0['gen0'][0], 3)}. But ANCP here picks n_p = {min(nps)}…{max(nps)} (eq. 13 with τ = 7 is a sum "
-            f"over all seed nodes, so long seeds need many points: Spearman ρ(n_p, start–goal distance) = "
-            f"{_f(a['np_distance_corr'], 2)}), above the paper's whole scanned range 5…30, i.e. "
-            f"{_f(e0['n_var'][0], 0)} decision variables against {_f(em['n_var'][0], 0)}; within 5000 evaluations "
+            f"{_f(e0['gen0'][0], 3)}. But ANCP here picks n_p = {min(nps)}…{max(nps)} ("
+            + ("eq. 13 with τ = 7 is a sum over all seed nodes, so long seeds need many points: Spearman "
+               f"ρ(n_p, start–goal distance) = {_f(a['np_distance_corr'], 2)}; above the paper's whole scanned "
+               "range 5…30"
+               if a.get("settings", {}).get("ancp_normalisation") == "none" else
+               "eq. 13 per metre of path, as VIAS; within the paper's scanned range 5…30, Spearman "
+               f"ρ(n_p, start–goal distance) = {_f(a['np_distance_corr'], 2)}")
+            + f"), i.e. {_f(e0['n_var'][0], 0)} decision variables against {_f(em['n_var'][0], 0)}; within 5000 evaluations "
             f"the smaller vector converges further (final-generation HV {_f(em['end'][0], 3)} against "
             f"{_f(e0['end'][0], 3)}). The paper's other side holds: more points than ANCP's count lose HV.")
     f9 = a["fig9"]
@@ -1140,7 +1159,22 @@ def discussion(a: dict[str, Any]) -> list[str]:
         merged = f9["merged"]
         p9 = f9.get("test", {}).get("p", math.nan)
         weak = f9["final_on"][0] <= f9["final_off"][0] or math.isnan(p9) or p9 >= 0.05
-        if merged[2] and weak:
+        n_ok, n_all = sum(a["seeds_feasible"].values()), sum(a["n_seeds"].values())
+        if weak and n_all and n_ok < 0.75 * n_all:
+            mv = f9.get("merged_values", [])
+            per = a["fig9_scenarios"].values()
+            off_better = sum(1 for v in per if v["final_off"] > v["final_on"] + 1e-9)
+            L.append(
+                f"- **Fig. 9, niching**: with niching {_f(f9['final_on'][0], 2)} vs {_f(f9['final_off'][0], 2)} without "
+                f"(p = {_p(p9)}), against the paper's +0.19. The paper's premise is present: after the NURBS fit "
+                f"only {n_ok} of {n_all} seeds are feasible on the EA maps. But the niches need "
+                f"{_f(merged[0], 0)} evaluations on average to all hold a feasible path (at most "
+                f"{max(mv) if mv else 'n/a'}), and in {f9['still_niched']} of {len(a['fig9_scenarios'])} scenarios "
+                f"one niche never gets there within the budget (the paper's warning: the run stays "
+                f"{len(OBJECTIVES)} single-objective searches). Without niches the seeds' copies compete in one "
+                f"population from the start, crossover between corridors repairs the infeasible seeds, and "
+                f"the run ends higher in {off_better} of {len(a['fig9_scenarios'])} scenarios.")
+        elif merged[2] and weak:
             mv = f9.get("merged_values", [])
             first = sum(v <= 100 for v in mv)
             L.append(
@@ -1203,7 +1237,21 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
              "San Francisco box.")
     L.append(f"- Every run: {meta['evaluations']} evaluations, population 100, the settings table's operators; "
              "planner random seed = 1000 × `--seed` + scenario index, the same for all runs of a scenario.")
-    L.append("- Fronts: feasible non-dominated final members. A run with no feasible member has an empty "
+    from missionplanner.settings import DEFAULT
+
+    used = DEFAULT.replace(**meta.get("overrides", {}))
+    L.append("- Planner settings: the defaults of `missionplanner.settings`"
+             + (" with " + ", ".join(f"`{k}={v!r}`" for k, v in meta["overrides"].items())
+                if meta.get("overrides") else "")
+             + f"; ANCP error `ancp_normalisation={used.ancp_normalisation!r}` "
+             + ("(eq. 13 in m² divided by the seed's length in m, as the authors' VIAS code; τ = "
+                f"{used.ancp_tau:g} m²/m)" if used.ancp_normalisation == "length" else
+                f"(eq. 13 as printed: a sum over the seed's nodes in Dijkstra cells², τ = {used.ancp_tau:g})")
+             + ".")
+    L.append("- Fronts: the planner's Pareto set, "
+             + ("every feasible non-dominated path evaluated during the run (`pareto_archive`)"
+                if used.pareto_archive else "the feasible non-dominated members of the final population")
+             + ". A run with no feasible member has an empty "
              "front: HV 0 (normalised 0 unless every run is empty), GD/IGD undefined — left out of the means "
              "(the *infeasible* column counts them) and ranked worst in the Mann–Whitney tests.")
     L.append("- HV: objectives normalised by the ideal and nadir of the union of the compared fronts, "
@@ -1576,6 +1624,7 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
             "command": " ".join(["python benchmarks/reproduce.py",
                                  *(argv if argv is not None else sys.argv[1:])]),
             "scenario_origin": origin, "finished": finished, "expected": expected,
+            "overrides": dict(args.overrides),
             "report": _display(out / "REPORT.md"),
             "stored": sum(1 for r in results if r.get("cached")),
             "complete": finished == expected and not a["errors"]}
@@ -1586,6 +1635,8 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     if fresh_file.is_file():
         meta["last_full_run"] = json.loads(fresh_file.read_text())
     a["map"] = key
+    used = DEFAULT.replace(**args.overrides)
+    a["settings"] = {"pareto_archive": used.pareto_archive, "ancp_normalisation": used.ancp_normalisation}
     text, summary = report(a, scenarios=scenarios, meta=meta, files=files)
     write_atomic(out / "REPORT.md", text.encode())
     write_atomic(out / "SUMMARY.md", summary.encode())

@@ -305,3 +305,17 @@ def test_setting_overrides_are_parsed_and_checked(rp):
     for bad in (["ancp_tau"], ["no_such_setting=1"], ["ancp_normalisation=mean"]):
         with pytest.raises(InputError):
             rp.parse_overrides(bad)
+
+
+def test_compare_settings_pools_both_folders():
+    spec = importlib.util.spec_from_file_location("compare_settings", REPO / "benchmarks" / "compare_settings.py")
+    cs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cs)
+    good = np.array([[0.0, 0.0], [0.2, -0.1]])
+    bad = np.array([[1.0, 1.0]])
+    a = {(f"s{i}", "H-X"): good + i for i in range(6)} | {(f"s{i}", "n_p+5"): bad for i in range(6)}
+    b = {(f"s{i}", "H-X"): bad + i for i in range(6)} | {(f"s{i}", "n_p+5"): good for i in range(6)}
+    out = cs.compare(a, b)
+    assert set(out) == {"H-X"}  # Fig. 8 offsets are not comparable across settings
+    r = out["H-X"]
+    assert r["n"] == 6 and r["a_better"] == 6 and (r["a"] > r["b"]).all() and r["p"] < 0.05
