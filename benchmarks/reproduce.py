@@ -1171,9 +1171,9 @@ def discussion(a: dict[str, Any]) -> list[str]:
                 f"{_f(merged[0], 0)} evaluations on average to all hold a feasible path (at most "
                 f"{max(mv) if mv else 'n/a'}), and in {f9['still_niched']} of {len(a['fig9_scenarios'])} scenarios "
                 f"one niche never gets there within the budget (the paper's warning: the run stays "
-                f"{len(OBJECTIVES)} single-objective searches). Without niches the seeds' copies compete in one "
-                f"population from the start, crossover between corridors repairs the infeasible seeds, and "
-                f"the run ends higher in {off_better} of {len(a['fig9_scenarios'])} scenarios.")
+                f"{len(OBJECTIVES)} single-objective searches). Without niches all seeds' copies share one "
+                f"population from the start, so the evaluations go to the whole front instead of to repairing "
+                f"single seeds, and the run ends higher in {off_better} of {len(a['fig9_scenarios'])} scenarios.")
         elif merged[2] and weak:
             mv = f9.get("merged_values", [])
             first = sum(v <= 100 for v in mv)
