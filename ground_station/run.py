@@ -261,8 +261,7 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
         timings["plan"] = time.perf_counter() - t1
         log.log_plan_result(result)
         index = choose(result.F, rule, feasible=result.feasible)
-        log.log_selection(method=rule.kind, index=index,
-                          weights=None if rule.weights is None else dict(zip(OBJECTIVES, rule.weights, strict=True)))
+        log.log_selection(method=rule.kind, index=index, weights=rule.named_weights)
         say(f"planned {len(result)} Pareto paths ({int(result.feasible.sum())} feasible) with "
             f"{result.evaluations} evaluations in {timings['plan']:.1f} s; chosen #{index} ({rule})")
         t2 = time.perf_counter()

@@ -22,7 +22,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from missionplanner.errors import InputError, MissionPlannerError
-from missionplanner.objectives import OBJECTIVES
 from missionplanner.settings import DEFAULT
 
 
@@ -232,8 +231,7 @@ def run_plan(args: argparse.Namespace) -> int:
         chosen = select(result.F, rule, feasible=result.feasible)
         if log is not None:
             log.log_plan_result(result)
-            log.log_selection(method=rule.kind, index=chosen, weights=None if rule.weights is None
-                              else dict(zip(OBJECTIVES, rule.weights, strict=True)))
+            log.log_selection(method=rule.kind, index=chosen, weights=rule.named_weights)
         exported = None
         if args.export is not None:
             from missionplanner.mission.builder import build_mission

@@ -29,6 +29,11 @@ class Selection:
     weights: tuple[float, ...] | None = None
     index: int | None = None
 
+    @property
+    def named_weights(self) -> dict[str, float] | None:
+        """The weights by objective name (``None`` unless ``kind == "weights"``), as logs store them."""
+        return None if self.weights is None else dict(zip(OBJECTIVES, self.weights, strict=True))
+
     def __str__(self) -> str:
         if self.kind == "weights":
             assert self.weights is not None

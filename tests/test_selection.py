@@ -79,3 +79,11 @@ def test_parse_round_trip():
     assert str(parse_selection("weights:risk=2,noise=1")) == "weights:risk=2,noise=1"
     assert parse_selection(" knee ").kind == "knee"
     assert parse_selection("index:7").index == 7
+
+
+def test_named_weights_for_the_log():
+    from missionplanner.selection import parse_selection
+
+    assert parse_selection("weights:risk=2,noise=1").named_weights == {
+        "risk": 2.0, "radio": 0.0, "energy": 0.0, "noise": 1.0}
+    assert parse_selection("knee").named_weights is None
