@@ -31,7 +31,14 @@ from missionplanner.errors import DataError, InputError
 from missionplanner.fileio import save_figure
 from missionplanner.geo import LocalFrame
 from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
-from missionplanner.runlog import FlightTrack, RunLog, mission_plan_from_log, read_flight_log, read_run_log
+from missionplanner.runlog import (
+    FlightTrack,
+    RunLog,
+    RunLogError,
+    mission_plan_from_log,
+    read_flight_log,
+    read_run_log,
+)
 
 __all__ = ["FlightComparison", "planned_polyline", "compare_flight", "summarize_run", "format_summary",
            "plot_comparison", "planned_curve", "export_mission", "mission_plan_from_log", "add_parser", "configure_parser",
@@ -397,7 +404,15 @@ def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
     JSON-ready result; errors propagate as `MissionPlannerError`."""
     if args.plot and not args.flight:
         raise InputError("--plot needs --flight FLIGHT.mcap (it draws planned vs flown)")
-    log = read_run_log(args.run)
+    try:
+        log = read_run_log(args.run)
+    except RunLogError as err:
+        # what survived is still worth seeing (which run, which choice, how far it got); the error
+        # and its exit code follow
+        if err.recovered is not None and not args.json:
+            print("PARTIAL — the log is damaged; what could be read:")
+            print(format_summary(summarize_run(err.recovered)))
+        raise
     summary = summarize_run(log)
     comparison = None
     files: dict[str, str] = {}

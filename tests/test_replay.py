@@ -167,8 +167,10 @@ def test_replay_cli_errors(logs, tmp_path, capsys):
     bad = tmp_path / "cut.mcap"
     bad.write_bytes(run.read_bytes()[: run.stat().st_size // 2])
     assert replay.main([str(bad)]) == 3
-    err = capsys.readouterr().err
+    out, err = capsys.readouterr()
     assert "truncated or corrupt" in err and "Recovered" in err
+    # the part that survived is summarised before the error
+    assert out.startswith("PARTIAL") and "scenario" in out and "run log" in out
     assert replay.main([str(run), "--flight", str(run)]) == 3
     assert "not a flight log" in capsys.readouterr().err
     assert replay.main([str(run), "--export", str(tmp_path / "x.kml")]) == 2
