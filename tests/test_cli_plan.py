@@ -118,8 +118,9 @@ def test_no_default_pair(synthetic, capsys):
 @pytest.mark.slow
 def test_sf_default_pair_json(sf_osm, capsys, tmp_path_factory):
     cache = tmp_path_factory.mktemp("cache")
+    log = tmp_path_factory.mktemp("log") / "run.mcap"  # not into the checkout's sim_logs
     rc, out, err = run(capsys, "--city", str(sf_osm), "--json", "--quiet", "--evaluations", "300",
-                       "--cache-dir", str(cache))
+                       "--cache-dir", str(cache), "--run-log", str(log))
     assert rc == 0, err
     doc = json.loads(out)
     assert doc["endpoints"]["name"] == "soma-to-embarcadero"
