@@ -65,6 +65,7 @@ from missionplanner.metrics import (  # noqa: E402
     non_dominated,
 )
 from missionplanner.objectives import OBJECTIVES  # noqa: E402
+from missionplanner.problem import is_feasible  # noqa: E402
 
 SHARED_MAPS = Path(os.environ.get("MISSIONPLANNER_SHARED_MAPS", REPO.parent / "shared" / "maps"))
 MAP_ALIASES = {"sf": "sf_downtown", "sf_downtown": "sf_downtown", "helsinki": "helsinki"}
@@ -896,7 +897,7 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
         "first_feasible": {n: [first_feasible(by[s.name][n]["history"]) if ok(by[s.name].get(n)) else math.nan
                                for s in scenarios] for n in (*SOLVERS, NO_NICHE)},
         # seeds that satisfy every constraint as evaluated on the EA maps (niching protects the others)
-        "seeds_feasible": {s.name: int(np.sum(np.all(by[s.name]["H-NSGA-III"]["seed_G"] <= 0, axis=1)))
+        "seeds_feasible": {s.name: int(np.sum(is_feasible(by[s.name]["H-NSGA-III"]["seed_G"])))
                            for s in scenarios if ok(by[s.name].get("H-NSGA-III"))},
         "n_seeds": {s.name: len(by[s.name]["H-NSGA-III"]["seed_G"])
                     for s in scenarios if ok(by[s.name].get("H-NSGA-III"))},
