@@ -87,10 +87,16 @@ def _describe(meta: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v!r}" for k, v in o.items()) if o else "defaults"
 
 
+def _command(meta: dict[str, Any]) -> str:
+    """The invocation that ran the folder's runs: its last full run if this report only re-read them."""
+    full = meta.get("last_full_run") or {}
+    return str(full.get("command") or meta.get("command", ""))
+
+
 def table(result: dict[str, dict[str, Any]], meta_a: dict[str, Any], meta_b: dict[str, Any]) -> str:
     L = [f"# Planner settings compared — {meta_a['map']}, {meta_a['evaluations']} evaluations per run\n",
-         f"A: `{meta_a.get('command', '')}` ({_describe(meta_a)}, commit `{meta_a.get('commit', '?')}`)  ",
-         f"B: `{meta_b.get('command', '')}` ({_describe(meta_b)}, commit `{meta_b.get('commit', '?')}`)\n",
+         f"A: `{_command(meta_a)}` ({_describe(meta_a)}, commit `{meta_a.get('commit', '?')}`)  ",
+         f"B: `{_command(meta_b)}` ({_describe(meta_b)}, commit `{meta_b.get('commit', '?')}`)\n",
          "HV of each run's front, objectives normalised per scenario by the ideal and nadir of every front of "
          "that scenario in A and B together (reference point 1.1; not rescaled to best/worst), mean over "
          "the shared scenarios (the pool holds the Fig. 8 runs too; they are not compared, their n_p "
