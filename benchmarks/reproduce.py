@@ -1103,16 +1103,16 @@ def discussion(a: dict[str, Any]) -> list[str]:
             txt += (f"in {clear} of {len(lh)} scenarios every building under the straight start–goal line is "
                     f"lower than the minimum flight height {zf:g} m (median tallest {np.median(lh):.0f} m), so the "
                     f"standard runs start feasible and next to the shortest path. ")
-        elif lh:
+        if lh and clear < len(lh):
             ff = mean_sd(a["first_feasible"][lost[0]])[0]
-            txt += (f"every straight start–goal line crosses a building taller than the minimum flight height "
-                    f"{zf:g} m (median tallest {np.median(lh):.0f} m), yet the straight-line {lost[0]} runs find a "
-                    f"feasible path after {_f(ff, 0)} evaluations on average and then converge: with ANCP's "
-                    f"{min(a['n_p'].values())}…{max(a['n_p'].values())} control points the search space is small "
-                    f"enough for that. ")
-        if a.get("settings", {}).get("ancp_normalisation") == "length":
+            txt += (f"{'Elsewhere the' if clear else 'Every'} straight start–goal line crosses a building taller than "
+                    f"the minimum flight height {zf:g} m (median tallest {np.median(lh):.0f} m), yet the "
+                    f"straight-line {lost[0]} runs find a feasible path after {_f(ff, 0)} evaluations on average "
+                    f"and then converge: with ANCP's {min(a['n_p'].values())}…{max(a['n_p'].values())} control "
+                    f"points the search space is small enough for that. ")
+        if a.get("settings", {}).get("ancp_normalisation") == "length" and a.get("map") == "sf_downtown":
             txt += ("Under eq. 13 as printed (`--set ancp_normalisation=none`, n_p about 2.5 × larger) the hybrid "
-                    "wins clearly, but because the standard runs then fail, not because the hybrid gets better (every "
+                    "won clearly on the 10 default scenarios, but because the standard runs then fail, not because the hybrid gets better (every "
                     "solver, the hybrids included, scores higher with the per-metre reading on a shared "
                     "normalisation): "
                     "`benchmarks/compare_settings.py` puts both benchmarks on one normalisation "
