@@ -20,6 +20,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from missionplanner.errors import InputError, MissionPlannerError
 from missionplanner.settings import DEFAULT
@@ -270,8 +271,26 @@ def run_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def table_rows(F: Any, feasible: Any, chosen: int, *, limit: int = 12) -> list[int]:
+    """Which Pareto paths the text table shows: all of a small set; of a large one the chosen path,
+    the best feasible path in each objective, then evenly spread others, up to ``limit``."""
+    n = len(F)
+    if n <= limit:
+        return list(range(n))
+    import numpy as np
+
+    pool = np.flatnonzero(feasible) if np.any(feasible) else np.arange(n)
+    keep = {int(chosen), *(int(pool[np.argmin(F[pool, k])]) for k in range(F.shape[1]))}
+    for i in np.linspace(0, n - 1, limit).astype(int):
+        if len(keep) >= limit:
+            break
+        keep.add(int(i))
+    return sorted(keep)
+
+
 def summarize_plan(result: object, chosen: int, *, rule: str, name: str | None = None) -> str:
-    """The Pareto set as a small table, the selection marked."""
+    """The Pareto set as a small table (a large set: the chosen path, each objective's best and a
+    spread of others), the selection marked."""
     r = result  # a PlanResult; typed loosely to keep the CLI import-light
     F, feas, sm = r.F, r.feasible, r.summary  # type: ignore[attr-defined]
     t = r.timings  # type: ignore[attr-defined]
@@ -284,11 +303,15 @@ def summarize_plan(result: object, chosen: int, *, rule: str, name: str | None =
     if nich.get("still_niched"):
         lines.append("  WARNING: the run ended still niched: some seed's niche never became feasible")
     lines.append(f"  {'#':>3} {'risk':>10} {'radio':>10} {'energy J':>10} {'Wh':>6} {'min':>5} {'noise':>10} feasible")
-    for i in range(len(F)):
+    rows = table_rows(F, feas, chosen)
+    for i in rows:
         mark = "*" if i == chosen else " "
         lines.append(f"{mark} {i:>3} {F[i, 0]:>10.4g} {F[i, 1]:>10.4g} {F[i, 2]:>10.4g} "
                      f"{sm['energy_wh'][i]:>6.2f} {sm['flight_time_s'][i] / 60:>5.1f} {F[i, 3]:>10.4g} "
                      f"{'yes' if feas[i] else 'NO'}")
+    if len(rows) < len(F):
+        lines.append(f"  ({len(rows)} of {len(F)} shown: the chosen path, the best in each objective and a "
+                     "spread of the others; --json or --run-log for all)")
     lines.append(f"  selected #{chosen} by {rule}")
     return "\n".join(lines)
 
