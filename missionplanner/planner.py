@@ -9,8 +9,10 @@
    one vectorised call — until every niche holds a feasible path, then merged into one population;
 4. NSGA-III, RVEA or SMS-EMOA (pymoo, ask-and-tell so that the niching, the evaluation budget and the
    per-generation history stay under our control) until the budget is spent;
-5. the Pareto set: the non-dominated feasible members of the final population (raw objectives), or,
-   when none is feasible, the non-dominated members by the penalised objectives, flagged infeasible.
+5. the Pareto set: every non-dominated feasible path evaluated during the run (`ParetoArchive`;
+   with ``pareto_archive=False`` only the final population's), each re-evaluated alone; when no
+   path was feasible, the final population's non-dominated members by the penalised objectives,
+   flagged infeasible.
 
 ``standard=True`` is the paper's comparison baseline (V-B1): no seeds in the population, which
 starts from straight lines between start and goal with small perturbations, at the same n_p.
