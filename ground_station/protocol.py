@@ -707,6 +707,28 @@ class MissionClient:
                 raise CommandRejected(f"vehicle refused MAV_CMD_MISSION_START: {name} (is a mission stored?)")
         raise TransferTimeout(f"MAV_CMD_MISSION_START: no COMMAND_ACK after {s.max_retries} retries")
 
+    def request_home(self) -> tuple[float, float, float] | None:
+        """The vehicle's home (lat, lon in degrees, altitude AMSL in metres) by MAV_CMD_REQUEST_MESSAGE
+        for HOME_POSITION; ``None`` when the vehicle refuses or stays silent (home is then unknown, which
+        a download must not fail on)."""
+        s = self.settings
+        ts, tc = self._target()
+        msg_id = mavlink.MAVLINK_MSG_ID_HOME_POSITION
+        for confirmation in range(s.max_retries + 1):
+            self.link.send(self.link.mav.command_long_encode(
+                ts, tc, mavlink.MAV_CMD_REQUEST_MESSAGE, min(confirmation, 255), msg_id, 0, 0, 0, 0, 0, 0))
+            end = time.monotonic() + s.item_timeout
+            while (remaining := end - time.monotonic()) > 0:
+                msg = self._recv(remaining, {"HOME_POSITION", "COMMAND_ACK"})
+                if msg is None:
+                    continue
+                if msg.get_type() == "HOME_POSITION":
+                    return (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+                if int(msg.command) == mavlink.MAV_CMD_REQUEST_MESSAGE and int(msg.result) not in (
+                        mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
+                    return None
+        return None
+
     # --- verify and whole plans ----------------------------------------------------------------
     def verify(self, expected: Sequence[MissionItem], *, mission_type: int | None = None,
                progress: Progress | None = None) -> list[MissionItem]:
@@ -755,4 +777,8 @@ class MissionClient:
             except MissionRejected as exc:
                 if exc.result != mavlink.MAV_MISSION_UNSUPPORTED or len(mission_types) == 1:
                     raise
-        return plan_from_wire(got, firmware=self._need_vehicle().firmware)
+        plan = plan_from_wire(got, firmware=self._need_vehicle().firmware)
+        if plan.home is None and MISSION_TYPE.MISSION in got:
+            # PX4 keeps home out of the mission list; ask for it so an exported .plan has one
+            plan.home = self.request_home()
+        return plan

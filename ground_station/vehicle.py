@@ -410,6 +410,9 @@ class SimVehicle:
         self._mission_current()
 
     def _on_command_long(self, msg: Any, partner: tuple[int, int]) -> None:
+        if int(msg.command) == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            self._on_request_message(msg, partner)
+            return
         if int(msg.command) != mavlink.MAV_CMD_MISSION_START:
             result = mavlink.MAV_RESULT_UNSUPPORTED
         elif self.flight is not None:
@@ -417,6 +420,20 @@ class SimVehicle:
         else:
             result = mavlink.MAV_RESULT_ACCEPTED if self.start_flight() else mavlink.MAV_RESULT_DENIED
         self._send(self.link.mav.command_ack_encode(int(msg.command), result, 0, 0, partner[0], partner[1]))
+
+    def _on_request_message(self, msg: Any, partner: tuple[int, int]) -> None:
+        """MAV_CMD_REQUEST_MESSAGE: HOME_POSITION is served (ACK, then the message); others are not."""
+        wanted = int(msg.param1)
+        if wanted != mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+            self._send(self.link.mav.command_ack_encode(int(msg.command), mavlink.MAV_RESULT_UNSUPPORTED, 0, 0,
+                                                        partner[0], partner[1]))
+            return
+        self._send(self.link.mav.command_ack_encode(int(msg.command), mavlink.MAV_RESULT_ACCEPTED, 0, 0,
+                                                    partner[0], partner[1]))
+        lat, lon, alt = self.home
+        self._send(self.link.mav.home_position_encode(
+            int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)), 0.0, 0.0, 0.0,
+            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0))
 
     # --- flight -----------------------------------------------------------------------------------
     def start_flight(self) -> bool:

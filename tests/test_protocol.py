@@ -135,7 +135,8 @@ def test_memory_round_trip_mission_fence_rally(firmware):
             assert compare_items(canonical(p.items(t)), back.items(t)) == [], t
         if firmware == "ardupilot":
             assert veh.stored(0)[0].lat == HOME[0]  # seq 0 is the vehicle's home
-            assert back.home == pytest.approx(HOME)
+        # ArduPilot: from seq 0; PX4: asked for by MAV_CMD_REQUEST_MESSAGE(HOME_POSITION)
+        assert back.home == pytest.approx(HOME)
         assert len(veh.stored(0)) == 12 + (firmware == "ardupilot")
     finally:
         veh.stop()
@@ -411,3 +412,24 @@ def test_plan_from_wire_strips_ardupilot_home():
     p = plan_from_wire({0: wire}, firmware="ardupilot")
     assert p.home == HOME and [it.seq for it in p.mission] == [0, 1, 2, 3]
     assert plan_from_wire({0: wire[1:]}, firmware="px4").home is None
+
+
+@pytest.mark.parametrize("answer", ["silent", "unsupported"])
+def test_px4_download_without_a_home_answer_still_succeeds(answer):
+    class NoHome(SimVehicle):
+        def _on_request_message(self, msg, partner):
+            if answer == "unsupported":
+                self._send(self.link.mav.command_ack_encode(int(msg.command), 3, 0, 0, partner[0], partner[1]))
+
+    gcs, vend = memory_pair()
+    veh = NoHome(vend, firmware="px4", settings=FAST, home=HOME, log=False).start()
+    try:
+        client = MissionClient(gcs, settings=FAST)
+        client.wait_heartbeat()
+        p = plan(5, "px4")
+        client.upload_plan(p)
+        back = client.download_plan()
+        assert back.home is None
+        assert compare_items(canonical(p.items(0)), back.items(0)) == []
+    finally:
+        veh.stop()
