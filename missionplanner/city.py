@@ -71,8 +71,10 @@ class CityModel:
         (``"height"``, ``"levels"`` or ``"default"``), ``use`` (building/amenity value), ``sensitive``
         (bool), ``sensitive_reason`` (the tag that made it sensitive, or ``""``), ``osm_id``.
     obstacles
-        Tall ``man_made`` structures: ``geometry`` (Point or Polygon), ``height`` (m), ``height_rule``,
-        ``kind``, ``osm_id``.
+        Tall ``man_made`` structures and ``building:part`` volumes with a height or levels of their
+        own: ``geometry`` (Point or Polygon), ``height`` (m), ``height_rule``, ``kind`` (the
+        ``man_made`` value or ``"building:part"``), ``osm_id``. They raise the height map; only
+        buildings count for the risk map.
     streets
         ``geometry`` (LineString), ``highway`` (class), ``osm_id``.
     railways
@@ -279,7 +281,7 @@ class _Collector:
         tags = {t.k: t.v for t in r.tags}
         if tags.get("type") not in ("multipolygon", "building"):
             return
-        if not any(k in tags for k in ("building", *AREA_KEYS, "man_made")):
+        if not any(k in tags for k in ("building", "building:part", *AREA_KEYS, "man_made")):
             return
         members = [(m.ref, m.role) for m in r.members if m.type == "w"]
         self.relations.append((r.id, tags, members))
@@ -419,6 +421,17 @@ def _collector_to_city(col: _Collector, *, name: str, settings: Settings) -> dic
             buildings.append({"geometry": poly, "height": h, "height_rule": rule, "use": use,
                               "sensitive": bool(reason), "sensitive_reason": reason, "osm_id": osm_id})
             return
+        part = tags.get("building:part")
+        if part is not None and part != "no":
+            # a part (tower on a podium, spire) can rise above its outline's tagged height; without a
+            # height of its own it says nothing the outline does not
+            h, rule = building_height(tags, settings=s)
+            if rule == "default":
+                repairs["building_parts_without_height"] += 1
+                return
+            obstacles.append({"geometry": poly, "height": h, "height_rule": rule, "kind": "building:part",
+                              "osm_id": osm_id})
+            return
         if any(k in tags for k in AREA_KEYS):
             kind = area_kind(tags)
             reason = sensitive_tag(tags, matchers)
@@ -443,7 +456,8 @@ def _collector_to_city(col: _Collector, *, name: str, settings: Settings) -> dic
     for osm_id, tags, coords, closed in col.ways:
         wid = f"w{osm_id}"
         hw, rw = tags.get("highway"), tags.get("railway")
-        is_area_way = closed and ("building" in tags or tags.get("man_made") in col.obstacle_kinds
+        is_area_way = closed and ("building" in tags or "building:part" in tags
+                                  or tags.get("man_made") in col.obstacle_kinds
                                   or (any(k in tags for k in AREA_KEYS) and hw is None
                                       and tags.get("area") != "no"))
         if is_area_way:
@@ -748,7 +762,7 @@ def _load_online(source: str, *, bbox: tuple[float, float, float, float] | None,
     """A city from the Overpass API through osmnx (needs the internet)."""
     import osmnx as ox
 
-    tags: dict[str, Any] = {"building": True, "highway": True, "railway": list(RAILWAY_KINDS),
+    tags: dict[str, Any] = {"building": True, "building:part": True, "highway": True, "railway": list(RAILWAY_KINDS),
                             "landuse": True, "leisure": True, "natural": True, "waterway": True,
                             "man_made": list(settings.obstacle_kinds), "amenity": True, "military": True}
     try:

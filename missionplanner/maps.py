@@ -34,7 +34,7 @@ from missionplanner.objectives.risk import risk_layer, risk_map
 from missionplanner.settings import DEFAULT, Settings
 
 #: bump when the map definitions change, so old cache files are not reused
-MAPS_VERSION = 1
+MAPS_VERSION = 2
 #: settings that change the maps (the cache key)
 MAP_SETTINGS = ("resolution", "top", "min_flight_height", "level_height", "default_building_height",
                 "default_obstacle_height", "tower_radio", "tower_min_samples", "sensitive_tags",

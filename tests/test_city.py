@@ -35,7 +35,7 @@ WATER = (320, 240, 400, 280)
 
 
 def write_city(path: Path, *, mast: bool = True, communication: bool = True, buildings: bool = True,
-               clipped: bool = True) -> Path:
+               clipped: bool = True, parts: bool = False) -> Path:
     """Write the synthetic city as OSM XML (with ``<bounds>``) and return its path."""
     nodes: list[str] = []
     ways: list[str] = []
@@ -62,6 +62,11 @@ def write_city(path: Path, *, mast: bool = True, communication: bool = True, bui
         for i, (box, tags) in enumerate(BUILDINGS.values()):
             rect(100 + i, box, tags)
         node(*WORSHIP_POINT, {"amenity": "place_of_worship", "religion": "christian"})
+    if parts:
+        # a tower on building A's podium, a part with levels only, and one with no height at all
+        rect(150, (50, 50, 62, 62), {"building:part": "yes", "height": "90"})
+        rect(151, (64, 64, 76, 76), {"building:part": "yes", "building:levels": "12"})
+        rect(152, (44, 70, 50, 76), {"building:part": "roof"})
     if mast:
         tags = {"man_made": "mast", "height": "40"}
         if communication:
@@ -143,6 +148,24 @@ def test_three_building_city(tmp_path):
     cents = local_centroids(city)
     assert cents["school"] == pytest.approx((330, 180), abs=0.01)
     assert "3 buildings" in city.summary()
+
+
+def test_building_parts_raise_the_height_map(tmp_path):
+    from missionplanner.maps import build_maps
+
+    city = load_city(write_city(tmp_path / "parts.osm", parts=True))
+    assert len(city.buildings) == 3  # parts are not buildings of their own
+    parts = city.obstacles[city.obstacles["kind"] == "building:part"].set_index("osm_id")
+    assert parts.loc["w150", "height"] == 90.0 and parts.loc["w150", "height_rule"] == "height"
+    assert parts.loc["w151", "height"] == 12 * DEFAULT.level_height
+    assert "w152" not in parts.index
+    assert city.report["repairs"]["building_parts_without_height"] == 1
+    maps = build_maps(city, bbox=BOUNDS)
+    x, y, _ = maps.frame.to_local(*FRAME.to_geodetic(56.0, 56.0)[:2])
+    assert maps.height.sample(np.array([[float(x), float(y)]]))[0] == pytest.approx(90.0)
+    for px, py in ((42.0, 42.0), (46.0, 74.0)):  # the outline elsewhere, and under the untagged part
+        x, y, _ = maps.frame.to_local(*FRAME.to_geodetic(px, py)[:2])
+        assert maps.height.sample(np.array([[float(x), float(y)]]))[0] == pytest.approx(24.0)
 
 
 def test_tower_fallback_to_any_mast_says_so(tmp_path):
