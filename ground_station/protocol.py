@@ -334,6 +334,10 @@ def plan_from_wire(items: dict[int, list[MissionItem]], *, firmware: str) -> Mis
 
 # --- the client -----------------------------------------------------------------------------------
 
+#: what a reply handler returns to keep waiting (``None`` can be an answer)
+_WAIT = object()
+
+
 @dataclass
 class _Stats:
     ignored: int = 0
@@ -689,45 +693,58 @@ class MissionClient:
                                   "its mission?)")
         raise TransferTimeout(f"set-current {seq}: no MISSION_CURRENT after {s.max_retries} retries")
 
-    def start_mission(self) -> None:
-        """Send MAV_CMD_MISSION_START and wait for its COMMAND_ACK."""
+    def _command_long(self, command: int, *params: float, types: set[str],
+                      handle: Callable[[Any], Any]) -> Any:
+        """Send COMMAND_LONG ``command`` (the confirmation counting resends) until ``handle`` returns
+        something other than `_WAIT` for a reply of ``types``; `_WAIT` when every retry went unanswered."""
         s = self.settings
         ts, tc = self._target()
+        args = (list(params) + [0.0] * 7)[:7]
         for confirmation in range(s.max_retries + 1):
-            self.link.send(self.link.mav.command_long_encode(
-                ts, tc, mavlink.MAV_CMD_MISSION_START, min(confirmation, 255), 0, 0, 0, 0, 0, 0, 0))
+            self.link.send(self.link.mav.command_long_encode(ts, tc, command, min(confirmation, 255), *args))
             end = time.monotonic() + s.item_timeout
             while (remaining := end - time.monotonic()) > 0:
-                msg = self._recv(remaining, {"COMMAND_ACK"})
-                if msg is None or int(msg.command) != mavlink.MAV_CMD_MISSION_START:
+                msg = self._recv(remaining, types)
+                if msg is None:
                     continue
-                if int(msg.result) in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
-                    return
-                name = mavlink.enums["MAV_RESULT"][int(msg.result)].name
-                raise CommandRejected(f"vehicle refused MAV_CMD_MISSION_START: {name} (is a mission stored?)")
-        raise TransferTimeout(f"MAV_CMD_MISSION_START: no COMMAND_ACK after {s.max_retries} retries")
+                out = handle(msg)
+                if out is not _WAIT:
+                    return out
+        return _WAIT
+
+    def start_mission(self) -> None:
+        """Send MAV_CMD_MISSION_START and wait for its COMMAND_ACK."""
+        cmd = mavlink.MAV_CMD_MISSION_START
+
+        def handle(msg: Any) -> Any:
+            if int(msg.command) != cmd:
+                return _WAIT
+            if int(msg.result) in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
+                return True
+            name = mavlink.enums["MAV_RESULT"][int(msg.result)].name
+            raise CommandRejected(f"vehicle refused MAV_CMD_MISSION_START: {name} (is a mission stored?)")
+
+        if self._command_long(cmd, types={"COMMAND_ACK"}, handle=handle) is _WAIT:
+            raise TransferTimeout(f"MAV_CMD_MISSION_START: no COMMAND_ACK after {self.settings.max_retries} "
+                                  "retries")
 
     def request_home(self) -> tuple[float, float, float] | None:
         """The vehicle's home (lat, lon in degrees, altitude AMSL in metres) by MAV_CMD_REQUEST_MESSAGE
         for HOME_POSITION; ``None`` when the vehicle refuses or stays silent (home is then unknown, which
         a download must not fail on)."""
-        s = self.settings
-        ts, tc = self._target()
-        msg_id = mavlink.MAVLINK_MSG_ID_HOME_POSITION
-        for confirmation in range(s.max_retries + 1):
-            self.link.send(self.link.mav.command_long_encode(
-                ts, tc, mavlink.MAV_CMD_REQUEST_MESSAGE, min(confirmation, 255), msg_id, 0, 0, 0, 0, 0, 0))
-            end = time.monotonic() + s.item_timeout
-            while (remaining := end - time.monotonic()) > 0:
-                msg = self._recv(remaining, {"HOME_POSITION", "COMMAND_ACK"})
-                if msg is None:
-                    continue
-                if msg.get_type() == "HOME_POSITION":
-                    return (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
-                if int(msg.command) == mavlink.MAV_CMD_REQUEST_MESSAGE and int(msg.result) not in (
-                        mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
-                    return None
-        return None
+        cmd = mavlink.MAV_CMD_REQUEST_MESSAGE
+
+        def handle(msg: Any) -> Any:
+            if msg.get_type() == "HOME_POSITION":
+                return (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+            if int(msg.command) == cmd and int(msg.result) not in (
+                    mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
+                return None
+            return _WAIT
+
+        out = self._command_long(cmd, mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+                                 types={"HOME_POSITION", "COMMAND_ACK"}, handle=handle)
+        return None if out is _WAIT else out
 
     # --- verify and whole plans ----------------------------------------------------------------
     def verify(self, expected: Sequence[MissionItem], *, mission_type: int | None = None,
