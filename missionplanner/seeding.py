@@ -589,14 +589,12 @@ def ancp_error(seed: Seed, fit: CurveFit, weights: NDArray[np.floating], *,
     """The error ANCP compares with τ: eq. 13 in metres² divided by the reference polyline's length
     in metres (``ancp_normalisation="length"``), or eq. 13 in Dijkstra cells² (``"none"``)."""
     reference = settings.ancp_reference
-    mode = settings.ancp_normalisation
-    if mode == "none":
+    if settings.ancp_normalisation == "none":
         return fit_error(seed, fit, weights, cell=settings.dijkstra_resolution, reference=reference)
-    if mode == "length":
-        ref = seed.reference(reference)
-        length = float(np.linalg.norm(np.diff(ref, axis=0), axis=1).sum())
-        return fit_error(seed, fit, weights, cell=(1.0, 1.0, 1.0), reference=reference) / max(length, 1e-9)
-    raise ValueError(f"unknown ancp_normalisation {mode!r}: 'length' or 'none'")
+    # "length" (`Settings` admits no other value)
+    ref = seed.reference(reference)
+    length = float(np.linalg.norm(np.diff(ref, axis=0), axis=1).sum())
+    return fit_error(seed, fit, weights, cell=(1.0, 1.0, 1.0), reference=reference) / max(length, 1e-9)
 
 
 def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_control: int,
