@@ -1112,11 +1112,10 @@ def discussion(a: dict[str, Any]) -> list[str]:
                     f"points the search space is small enough for that. ")
         if a.get("settings", {}).get("ancp_normalisation") == "length" and a.get("map") == "sf_downtown":
             txt += ("Under eq. 13 as printed (`--set ancp_normalisation=none`, n_p about 2.5 × larger) the hybrid "
-                    "won clearly on the 10 default scenarios, but because the standard runs then fail, not because the hybrid gets better (every "
-                    "solver, the hybrids included, scores higher with the per-metre reading on a shared "
-                    "normalisation): "
-                    "`benchmarks/compare_settings.py` puts both benchmarks on one normalisation "
-                    "(`SETTINGS_COMPARISON.md`). ")
+                    "won clearly on the 10 default scenarios, but because the standard runs then fail, not "
+                    "because the hybrid gets better (every solver, the hybrids included, scores higher with the "
+                    "per-metre reading on a shared normalisation): `benchmarks/compare_settings.py` puts both "
+                    "benchmarks on one normalisation (`SETTINGS_COMPARISON.md`). ")
         if sv is not None:
             worse = [o for o, v in zip(OBJECTIVES, sv, strict=True) if v > 1]
             txt += ("The Dijkstra seeds are not the extreme points the paper relies on for every objective: each "
@@ -1161,8 +1160,8 @@ def discussion(a: dict[str, Any]) -> list[str]:
         p9 = f9.get("test", {}).get("p", math.nan)
         weak = f9["final_on"][0] <= f9["final_off"][0] or math.isnan(p9) or p9 >= 0.05
         n_ok, n_all = sum(a["seeds_feasible"].values()), sum(a["n_seeds"].values())
+        mv = f9.get("merged_values", [])
         if weak and n_all and n_ok < 0.75 * n_all:
-            mv = f9.get("merged_values", [])
             per = a["fig9_scenarios"].values()
             off_better = sum(1 for v in per if v["final_off"] > v["final_on"] + 1e-9)
             L.append(
@@ -1176,7 +1175,6 @@ def discussion(a: dict[str, Any]) -> list[str]:
                 f"population from the start, so the evaluations go to the whole front instead of to repairing "
                 f"single seeds, and the run ends higher in {off_better} of {len(a['fig9_scenarios'])} scenarios.")
         elif merged[2] and weak:
-            mv = f9.get("merged_values", [])
             first = sum(v <= 100 for v in mv)
             L.append(
                 f"- **Fig. 9, niching**: with niching {_f(f9['final_on'][0], 2)} vs {_f(f9['final_off'][0], 2)} without "
@@ -1238,20 +1236,18 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
              "San Francisco box.")
     L.append(f"- Every run: {meta['evaluations']} evaluations, population 100, the settings table's operators; "
              "planner random seed = 1000 × `--seed` + scenario index, the same for all runs of a scenario.")
-    from missionplanner.settings import DEFAULT
-
-    used = DEFAULT.replace(**meta.get("overrides", {}))
+    used = a["settings"]
     L.append("- Planner settings: the defaults of `missionplanner.settings`"
              + (" with " + ", ".join(f"`{k}={v!r}`" for k, v in meta["overrides"].items())
                 if meta.get("overrides") else "")
-             + f"; ANCP error `ancp_normalisation={used.ancp_normalisation!r}` "
+             + f"; ANCP error `ancp_normalisation={used['ancp_normalisation']!r}` "
              + ("(eq. 13 in m² divided by the seed's length in m, as the authors' VIAS code; τ = "
-                f"{used.ancp_tau:g} m²/m)" if used.ancp_normalisation == "length" else
-                f"(eq. 13 as printed: a sum over the seed's nodes in Dijkstra cells², τ = {used.ancp_tau:g})")
+                f"{used['ancp_tau']:g} m²/m)" if used["ancp_normalisation"] == "length" else
+                f"(eq. 13 as printed: a sum over the seed's nodes in Dijkstra cells², τ = {used['ancp_tau']:g})")
              + ".")
     L.append("- Fronts: the planner's Pareto set, "
              + ("every feasible non-dominated path evaluated during the run (`pareto_archive`)"
-                if used.pareto_archive else "the feasible non-dominated members of the final population")
+                if used["pareto_archive"] else "the feasible non-dominated members of the final population")
              + ". A run with no feasible member has an empty "
              "front: HV 0 (normalised 0 unless every run is empty), GD/IGD undefined — left out of the means "
              "(the *infeasible* column counts them) and ranked worst in the Mann–Whitney tests.")
@@ -1637,7 +1633,8 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         meta["last_full_run"] = json.loads(fresh_file.read_text())
     a["map"] = key
     used = DEFAULT.replace(**args.overrides)
-    a["settings"] = {"pareto_archive": used.pareto_archive, "ancp_normalisation": used.ancp_normalisation}
+    a["settings"] = {"pareto_archive": used.pareto_archive, "ancp_normalisation": used.ancp_normalisation,
+                     "ancp_tau": used.ancp_tau}
     text, summary = report(a, scenarios=scenarios, meta=meta, files=files)
     write_atomic(out / "REPORT.md", text.encode())
     write_atomic(out / "SUMMARY.md", summary.encode())
