@@ -319,3 +319,18 @@ def test_compare_settings_pools_both_folders():
     assert set(out) == {"H-X"}  # Fig. 8 offsets are not comparable across settings
     r = out["H-X"]
     assert r["n"] == 6 and r["a_better"] == 6 and (r["a"] > r["b"]).all() and r["p"] < 0.05
+
+
+def test_compare_settings_rejects_folders_that_are_not_benchmarks(tmp_path):
+    spec = importlib.util.spec_from_file_location("compare_settings", REPO / "benchmarks" / "compare_settings.py")
+    cs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cs)
+    out = tmp_path / "cmp.md"
+    with pytest.raises(SystemExit, match="no results.json"):
+        cs.main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out)])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "results.json").write_text(json.dumps({"meta": {"map": "sf_downtown"}}))
+    with pytest.raises(SystemExit, match="no stored runs"):
+        cs.main([str(empty), str(empty), "--out", str(out)])
+    assert not out.exists()  # nothing half-written
