@@ -76,7 +76,7 @@ def test_tcp_loopback():
         server.close()
 
 
-@pytest.mark.parametrize("url", ["", "udpin:127.0.0.1:notaport", "udpout:nohost"])
+@pytest.mark.parametrize("url", ["", "udpin:127.0.0.1:notaport", "udpout:nohost", "/dev/no-such-serial-port"])
 def test_bad_connection_string_is_a_link_error(url):
     with pytest.raises(LinkError, match="connection"):
         open_link(url)

@@ -159,6 +159,61 @@ def test_udp_loopback_round_trip(firmware):
         vlink.close()
 
 
+@pytest.fixture
+def serial_cable():
+    """Two serial devices joined like a null-modem cable: each end is a pseudo-terminal that pyserial
+    opens as it would a telemetry radio; a thread copies bytes between the two masters."""
+    pty = pytest.importorskip("pty", reason="pseudo-terminals need a POSIX system")
+    import os
+    import select
+    import tty
+
+    ends = []
+    for _ in range(2):
+        master, slave = pty.openpty()
+        tty.setraw(slave)
+        ends.append((master, slave))
+    (m1, s1), (m2, s2) = ends
+    done = threading.Event()
+
+    def copy():
+        while not done.is_set():
+            ready, _, _ = select.select([m1, m2], [], [], 0.05)
+            for fd in ready:
+                try:
+                    data = os.read(fd, 4096)
+                except OSError:
+                    return
+                os.write(m2 if fd == m1 else m1, data)
+
+    t = threading.Thread(target=copy, daemon=True)
+    t.start()
+    yield os.ttyname(s1), os.ttyname(s2)
+    done.set()
+    t.join(timeout=1.0)
+    for fd in (m1, s1, m2, s2):
+        os.close(fd)
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_serial_round_trip(firmware, serial_cable):
+    vehicle_dev, gcs_dev = serial_cable
+    vlink = open_link(vehicle_dev, source_system=1, source_component=1, baud=57600)
+    glink = open_link(gcs_dev, baud=57600)
+    client, veh = connected(firmware, UDP, vehicle_link=vlink, gcs_link=glink)
+    try:
+        p = plan(20, firmware)
+        client.upload_plan(p, mission_types=(0, 1, 2), verify=True)
+        back = client.download_plan()
+        for t in (0, 1, 2):
+            assert compare_items(canonical(p.items(t)), back.items(t)) == []
+        assert back.home == pytest.approx(HOME)
+    finally:
+        veh.stop()
+        glink.close()
+        vlink.close()
+
+
 @pytest.mark.parametrize("firmware,request_type", [("ardupilot", "MISSION_REQUEST"), ("px4", "MISSION_REQUEST_INT")])
 def test_both_request_message_types_are_served(firmware, request_type):
     client, veh = connected(firmware)
