@@ -651,57 +651,13 @@ class MissionClient:
         return [it for it in got if it is not None]
 
     # --- clear, set current, start ---------------------------------------------------------------
-    def clear(self, *, mission_type: int = MISSION_TYPE.MISSION) -> None:
-        """Delete the vehicle's items of one mission_type (255 = all) with MISSION_CLEAR_ALL."""
+    def _exchange(self, request: Callable[[int], Any], *, types: set[str], handle: Callable[[Any], Any]) -> Any:
+        """Send ``request(attempt)`` (attempt 0, 1, …, ``max_retries``), each time waiting one item
+        timeout, until ``handle`` returns something other than `_WAIT` for a reply of ``types``;
+        `_WAIT` when every attempt went unanswered."""
         s = self.settings
-        ts, tc = self._target()
-        mtype = int(mission_type)
-        request = self.link.mav.mission_clear_all_encode(ts, tc, mtype)
-        for _ in range(s.max_retries + 1):
-            self.link.send(request)
-            end = time.monotonic() + s.item_timeout
-            while (remaining := end - time.monotonic()) > 0:
-                msg = self._recv(remaining, {"MISSION_ACK"})
-                if msg is None or int(msg.mission_type) != mtype:
-                    continue
-                if int(msg.type) == mavlink.MAV_MISSION_ACCEPTED:
-                    return
-                raise MissionRejected(int(msg.type), mission_type=mtype, operation="clear")
-        raise TransferTimeout(f"clear {MISSION_TYPE_NAMES.get(mtype, mtype)}: no MISSION_ACK after "
-                              f"{s.max_retries} retries")
-
-    def set_current(self, seq: int) -> None:
-        """Make mission item ``seq`` the current one (MISSION_SET_CURRENT → MISSION_CURRENT)."""
-        if seq < 0 or seq > 65535:
-            raise InputError(f"set-current: seq {seq} is outside 0…65535")
-        s = self.settings
-        ts, tc = self._target()
-        request = self.link.mav.mission_set_current_encode(ts, tc, int(seq))
-        seen: int | None = None
-        for _ in range(s.max_retries + 1):
-            self.link.send(request)
-            end = time.monotonic() + s.item_timeout
-            while (remaining := end - time.monotonic()) > 0:
-                msg = self._recv(remaining, {"MISSION_CURRENT"})
-                if msg is None:
-                    continue
-                if int(msg.seq) == seq:
-                    return
-                seen = int(msg.seq)
-        if seen is not None:
-            raise CommandRejected(f"set-current {seq}: the vehicle stayed at item {seen} (is {seq} beyond "
-                                  "its mission?)")
-        raise TransferTimeout(f"set-current {seq}: no MISSION_CURRENT after {s.max_retries} retries")
-
-    def _command_long(self, command: int, *params: float, types: set[str],
-                      handle: Callable[[Any], Any]) -> Any:
-        """Send COMMAND_LONG ``command`` (the confirmation counting resends) until ``handle`` returns
-        something other than `_WAIT` for a reply of ``types``; `_WAIT` when every retry went unanswered."""
-        s = self.settings
-        ts, tc = self._target()
-        args = (list(params) + [0.0] * 7)[:7]
-        for confirmation in range(s.max_retries + 1):
-            self.link.send(self.link.mav.command_long_encode(ts, tc, command, min(confirmation, 255), *args))
+        for attempt in range(s.max_retries + 1):
+            self.link.send(request(attempt))
             end = time.monotonic() + s.item_timeout
             while (remaining := end - time.monotonic()) > 0:
                 msg = self._recv(remaining, types)
@@ -711,6 +667,53 @@ class MissionClient:
                 if out is not _WAIT:
                     return out
         return _WAIT
+
+    def clear(self, *, mission_type: int = MISSION_TYPE.MISSION) -> None:
+        """Delete the vehicle's items of one mission_type (255 = all) with MISSION_CLEAR_ALL."""
+        ts, tc = self._target()
+        mtype = int(mission_type)
+        request = self.link.mav.mission_clear_all_encode(ts, tc, mtype)
+
+        def handle(msg: Any) -> Any:
+            if int(msg.mission_type) != mtype:
+                return _WAIT
+            if int(msg.type) == mavlink.MAV_MISSION_ACCEPTED:
+                return True
+            raise MissionRejected(int(msg.type), mission_type=mtype, operation="clear")
+
+        if self._exchange(lambda _: request, types={"MISSION_ACK"}, handle=handle) is _WAIT:
+            raise TransferTimeout(f"clear {MISSION_TYPE_NAMES.get(mtype, mtype)}: no MISSION_ACK after "
+                                  f"{self.settings.max_retries} retries")
+
+    def set_current(self, seq: int) -> None:
+        """Make mission item ``seq`` the current one (MISSION_SET_CURRENT → MISSION_CURRENT)."""
+        if seq < 0 or seq > 65535:
+            raise InputError(f"set-current: seq {seq} is outside 0…65535")
+        ts, tc = self._target()
+        request = self.link.mav.mission_set_current_encode(ts, tc, int(seq))
+        seen: list[int] = []
+
+        def handle(msg: Any) -> Any:
+            if int(msg.seq) == seq:
+                return True
+            seen.append(int(msg.seq))  # a vehicle that stays elsewhere keeps reporting it
+            return _WAIT
+
+        if self._exchange(lambda _: request, types={"MISSION_CURRENT"}, handle=handle) is not _WAIT:
+            return
+        if seen:
+            raise CommandRejected(f"set-current {seq}: the vehicle stayed at item {seen[-1]} (is {seq} beyond "
+                                  "its mission?)")
+        raise TransferTimeout(f"set-current {seq}: no MISSION_CURRENT after {self.settings.max_retries} retries")
+
+    def _command_long(self, command: int, *params: float, types: set[str],
+                      handle: Callable[[Any], Any]) -> Any:
+        """`_exchange` of COMMAND_LONG ``command``, its confirmation field counting the resends."""
+        ts, tc = self._target()
+        args = (list(params) + [0.0] * 7)[:7]
+        return self._exchange(
+            lambda attempt: self.link.mav.command_long_encode(ts, tc, command, min(attempt, 255), *args),
+            types=types, handle=handle)
 
     def start_mission(self) -> None:
         """Send MAV_CMD_MISSION_START and wait for its COMMAND_ACK."""

@@ -357,6 +357,22 @@ def test_invalid_sequence_is_final_only_when_the_vehicle_stops_requesting():
         veh.stop()
 
 
+def test_clear_nack_surfaces_and_acks_of_other_types_are_ignored():
+    def react(msg, link: Link):
+        if msg.get_type() == "MISSION_CLEAR_ALL":
+            link.send(link.mav.mission_ack_encode(255, 190, mavlink.MAV_MISSION_ACCEPTED, 2))  # rally, not ours
+            link.send(link.mav.mission_ack_encode(255, 190, mavlink.MAV_MISSION_DENIED, msg.mission_type))
+    v = Scripted(react)
+    try:
+        client = MissionClient(v.gcs, settings=FAST)
+        client.wait_heartbeat()
+        with pytest.raises(MissionRejected, match="clear") as info:
+            client.clear(mission_type=1)
+        assert info.value.result == mavlink.MAV_MISSION_DENIED
+    finally:
+        v.close()
+
+
 def test_silent_vehicle_times_out_inside_the_deadline():
     v = Scripted(lambda msg, link: None)
     try:
