@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -39,6 +40,7 @@ EXIT_CODES = {
 TYPES = {"mission": 0, "fence": 1, "rally": 2}
 DEFAULT_CONNECT = "udpout:127.0.0.1:14550"
 DEFAULT_LISTEN = "udpin:127.0.0.1:14550"
+SIGNING_ENV = "MAVLINK_SIGNING_KEY"
 
 
 def _epilog() -> str:
@@ -65,11 +67,26 @@ def _add_timing_options(p: argparse.ArgumentParser) -> None:
                    help=f"overall bound of one transfer (default {DEFAULT.transfer_deadline})")
 
 
+def add_signing_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--signing-key", metavar="KEY", default=os.environ.get(SIGNING_ENV),
+                   help="MAVLink 2 signing: 64 hex digits, or a passphrase (SHA-256, as MAVProxy's 'signing "
+                        "setup'); we sign every frame and drop frames not signed with it (RADIO_STATUS "
+                        f"excepted). Default ${SIGNING_ENV} (keeps the key out of the process list); unset: "
+                        "unsigned")
+
+
+def signing_from_args(args: argparse.Namespace) -> bytes | None:
+    from ground_station.link import signing_key
+
+    return signing_key(args.signing_key) if getattr(args, "signing_key", None) else None
+
+
 def _add_client_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", "-c", default=DEFAULT_CONNECT, metavar="URL",
                    help="pymavlink connection string: udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT, "
                         f"or a serial device (default {DEFAULT_CONNECT})")
     p.add_argument("--baud", type=int, default=57600, help="serial baud rate (default 57600)")
+    add_signing_option(p)
     p.add_argument("--target-system", type=int, metavar="ID", help="talk only to this system id")
     p.add_argument("--source-system", type=int, default=255, metavar="ID", help="our system id (default 255)")
     _add_timing_options(p)
@@ -122,13 +139,16 @@ class _Bar:
 @contextmanager
 def _client(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from ground_station.link import open_link
-    from ground_station.protocol import MissionClient
+    from ground_station.protocol import HeartbeatTimeout, MissionClient, TransferTimeout, explain_signing
 
-    link = open_link(args.connect, source_system=args.source_system, baud=args.baud)
+    link = open_link(args.connect, source_system=args.source_system, baud=args.baud, signing=signing_from_args(args))
     try:
         client = MissionClient(link, settings=_settings(args), target_system=args.target_system)
         client.wait_heartbeat()
         yield client
+    except (HeartbeatTimeout, TransferTimeout) as exc:
+        explain_signing(exc, link)
+        raise
     finally:
         link.close()
 
@@ -250,7 +270,8 @@ def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
                             args.descent_speed or base.descent_speed)
     if args.log is not None and Path(args.log).suffix.lower() != ".mcap":
         raise InputError(f"--log {args.log}: the flight log is an .mcap file")
-    link = open_link(args.listen, source_system=args.system_id, source_component=1, baud=args.baud)
+    link = open_link(args.listen, source_system=args.system_id, source_component=1, baud=args.baud,
+                     signing=signing_from_args(args))
     vlink = link
     if args.drop or args.dup or args.reorder or args.delay:
         vlink = FaultyLink(link, drop=args.drop, duplicate=args.dup, reorder=args.reorder, delay=args.delay,
@@ -354,6 +375,7 @@ def _parser_vehicle(sub: Any) -> None:
     p.add_argument("--listen", "-l", default=DEFAULT_LISTEN, metavar="URL",
                    help=f"pymavlink connection string to serve (default {DEFAULT_LISTEN})")
     p.add_argument("--baud", type=int, default=57600, help="serial baud rate")
+    add_signing_option(p)
     p.add_argument("--firmware", choices=("ardupilot", "px4"), default="ardupilot")
     p.add_argument("--system-id", type=int, default=1, help="MAVLink system id (default 1)")
     p.add_argument("--home", metavar="LAT,LON,ALT", help="home position (AMSL); default the firmware's SITL home")

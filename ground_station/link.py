@@ -1,4 +1,5 @@
-"""MAVLink links: one small interface over pymavlink connections, an in-memory pair and a lossy wrapper.
+"""MAVLink links: one small interface over pymavlink connections, an in-memory pair and a lossy wrapper,
+with MAVLink 2 signing on any of them (`Link.sign`).
 
 Every link encodes and decodes with pymavlink's MAVLink 2 class, so both ends of the in-memory pair
 parse real frames, exactly as they would off a socket. A link only moves frames; the mission protocol
@@ -13,12 +14,13 @@ lives in `ground_station.protocol`.
 from __future__ import annotations
 
 import collections
+import hashlib
 import os
 import queue
 import random
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")  # mission_type only exists in MAVLink 2
@@ -37,6 +39,7 @@ __all__ = [
     "memory_pair",
     "mavlink",
     "open_link",
+    "signing_key",
 ]
 
 #: Called with ("tx" | "rx", raw frame bytes, time.time()) for every frame a link moves.
@@ -44,6 +47,31 @@ Tap = Callable[[str, bytes, float], None]
 
 # The largest MAVLink 2 frame is 280 bytes; a UDP datagram may carry several.
 _READ_SIZE = 65535
+
+# MAVLink 2 signing timestamps count 10 µs units from 2015-01-01 00:00 UTC.
+_SIGNING_EPOCH = 1420070400
+
+
+def signing_key(secret: str) -> bytes:
+    """The 32-byte MAVLink 2 signing key for ``secret``.
+
+    64 hex digits are the key itself; anything else is a passphrase, hashed with SHA-256 (as MAVProxy's
+    ``signing setup PASSPHRASE`` does), so both ends can be given the same words.
+
+    >>> signing_key("00" * 32) == bytes(32)
+    True
+    >>> len(signing_key("correct horse battery staple"))
+    32
+    """
+    if not secret:
+        raise LinkError("empty MAVLink signing key")
+    text = secret.strip()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text)
+        except ValueError:
+            pass
+    return hashlib.sha256(secret.encode()).digest()
 
 
 class LinkError(MissionPlannerError):
@@ -91,6 +119,55 @@ class Link:
             now = time.time()
             for tap in self._taps:
                 tap(direction, bytes(data), now)
+
+    # --- signing ----------------------------------------------------------------------------
+    def sign(self, key: bytes, *, link_id: int = 0, accept_unsigned: Collection[str] = ("RADIO_STATUS",)) -> None:
+        """Sign every frame this end sends with ``key`` (MAVLink 2 signing) and drop received frames
+        that are not signed with it, or that replay an old timestamp (duplicates, reordered frames).
+
+        Parameters
+        ----------
+        key
+            32 bytes, the same at both ends (see `signing_key`).
+        link_id
+            This link's id in the signature (one per physical link of a system).
+        accept_unsigned
+            Message names taken even unsigned: by default RADIO_STATUS, which telemetry radios inject
+            themselves (ArduPilot accepts it unsigned too).
+        """
+        if len(key) != 32:
+            raise LinkError(f"a MAVLink signing key has 32 bytes, not {len(key)}")
+        if not 0 <= int(link_id) <= 255:
+            raise LinkError(f"signing link id {link_id} is outside 0…255")
+        allowed = {getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in accept_unsigned}
+        s = self.mav.signing
+        s.secret_key = bytes(key)
+        s.link_id = int(link_id)
+        s.sign_outgoing = True
+        # our clock bounds the timestamps we accept from a new stream (at most a minute old)
+        s.timestamp = max(int(s.timestamp), int((time.time() - _SIGNING_EPOCH) * 100_000))
+        s.allow_unsigned_callback = lambda _mav, msg_id: msg_id in allowed
+
+    @property
+    def signed(self) -> bool:
+        """Whether this end signs its frames and checks the other end's."""
+        return self.mav.signing.secret_key is not None
+
+    def signing_problem(self) -> str | None:
+        """What the frames received so far say about a signing mismatch, or None if nothing does."""
+        s = self.mav.signing
+        if not self.signed:
+            if s.sig_count:
+                return ("the other end signs its frames (MAVLink 2 signing) and may ignore our unsigned ones: "
+                        "give the signing key")
+            return None
+        if s.goodsig_count:
+            return None
+        if s.badsig_count:
+            return f"{s.badsig_count} frame(s) had a signature that does not match our key: is it the same key?"
+        if s.reject_count:
+            return f"{s.reject_count} unsigned frame(s) dropped: the other end does not sign (no key set there?)"
+        return None
 
     # --- sending ----------------------------------------------------------------------------
     def pack(self, msg: Any) -> bytes:
@@ -247,7 +324,8 @@ class PymavlinkLink(Link):
 
 
 def open_link(
-    url: str, *, source_system: int = 255, source_component: int = 190, baud: int = 57600
+    url: str, *, source_system: int = 255, source_component: int = 190, baud: int = 57600,
+    signing: bytes | None = None,
 ) -> PymavlinkLink:
     """Open any pymavlink connection string as a `Link`.
 
@@ -258,10 +336,20 @@ def open_link(
         ``tcpin:HOST:PORT`` or a serial device such as ``/dev/ttyUSB0`` (with ``baud``).
     source_system, source_component
         This end's MAVLink identity; the defaults are a ground station (255, MAV_COMP_ID_MISSIONPLANNER).
+    signing
+        A 32-byte MAVLink 2 signing key (`signing_key`): sign what we send, drop what is not signed
+        with it (`Link.sign`). None: unsigned.
     """
     if not url or not isinstance(url, str):
         raise LinkError(f"empty MAVLink connection string {url!r}")
-    return PymavlinkLink(url, source_system=source_system, source_component=source_component, baud=baud)
+    link = PymavlinkLink(url, source_system=source_system, source_component=source_component, baud=baud)
+    if signing is not None:
+        try:
+            link.sign(signing)
+        except LinkError:
+            link.close()
+            raise
+    return link
 
 
 class FaultyLink(Link):

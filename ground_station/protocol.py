@@ -181,6 +181,14 @@ class CommandRejected(ProtocolError):
     exit_code = 15
 
 
+def explain_signing(exc: ProtocolError, link: Link) -> None:
+    """Add what ``link`` saw of a MAVLink 2 signing mismatch (wrong key, one end unsigned) to ``exc``,
+    the likeliest cause of a vehicle that is heard but never answers, or is never heard."""
+    problem = link.signing_problem()
+    if problem and exc.args and problem not in str(exc.args[0]):
+        exc.args = (f"{exc.args[0]}; {problem}", *exc.args[1:])
+
+
 # --- vehicle identity --------------------------------------------------------------------------
 
 @dataclass(frozen=True)

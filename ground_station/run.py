@@ -94,13 +94,13 @@ class JobResult:
 
 
 def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settings: Settings,
-                    time_scale: float, flight_log: Path, say: Callable[[str], None]
-                    ) -> tuple[dict[str, Any], Path | None]:
+                    time_scale: float, flight_log: Path, say: Callable[[str], None], baud: int = 57600,
+                    signing: bytes | None = None) -> tuple[dict[str, Any], Path | None]:
     """Upload with verify (and fly, on the simulated vehicle). Returns the transfer reports and the
-    flight log path (None for a real vehicle)."""
+    flight log path (None for a real vehicle). With ``signing`` the simulated vehicle signs too."""
     from ground_station.flight import FlightProfile
     from ground_station.link import open_link
-    from ground_station.protocol import MissionClient
+    from ground_station.protocol import HeartbeatTimeout, MissionClient, TransferTimeout, explain_signing
     from ground_station.vehicle import SimVehicle
 
     vehicle = None
@@ -109,7 +109,7 @@ def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settin
     written: list[Path | None] = []
     if connect is None:
         # port 0: the OS picks a free port at bind time (no race with other processes)
-        vehicle_link = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1)
+        vehicle_link = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1, signing=signing)
         address = vehicle_link.local_address
         if address is None:  # pragma: no cover - a UDP socket always has one
             raise MissionPlannerError("the simulated vehicle's UDP socket has no local address")
@@ -127,7 +127,7 @@ def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settin
         vehicle.start()
         connect = f"udpout:127.0.0.1:{port}"
         say(f"simulated {plan.firmware} vehicle on udp 127.0.0.1:{port}")
-    link = open_link(connect)
+    link = open_link(connect, baud=baud, signing=signing)
     link.add_tap(lambda direction, raw, t: log.log_mavlink(raw, direction, t))
     try:
         client = MissionClient(link, settings=settings)
@@ -147,6 +147,9 @@ def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settin
             if time.monotonic() > limit:
                 raise MissionPlannerError(f"the simulated flight did not end within {limit:.0f} s")
         return out, written[0] if written else None
+    except (HeartbeatTimeout, TransferTimeout) as exc:
+        explain_signing(exc, link)
+        raise
     finally:
         link.close()
         if vehicle is not None:
@@ -160,7 +163,8 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
             towers: Path | None = None, select: str = "knee", algorithm: str | None = None,
             evaluations: int | None = None, population: int | None = None, seed: int | None = None,
             top: float | None = None, resolution: Sequence[float] | None = None, standard: bool = False, vehicle: str = "copter", firmware: str = "ardupilot", profile: str = "paper",
-            connect: str | None = None, dry_run: bool = False, time_scale: float = DEFAULT_TIME_SCALE,
+            connect: str | None = None, baud: int = 57600, signing: bytes | None = None,
+            dry_run: bool = False, time_scale: float = DEFAULT_TIME_SCALE,
             run_log: str | Path | None = None, flight_log: str | Path | None = None,
             picture: str | Path | None = None, runs_dir: str | Path = RUNS_DIR,
             flights_dir: str | Path = FLIGHTS_DIR, cache_dir: str | Path = Path("maps/cache"),
@@ -183,6 +187,10 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
     connect
         A pymavlink connection string of a real vehicle (upload and verify only); None = the simulated
         vehicle on UDP loopback, which flies the mission.
+    baud
+        Serial baud rate when ``connect`` is a serial device.
+    signing
+        MAVLink 2 signing key (32 bytes, `ground_station.link.signing_key`) for the link; None = unsigned.
     dry_run
         Stop after the run log is written (no upload).
     time_scale
@@ -286,7 +294,8 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
         if not dry_run:
             t3 = time.perf_counter()
             upload, flown = _upload_and_fly(plan, log=log, connect=connect, settings=settings,
-                                            time_scale=time_scale, flight_log=flight_path, say=say)
+                                            time_scale=time_scale, flight_log=flight_path, say=say, baud=baud,
+                                            signing=signing)
             timings["upload_fly"] = time.perf_counter() - t3
             job.upload, job.verified = upload, True
             if flown is not None:
@@ -308,6 +317,8 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
 
 def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the ``run`` options to a (sub)parser."""
+    from ground_station.cli import add_signing_option
+
     p.add_argument("--city", default="helsinki", metavar="helsinki|FILE|place:NAME",
                    help="city: 'helsinki' (embedded sample, default), an .osm/.pbf file, or place:NAME (online)")
     p.add_argument("--start", metavar="LAT,LON[,ALT]", help="take-off point, ALT m above ground (default: the "
@@ -332,6 +343,8 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--connect", metavar="URL",
                    help="a real vehicle (udpin:/udpout:/tcp:/serial): upload and verify only, never started; "
                         "default: a simulated vehicle on UDP loopback that also flies the mission")
+    p.add_argument("--baud", type=int, default=57600, help="serial baud rate of --connect (default 57600)")
+    add_signing_option(p)
     p.add_argument("--dry-run", action="store_true", help="stop before the upload (plan, mission, run log, picture)")
     p.add_argument("--time-scale", type=float, default=DEFAULT_TIME_SCALE, metavar="X",
                    help="simulated flight speed-up (default %(default)g)")
@@ -355,6 +368,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``ground-station run`` with parsed arguments: prints the summary (unless ``--json``) and
     returns the JSON-ready result; errors propagate as `MissionPlannerError`."""
+    from ground_station.cli import signing_from_args
     from missionplanner.cli import parse_bbox, parse_resolution
 
     bbox = parse_bbox(args.bbox) if args.bbox else None
@@ -365,7 +379,7 @@ def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
                   select=args.select, algorithm=args.algorithm, evaluations=args.evaluations,
                   population=args.population, seed=args.seed, top=args.top, resolution=resolution,
                   standard=args.standard, vehicle=args.vehicle, firmware=args.firmware, profile=args.profile,
-                  connect=args.connect, dry_run=args.dry_run, time_scale=args.time_scale, run_log=args.run_log,
+                  connect=args.connect, baud=args.baud, signing=signing_from_args(args), dry_run=args.dry_run, time_scale=args.time_scale, run_log=args.run_log,
                   flight_log=args.flight_log, picture=args.plot, cache_dir=args.cache_dir, progress=not quiet,
                   say=say)
     if not args.json:

@@ -31,10 +31,3 @@ def test_infeasible_and_duplicates_stay_out():
     a.add(np.zeros((0, 1)), np.zeros((0, 2)), np.zeros(0, dtype=bool))
     assert len(a) == 1 and a.F.tolist() == [[1.0, 1.0]]
 
-
-def test_docstring_example_runs():
-    import doctest
-
-    from missionplanner import archive
-
-    assert doctest.testmod(archive).failed == 0

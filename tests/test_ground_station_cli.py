@@ -172,3 +172,34 @@ def test_vehicle_subcommand_flies_and_logs(tmp_path, capsys):
     with open(log, "rb") as fh:
         topics = {c.topic for c in make_reader(fh).get_summary().channels.values()}
     assert "/vehicle/location" in topics
+
+
+def test_signed_vehicle_takes_only_the_right_key(tmp_path, capsys, monkeypatch):
+    from ground_station.link import signing_key
+
+    link = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1,
+                     signing=signing_key("ground and air"))
+    veh = SimVehicle(link, firmware="ardupilot", settings=FAST, home=HOME, log=False).start()
+    url = f"udpout:127.0.0.1:{link.local_address[1]}"
+    plan_file = write_plan_file(the_plan(), tmp_path / "m.plan")
+    try:
+        code, out = run_json(capsys, ["upload", str(plan_file), "--connect", url, "--verify",
+                                      "--signing-key", "ground and air", *TIMING])
+        assert code == 0 and out["verified"] and len(veh.stored(0)) == 13
+
+        monkeypatch.setenv("MAVLINK_SIGNING_KEY", "ground and air")  # the key need not be on the command line
+        code, out = run_json(capsys, ["download", "--connect", url, "-o", str(tmp_path / "b.plan"), *TIMING])
+        assert code == 0 and out["mission"] == 12
+
+        code, out = run_json(capsys, ["upload", str(plan_file), "--connect", url, "--signing-key", "guess",
+                                      "--heartbeat-timeout", "2.5", "--no-progress"])
+        assert code == 11 and "does not match our key" in out["message"]
+
+        monkeypatch.delenv("MAVLINK_SIGNING_KEY")
+        code, out = run_json(capsys, ["clear", "--connect", url, "--item-timeout", "0.05", "--retries", "1",
+                                      "--no-progress"])
+        assert code == 12 and "signs its frames" in out["message"]
+        assert len(veh.stored(0)) == 13  # nothing unsigned got through
+    finally:
+        veh.stop()
+        link.close()

@@ -148,3 +148,66 @@ def test_bad_fault_options(kwargs):
     _, veh = memory_pair()
     with pytest.raises(ValueError, match="FaultyLink"):
         FaultyLink(veh, **kwargs)
+
+
+# --- MAVLink 2 signing ------------------------------------------------------------------------------
+
+KEY = bytes(range(32))
+
+
+def test_signing_key_from_hex_or_passphrase():
+    from ground_station.link import signing_key
+
+    assert signing_key(KEY.hex()) == KEY
+    assert signing_key(KEY.hex().upper()) == KEY
+    import hashlib
+
+    assert signing_key("correct horse") == hashlib.sha256(b"correct horse").digest()
+    assert signing_key("z" * 64) == hashlib.sha256(b"z" * 64).digest()  # not hex: a passphrase
+    with pytest.raises(LinkError, match="empty"):
+        signing_key("")
+
+
+def test_signed_frames_carry_a_signature_and_unsigned_or_foreign_ones_are_dropped():
+    gcs, veh = memory_pair()
+    wire = []
+    gcs.add_tap(lambda d, data, t: wire.append(data) if d == "tx" else None)
+    gcs.sign(KEY)
+    veh.sign(KEY)
+    gcs.send(_heartbeat(gcs))
+    m = veh.recv(timeout=0.5)
+    assert m is not None and m.get_type() == "HEARTBEAT" and m._signed
+    frame = wire[-1]
+    assert frame[2] & 0x01 and len(frame) == 10 + frame[1] + 2 + 13  # IFLAG_SIGNED, 13-byte signature
+    assert veh.signing_problem() is None
+
+    gcs.send_bytes(frame)  # a replay (or a radio's duplicate) repeats the timestamp: dropped
+    gcs.send(_heartbeat(gcs))
+    assert len(_drain(veh)) == 1
+
+    intruder, target = memory_pair()
+    target.sign(KEY)
+    intruder.send(_heartbeat(intruder))  # unsigned
+    intruder.send(intruder.mav.radio_status_encode(200, 180, 50, 40, 30, 0, 0))  # radios inject these
+    assert [m.get_type() for m in _drain(target)] == ["RADIO_STATUS"]
+    assert "do" in target.signing_problem() and "not sign" in target.signing_problem()
+
+    intruder.sign(bytes(32))  # another key
+    intruder.send(_heartbeat(intruder))
+    assert _drain(target) == []
+    assert "does not match" in target.signing_problem()
+
+
+def test_unsigned_end_notices_a_signing_peer():
+    gcs, veh = memory_pair()
+    veh.sign(KEY)
+    veh.send(_heartbeat(veh))
+    assert gcs.recv(timeout=0.5) is not None  # an unsigned end takes signed frames
+    assert "signs its frames" in gcs.signing_problem()
+
+
+@pytest.mark.parametrize("key,match", [(b"short", "32 bytes"), (KEY, "link id")])
+def test_bad_signing_setup_is_a_link_error(key, match):
+    gcs, _ = memory_pair()
+    with pytest.raises(LinkError, match=match):
+        gcs.sign(key, link_id=300 if key == KEY else 0)

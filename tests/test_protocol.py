@@ -159,6 +159,58 @@ def test_udp_loopback_round_trip(firmware):
         vlink.close()
 
 
+KEY = bytes(range(1, 33))
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_signed_round_trip_over_a_lossy_link(firmware):
+    gcs_link, vehicle_link = memory_pair()
+    gcs_link.sign(KEY)
+    vehicle_link.sign(KEY)
+    wire = []
+    gcs_link.add_tap(lambda d, data, t: wire.append(data))
+    lossy = FaultyLink(gcs_link, drop=0.1, duplicate=0.1, reorder=0.1, seed=5, direction="tx")
+    client, veh = connected(firmware, FAST.replace(max_retries=10), vehicle_link=vehicle_link, gcs_link=lossy)
+    try:
+        p = plan(30, firmware)
+        client.upload_plan(p, mission_types=(0, 1, 2), verify=True)
+        back = client.download_plan()
+        for t in (0, 1, 2):
+            assert compare_items(canonical(p.items(t)), back.items(t)) == []
+        assert all(f[2] & 0x01 for f in wire)  # every frame both ways is signed
+        assert vehicle_link.mav.signing.badsig_count > 0  # the duplicates were replays, dropped
+    finally:
+        veh.stop()
+
+
+def test_signing_mismatch_is_explained():
+    from ground_station.protocol import explain_signing
+
+    # the vehicle signs, we do not: heard, but our requests are ignored
+    gcs_link, vehicle_link = memory_pair()
+    vehicle_link.sign(KEY)
+    client, veh = connected("px4", vehicle_link=vehicle_link, gcs_link=gcs_link)
+    try:
+        with pytest.raises(TransferTimeout) as info:
+            client.upload(mission(4))
+        explain_signing(info.value, gcs_link)
+        assert "signs its frames" in str(info.value)
+    finally:
+        veh.stop()
+    # both sign, with different keys: not even heard
+    gcs_link, vehicle_link = memory_pair()
+    vehicle_link.sign(KEY)
+    gcs_link.sign(bytes(32))
+    veh = SimVehicle(vehicle_link, firmware="px4", settings=FAST, home=HOME, log=False).start()
+    try:
+        with pytest.raises(HeartbeatTimeout) as info:
+            MissionClient(gcs_link, settings=FAST).wait_heartbeat(timeout=0.5)
+        explain_signing(info.value, gcs_link)
+        assert "does not match our key" in str(info.value)
+    finally:
+        veh.stop()
+
+
 @pytest.fixture
 def serial_cable():
     """Two serial devices joined like a null-modem cable: each end is a pseudo-terminal that pyserial
