@@ -833,6 +833,7 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
             "first_gen_on": first_feasible(on["history"], generation=True),
             "first_gen_off": first_feasible(off["history"], generation=True),
             "merged_at": on["niching_info"].get("merged_at"), "still_niched": on["niching_info"].get("still_niched"),
+            "forced": bool(on["niching_info"].get("forced")),
             "saved": evaluations_saved(curves["on"], curves["off"], grid)}
     fig9 = {
         "final_on": mean_sd(v["final_on"] for v in fig9_scen.values()),
@@ -846,6 +847,7 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
                                                np.mean(fig9_curves["off"], axis=0), grid)
                              if fig9_curves["on"] else math.nan),
         "still_niched": sum(bool(v["still_niched"]) for v in fig9_scen.values()),
+        "forced": sum(bool(v.get("forced")) for v in fig9_scen.values()),
         "identical": identical,
         "merged": mean_sd(float(v["merged_at"]) for v in fig9_scen.values() if v["merged_at"] is not None),
         "merged_values": [int(v["merged_at"]) for v in fig9_scen.values() if v["merged_at"] is not None],
@@ -1346,10 +1348,13 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
     L.append(f"| evaluations niching saves to reach the other run's final HV (mean curves; negative: "
              f"the run without niching is ahead) | {_f(f9['saved_mean_curve'], 0)} | — |")
     L.append(f"| the same per scenario, mean ± σ | {_f(f9['saved'][0], 0)} ± {_f(f9['saved'][1], 0)} | — |")
-    L.append(f"| niches merged (all feasible) after, mean evaluations | {_f(f9['merged'][0], 0)} "
+    L.append(f"| niches merged after, mean evaluations | {_f(f9['merged'][0], 0)} "
              f"({f9['merged'][2]} runs) | — |")
-    L.append(f"| runs whose niches never all became feasible | {f9['still_niched']} / "
-             f"{len(a['fig9_scenarios'])} | — |")
+    forced = f9.get("forced", 0)
+    L.append(f"| runs whose niches never all became feasible | {f9['still_niched'] + forced} / "
+             f"{len(a['fig9_scenarios'])}"
+             + (f" ({forced} merged anyway after {a['settings'].get('niche_stall_generations')} stalled "
+                "generations)" if forced else "") + " | — |")
     L.append(f"| seeds feasible on the EA maps before any evolution (all scenarios) | "
              f"{sum(a['seeds_feasible'].values())} / {sum(a['n_seeds'].values())} | — |")
     if "test" in f9:
@@ -1634,7 +1639,8 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     a["map"] = key
     used = DEFAULT.replace(**args.overrides)
     a["settings"] = {"pareto_archive": used.pareto_archive, "ancp_normalisation": used.ancp_normalisation,
-                     "ancp_tau": used.ancp_tau}
+                     "ancp_tau": used.ancp_tau, "hybrid_straight_line": used.hybrid_straight_line,
+                     "niche_stall_generations": used.niche_stall_generations}
     text, summary = report(a, scenarios=scenarios, meta=meta, files=files)
     write_atomic(out / "REPORT.md", text.encode())
     write_atomic(out / "SUMMARY.md", summary.encode())

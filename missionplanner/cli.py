@@ -302,6 +302,9 @@ def summarize_plan(result: object, chosen: int, *, rule: str, name: str | None =
              f"evolution {t.get('evolution', 0):.2f} s)"]
     if nich.get("still_niched"):
         lines.append("  WARNING: the run ended still niched: some seed's niche never became feasible")
+    if nich.get("forced"):
+        lines.append(f"  note: one niche stayed infeasible; the niches were merged anyway after "
+                     f"{nich.get('merged_at')} evaluations (niche_stall_generations)")
     lines.append(f"  {'#':>3} {'risk':>10} {'radio':>10} {'energy J':>10} {'Wh':>6} {'min':>5} {'noise':>10} feasible")
     rows = table_rows(F, feas, chosen)
     for i in rows:

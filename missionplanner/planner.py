@@ -6,7 +6,10 @@
 2. ANCP picks the common number of control points n_p;
 3. niching (IV-C): one niche per seed, each filled with its seed and perturbed copies
    (population / seeds each), evolved separately — every generation of all niches is evaluated in
-   one vectorised call — until every niche holds a feasible path, then merged into one population;
+   one vectorised call — until every niche holds a feasible path, then merged into one population
+   (``hybrid_straight_line`` adds the straight line as one more initial path with its own niche, and
+   ``niche_stall_generations`` merges anyway once a single niche has stayed infeasible that long,
+   both as the authors' VIAS code; off by default, as in the paper);
 4. NSGA-III, RVEA or SMS-EMOA (pymoo, ask-and-tell so that the niching, the evaluation budget and the
    per-generation history stay under our control) until the budget is spent;
 5. the Pareto set: every non-dominated feasible path evaluated during the run (`ParetoArchive`;
@@ -91,7 +94,8 @@ class PlanResult:
         evolution), ``total``.
     niching
         ``enabled``, ``generations`` (niche generations), ``merged_at`` (evaluations when merged, or
-        None), ``still_niched`` (the budget ran out first).
+        None), ``still_niched`` (the budget ran out first), ``forced`` (merged by
+        ``niche_stall_generations`` with one niche still infeasible), ``niches``.
     history
         One entry per generation: ``generation``, ``evaluations``, ``niched``, ``F`` (raw objectives of
         the population), ``feasible``.
@@ -415,7 +419,7 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
     budget = _Budget(problem, budget_total, progress, archive)
     history: list[dict[str, Any]] = []
     niche_info: dict[str, Any] = {"enabled": False, "generations": 0, "merged_at": None,
-                                  "still_niched": False, "niches": 0}
+                                  "still_niched": False, "niches": 0, "forced": False}
     n_gen_est = max(1, math.ceil(budget_total / pop_size))
 
     def record(pops: Sequence[Any], niched: bool) -> None:
@@ -432,18 +436,20 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
                   verbose=False)
         return alg
 
-    use_niches = (not standard) and settings.niching and pop_size // len(seeds) >= 2
+    line = straight_line(template, evaluator.free)
+    # the hybrid's initial paths: one per seed, plus (as the authors' code does) the straight line
+    initial_X = np.vstack([seed_X, line]) if settings.hybrid_straight_line else seed_X
+    use_niches = (not standard) and settings.niching and pop_size // len(initial_X) >= 2
     if standard:
-        line = straight_line(template, evaluator.free)
         X0 = np.vstack([line, perturbed_copies(line, pop_size - 1, xl=xl, xu=xu, sigma=sigma, rng=rng,
                                                min_z=zmin)])
         main = setup(make_algorithm(name, pop_size=pop_size, n_var=evaluator.n_var, settings=settings,
                                     sampling=X0), 0)
         niches: list[Any] = []
     else:
-        sizes = [len(a) for a in np.array_split(np.arange(pop_size), len(seeds))]
+        sizes = [len(a) for a in np.array_split(np.arange(pop_size), len(initial_X))]
         blocks = []
-        for x, k in zip(seed_X, sizes, strict=True):
+        for x, k in zip(initial_X, sizes, strict=True):
             if k:
                 blocks.append(np.vstack([x, perturbed_copies(x, k - 1, xl=xl, xu=xu, sigma=sigma, rng=rng,
                                                              min_z=zmin)]))
@@ -466,9 +472,10 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
             budget.evaluate(pops)
             for a, p in zip(niches, pops, strict=True):
                 a.tell(infills=p)
-            for i, p in enumerate(pops):  # the first member of each niche is its seed
+            for i, p in enumerate(pops[:len(seeds)]):  # the first member of each seed's niche is the seed
                 seed_F[i], seed_G[i] = p[0].get("raw_F"), p[0].get("raw_G")
             record([a.pop for a in niches], True)
+            stalled = 0  # generations in a row with exactly one niche still infeasible
             while not all(_has_feasible(a.pop) for a in niches) and budget.left > 0:
                 offs = []
                 left = budget.left
@@ -485,7 +492,11 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
                         a.tell(infills=o)
                 niche_info["generations"] += 1
                 record([a.pop for a in niches], True)
-            if all(_has_feasible(a.pop) for a in niches):
+                stalled = stalled + 1 if sum(not _has_feasible(a.pop) for a in niches) == 1 else 0
+                if 0 < settings.niche_stall_generations <= stalled:
+                    niche_info["forced"] = True  # one niche that does not get feasible holds up all others
+                    break
+            if all(_has_feasible(a.pop) for a in niches) or niche_info.get("forced"):
                 merged = Population.merge(*[a.pop for a in niches])
                 niche_info["merged_at"] = budget.used
                 main = setup(make_algorithm(name, pop_size=pop_size, n_var=evaluator.n_var,

@@ -128,6 +128,12 @@ class Settings:
     pareto_archive: bool = _s(
         True, "-", "ours", "Pareto set from every feasible path evaluated, not only the final population")
     niching: bool = _s(True, "-", "paper IV-C", "evolve one niche per seed until each is feasible")
+    hybrid_straight_line: bool = _s(
+        False, "-", "ours (as VIAS)",
+        "the hybrid's initial paths are the seeds plus the straight line (its own niche), as the authors' code")
+    niche_stall_generations: int = _s(
+        0, "generations", "ours (as VIAS)",
+        "merge the niches anyway once a single one has stayed infeasible this long; 0 = wait (paper IV-C)")
     seed_mutation_sigma: float = _s(
         1.0, "Dijkstra cells", "ours",
         "std of the perturbation that fills a niche around its seed (and the standard run's lines)")

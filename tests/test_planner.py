@@ -147,6 +147,39 @@ def test_run_still_niched_says_so(maps, monkeypatch):
     assert r.evaluations == 1000
 
 
+def test_a_stalled_niche_stops_holding_up_the_others(maps, monkeypatch):
+    real = planner.adaptive_control_points
+
+    def spoiled(seeds, **kw):
+        out = real(seeds, **kw)
+        seeds[0].control[len(seeds[0].control) // 2] = [200.0, 160.0, 135.0]  # inside the tower block
+        return out
+
+    monkeypatch.setattr(planner, "adaptive_control_points", spoiled)
+    s = DEFAULT.replace(population=40, evaluations=600, seed_mutation_sigma=0.1, ancp_normalisation="none",
+                        niche_stall_generations=2)
+    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
+    assert r.niching["forced"] and not r.niching["still_niched"]
+    # the niches of 10 ran 2 generations with only the spoiled one infeasible, then merged
+    assert r.niching["generations"] == 2 and r.niching["merged_at"] == 40 + 2 * 40
+    assert r.evaluations == 600 and r.feasible.any()
+    waited = planner.plan_path(maps, start=START, goal=GOAL, settings=s.replace(niche_stall_generations=0))
+    assert not waited.niching["forced"] and waited.niching["generations"] > 2
+
+
+def test_hybrid_can_start_from_the_straight_line_too(maps):
+    s = SMALL.replace(hybrid_straight_line=True, evaluations=200)
+    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
+    assert r.niching["niches"] == len(r.seeds) + 1 == 5 and r.evaluations == 200
+    ev = PathEvaluator(maps, start=START, goal=GOAL, n_control=r.n_control, settings=s)
+    line = planner.straight_line(ev.control_points(np.zeros((1, ev.n_var)))[0], ev.free)
+    f_line, _ = ev.evaluate(line[None])
+    # each initial niche starts with its path unperturbed (values within a population's sampling, 1 %)
+    assert np.isclose(r.history[0]["F"], f_line, rtol=0.01).all(axis=1).any()
+    assert not np.isclose(planner.plan_path(maps, start=START, goal=GOAL, settings=s.replace(
+        hybrid_straight_line=False)).history[0]["F"], f_line, rtol=0.01).all(axis=1).any()
+
+
 def test_as_dict_is_json(hybrid):
     import json
 
