@@ -1412,6 +1412,12 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
     L.append("- The paper does not say how it treats fronts without feasible members; here they score HV 0.")
     L.append("- Fig. 8 in the paper scans n_p = 5…30 absolutely; here ANCP's count ± 5 and ± 10.")
     L.append("- Table 3 in the paper is one scenario; here the median over scenarios (and one example).")
+    L.append("- The authors' released code (NikHoh/VIAS 0.1, 2024, after the paper) is not the paper's setup: "
+             "DEAP NSGA-III with one-point crossover and Gaussian mutation, 84 weighted Dijkstra seeds, τ = 0.3 "
+             "m/m, and the straight line among the hybrid's initial paths with a forced merge of a stalled niche. "
+             "The planner follows the paper; the last two are the settings `hybrid_straight_line` and "
+             "`niche_stall_generations` (off by default), measured against the defaults in "
+             "`benchmarks/results/SETTINGS_COMPARISON_*.md` (`benchmarks/compare_settings.py`).")
     text = "\n".join(L) + "\n"
 
     S: list[str] = []
