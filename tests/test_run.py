@@ -156,17 +156,21 @@ def test_no_vehicle_fails_clearly_and_the_log_says_so(tmp_path, cache):
 
 
 def test_connect_to_a_vehicle_uploads_and_verifies_without_flying(tmp_path, cache):
+    key = bytes(range(32))  # a vehicle with MAVLink 2 signing on: the job signs too
     port = _free_port()
-    vehicle_link = open_link(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
+    vehicle_link = open_link(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1, signing=key)
     vehicle = SimVehicle(vehicle_link, firmware="px4", log=False).start()
     try:
         result = run_job(**{**SMALL, "evaluations": 100, "population": 10}, firmware="px4",
-                         connect=f"udpout:127.0.0.1:{port}", run_log=tmp_path / "r.mcap", cache_dir=cache)
+                         connect=f"udpout:127.0.0.1:{port}", signing=key, run_log=tmp_path / "r.mcap",
+                         cache_dir=cache)
     finally:
         vehicle.stop()
         vehicle_link.close()
     assert result.verified and result.flight is None and "flight_log" not in result.files
-    plan = read_run_log(tmp_path / "r.mcap").mission
+    log = read_run_log(tmp_path / "r.mcap")
+    assert log.mavlink and all(f.data[2] & 0x01 for f in log.mavlink)  # logged as sent: signed
+    plan = log.mission
     assert [(i.command, i.x_int, i.y_int) for i in vehicle.stored(0)] == \
         [(i.command, i.x_int, i.y_int) for i in plan.wire_items(0)]
     assert vehicle.flight is None and vehicle.reached == []  # a real aircraft is never started
