@@ -66,6 +66,7 @@ from missionplanner.metrics import (  # noqa: E402
 )
 from missionplanner.objectives import OBJECTIVES  # noqa: E402
 from missionplanner.problem import is_feasible  # noqa: E402
+from missionplanner.settings import parse_overrides  # noqa: E402
 
 SHARED_MAPS = Path(os.environ.get("MISSIONPLANNER_SHARED_MAPS", REPO.parent / "shared" / "maps"))
 MAP_ALIASES = {"sf": "sf_downtown", "sf_downtown": "sf_downtown", "helsinki": "helsinki"}
@@ -1521,34 +1522,6 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     except InputError as exc:
         ap.error(str(exc))
     return args
-
-
-def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
-    """``NAME=VALUE`` strings → setting overrides; a value is read as JSON, else taken as text.
-
-    Raises
-    ------
-    InputError
-        No ``=``, an unknown setting, or a value `Settings.replace` rejects.
-    """
-    from missionplanner.settings import DEFAULT
-
-    out: dict[str, Any] = {}
-    for item in items:
-        name, sep, text = item.partition("=")
-        name = name.strip()
-        if not sep or not name:
-            raise InputError(f"--set {item!r}: expected NAME=VALUE")
-        try:
-            value: Any = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        out[name] = value
-    try:
-        DEFAULT.replace(**out)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"--set: {exc}") from exc
-    return out
 
 
 def _display(path: Path) -> str:

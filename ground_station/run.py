@@ -318,6 +318,7 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
 def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the ``run`` options to a (sub)parser."""
     from ground_station.cli import add_signing_option
+    from missionplanner.cli import add_set_option
 
     p.add_argument("--city", default="helsinki", metavar="helsinki|FILE|place:NAME",
                    help="city: 'helsinki' (embedded sample, default), an .osm/.pbf file, or place:NAME (online)")
@@ -336,6 +337,7 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--evaluations", type=int, metavar="N", help=f"evaluation budget (default {DEFAULT.evaluations})")
     p.add_argument("--population", type=int, metavar="N", help=f"population (default {DEFAULT.population})")
     p.add_argument("--seed", type=int, metavar="N", help=f"random seed (default {DEFAULT.random_seed})")
+    add_set_option(p)
     p.add_argument("--standard", action="store_true", help="the paper's baseline: no seeds, straight initial paths")
     p.add_argument("--vehicle", choices=("copter", "vtol"), default="copter")
     p.add_argument("--firmware", choices=("ardupilot", "px4"), default="ardupilot")
@@ -370,6 +372,7 @@ def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
     returns the JSON-ready result; errors propagate as `MissionPlannerError`."""
     from ground_station.cli import signing_from_args
     from missionplanner.cli import parse_bbox, parse_resolution
+    from missionplanner.settings import parse_overrides
 
     bbox = parse_bbox(args.bbox) if args.bbox else None
     resolution = parse_resolution(args.resolution) if args.resolution else None
@@ -381,7 +384,7 @@ def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
                   standard=args.standard, vehicle=args.vehicle, firmware=args.firmware, profile=args.profile,
                   connect=args.connect, baud=args.baud, signing=signing_from_args(args), dry_run=args.dry_run, time_scale=args.time_scale, run_log=args.run_log,
                   flight_log=args.flight_log, picture=args.plot, cache_dir=args.cache_dir, progress=not quiet,
-                  say=say)
+                  settings=DEFAULT.replace(**parse_overrides(args.overrides)), say=say)
     if not args.json:
         print(format_job(job))
     return job.as_dict()

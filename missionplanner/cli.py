@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from missionplanner.errors import InputError, MissionPlannerError
-from missionplanner.settings import DEFAULT
+from missionplanner.settings import DEFAULT, Settings, parse_overrides
 
 
 def parse_floats(text: str, *, n: int, what: str) -> tuple[float, ...]:
@@ -55,6 +55,41 @@ def parse_bbox(text: str) -> tuple[float, float, float, float]:
     return check_bbox(parse_floats(text, n=4, what="--bbox"))
 
 
+# --- settings ---------------------------------------------------------------------------------------
+
+_RESOLUTION = ",".join(f"{r:g}" for r in DEFAULT.resolution)
+
+
+def add_set_option(p: argparse.ArgumentParser) -> None:
+    """``--set NAME=VALUE`` (repeatable): any setting of the README's settings table."""
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
+                   help="change any setting of the README's settings table, VALUE as JSON (true, 5, [4,4,10]); "
+                        "repeatable; an option of its own (--top, --evaluations, ...) wins over it")
+
+
+def resolved_settings(args: argparse.Namespace, *, top: float | None = None, resolution: str | None = None,
+                      **options: Any) -> Settings:
+    """The defaults, then ``--set``, then the options given on the command line (those not None).
+
+    Raises
+    ------
+    InputError
+        A bad ``--set``, a box height that is not positive, a resolution that is not three numbers.
+    """
+    from missionplanner.maps import settings_with
+
+    settings = DEFAULT.replace(**parse_overrides(getattr(args, "overrides", None) or []))
+    given = {k: v for k, v in options.items() if v is not None}
+    if top is not None:
+        given["top"] = float(top)
+    if resolution is not None:
+        given["resolution"] = parse_resolution(resolution)
+    settings = settings_with(settings, **given) if given else settings
+    if not settings.top > 0:
+        raise InputError(f"--top {settings.top}: the box height must be a positive number of metres")
+    return settings
+
+
 # --- maps ---------------------------------------------------------------------------------------------
 
 def add_maps_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -65,11 +100,10 @@ def add_maps_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--city", required=True, metavar="helsinki|FILE|place:NAME",
                    help="'helsinki' (embedded sample), an .osm/.xml/.pbf file, or place:NAME (online)")
     p.add_argument("--bbox", metavar="W,S,E,N", help="planning box in degrees (default: the file's bounds)")
-    p.add_argument("--top", type=float, default=DEFAULT.top, metavar="M",
-                   help=f"box height in metres (default {DEFAULT.top:g})")
-    p.add_argument("--resolution", default=",".join(f"{r:g}" for r in DEFAULT.resolution), metavar="X,Y,Z",
-                   help="cell size in metres (default %(default)s)")
+    p.add_argument("--top", type=float, metavar="M", help=f"box height in metres (default {DEFAULT.top:g})")
+    p.add_argument("--resolution", metavar="X,Y,Z", help=f"cell size in metres (default {_RESOLUTION})")
     p.add_argument("--towers", type=Path, metavar="CSV", help="OpenCelliD CSV of radio towers")
+    add_set_option(p)
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="write a picture of the maps")
     p.add_argument("--cache-dir", type=Path, default=Path("maps/cache"), help="cache folder (default %(default)s)")
     p.add_argument("--no-cache", action="store_true", help="build even if cached, and do not write the cache")
@@ -81,11 +115,9 @@ def add_maps_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run_maps(args: argparse.Namespace) -> int:
     """``missionplanner maps``: build or load the maps, print the summary, optionally plot."""
     from missionplanner.city import load_city
-    from missionplanner.maps import build_maps, load_or_build_maps, plot_maps, settings_with
+    from missionplanner.maps import build_maps, load_or_build_maps, plot_maps
 
-    if args.top <= 0 or args.top != args.top:
-        raise InputError(f"--top {args.top}: the box height must be a positive number of metres")
-    settings = settings_with(DEFAULT, top=float(args.top), resolution=parse_resolution(args.resolution))
+    settings = resolved_settings(args, top=args.top, resolution=args.resolution)
     bbox = parse_bbox(args.bbox) if args.bbox else None
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {args.plot}: expected a .png file name")
@@ -144,22 +176,20 @@ def add_plan_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                    "selected path, optionally as JSON, a picture or a mission file.")
     p.add_argument("--city", required=True, metavar="helsinki|FILE", help="'helsinki' or an .osm/.pbf file")
     p.add_argument("--bbox", metavar="W,S,E,N", help="planning box in degrees (default: the file's bounds)")
-    p.add_argument("--top", type=float, default=DEFAULT.top, metavar="M", help="box height in metres")
-    p.add_argument("--resolution", default=",".join(f"{r:g}" for r in DEFAULT.resolution), metavar="X,Y,Z",
-                   help="map cell size in metres (default %(default)s)")
+    p.add_argument("--top", type=float, metavar="M", help=f"box height in metres (default {DEFAULT.top:g})")
+    p.add_argument("--resolution", metavar="X,Y,Z", help=f"map cell size in metres (default {_RESOLUTION})")
     p.add_argument("--towers", type=Path, metavar="CSV", help="OpenCelliD CSV of radio towers")
     p.add_argument("--cache-dir", type=Path, default=Path("maps/cache"), help="map cache folder")
     p.add_argument("--start", metavar="LAT,LON[,ALT]", help="start, ALT metres above ground (default 0)")
     p.add_argument("--goal", metavar="LAT,LON[,ALT]", help="goal (default: the city's public pair)")
-    p.add_argument("--algorithm", default=DEFAULT.algorithm, metavar="nsga3|rvea|smsemoa",
-                   help="many-objective algorithm (default %(default)s)")
+    p.add_argument("--algorithm", metavar="nsga3|rvea|smsemoa",
+                   help=f"many-objective algorithm (default {DEFAULT.algorithm})")
     p.add_argument("--standard", action="store_true",
                    help="the paper's baseline: no seeds, straight-line initial paths")
-    p.add_argument("--evaluations", type=int, default=DEFAULT.evaluations, metavar="N",
-                   help="evaluation budget (default %(default)s)")
-    p.add_argument("--population", type=int, default=DEFAULT.population, metavar="N",
-                   help="population size (default %(default)s)")
-    p.add_argument("--seed", type=int, default=DEFAULT.random_seed, metavar="N", help="random seed")
+    p.add_argument("--evaluations", type=int, metavar="N", help=f"evaluation budget (default {DEFAULT.evaluations})")
+    p.add_argument("--population", type=int, metavar="N", help=f"population size (default {DEFAULT.population})")
+    p.add_argument("--seed", type=int, metavar="N", help=f"random seed (default {DEFAULT.random_seed})")
+    add_set_option(p)
     p.add_argument("--select", default="knee", metavar="knee|weights:NAME=W,...|index:K",
                    help="which Pareto path to pick (default knee)")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="write a picture of the run")
@@ -181,21 +211,21 @@ def run_plan(args: argparse.Namespace) -> int:
     """``missionplanner plan``: maps → endpoints → plan → select → report (text or JSON), plot, export."""
     import json
 
-    from missionplanner.maps import load_or_build_maps, settings_with
+    from missionplanner.maps import load_or_build_maps
     from missionplanner.planner import ALGORITHMS, plan_path, plot_plan
     from missionplanner.scenario import resolve_endpoints
     from missionplanner.selection import parse_selection, select
 
     # cheap checks first: nothing is loaded or planned for a typo
-    algorithm = str(args.algorithm).lower().replace("-", "").replace("_", "")
-    if algorithm not in ALGORITHMS:
-        raise InputError(f"--algorithm {args.algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
-    if args.evaluations < 1:
-        raise InputError(f"--evaluations {args.evaluations}: the budget must be at least 1 evaluation")
-    if args.population < 2:
-        raise InputError(f"--population {args.population}: need at least 2 paths")
-    if args.top <= 0 or args.top != args.top:
-        raise InputError(f"--top {args.top}: the box height must be a positive number of metres")
+    algorithm = None if args.algorithm is None else str(args.algorithm).lower().replace("-", "").replace("_", "")
+    settings = resolved_settings(args, top=args.top, resolution=args.resolution, evaluations=args.evaluations,
+                                 population=args.population, random_seed=args.seed, algorithm=algorithm)
+    if settings.algorithm not in ALGORITHMS:
+        raise InputError(f"--algorithm {settings.algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
+    if settings.evaluations < 1:
+        raise InputError(f"--evaluations {settings.evaluations}: the budget must be at least 1 evaluation")
+    if settings.population < 2:
+        raise InputError(f"--population {settings.population}: need at least 2 paths")
     rule = parse_selection(args.select)
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {args.plot}: expected a .png file name")
@@ -203,9 +233,6 @@ def run_plan(args: argparse.Namespace) -> int:
         raise InputError(f"--export {args.export}: expected a .plan, .waypoints or .geojson file name")
     if args.run_log is not None and args.run_log.suffix.lower() != ".mcap":
         raise InputError(f"--run-log {args.run_log}: expected a .mcap file name")
-    settings = settings_with(DEFAULT, top=float(args.top), resolution=parse_resolution(args.resolution),
-                             evaluations=int(args.evaluations), population=int(args.population),
-                             random_seed=int(args.seed), algorithm=algorithm)
     bbox = parse_bbox(args.bbox) if args.bbox else None
     progress = not args.quiet
     say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
@@ -222,10 +249,10 @@ def run_plan(args: argparse.Namespace) -> int:
             log_path = args.run_log or default_run_log_path(ends.name or "custom")
             log = stack.enter_context(RunLogWriter(log_path, frame=maps.frame))
             log.log_settings(settings, city=str(args.city), start=ends.start_geodetic, goal=ends.goal_geodetic,
-                             algorithm=algorithm, seed=settings.random_seed, bbox=bbox, name=ends.name,
+                             algorithm=settings.algorithm, seed=settings.random_seed, bbox=bbox, name=ends.name,
                              select=str(rule), standard=bool(args.standard))
             log.log_maps(maps)
-        result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, algorithm=algorithm,
+        result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, algorithm=settings.algorithm,
                            standard=args.standard, progress=progress,
                            callback=None if log is None else log.log_history)
         result.timings["maps"] = t_maps

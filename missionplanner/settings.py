@@ -1,8 +1,11 @@
 """Global defaults: every constant of the pipeline, with its unit and where it comes from.
 
-A run uses a `Settings` value; change one with ``dataclasses.replace(DEFAULT, min_flight_height=60)``
-or ``Settings(**overrides)``. ``settings_table()`` renders the table that the README shows, so the
-documentation cannot drift from the code.
+A run uses a `Settings` value; change one with ``DEFAULT.replace(min_flight_height=60)``, or from
+command-line ``NAME=VALUE`` strings with `parse_overrides` (the CLIs' ``--set``). ``settings_table()``
+renders the table that the README shows, so the documentation cannot drift from the code.
+
+>>> parse_overrides(["niching=false", "ancp_tau=5", "resolution=[5, 5, 10]"])
+{'niching': False, 'ancp_tau': 5.0, 'resolution': (5.0, 5.0, 10.0)}
 
 Sources: "paper" is Hohmann et al., IEEE OJ-ITS 2023 (equation or table); "ours" marks a choice the
 paper leaves open, documented here and settable.
@@ -11,8 +14,12 @@ paper leaves open, documented here and settable.
 from __future__ import annotations
 
 import dataclasses
+import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
+from missionplanner.errors import InputError
 
 
 def _s(default: Any, unit: str, source: str, doc: str) -> Any:
@@ -197,3 +204,86 @@ def settings_table() -> str:
         m = f.metadata
         rows.append(f"| `{f.name}` | {f.default!r} | {m['unit']} | {m['source']} | {m['doc']} |")
     return "\n".join(rows)
+
+
+def _typed(name: str, kind: str, value: Any) -> Any:
+    """``value`` (as JSON gave it) checked against the field annotation ``kind``, or `InputError`."""
+    def bad(what: str) -> InputError:
+        return InputError(f"--set {name}={json.dumps(value)}: expected {what}")
+
+    if kind.endswith(" | None"):
+        if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
+            return None
+        return _typed(name, kind[: -len(" | None")], value)
+    if kind == "bool":
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false", "yes", "no", "on", "off"):
+            return value.lower() in ("true", "yes", "on")
+        raise bad("true or false")
+    if kind == "int":
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise bad("a whole number")
+    if kind == "float":
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        raise bad("a number")
+    if kind == "str":
+        if isinstance(value, str):
+            return value
+        raise bad("text")
+    if kind.startswith("tuple["):
+        inner = kind[len("tuple["):-1]
+        if not isinstance(value, list):
+            raise bad(f"a JSON list ({kind})")
+        if inner.endswith(", ..."):
+            item = inner[: -len(", ...")]
+            if item.startswith("tuple["):  # pairs such as street_widths: [["primary", 14], ...]
+                parts = [p.strip() for p in item[len("tuple["):-1].split(",")]
+                if not all(isinstance(v, list) and len(v) == len(parts) for v in value):
+                    raise bad(f"a JSON list of {len(parts)}-element lists ({kind})")
+                return tuple(tuple(_typed(name, k, x) for k, x in zip(parts, v, strict=True)) for v in value)
+            return tuple(_typed(name, item, v) for v in value)
+        parts = [p.strip() for p in inner.split(",")]
+        if len(value) != len(parts):
+            raise bad(f"{len(parts)} values ({kind})")
+        return tuple(_typed(name, k, v) for k, v in zip(parts, value, strict=True))
+    raise bad(kind)  # pragma: no cover - a new annotation kind needs a branch above
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``NAME=VALUE`` strings (the CLIs' ``--set``) → checked setting overrides.
+
+    VALUE is read as JSON (``true``, ``5``, ``[4, 4, 10]``, ``null``), else taken as text, and must
+    fit the setting's type; the result is also validated by `Settings` itself.
+
+    Raises
+    ------
+    InputError
+        No ``=``, an unknown setting (with the closest names), a value of the wrong type, or one
+        `Settings` rejects.
+    """
+    fields = {f.name: str(f.type) for f in dataclasses.fields(Settings)}
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"--set {item!r}: expected NAME=VALUE")
+        if name not in fields:
+            import difflib
+
+            near = difflib.get_close_matches(name, fields, n=3)
+            raise InputError(f"--set {name}: no such setting" + (f" (did you mean {', '.join(near)}?)" if near
+                                                                 else "; the README's settings table lists them"))
+        try:
+            value: Any = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        out[name] = _typed(name, fields[name], value)
+    try:
+        DEFAULT.replace(**out)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"--set: {exc}") from exc
+    return out

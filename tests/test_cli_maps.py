@@ -9,7 +9,9 @@ import sys
 import pytest
 from test_city import write_city
 
-from missionplanner.cli import build_parser, main, parse_resolution
+from missionplanner.cli import build_parser, main, parse_resolution, resolved_settings
+from missionplanner.errors import InputError
+from missionplanner.settings import DEFAULT
 
 
 @pytest.fixture()
@@ -108,8 +110,22 @@ def test_no_subcommand_prints_help(capsys):
 def test_parser_structure():
     parser = build_parser()
     args = parser.parse_args(["maps", "--city", "helsinki"])
-    assert args.top == 300.0 and args.resolution == "4,4,10" and callable(args.run)
+    assert args.top is None and args.resolution is None and callable(args.run)  # the settings' values
+    assert resolved_settings(args, top=args.top, resolution=args.resolution) == DEFAULT
     assert parse_resolution("5") == (5.0, 5.0, 5.0)
+
+
+def test_set_changes_any_setting_and_an_own_option_wins():
+    parser = build_parser()
+    args = parser.parse_args(["plan", "--city", "helsinki", "--set", "top=200", "--set", "niching=false",
+                              "--set", "evaluations=900", "--evaluations", "700"])
+    s = resolved_settings(args, top=args.top, resolution=args.resolution, evaluations=args.evaluations)
+    assert (s.top, s.niching, s.evaluations) == (200.0, False, 700)
+    for bad, match in ((["--set", "top=-5"], "positive"), (["--set", "nichng=0"], "did you mean niching"),
+                       (["--top", "0"], "positive")):
+        args = parser.parse_args(["maps", "--city", "helsinki", *bad])
+        with pytest.raises(InputError, match=match):
+            resolved_settings(args, top=args.top, resolution=args.resolution)
 
 
 def test_console_script_exit_code(tmp_path):

@@ -58,6 +58,13 @@ def test_json_is_one_object(synthetic, capsys, tmp_path):
     assert png.stat().st_size > 10_000
 
 
+def test_set_reaches_the_planner(synthetic, capsys):
+    code, out, err = run(capsys, *BASE, "--json", "--set", "niching=false", "--set", "algorithm=rvea")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["algorithm"] == "rvea" and doc["niching"]["enabled"] is False
+
+
 def test_text_report(synthetic, capsys):
     code, out, _ = run(capsys, *BASE, "--select", "index:0")
     assert code == 0
@@ -80,6 +87,8 @@ def test_export_mission(synthetic, capsys, tmp_path):
     (["--select", "best"], 2, "unknown selection"),
     (["--plot", "run.jpg"], 2, "expected a .png"),
     (["--export", "m.kml"], 2, "--export"),
+    (["--set", "algorithm=moead"], 2, "--algorithm 'moead'"),
+    (["--set", "populaton=30"], 2, "did you mean population"),
 ])
 def test_bad_options(synthetic, capsys, extra, code, match):
     rc, out, err = run(capsys, *BASE, *extra)

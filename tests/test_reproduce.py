@@ -13,8 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from missionplanner.errors import InputError
-
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -299,12 +297,12 @@ def test_conflicting_options_exit_nonzero(rp):
     assert e.value.code != 0
 
 
-def test_setting_overrides_are_parsed_and_checked(rp):
-    assert rp.parse_overrides(["ancp_normalisation=none", "ancp_tau=3.5", "pareto_archive=false"]) == {
-        "ancp_normalisation": "none", "ancp_tau": 3.5, "pareto_archive": False}
-    for bad in (["ancp_tau"], ["no_such_setting=1"], ["ancp_normalisation=mean"]):
-        with pytest.raises(InputError):
-            rp.parse_overrides(bad)
+def test_setting_overrides_reach_the_runs(rp):
+    args = rp.parse_args(["--set", "ancp_normalisation=none", "--set", "pareto_archive=false"])
+    assert args.overrides == {"ancp_normalisation": "none", "pareto_archive": False}
+    with pytest.raises(SystemExit) as e:
+        rp.parse_args(["--set", "no_such_setting=1"])
+    assert e.value.code == 2
 
 
 def test_compare_settings_pools_both_folders():

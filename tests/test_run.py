@@ -179,8 +179,13 @@ def test_connect_to_a_vehicle_uploads_and_verifies_without_flying(tmp_path, cach
 def test_cli_help_and_json(tmp_path, cache, capsys):
     assert cli.main(["run", "--help"]) == 0 and "--dry-run" in capsys.readouterr().out
     assert cli.main(["replay", "--help"]) == 0 and "--flight" in capsys.readouterr().out
-    code = cli.main(["run", "--bbox", "24.945,60.169,24.954,60.177", "--evaluations", "100", "--population", "10",
+    code = cli.main(["run", "--bbox", "24.945,60.169,24.954,60.177", "--set", "evaluations=300",
+                     "--evaluations", "100", "--set", "population=10", "--set", "niching=false",
                      "--cache-dir", str(cache), "--run-log", str(tmp_path / "j.mcap"), "--dry-run", "--json"])
     doc = json.loads(capsys.readouterr().out)
     assert code == 0 and doc["ok"] and doc["command"] == "run" and doc["upload"] is None
     assert doc["files"]["run_log"] == str(tmp_path / "j.mcap") and set(doc["objectives"]) >= {"risk", "noise"}
+    logged = read_run_log(tmp_path / "j.mcap").settings  # --set reached the planner; --evaluations won
+    assert logged["niching"] is False and logged["population"] == 10 and logged["evaluations"] == 100
+    assert cli.main(["run", "--set", "niching=perhaps", "--dry-run", "--json"]) == 2
+    assert "true or false" in json.loads(capsys.readouterr().out)["message"]
