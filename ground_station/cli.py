@@ -65,6 +65,9 @@ def _add_timing_options(p: argparse.ArgumentParser) -> None:
                    help=f"wait for the vehicle's heartbeat (default {DEFAULT.heartbeat_timeout})")
     g.add_argument("--deadline", type=float, metavar="S",
                    help=f"overall bound of one transfer (default {DEFAULT.transfer_deadline})")
+    from missionplanner.cli import add_set_option
+
+    add_set_option(p)  # e.g. transfer_attempts, vehicle_capacity, vehicle_upload_timeout
 
 
 def add_signing_option(p: argparse.ArgumentParser) -> None:
@@ -94,6 +97,10 @@ def _add_client_options(p: argparse.ArgumentParser) -> None:
 
 
 def _settings(args: argparse.Namespace) -> Settings:
+    """The defaults, then ``--set``, then the timing options given."""
+    from missionplanner.settings import parse_overrides
+
+    base = DEFAULT.replace(**parse_overrides(getattr(args, "overrides", None) or []))
     changes: dict[str, Any] = {}
     for opt, name in (("item_timeout", "item_timeout"), ("transfer_timeout", "transfer_timeout"),
                       ("retries", "max_retries"), ("heartbeat_timeout", "heartbeat_timeout"),
@@ -103,7 +110,7 @@ def _settings(args: argparse.Namespace) -> Settings:
             if value < 0 or (name == "max_retries" and value > 1000):
                 raise InputError(f"--{opt.replace('_', '-')} must be ≥ 0 (got {value})")
             changes[name] = value
-    return DEFAULT.replace(**changes)
+    return base.replace(**changes)
 
 
 def _types(value: str) -> list[int]:
@@ -141,9 +148,10 @@ def _client(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from ground_station.link import open_link
     from ground_station.protocol import HeartbeatTimeout, MissionClient, TransferTimeout, explain_signing
 
+    settings = _settings(args)  # a bad option fails before anything is opened
     link = open_link(args.connect, source_system=args.source_system, baud=args.baud, signing=signing_from_args(args))
     try:
-        client = MissionClient(link, settings=_settings(args), target_system=args.target_system)
+        client = MissionClient(link, settings=settings, target_system=args.target_system)
         client.wait_heartbeat()
         yield client
     except (HeartbeatTimeout, TransferTimeout) as exc:
@@ -270,6 +278,7 @@ def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
                             args.descent_speed or base.descent_speed)
     if args.log is not None and Path(args.log).suffix.lower() != ".mcap":
         raise InputError(f"--log {args.log}: the flight log is an .mcap file")
+    settings = _settings(args)
     link = open_link(args.listen, source_system=args.system_id, source_component=1, baud=args.baud,
                      signing=signing_from_args(args))
     vlink = link
@@ -277,7 +286,7 @@ def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
         vlink = FaultyLink(link, drop=args.drop, duplicate=args.dup, reorder=args.reorder, delay=args.delay,
                            seed=args.seed)
     flights: list[str | None] = []
-    vehicle = SimVehicle(vlink, firmware=args.firmware, settings=_settings(args), home=home, profile=profile,
+    vehicle = SimVehicle(vlink, firmware=args.firmware, settings=settings, home=home, profile=profile,
                          fly=args.fly, time_scale=args.time_scale, log=args.log,
                          on_flight_end=lambda p: flights.append(None if p is None else str(p)))
     if not args.json:

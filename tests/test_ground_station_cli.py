@@ -203,3 +203,15 @@ def test_signed_vehicle_takes_only_the_right_key(tmp_path, capsys, monkeypatch):
     finally:
         veh.stop()
         link.close()
+
+
+def test_set_tunes_the_client_and_the_vehicle(capsys):
+    from ground_station.cli import _settings
+
+    args = build_parser().parse_args(["upload", "m.plan", "--set", "transfer_attempts=1", "--set",
+                                      "item_timeout=0.9", "--item-timeout", "0.1"])
+    s = _settings(args)
+    assert s.transfer_attempts == 1 and s.item_timeout == 0.1  # the option of its own wins
+    assert _settings(build_parser().parse_args(["vehicle", "--set", "vehicle_capacity=20"])).vehicle_capacity == 20
+    code, out = run_json(capsys, ["download", "-o", "x.plan", "--set", "transfer_attempts=some", "--no-progress"])
+    assert code == 2 and "whole number" in out["message"]
