@@ -12,6 +12,10 @@ then descend), NAV_RETURN_TO_LAUNCH (home at the current height, then land) and 
 (param1 0/1 horizontal, 2 climb, 3 descent; param2 m/s, capped by the profile's limits, −1 = back to
 the profile). Other commands are passed over.
 
+DO items run when the firmware runs them: PX4 after the preceding NAV item is reached, ArduPilot as
+soon as the NAV item before them becomes active (so ArduPilot's speed for the leg to waypoint j sits
+after j in the mission, as `missionplanner.mission.builder` places it).
+
 >>> from missionplanner.mission.items import MissionItem
 >>> items = [MissionItem(seq=0, command=22, params=(0, 0, 0, 0, 0, 0, 20)),
 ...          MissionItem(seq=1, command=16, params=(0, 0, 0, 0, 60.1709, 24.94, 20)),
@@ -125,10 +129,16 @@ class Flight:
         Speed limits.
     start
         Seq of the first item to fly.
+    firmware
+        ``"px4"`` or ``"ardupilot"``: when the DO items run (see the module doc).
     """
 
     def __init__(self, items: Sequence[MissionItem], *, home: tuple[float, float, float],
-                 profile: FlightProfile = FlightProfile(), start: int = 0) -> None:
+                 profile: FlightProfile = FlightProfile(), start: int = 0, firmware: str = "px4") -> None:
+        if firmware not in ("ardupilot", "px4"):
+            raise InputError(f"unknown firmware {firmware!r}; use 'ardupilot' or 'px4'")
+        self.firmware = firmware
+        self._ran: set[int] = set()  # DO items already run ahead of their turn (ArduPilot)
         self.items = list(items)
         self.home = home
         self.profile = profile
@@ -175,7 +185,8 @@ class Flight:
     def _advance_to_nav(self) -> None:
         """Run DO commands up to the next NAV command and plan its targets."""
         while self.current < len(self.items) and self.items[self.current].command not in NAV_COMMANDS:
-            self._apply_do(self.items[self.current])
+            if self.current not in self._ran:
+                self._apply_do(self.items[self.current])
             self.current += 1
             self.events.append(("current", self.current))
         if self.current >= len(self.items):
@@ -184,6 +195,13 @@ class Flight:
             return
         it = self.items[self.current]
         c = it.command
+        if self.firmware == "ardupilot":
+            k = self.current + 1
+            while k < len(self.items) and self.items[k].command not in NAV_COMMANDS:
+                if k not in self._ran:
+                    self._apply_do(self.items[k])
+                    self._ran.add(k)
+                k += 1
         if c in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
             self._targets = [(self.e, self.n, max(self.u, self._alt_of(it)))]
         elif c in (NAV_LAND, NAV_VTOL_LAND):

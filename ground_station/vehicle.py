@@ -442,7 +442,7 @@ class SimVehicle:
         start = max(self.current, 1 if self.firmware == "ardupilot" else 0)
         if not any(it.command in NAV_COMMANDS for it in items[start:]):
             return False
-        self.flight = Flight(items, home=self.home, profile=self.profile, start=start)
+        self.flight = Flight(items, home=self.home, profile=self.profile, start=start, firmware=self.firmware)
         self.reached = []
         self._flight_wall0 = time.monotonic()
         self._flight_unix0 = time.time_ns()

@@ -267,6 +267,28 @@ def test_change_speed_and_hold_time():
     assert flight.speed_h == 14.0  # DO_CHANGE_SPEED above the limit is capped at it
 
 
+def test_do_items_run_when_each_firmware_runs_them():
+    # the same items: take-off, waypoint 1, DO_CHANGE_SPEED 5 m/s, waypoint 2
+    profile = FlightProfile(cruise_speed=10.0, climb_speed=2.0, descent_speed=1.0)
+    lat1, lat2 = HOME[0] + 0.0018, HOME[0] + 0.0036
+    items = [MissionItem(seq=0, command=22, params=(0, 0, 0, 0, 0, 0, 20)),
+             MissionItem(seq=1, command=16, params=(0, 0, 0, 0, lat1, HOME[1], 20)),
+             MissionItem(seq=2, command=178, frame=2, params=(1, 5.0, -1, 0, 0, 0, 0)),
+             MissionItem(seq=3, command=16, params=(0, 0, 0, 0, lat2, HOME[1], 20))]
+    _, _, d1 = GEOD.inv(HOME[1], HOME[0], HOME[1], lat1)
+    _, _, d2 = GEOD.inv(HOME[1], lat1, HOME[1], lat2)
+    px4 = Flight(items, home=HOME, profile=profile, firmware="px4")
+    px4.run(dt=0.05)
+    ardupilot = Flight(items, home=HOME, profile=profile, firmware="ardupilot")
+    ardupilot.run(dt=0.05)
+    # PX4: the change waits until waypoint 1 is reached; ArduPilot: it starts with waypoint 1's leg
+    assert px4.t == pytest.approx(10.0 + d1 / 10.0 + d2 / 5.0, abs=0.06)
+    assert ardupilot.t == pytest.approx(10.0 + d1 / 5.0 + d2 / 5.0, abs=0.06)
+    assert ardupilot.reached == px4.reached == [0, 1, 3]
+    with pytest.raises(InputError, match="firmware"):
+        Flight(items, home=HOME, firmware="inav")
+
+
 def test_vehicle_flies_on_mission_start_and_logs_mcap(tmp_path):
     from mcap.reader import make_reader
 
