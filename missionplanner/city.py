@@ -71,10 +71,11 @@ class CityModel:
         (``"height"``, ``"levels"`` or ``"default"``), ``use`` (building/amenity value), ``sensitive``
         (bool), ``sensitive_reason`` (the tag that made it sensitive, or ``""``), ``osm_id``.
     obstacles
-        Tall ``man_made`` structures and ``building:part`` volumes with a height or levels of their
-        own: ``geometry`` (Point or Polygon), ``height`` (m), ``height_rule``, ``kind`` (the
-        ``man_made`` value or ``"building:part"``), ``osm_id``. They raise the height map; only
-        buildings count for the risk map.
+        Tall ``man_made`` structures, ``building:part`` volumes with a height or levels of their
+        own, and buildings mapped only as a node: ``geometry`` (Point or Polygon), ``height`` (m),
+        ``height_rule``, ``kind`` (the ``man_made`` value, ``"building:part"`` or
+        ``"building:node"``), ``osm_id``. They raise the height map; only footprints count for the
+        risk map.
     streets
         ``geometry`` (LineString), ``highway`` (class), ``osm_id``.
     railways
@@ -122,7 +123,9 @@ class CityModel:
         rules = ", ".join(f"{k} {v}" for k, v in r.get("height_rules", {}).items())
         lines = [f"city {self.name}: {len(self.buildings)} buildings ({rules}), "
                  f"{int(self.buildings['sensitive'].sum()) if len(self.buildings) else 0} sensitive, "
-                 f"{len(self.obstacles)} tall obstacles",
+                 f"{len(self.obstacles)} tall obstacles"
+                 + (f" ({', '.join(f'{k} {v}' for k, v in r['obstacle_kinds'].items())})"
+                    if r.get("obstacle_kinds") else ""),
                  f"  {len(self.streets)} streets, {len(self.railways)} railways, {len(self.areas)} areas "
                  f"({', '.join(f'{k} {v}' for k, v in r.get('area_kinds', {}).items())})",
                  f"  {len(self.towers)} radio towers from {r.get('tower_source', '?')}"]
@@ -501,6 +504,12 @@ def _collector_to_city(col: _Collector, *, name: str, settings: Settings) -> dic
             obstacles.append({"geometry": Point(lon, lat), "height": h if rule == "height"
                               else s.default_obstacle_height, "height_rule": rule, "kind": mm,
                               "osm_id": f"n{nid}"})
+        elif tags.get("building", "no") != "no":
+            # a building mapped as a point (no outline yet): an obstacle on its cell, at its tagged or
+            # default height; it has no area, so it is no roof for the risk map
+            h, rule = building_height(tags, settings=s)
+            obstacles.append({"geometry": Point(lon, lat), "height": h, "height_rule": rule,
+                              "kind": "building:node", "osm_id": f"n{nid}"})
         if mm in ("mast", "tower", "communications_tower"):
             _maybe_tower(f"n{nid}", tags, lon, lat)
         reason = sensitive_tag(tags, matchers)
@@ -745,6 +754,8 @@ def _finish(name: str, parts: dict[str, Any], *, bounds: tuple[float, float, flo
     reasons = Counter(b.loc[b["sensitive"], "sensitive_reason"]) if len(b) else Counter()
     report["sensitive_by"] = dict(reasons.most_common())
     report["obstacles"] = len(parts["obstacles"])
+    report["obstacle_kinds"] = (dict(Counter(parts["obstacles"]["kind"]).most_common())
+                                if len(parts["obstacles"]) else {})
     report["streets"] = len(parts["streets"])
     report["railways"] = len(parts["railways"])
     report["area_kinds"] = dict(Counter(parts["areas"]["kind"])) if len(parts["areas"]) else {}

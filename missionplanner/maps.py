@@ -34,10 +34,10 @@ from missionplanner.objectives.risk import risk_layer, risk_map
 from missionplanner.settings import DEFAULT, Settings
 
 #: bump when the map definitions change, so old cache files are not reused
-MAPS_VERSION = 2
+MAPS_VERSION = 3
 #: settings that change the maps (the cache key)
 MAP_SETTINGS = ("resolution", "top", "min_flight_height", "level_height", "default_building_height",
-                "default_obstacle_height", "tower_radio", "tower_min_samples", "sensitive_tags",
+                "default_obstacle_height", "point_obstacle_radius", "tower_radio", "tower_min_samples", "sensitive_tags",
                 "obstacle_kinds", "max_building_height", "risk_low_value", "risk_sensitive_value",
                 "noise_low_value", "noise_high_value", "noise_street_classes", "street_widths",
                 "default_street_width", "noise_decay_length", "radio_d0", "radio_mu", "radio_tower_height")
@@ -180,6 +180,10 @@ def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAUL
     ogeo = project(frame, o.geometry.values) if len(o) else np.array([], dtype=object)
     okeep = _in_box(ogeo, frame, margin) if len(o) else np.zeros(0, dtype=bool)
     ogeo, oh = ogeo[okeep], o["height"].to_numpy(dtype=np.float32)[okeep]
+    # a point would mark one cell, and the bilinear height map would let a path graze it at a fraction
+    # of its height: give it a footprint
+    r = float(settings.point_obstacle_radius)
+    ogeo = np.array([g.buffer(r) if r > 0 and g.geom_type == "Point" else g for g in ogeo], dtype=object)
     t = step("project", t)
 
     normal = rasterize_polygons(bgeo[~bsens], spec, all_touched=True)

@@ -47,6 +47,8 @@ class Settings:
         10.0, "m", "ours (as VIAS)", "height of a building without height or levels")
     default_obstacle_height: float = _s(
         30.0, "m", "ours", "height of a man_made tower/mast/chimney without a height tag")
+    point_obstacle_radius: float = _s(
+        5.0, "m", "ours", "obstacles mapped as a point (masts, buildings without an outline) cover this radius")
     tower_radio: tuple[str, ...] = _s(("LTE",), "-", "paper V-A1 (4G masts)", "OpenCelliD radio types kept")
     tower_min_samples: int = _s(50, "samples", "ours (as VIAS)", "OpenCelliD rows with fewer are dropped")
     sensitive_tags: tuple[str, ...] = _s(

@@ -67,6 +67,9 @@ def write_city(path: Path, *, mast: bool = True, communication: bool = True, bui
         rect(150, (50, 50, 62, 62), {"building:part": "yes", "height": "90"})
         rect(151, (64, 64, 76, 76), {"building:part": "yes", "building:levels": "12"})
         rect(152, (44, 70, 50, 76), {"building:part": "roof"})
+        node(150.0, 250.0, {"building": "yes", "height": "70"})  # buildings mapped as points only
+        node(150.0, 100.0, {"building": "hut"})
+        node(160.0, 100.0, {"building": "no", "amenity": "bench"})
     if mast:
         tags = {"man_made": "mast", "height": "40"}
         if communication:
@@ -160,7 +163,16 @@ def test_building_parts_raise_the_height_map(tmp_path):
     assert parts.loc["w151", "height"] == 12 * DEFAULT.level_height
     assert "w152" not in parts.index
     assert city.report["repairs"]["building_parts_without_height"] == 1
+    nodes = city.obstacles[city.obstacles["kind"] == "building:node"]
+    assert sorted(nodes["height"]) == [DEFAULT.default_building_height, 70.0]
+    assert city.report["obstacle_kinds"] == {"building:part": 2, "building:node": 2, "mast": 1}
+    assert "building:node 2" in city.summary()
     maps = build_maps(city, bbox=BOUNDS)
+    for dx, dy in ((0.0, 0.0), (2.5, 0.0), (0.0, -2.5)):  # a point obstacle covers point_obstacle_radius
+        x, y, _ = maps.frame.to_local(*FRAME.to_geodetic(150.0 + dx, 250.0 + dy)[:2])
+        assert maps.height.sample(np.array([[float(x), float(y)]]))[0] == pytest.approx(70.0)
+    x, y, _ = maps.frame.to_local(*FRAME.to_geodetic(150.0, 120.0)[:2])
+    assert maps.height.sample(np.array([[float(x), float(y)]]))[0] == 0.0  # and no more
     x, y, _ = maps.frame.to_local(*FRAME.to_geodetic(56.0, 56.0)[:2])
     assert maps.height.sample(np.array([[float(x), float(y)]]))[0] == pytest.approx(90.0)
     for px, py in ((42.0, 42.0), (46.0, 74.0)):  # the outline elsewhere, and under the untagged part
