@@ -146,7 +146,7 @@ class _Bar:
 @contextmanager
 def _client(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from ground_station.link import open_link
-    from ground_station.protocol import HeartbeatTimeout, MissionClient, TransferTimeout, explain_signing
+    from ground_station.protocol import MissionClient
 
     settings = _settings(args)  # a bad option fails before anything is opened
     link = open_link(args.connect, source_system=args.source_system, baud=args.baud, signing=signing_from_args(args))
@@ -154,9 +154,6 @@ def _client(args: argparse.Namespace):  # type: ignore[no-untyped-def]
         client = MissionClient(link, settings=settings, target_system=args.target_system)
         client.wait_heartbeat()
         yield client
-    except (HeartbeatTimeout, TransferTimeout) as exc:
-        explain_signing(exc, link)
-        raise
     finally:
         link.close()
 

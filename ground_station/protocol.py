@@ -41,12 +41,13 @@ Messages from other systems or addressed to another target are ignored.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import struct
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from ground_station.link import Link, mavlink
 from missionplanner.errors import InputError, MissionPlannerError
@@ -187,6 +188,21 @@ def explain_signing(exc: ProtocolError, link: Link) -> None:
     problem = link.signing_problem()
     if problem and exc.args and problem not in str(exc.args[0]):
         exc.args = (f"{exc.args[0]}; {problem}", *exc.args[1:])
+
+
+_Op = TypeVar("_Op", bound=Callable[..., Any])
+
+
+def _signing_explained(op: _Op) -> _Op:
+    """A `MissionClient` operation whose heartbeat and transfer timeouts name a signing mismatch."""
+    @functools.wraps(op)
+    def wrapper(self: MissionClient, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return op(self, *args, **kwargs)
+        except (HeartbeatTimeout, TransferTimeout) as exc:
+            explain_signing(exc, self.link)
+            raise
+    return wrapper  # type: ignore[return-value]
 
 
 # --- vehicle identity --------------------------------------------------------------------------
@@ -420,6 +436,7 @@ class MissionClient:
         return v.system, v.component
 
     # --- heartbeat ------------------------------------------------------------------------------
+    @_signing_explained
     def wait_heartbeat(self, *, timeout: float | None = None) -> VehicleInfo:
         """Wait for an autopilot's heartbeat and learn its system, component and autopilot.
 
@@ -456,6 +473,7 @@ class MissionClient:
                                                         int(mission_type)))
 
     # --- upload -------------------------------------------------------------------------------
+    @_signing_explained
     def upload(self, items: Sequence[MissionItem], *, mission_type: int | None = None,
                progress: Progress | None = None, deadline: float | None = None) -> TransferReport:
         """Upload wire items (seq 0, 1, …; for ArduPilot missions seq 0 is home, see
@@ -589,6 +607,7 @@ class MissionClient:
             raise MissionRejected(result, mission_type=mtype, operation="upload", seq=last_seq)
 
     # --- download -----------------------------------------------------------------------------
+    @_signing_explained
     def download(self, *, mission_type: int = MISSION_TYPE.MISSION, progress: Progress | None = None,
                  deadline: float | None = None) -> list[MissionItem]:
         """Download the vehicle's wire items of one mission_type (ArduPilot missions include home at seq 0).
@@ -676,6 +695,7 @@ class MissionClient:
                     return out
         return _WAIT
 
+    @_signing_explained
     def clear(self, *, mission_type: int = MISSION_TYPE.MISSION) -> None:
         """Delete the vehicle's items of one mission_type (255 = all) with MISSION_CLEAR_ALL."""
         ts, tc = self._target()
@@ -693,6 +713,7 @@ class MissionClient:
             raise TransferTimeout(f"clear {MISSION_TYPE_NAMES.get(mtype, mtype)}: no MISSION_ACK after "
                                   f"{self.settings.max_retries} retries")
 
+    @_signing_explained
     def set_current(self, seq: int) -> None:
         """Make mission item ``seq`` the current one (MISSION_SET_CURRENT → MISSION_CURRENT)."""
         if seq < 0 or seq > 65535:
@@ -723,6 +744,7 @@ class MissionClient:
             lambda attempt: self.link.mav.command_long_encode(ts, tc, command, min(attempt, 255), *args),
             types=types, handle=handle)
 
+    @_signing_explained
     def start_mission(self) -> None:
         """Send MAV_CMD_MISSION_START and wait for its COMMAND_ACK."""
         cmd = mavlink.MAV_CMD_MISSION_START

@@ -100,7 +100,7 @@ def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settin
     flight log path (None for a real vehicle). With ``signing`` the simulated vehicle signs too."""
     from ground_station.flight import FlightProfile
     from ground_station.link import open_link
-    from ground_station.protocol import HeartbeatTimeout, MissionClient, TransferTimeout, explain_signing
+    from ground_station.protocol import MissionClient
     from ground_station.vehicle import SimVehicle
 
     vehicle = None
@@ -147,9 +147,6 @@ def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settin
             if time.monotonic() > limit:
                 raise MissionPlannerError(f"the simulated flight did not end within {limit:.0f} s")
         return out, written[0] if written else None
-    except (HeartbeatTimeout, TransferTimeout) as exc:
-        explain_signing(exc, link)
-        raise
     finally:
         link.close()
         if vehicle is not None:
@@ -382,7 +379,8 @@ def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
                   select=args.select, algorithm=args.algorithm, evaluations=args.evaluations,
                   population=args.population, seed=args.seed, top=args.top, resolution=resolution,
                   standard=args.standard, vehicle=args.vehicle, firmware=args.firmware, profile=args.profile,
-                  connect=args.connect, baud=args.baud, signing=signing_from_args(args), dry_run=args.dry_run, time_scale=args.time_scale, run_log=args.run_log,
+                  connect=args.connect, baud=args.baud, signing=signing_from_args(args), dry_run=args.dry_run,
+                  time_scale=args.time_scale, run_log=args.run_log,
                   flight_log=args.flight_log, picture=args.plot, cache_dir=args.cache_dir, progress=not quiet,
                   settings=DEFAULT.replace(**parse_overrides(args.overrides)), say=say)
     if not args.json:

@@ -184,8 +184,6 @@ def test_signed_round_trip_over_a_lossy_link(firmware):
 
 
 def test_signing_mismatch_is_explained():
-    from ground_station.protocol import explain_signing
-
     # the vehicle signs, we do not: heard, but our requests are ignored
     gcs_link, vehicle_link = memory_pair()
     vehicle_link.sign(KEY)
@@ -193,7 +191,6 @@ def test_signing_mismatch_is_explained():
     try:
         with pytest.raises(TransferTimeout) as info:
             client.upload(mission(4))
-        explain_signing(info.value, gcs_link)
         assert "signs its frames" in str(info.value)
     finally:
         veh.stop()
@@ -205,7 +202,6 @@ def test_signing_mismatch_is_explained():
     try:
         with pytest.raises(HeartbeatTimeout) as info:
             MissionClient(gcs_link, settings=FAST).wait_heartbeat(timeout=0.5)
-        explain_signing(info.value, gcs_link)
         assert "does not match our key" in str(info.value)
     finally:
         veh.stop()
