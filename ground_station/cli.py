@@ -98,9 +98,9 @@ def _add_client_options(p: argparse.ArgumentParser) -> None:
 
 def _settings(args: argparse.Namespace) -> Settings:
     """The defaults, then ``--set``, then the timing options given."""
-    from missionplanner.settings import parse_overrides
+    from missionplanner.cli import set_settings
 
-    base = DEFAULT.replace(**parse_overrides(getattr(args, "overrides", None) or []))
+    base = set_settings(args)
     changes: dict[str, Any] = {}
     for opt, name in (("item_timeout", "item_timeout"), ("transfer_timeout", "transfer_timeout"),
                       ("retries", "max_retries"), ("heartbeat_timeout", "heartbeat_timeout"),

@@ -368,8 +368,7 @@ def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
     """Run ``ground-station run`` with parsed arguments: prints the summary (unless ``--json``) and
     returns the JSON-ready result; errors propagate as `MissionPlannerError`."""
     from ground_station.cli import signing_from_args
-    from missionplanner.cli import parse_bbox, parse_resolution
-    from missionplanner.settings import parse_overrides
+    from missionplanner.cli import parse_bbox, parse_resolution, set_settings
 
     bbox = parse_bbox(args.bbox) if args.bbox else None
     resolution = parse_resolution(args.resolution) if args.resolution else None
@@ -382,7 +381,7 @@ def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
                   connect=args.connect, baud=args.baud, signing=signing_from_args(args), dry_run=args.dry_run,
                   time_scale=args.time_scale, run_log=args.run_log,
                   flight_log=args.flight_log, picture=args.plot, cache_dir=args.cache_dir, progress=not quiet,
-                  settings=DEFAULT.replace(**parse_overrides(args.overrides)), say=say)
+                  settings=set_settings(args), say=say)
     if not args.json:
         print(format_job(job))
     return job.as_dict()

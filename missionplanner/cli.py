@@ -67,6 +67,17 @@ def add_set_option(p: argparse.ArgumentParser) -> None:
                         "repeatable; an option of its own (--top, --evaluations, ...) wins over it")
 
 
+def set_settings(args: argparse.Namespace) -> Settings:
+    """The defaults with the ``--set`` overrides of ``args`` (none if the command has no ``--set``).
+
+    Raises
+    ------
+    InputError
+        A bad ``--set`` (`missionplanner.settings.parse_overrides`).
+    """
+    return DEFAULT.replace(**parse_overrides(getattr(args, "overrides", None) or []))
+
+
 def resolved_settings(args: argparse.Namespace, *, top: float | None = None, resolution: str | None = None,
                       **options: Any) -> Settings:
     """The defaults, then ``--set``, then the options given on the command line (those not None).
@@ -78,7 +89,7 @@ def resolved_settings(args: argparse.Namespace, *, top: float | None = None, res
     """
     from missionplanner.maps import settings_with
 
-    settings = DEFAULT.replace(**parse_overrides(getattr(args, "overrides", None) or []))
+    settings = set_settings(args)
     given = {k: v for k, v in options.items() if v is not None}
     if top is not None:
         given["top"] = float(top)
