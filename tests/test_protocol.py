@@ -142,17 +142,24 @@ def test_memory_round_trip_mission_fence_rally(firmware):
         veh.stop()
 
 
+def uploaded_and_downloaded(client, firmware, n):
+    """Upload a plan of ``n`` mission items (with fence and rally) with verify, download it again, and
+    check that every item came back; returns the downloaded plan."""
+    p = plan(n, firmware)
+    client.upload_plan(p, mission_types=(0, 1, 2), verify=True)
+    back = client.download_plan()
+    for t in (0, 1, 2):
+        assert compare_items(canonical(p.items(t)), back.items(t)) == []
+    return back
+
+
 @pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
 def test_udp_loopback_round_trip(firmware):
     vlink = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1)
     glink = open_link(f"udpout:127.0.0.1:{vlink.local_address[1]}")
     client, veh = connected(firmware, UDP, vehicle_link=vlink, gcs_link=glink)
     try:
-        p = plan(40, firmware)
-        client.upload_plan(p, mission_types=(0, 1, 2), verify=True)
-        back = client.download_plan()
-        for t in (0, 1, 2):
-            assert compare_items(canonical(p.items(t)), back.items(t)) == []
+        uploaded_and_downloaded(client, firmware, 40)
     finally:
         veh.stop()
         glink.close()
@@ -172,11 +179,7 @@ def test_signed_round_trip_over_a_lossy_link(firmware):
     lossy = FaultyLink(gcs_link, drop=0.1, duplicate=0.1, reorder=0.1, seed=5, direction="tx")
     client, veh = connected(firmware, FAST.replace(max_retries=10), vehicle_link=vehicle_link, gcs_link=lossy)
     try:
-        p = plan(30, firmware)
-        client.upload_plan(p, mission_types=(0, 1, 2), verify=True)
-        back = client.download_plan()
-        for t in (0, 1, 2):
-            assert compare_items(canonical(p.items(t)), back.items(t)) == []
+        uploaded_and_downloaded(client, firmware, 30)
         assert all(f[2] & 0x01 for f in wire)  # every frame both ways is signed
         assert vehicle_link.mav.signing.badsig_count > 0  # the duplicates were replays, dropped
     finally:
@@ -250,12 +253,7 @@ def test_serial_round_trip(firmware, serial_cable):
     glink = open_link(gcs_dev, baud=57600)
     client, veh = connected(firmware, UDP, vehicle_link=vlink, gcs_link=glink)
     try:
-        p = plan(20, firmware)
-        client.upload_plan(p, mission_types=(0, 1, 2), verify=True)
-        back = client.download_plan()
-        for t in (0, 1, 2):
-            assert compare_items(canonical(p.items(t)), back.items(t)) == []
-        assert back.home == pytest.approx(HOME)
+        assert uploaded_and_downloaded(client, firmware, 20).home == pytest.approx(HOME)
     finally:
         veh.stop()
         glink.close()
