@@ -66,7 +66,7 @@ import struct
 import sys
 import time
 import zlib
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from enum import Enum
@@ -1327,22 +1327,3 @@ def mission_plan_from_log(path: str | Path) -> MissionPlan:
         return log.track.mission
     raise DataError(f"{path}: the log holds no mission (/run/mission or /vehicle/mission_plan)")
 
-
-def iter_schema_violations(path: str | Path) -> Iterable[str]:
-    """Messages that violate their channel's JSON schema (needs the ``jsonschema`` package)."""
-    import jsonschema
-
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        validators: dict[int, Any] = {}
-        for schema, channel, message in reader.iter_messages(log_time_order=False):
-            if schema is None:
-                yield f"{channel.topic}: no schema"
-                continue
-            if schema.id not in validators:
-                body = json.loads(schema.data)
-                cls = jsonschema.validators.validator_for(body)
-                cls.check_schema(body)
-                validators[schema.id] = cls(body)
-            for err in validators[schema.id].iter_errors(json.loads(message.data)):
-                yield f"{channel.topic} ({schema.name}): {err.message} at {list(err.absolute_path)}"

@@ -10,13 +10,13 @@ import socket
 import time
 
 import pytest
+from schema_check import iter_schema_violations
 
 from ground_station import cli
 from ground_station.link import open_link
 from ground_station.protocol import HeartbeatTimeout
 from ground_station.run import run_job
 from ground_station.vehicle import SimVehicle
-from missionplanner import runlog
 from missionplanner.errors import InputError
 from missionplanner.mission.files import read_mission_file
 from missionplanner.runlog import read_flight_log, read_run_log
@@ -69,7 +69,7 @@ def test_job_plans_uploads_flies_and_logs(job):
 def test_run_log_of_the_job_is_complete_and_valid(job):
     result, root, _ = job
     path = result.files["run_log"]
-    assert list(runlog.iter_schema_violations(path)) == []
+    assert list(iter_schema_violations(path)) == []
     log = read_run_log(path)
     assert log.status["status"] == "ok"
     for topic in ("/run/settings", "/run/maps", "/run/seeds", "/run/generations", "/run/pareto", "/run/selection",

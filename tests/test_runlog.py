@@ -11,6 +11,7 @@ import jsonschema
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from schema_check import iter_schema_violations
 
 from missionplanner import runlog
 from missionplanner.errors import DataError, InputError
@@ -122,7 +123,7 @@ def test_every_message_validates_against_its_channel_schema(full_log):
                 "/geo/chosen", "/geo/mission", "/geo/fence", "/scene/paths", "/tf"}
     assert expected <= set(seen)
     assert seen["/run/generations"] == 40 and seen["/mavlink"] == 60 and seen["/geo/endpoints"] == 2
-    assert list(runlog.iter_schema_violations(path)) == []
+    assert list(iter_schema_violations(path)) == []
 
 
 def test_schemas_reject_wrong_messages():
@@ -354,7 +355,7 @@ def test_flight_log_round_trip(tmp_path):
     assert track.relative_alt[-1] == pytest.approx(49.0)
     assert [s for _, s in track.reached] == [0, 1, 2, 3, 4] and [s for _, s in track.current] == [0, 1, 2, 3, 4]
     assert track.mission == plan and mission_plan_from_log(path) == plan
-    assert list(runlog.iter_schema_violations(path)) == []
+    assert list(iter_schema_violations(path)) == []
     with open(path, "rb") as f:
         meta = next(iter(make_reader(f).iter_metadata()))
     assert meta.metadata["kind"] == "flight"
