@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import re
+import tomllib
 
+import pytest
 from conftest import REPO
+from packaging.markers import Marker
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
 
 from missionplanner.settings import settings_table
 
@@ -28,3 +33,42 @@ def test_ci_runs_the_readme_test_line():
 
 def test_settings_table_matches_the_code():
     assert settings_table() in README, "README settings table is stale: paste settings_table() output"
+
+
+def _lock(name: str) -> dict[str, list[tuple[str, str]]]:
+    """Pinned name → [(version, marker)] of a committed lock file."""
+    pins: dict[str, list[tuple[str, str]]] = {}
+    for line in (REPO / "requirements" / name).read_text().splitlines():
+        m = re.match(r"([A-Za-z0-9_.\-]+)==([^\s;]+)\s*(?:;\s*(.*))?$", line)
+        if m:
+            pins.setdefault(canonicalize_name(m.group(1)), []).append((m.group(2), m.group(3) or ""))
+    return pins
+
+
+def test_both_quick_start_lines_install_through_the_lock():
+    block = re.search(r"```bash\n(.*?)```", README, re.S)
+    assert block is not None
+    run_line, test_line = block.group(1).strip().splitlines()
+    assert "-r requirements/runtime.lock" in run_line
+    assert "-r requirements/test.lock" in test_line
+
+
+@pytest.mark.parametrize("lock, extras", [("runtime.lock", ()), ("test.lock", ("test",))])
+def test_the_lock_pins_every_declared_dependency_within_its_bounds(lock, extras):
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    declared = [Requirement(r) for r in project["dependencies"]]
+    for extra in extras:
+        declared += [Requirement(r) for r in project["optional-dependencies"][extra]]
+    pins = _lock(lock)
+    for req in declared:
+        name = canonicalize_name(req.name)
+        assert name in pins, f"{req.name} is declared but not in requirements/{lock}: run requirements/lock.sh"
+        for version, marker in pins[name]:
+            env = {"python_full_version": "3.11.0", "python_version": "3.11"}
+            if marker and not Marker(marker).evaluate(env):
+                continue
+            assert req.specifier.contains(version, prereleases=True), (
+                f"requirements/{lock} pins {name}=={version}, outside pyproject's {req.specifier}")
+    # every pin is upper-bounded in pyproject: the lock is the first defence, the bounds the second
+    for req in declared:
+        assert any(s.operator in ("<", "<=", "==", "~=") for s in req.specifier), f"{req.name} has no upper bound"
