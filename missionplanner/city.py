@@ -6,9 +6,8 @@ pyosmium in one pass; clipped extracts are repaired on the way (ways with fewer 
 references, multipolygons with missing members) and the repairs are counted in ``CityModel.report``.
 Online areas (``place:NAME`` or an online bbox) go through osmnx and need the internet.
 
->>> city = load_city("helsinki")                     # doctest: +SKIP
->>> city.report["height_rules"]                      # doctest: +SKIP
-{'height': 17, 'levels': 170, 'default': 299}
+``load_city("helsinki")`` reads the embedded extract (a few seconds); the example of `load_city` reads a
+block of two buildings written to a temporary file.
 """
 
 from __future__ import annotations
@@ -716,6 +715,36 @@ def load_city(source: str | Path, *, bbox: tuple[float, float, float, float] | N
         Unknown source, missing file.
     DataError
         Unreadable or empty data, no towers anywhere.
+
+    Examples
+    --------
+    A block with an apartment house (tagged height), a school (levels only, sensitive), a street and a
+    communication mast:
+
+    >>> import pathlib, tempfile
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> osm = pathlib.Path(tmp.name) / "block.osm"
+    >>> _ = osm.write_text('''<osm version="0.6">
+    ... <bounds minlat="60.1700" minlon="24.9400" maxlat="60.1720" maxlon="24.9440"/>
+    ... <node id="1" lat="60.1706" lon="24.9405"/><node id="2" lat="60.1706" lon="24.9415"/>
+    ... <node id="3" lat="60.1712" lon="24.9415"/><node id="4" lat="60.1712" lon="24.9405"/>
+    ... <node id="5" lat="60.1706" lon="24.9425"/><node id="6" lat="60.1706" lon="24.9435"/>
+    ... <node id="7" lat="60.1712" lon="24.9435"/><node id="8" lat="60.1712" lon="24.9425"/>
+    ... <node id="9" lat="60.1703" lon="24.9400"/><node id="10" lat="60.1703" lon="24.9440"/>
+    ... <node id="11" lat="60.1716" lon="24.9420"><tag k="man_made" v="mast"/>
+    ...   <tag k="tower:type" v="communication"/></node>
+    ... <way id="20"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
+    ...   <tag k="building" v="apartments"/><tag k="height" v="30"/></way>
+    ... <way id="21"><nd ref="5"/><nd ref="6"/><nd ref="7"/><nd ref="8"/><nd ref="5"/>
+    ...   <tag k="building" v="school"/><tag k="building:levels" v="4"/></way>
+    ... <way id="22"><nd ref="9"/><nd ref="10"/><tag k="highway" v="residential"/></way>
+    ... </osm>''')
+    >>> city = load_city(osm)
+    >>> city.report["height_rules"], city.report["sensitive_by"], len(city.streets), len(city.towers)
+    ({'height': 1, 'levels': 1, 'default': 0}, {'building=school': 1}, 1, 1)
+    >>> city.buildings["height"].tolist()
+    [30.0, 12.0]
+    >>> tmp.cleanup()
     """
     kind, path = resolve_source(source)
     if kind == "online":
