@@ -1,8 +1,7 @@
 """From a `CityModel` to the `MapSet` the planner reads, with a cache of compressed ``.npz`` files.
 
->>> maps = load_or_build_maps("helsinki")          # doctest: +SKIP
->>> maps.objectives["risk"].data.shape              # doctest: +SKIP
-(251, 414, 31)
+``load_or_build_maps("helsinki")`` builds (or reads from the cache) the maps of the embedded city; the
+example of `load_or_build_maps` builds those of a two-building block written to a temporary file.
 
 The box is ``bbox`` (W, S, E, N degrees) or, without it, the data's declared bounds (``<bounds>`` of
 an XML file, the PBF header box), else the buildings' extent; it is trimmed to a multiple of the
@@ -336,6 +335,38 @@ def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | N
     ----------
     on_city
         Called with the city model when it had to be loaded (the CLI prints its summary).
+
+    Examples
+    --------
+    A block of about 220 × 220 m (its ``<bounds>``) with two buildings, a street and a mast; the maps
+    are 4 × 4 × 10 m up to 300 m, the second call reads them from the cache:
+
+    >>> import pathlib, tempfile
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> osm = pathlib.Path(tmp.name) / "block.osm"
+    >>> _ = osm.write_text('''<osm version="0.6">
+    ... <bounds minlat="60.1700" minlon="24.9400" maxlat="60.1720" maxlon="24.9440"/>
+    ... <node id="1" lat="60.1706" lon="24.9405"/><node id="2" lat="60.1706" lon="24.9415"/>
+    ... <node id="3" lat="60.1712" lon="24.9415"/><node id="4" lat="60.1712" lon="24.9405"/>
+    ... <node id="5" lat="60.1706" lon="24.9425"/><node id="6" lat="60.1706" lon="24.9435"/>
+    ... <node id="7" lat="60.1712" lon="24.9435"/><node id="8" lat="60.1712" lon="24.9425"/>
+    ... <node id="9" lat="60.1703" lon="24.9400"/><node id="10" lat="60.1703" lon="24.9440"/>
+    ... <node id="11" lat="60.1716" lon="24.9420"><tag k="man_made" v="mast"/>
+    ...   <tag k="tower:type" v="communication"/></node>
+    ... <way id="20"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
+    ...   <tag k="building" v="apartments"/><tag k="height" v="30"/></way>
+    ... <way id="21"><nd ref="5"/><nd ref="6"/><nd ref="7"/><nd ref="8"/><nd ref="5"/>
+    ...   <tag k="building" v="school"/><tag k="building:levels" v="4"/></way>
+    ... <way id="22"><nd ref="9"/><nd ref="10"/><tag k="highway" v="residential"/></way>
+    ... </osm>''')
+    >>> maps = load_or_build_maps(osm, cache_dir=pathlib.Path(tmp.name) / "cache")
+    >>> maps.spec.shape, maps.spec.resolution, sorted(maps.objectives)
+    ((56, 56, 31), (4.0, 4.0, 10.0), ['noise', 'radio', 'risk'])
+    >>> maps.metadata["cache"].split()[0], int(maps.buildings.sum()), float(maps.height.data.max())
+    ('miss,', 550, 30.0)
+    >>> load_or_build_maps(osm, cache_dir=pathlib.Path(tmp.name) / "cache").metadata["cache"].split()[0]
+    'hit'
+    >>> tmp.cleanup()
     """
     check_settings(settings)
     if bbox is not None:
