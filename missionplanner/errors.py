@@ -3,7 +3,21 @@ went wrong, where, and what to do about it. The CLIs turn them into exit codes."
 
 
 class MissionPlannerError(Exception):
-    """Base of every error the tools report to the user (not a bug)."""
+    """Base of every error the tools report to the user (not a bug).
+
+    Examples
+    --------
+    The CLIs exit with the error's code; bad input is also a ValueError:
+
+    >>> [(cls.__name__, cls.exit_code) for cls in (MissionPlannerError, InputError, DataError, PlanningError)]
+    [('MissionPlannerError', 1), ('InputError', 2), ('DataError', 3), ('PlanningError', 4)]
+    >>> from missionplanner.scenario import parse_point
+    >>> try:
+    ...     parse_point("60.17", what="--start")
+    ... except MissionPlannerError as err:
+    ...     print(type(err).__name__, err.exit_code, isinstance(err, ValueError))
+    InputError 2 True
+    """
 
     exit_code = 1
 

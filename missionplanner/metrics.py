@@ -84,6 +84,19 @@ def compare_fronts(fronts: dict[str, NDArray[np.floating]]) -> dict[str, dict[st
     dict
         run name → ``{"hv", "hv_normalised", "gd", "igd"}``; the reference set of GD/IGD is the
         non-dominated union of all sets (which contains the best set's members).
+
+    Examples
+    --------
+    Two runs of one scenario; the second is dominated by the first, so its HV is the lowest and its GD
+    and IGD are positive:
+
+    >>> import numpy as np
+    >>> hybrid = np.array([[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]])
+    >>> standard = np.array([[0.0, 1.0], [1.0, 1.0]])
+    >>> for run, m in compare_fronts({"hybrid": hybrid, "standard": standard}).items():
+    ...     print(run, {k: round(v, 3) for k, v in m.items()})
+    hybrid {'hv': 0.46, 'hv_normalised': 1.0, 'gd': 0.0, 'igd': 0.0}
+    standard {'hv': 0.11, 'hv_normalised': 0.0, 'gd': 0.354, 'igd': 0.427}
     """
     names = list(fronts)
     ideal, nadir = common_bounds([fronts[n] for n in names])
