@@ -21,7 +21,18 @@ if TYPE_CHECKING:
 
 
 def depth_below(z: NDArray[np.floating], height: NDArray[np.floating]) -> NDArray[np.float64]:
-    """Per-sample depth below the height map, ``max(0, F_H − z)``, metres."""
+    """Per-sample depth below the height map, ``max(0, F_H − z)``, metres.
+
+    Examples
+    --------
+    A sample 25 m and one 10 m below a 30 m roof; g2 of the path (`height_map`) is the sum:
+
+    >>> import numpy as np
+    >>> z = np.array([[5.0, 20.0, 40.0]])          # one path, three samples, metres above ground
+    >>> roof = np.array([[30.0, 30.0, 30.0]])      # F_H under each sample
+    >>> depth_below(z, roof).tolist(), float(depth_below(z, roof).sum())
+    ([[25.0, 10.0, 0.0]], 35.0)
+    """
     return np.clip(np.asarray(height, dtype=np.float64) - np.asarray(z, dtype=np.float64), 0.0, None)
 
 

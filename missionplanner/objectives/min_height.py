@@ -17,7 +17,17 @@ if TYPE_CHECKING:
 
 
 def shortfall(z: NDArray[np.floating], min_height: float) -> NDArray[np.float64]:
-    """Summed shortfall below ``min_height`` along the last axis: ``(P, m)`` → ``(P,)`` metres."""
+    """Summed shortfall below ``min_height`` along the last axis: ``(P, m)`` → ``(P,)`` metres.
+
+    Examples
+    --------
+    The first path's middle points sit 10 m and 5 m below a 50 m minimum; the second is feasible:
+
+    >>> import numpy as np
+    >>> z = np.array([[60.0, 40.0, 45.0], [50.0, 80.0, 55.0]])   # two paths, three free control points each
+    >>> shortfall(z, 50.0).tolist()
+    [15.0, 0.0]
+    """
     return np.clip(min_height - np.asarray(z, dtype=np.float64), 0.0, None).sum(axis=-1)
 
 

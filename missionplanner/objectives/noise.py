@@ -59,7 +59,25 @@ def noise_decay(z: NDArray[np.floating], *, min_flight_height: float,
 
 def noise_map(layer: NDArray[np.floating], spec: GridSpec, *, min_flight_height: float,
               settings: Settings = DEFAULT) -> GridMap:
-    """The 3-D noise map F̃_N of eq. 6, positive-shifted."""
+    """The 3-D noise map F̃_N of eq. 6, positive-shifted.
+
+    Examples
+    --------
+    The decay of eq. 6 above a 50 m minimum flight height, then the map of a street and three cells
+    beside it:
+
+    >>> import numpy as np
+    >>> from missionplanner.grids import GridSpec
+    >>> noise_decay(np.array([40.0, 50.0, 51.0, 60.0]), min_flight_height=50.0).round(4).tolist()
+    [1.0, 1.0, 0.25, 0.0083]
+    >>> spec = GridSpec(resolution=(4.0, 4.0, 10.0), shape=(4, 1, 8))
+    >>> layer = noise_layer(np.array([[1], [0], [0], [0]], dtype=bool))   # a street in the first cell
+    >>> layer[:, 0].tolist()
+    [0.0, 1.0, 2.0, 3.0]
+    >>> F_N = noise_map(layer, spec, min_flight_height=50.0)
+    >>> [round(float(v), 3) for v in F_N.data[3, 0, [0, 5, 6]]]  # far from the street: 0 m, 50 m, 60 m
+    [4.0, 4.0, 1.025]
+    """
     f = noise_decay(spec.axis(2), min_flight_height=min_flight_height, settings=settings).astype(np.float32)
     raw = np.asarray(layer, dtype=np.float32)[:, :, None] * f[None, None, :]
     shift = abs(min(0.0, float(raw.min()) - 1.0))

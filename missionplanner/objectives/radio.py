@@ -60,7 +60,23 @@ def radio_raw(towers: NDArray[np.floating], spec: GridSpec, *, settings: Setting
 
 
 def radio_map(towers: NDArray[np.floating], spec: GridSpec, *, settings: Settings = DEFAULT) -> GridMap:
-    """The 3-D radio disturbance map F̃_D: eq. 7, min over towers, positive-shifted."""
+    """The 3-D radio disturbance map F̃_D: eq. 7, min over towers, positive-shifted.
+
+    Examples
+    --------
+    One tower at the south-west corner of a 400 m box: D0 = −100 at the antenna becomes 1 after the
+    shift:
+
+    >>> import numpy as np
+    >>> from missionplanner.grids import GridSpec
+    >>> spec = GridSpec.from_size(size=(400.0, 400.0, 100.0), resolution=(100.0, 100.0, 10.0))
+    >>> tower = np.array([[0.0, 0.0, 80.0]])        # local x, y and antenna height, metres
+    >>> F_D = radio_map(tower, spec)
+    >>> F_D.data.shape, F_D.metadata["raw_min"], round(F_D.metadata["shift"], 1)
+    ((5, 5, 11), -100.0, 101.0)
+    >>> round(float(F_D.data[0, 0, 8]), 1), round(float(F_D.data[4, 4, 0]), 1)   # at the antenna, far corner
+    (1.0, 98.8)
+    """
     raw = radio_raw(towers, spec, settings=settings)
     shift = abs(min(0.0, float(raw.min()) - 1.0))
     return GridMap(name="radio", spec=spec, data=positive_shift(raw),

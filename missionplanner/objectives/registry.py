@@ -72,7 +72,19 @@ def grid_maps() -> tuple[str, ...]:
 
 
 def table() -> str:
-    """The registry as a Markdown table (for the README)."""
+    """The registry as a Markdown table (for the README).
+
+    Examples
+    --------
+    >>> grid_maps()
+    ('risk', 'radio', 'noise')
+    >>> for row in table().splitlines()[:4]:
+    ...     print(row)
+    | kind | name | unit | source |
+    |---|---|---|---|
+    | objective | `risk` | cells·m | paper III-C1, eq. 3 |
+    | objective | `radio` | m (shifted D) | paper III-C4, eqs. 3, 7 |
+    """
     rows = ["| kind | name | unit | source |", "|---|---|---|---|"]
     rows += [f"| objective | `{t.name}` | {t.unit} | {t.source} |" for t in OBJECTIVE_TERMS]
     rows += [f"| constraint | `{t.name}` | {t.unit} | {t.source} |" for t in CONSTRAINT_TERMS]

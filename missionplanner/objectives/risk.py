@@ -42,7 +42,23 @@ def risk_layer(buildings: NDArray[np.bool_], *, sensitive: NDArray[np.bool_] | N
 
 
 def risk_map(layer: NDArray[np.floating], spec: GridSpec) -> GridMap:
-    """The 3-D risk map F̃_R: the layer stacked upward with the 3 × 3 maximum filter, then shifted."""
+    """The 3-D risk map F̃_R: the layer stacked upward with the 3 × 3 maximum filter, then shifted.
+
+    Examples
+    --------
+    Two houses at the ends of a row of six cells and a school next to the first:
+
+    >>> import numpy as np
+    >>> from missionplanner.grids import GridSpec
+    >>> spec = GridSpec(resolution=(4.0, 4.0, 10.0), shape=(6, 1, 2))
+    >>> houses = np.array([[1], [0], [0], [0], [0], [1]], dtype=bool)
+    >>> school = np.array([[0], [1], [0], [0], [0], [0]], dtype=bool)
+    >>> layer = risk_layer(houses, sensitive=school)
+    >>> layer[:, 0].tolist()               # δ to the nearest house; the school at the layer's maximum
+    [0.0, 2.0, 2.0, 2.0, 1.0, 0.0]
+    >>> risk_map(layer, spec).data[:, 0, :].T.tolist()   # shifted by +1; the layer above is the 3×3 maximum
+    [[1.0, 3.0, 3.0, 3.0, 2.0, 1.0], [3.0, 3.0, 3.0, 3.0, 3.0, 2.0]]
+    """
     raw = layer_max_filter(layer, spec.shape[2])
     shift = abs(min(0.0, float(raw.min()) - 1.0))
     return GridMap(name="risk", spec=spec, data=positive_shift(raw),
