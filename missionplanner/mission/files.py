@@ -109,8 +109,10 @@ def _read_json(path: PathLike) -> Any:
     text = _read_text(path)
     try:
         return json.loads(text)
-    except json.JSONDecodeError as e:
+    except ValueError as e:  # JSONDecodeError, or an integer beyond Python's 4300-digit conversion limit
         raise DataError(f"{path}: not valid JSON: {e}") from None
+    except RecursionError:
+        raise DataError(f"{path}: not a mission file: JSON nested deeper than Python can read") from None
 
 
 def _dump_json(obj: Any, path: PathLike) -> str:
