@@ -149,15 +149,19 @@ class _Schema:
         return value
 
     def int(self, value: Any, where: str) -> int:
-        if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
-                or float(value) != int(value)):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value  # JSON integers are exact however long; float() of a 400-digit one overflows
+        if not isinstance(value, float) or not math.isfinite(value) or value != int(value):
             raise self.fail(where, f"expected an integer, got {value!r}")
         return int(value)
 
     def number(self, value: Any, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(where, f"expected a number, got {value!r}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # a JSON integer beyond the float range
+            raise self.fail(where, f"number {str(value)[:20]}… is out of range") from None
 
     def number_or_null(self, value: Any, where: str) -> float:
         return math.nan if value is None else self.number(value, where)
