@@ -105,10 +105,15 @@ def _read_text(path: PathLike) -> str:
         raise DataError(f"{path}: not a text file ({e})") from None
 
 
+def _not_json(name: str) -> Any:
+    # Python's json reads NaN and Infinity, JSON (and QGroundControl) does not; the writers never write them
+    raise ValueError(f"{name} is not a JSON value (an unset param is null)")
+
+
 def _read_json(path: PathLike) -> Any:
     text = _read_text(path)
     try:
-        return json.loads(text)
+        return json.loads(text, parse_constant=_not_json)
     except ValueError as e:  # JSONDecodeError, or an integer beyond Python's 4300-digit conversion limit
         raise DataError(f"{path}: not valid JSON: {e}") from None
     except RecursionError:
@@ -159,9 +164,12 @@ class _Schema:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(where, f"expected a number, got {value!r}")
         try:
-            return float(value)
+            number = float(value)
         except OverflowError:  # a JSON integer beyond the float range
             raise self.fail(where, f"number {str(value)[:20]}… is out of range") from None
+        if not math.isfinite(number):  # 1e999 reads as inf, which no JSON writer can write back
+            raise self.fail(where, f"number {value!r} is out of range")
+        return number
 
     def number_or_null(self, value: Any, where: str) -> float:
         return math.nan if value is None else self.number(value, where)
