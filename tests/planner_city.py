@@ -8,10 +8,15 @@ objectives disagree the way they do in a real city.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import Any
+
 import numpy as np
+from numpy.typing import NDArray
 
 from missionplanner.geo import LocalFrame
 from missionplanner.grids import GridMap, GridSpec, MapSet, distance_map, layer_max_filter, positive_shift
+from missionplanner.seeding import AncpResult, ControlLayout, Seed
 
 START = np.array([20.0, 40.0, 0.0])
 GOAL = np.array([380.0, 280.0, 0.0])
@@ -62,3 +67,59 @@ def synthetic_maps(*, top: float = 150.0, min_flight_height: float = 50.0,
                   height=GridMap("height", spec, height), obstacle=GridMap("obstacle", spec, obstacle),
                   buildings=buildings, min_flight_height=min_flight_height,
                   metadata={"source": "synthetic planner test city"})
+
+
+# --- seeds whose feasibility is known by construction ------------------------------------------------
+# Corners (x, y) of polylines from START to GOAL and a cruise altitude, metres. Every one keeps clear
+# of the tower block's footprint and, at 10 control points, flies at least 20 m above every other roof
+# it passes (the tallest is 90 m), so a path on it and its copies perturbed by a metre are feasible
+# whatever the optimiser does. The four differ in length or altitude, so their objective values differ.
+ROUTES: tuple[tuple[tuple[tuple[float, float], ...], float], ...] = (
+    (((20.0, 40.0), (380.0, 40.0), (380.0, 280.0)), 110.0),     # east along the south edge, then north
+    (((20.0, 40.0), (20.0, 280.0), (380.0, 280.0)), 100.0),     # north along the west edge, then east
+    (((20.0, 40.0), (300.0, 60.0), (380.0, 280.0)), 120.0),     # south of the tower block
+    (((20.0, 40.0), (100.0, 260.0), (380.0, 280.0)), 130.0),    # north of the tower block
+)
+# The straight line at 60 m crosses the tower block's footprint for about 95 m, 80 m below its roof and
+# up to 40 m from its walls: no perturbation of a metre or so gets a path on it out of the block.
+THROUGH_THE_TOWER: tuple[tuple[tuple[float, float], ...], float] = (((20.0, 40.0), (380.0, 280.0)), 60.0)
+
+
+def route_control(layout: ControlLayout, corners: Sequence[tuple[float, float]],
+                  altitude: float) -> NDArray[np.float64]:
+    """Control points of ``layout`` whose free points climb straight to ``altitude`` above the first
+    corner, follow the polyline ``corners`` there (evenly spaced by arc length) and end straight above
+    the last corner; the fixed points (start, goal, locked legs) are the layout's.
+
+    Raises
+    ------
+    ValueError
+        When the layout has fewer than three free points (no room for climb, cruise and descent).
+    """
+    if layout.free.size < 3:
+        raise ValueError(f"a route needs at least 3 free control points, the layout has {layout.free.size}")
+    xy = np.asarray(corners, dtype=float)
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    t = np.linspace(0.0, cum[-1], layout.free.size)
+    control = layout.template.copy()
+    control[layout.free, 0] = np.interp(t, cum, xy[:, 0])
+    control[layout.free, 1] = np.interp(t, cum, xy[:, 1])
+    control[layout.free, 2] = altitude
+    return control
+
+
+def routes_as_seeds(routes: Sequence[tuple[Sequence[tuple[float, float]], float]], *,
+                    n_control: int = 10) -> Callable[..., AncpResult]:
+    """A stand-in for `missionplanner.seeding.adaptive_control_points` (patch it into
+    `missionplanner.planner`) that gives the i-th Dijkstra seed the control points of ``routes[i]``
+    at ``n_control`` points instead of its fit: the planner's seeds are then known paths."""
+
+    def ancp(seeds: Sequence[Seed], *, layout_for: Callable[[int], ControlLayout], **_: Any) -> AncpResult:
+        if len(routes) != len(seeds):
+            raise ValueError(f"{len(routes)} routes for {len(seeds)} seeds")
+        layout = layout_for(n_control)
+        for seed, (corners, altitude) in zip(seeds, routes, strict=True):
+            seed.control = route_control(layout, corners, altitude)
+        return AncpResult(n_control=n_control, per_seed={}, reached=True)
+
+    return ancp

@@ -1,44 +1,114 @@
-"""The hybrid planner on the synthetic city at a fixed seed: Pareto set, feasibility, niching, budget,
-hybrid vs standard, determinism, bad input."""
+"""The hybrid planner on the synthetic city: Pareto set, feasibility, niching, budget, determinism,
+bad input.
+
+Every assertion here holds for any run, whatever the random draws: structure and bookkeeping
+(budget, history, flags), the Pareto set's own rules, and niching outcomes made deterministic by
+construction, with seeds of known feasibility (`planner_city.ROUTES`, `planner_city.THROUGH_THE_TOWER`)
+or with the merge rule's input scripted (`NicheFeasibility`). Whether the hybrid beats the standard
+run is a comparison of algorithms, not a property: `benchmarks/reproduce.py` measures it (Table 2,
+over scenarios and seeds, with a Mann–Whitney test).
+"""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 import pytest
-from planner_city import GOAL, START, synthetic_maps
+from planner_city import GOAL, ROUTES, START, THROUGH_THE_TOWER, routes_as_seeds, synthetic_maps
 
 from missionplanner import metrics, planner
 from missionplanner.errors import InputError, PlanningError
 from missionplanner.evaluation import PathEvaluator
+from missionplanner.grids import MapSet
+from missionplanner.problem import FEASIBILITY_TOLERANCE
 from missionplanner.settings import DEFAULT
 
 SMALL = DEFAULT.replace(population=40, evaluations=800, random_seed=3)
+# Values of one path evaluated alone and inside a population differ a little (the population is sampled
+# with one K, set by its longest member): this relative slack covers that, nothing else.
+BATCH_RTOL = 0.01
 
 
 @pytest.fixture(scope="module")
-def maps():
+def maps() -> MapSet:
     return synthetic_maps()
 
 
 @pytest.fixture(scope="module")
-def hybrid(maps):
+def hybrid(maps: MapSet) -> planner.PlanResult:
     return planner.plan_path(maps, start=START, goal=GOAL, settings=SMALL)
 
 
-@pytest.fixture(scope="module")
-def standard(maps):
-    return planner.plan_path(maps, start=START, goal=GOAL, settings=SMALL, standard=True)
+@pytest.fixture
+def routes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The four seeds are the feasible `ROUTES` at 10 control points instead of their ANCP fits."""
+    monkeypatch.setattr(planner, "adaptive_control_points", routes_as_seeds(ROUTES))
 
 
-def _dominates(a, b):
+@pytest.fixture
+def tower_first(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Like `routes`, but the first seed flies through the tower block, so its niche starts infeasible."""
+    monkeypatch.setattr(planner, "adaptive_control_points", routes_as_seeds((THROUGH_THE_TOWER, *ROUTES[1:])))
+
+
+def _dominates(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.all(a <= b) and np.any(a < b))
 
 
-def test_pareto_members_are_non_dominated_and_flagged(maps, hybrid):
+def _covered(f: np.ndarray, front: np.ndarray, rtol: float = 0.0) -> bool:
+    """Some member of ``front`` is at least as good as ``f`` in every objective (up to ``rtol``)."""
+    return bool(np.any(np.all(front <= f * (1 + rtol), axis=1)))
+
+
+def _feasible(G: np.ndarray) -> np.ndarray:
+    return ~(np.asarray(G) > FEASIBILITY_TOLERANCE).any(axis=1)
+
+
+class NicheFeasibility:
+    """Scripts the planner's merge rule: niche i counts as holding a feasible path from niche generation
+    ``feasible_from[i]`` on (0 = its initial population, ``math.inf`` = never), whatever the evaluation
+    says. The planner's own feasibility test is replaced; everything else runs for real.
+
+    Parameters
+    ----------
+    monkeypatch
+        Undoes both patches after the test.
+    feasible_from
+        One generation per niche, in the niches' order (the seeds' order).
+    """
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, feasible_from: Sequence[float]) -> None:
+        self.feasible_from = tuple(feasible_from)
+        self.algorithms: list[Any] = []
+        self.generation = -1
+        real = planner.make_algorithm
+
+        def recording(*args: Any, **kwargs: Any) -> Any:
+            alg = real(*args, **kwargs)
+            self.algorithms.append(alg)  # the niches are made first, in order; the merged population last
+            return alg
+
+        monkeypatch.setattr(planner, "make_algorithm", recording)
+        monkeypatch.setattr(planner, "_has_feasible", self.has_feasible)
+
+    def callback(self, entry: dict[str, Any]) -> None:
+        """Pass as ``plan_path(callback=...)``: the planner records a generation before it checks it."""
+        self.generation = int(entry["generation"])
+
+    def has_feasible(self, pop: Any) -> bool:
+        niche = next(i for i, a in enumerate(self.algorithms[:len(self.feasible_from)]) if a.pop is pop)
+        return self.generation >= self.feasible_from[niche]
+
+
+def test_pareto_members_are_non_dominated_and_flagged(maps: MapSet, hybrid: planner.PlanResult) -> None:
     r = hybrid
-    assert len(r) >= 2
-    assert r.feasible.any()
-    np.testing.assert_array_equal(r.feasible, ~(r.G > 1e-9).any(axis=1))
+    assert len(r) >= 1
+    np.testing.assert_array_equal(r.feasible, _feasible(r.G))
+    # infeasible paths are reported only when no path was feasible
+    assert r.feasible.all() or not r.feasible.any()
     feas = np.flatnonzero(r.feasible)
     for i in feas:
         for j in feas:
@@ -56,128 +126,160 @@ def test_pareto_members_are_non_dominated_and_flagged(maps, hybrid):
     np.testing.assert_allclose(r.geodetic[0, :, 1], lon)
 
 
-def test_budget_niches_and_history(hybrid):
+def test_budget_niches_and_history(hybrid: planner.PlanResult) -> None:
     r = hybrid
     assert r.evaluations == SMALL.evaluations
     assert r.history[-1]["evaluations"] == SMALL.evaluations
-    assert r.niching["enabled"] and r.niching["niches"] == 4
-    assert r.niching["merged_at"] is not None and not r.niching["still_niched"]
+    used = [h["evaluations"] for h in r.history]
+    assert used == sorted(set(used)) and [h["generation"] for h in r.history] == list(range(len(r.history)))
+    assert r.niching["enabled"] and r.niching["niches"] == len(r.seeds) == 4
+    # merged or still niched, never both; when merged, at the end of its last niche generation
+    n = r.niching
+    assert (n["merged_at"] is None) == n["still_niched"]
+    niched = [h["niched"] for h in r.history]
+    if n["still_niched"]:
+        assert all(niched) and n["generations"] == len(r.history) - 1
+    else:
+        assert n["merged_at"] == r.history[n["generations"]]["evaluations"]
+        assert niched == [True] * (n["generations"] + 1) + [False] * (len(r.history) - n["generations"] - 1)
     assert r.n_control == r.ancp.n_control == r.control.shape[1]
     assert set(r.timings) >= {"seeds", "ancp", "evolution", "evaluation", "total"}
-    assert len(r.seeds) == 4 and np.isfinite(r.seed_F).all()
+    assert np.isfinite(r.seed_F).all()
 
 
-def test_pareto_front_reaches_the_seeds(maps):
-    # the Dijkstra seeds are near the extreme points: the front is at least as good in every objective.
-    # The printed eq. 13 fits the seeds tightly enough to keep all four feasible in this city.
-    r = planner.plan_path(maps, start=START, goal=GOAL, settings=SMALL.replace(ancp_normalisation="none"))
-    seeds_ok = (r.seed_G <= 1e-9).all(axis=1)
-    assert seeds_ok.all()
-    best = r.F[r.feasible].min(axis=0)
-    assert (best <= r.seed_F.min(axis=0) * 1.01).all()
+def test_feasible_seeds_merge_at_once_and_bound_the_front(maps: MapSet, routes: None) -> None:
+    s = DEFAULT.replace(population=40, evaluations=200, random_seed=3)
+    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
+    assert _feasible(r.seed_G).all()  # the routes, evaluated inside the first population
+    # every niche holds its feasible seed from the start: they merge after the first evaluation
+    assert r.niching["merged_at"] == s.population and r.niching["generations"] == 0
+    assert not r.niching["still_niched"] and not r.niching["forced"]
+    assert r.history[0]["niched"] and not any(h["niched"] for h in r.history[1:])
+    assert r.evaluations == s.evaluations
+    # the archive keeps every feasible trade-off evaluated, the seeds' included: the front is feasible,
+    # as good as the best seed in every objective, and no seed dominates a reported path
+    assert len(r) >= 1 and r.feasible.all()
+    assert (r.F.min(axis=0) <= r.seed_F.min(axis=0) * (1 + BATCH_RTOL)).all()
+    for f in r.seed_F:
+        assert _covered(f, r.F, BATCH_RTOL)
 
 
-def test_archive_keeps_what_the_population_dropped(maps, hybrid):
+def test_a_niche_that_cannot_get_feasible_keeps_the_run_niched(maps: MapSet, tower_first: None) -> None:
+    # the first niche is its seed through the tower block and copies a tenth of a cell from it (all
+    # inside the block); a budget of one population leaves no generation that could move them out
+    s = DEFAULT.replace(population=40, evaluations=40, seed_mutation_sigma=0.1)
+    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
+    assert not _feasible(r.seed_G[:1]).any() and _feasible(r.seed_G[1:]).all()
+    assert r.history[0]["n_feasible"] >= 3 and not r.history[0]["feasible"][:10].any()
+    assert r.niching["still_niched"] and r.niching["merged_at"] is None and r.niching["generations"] == 0
+    assert r.evaluations == 40 and len(r.history) == 1
+    # the other niches' feasible seeds are still reported
+    assert r.feasible.any()
+    for f in r.seed_F[1:]:
+        assert _covered(f, r.F[r.feasible], BATCH_RTOL)
+
+
+@pytest.mark.parametrize("feasible_from, stall, generations, forced", [
+    ((0, 0, 0, 0), 0, 0, False),                 # all feasible at once
+    ((0, 3, 1, 0), 0, 3, False),                 # the last one to get there decides
+    ((math.inf, 0, 0, 0), 2, 2, True),           # one holds up the others: merged after 2 generations
+    ((math.inf, 3, 0, 0), 2, 4, True),           # two infeasible do not count as a stall: 3, then 2 more
+    ((math.inf, 0, 0, 0), 0, None, False),       # waiting (the paper): niched until the budget is spent
+])
+def test_merge_rule(maps: MapSet, routes: None, monkeypatch: pytest.MonkeyPatch,
+                    feasible_from: tuple[float, ...], stall: int, generations: int | None, forced: bool) -> None:
+    script = NicheFeasibility(monkeypatch, feasible_from)
+    s = DEFAULT.replace(population=20, evaluations=200, niche_stall_generations=stall)
+    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s, callback=script.callback)
+    n = r.niching
+    assert n["forced"] is forced and r.evaluations == 200
+    niched = [h["niched"] for h in r.history]
+    if generations is None:
+        assert n["still_niched"] and n["merged_at"] is None and all(niched)
+        assert n["generations"] == len(r.history) - 1 >= 5
+    else:
+        assert not n["still_niched"] and n["generations"] == generations
+        assert n["merged_at"] == r.history[generations]["evaluations"]
+        assert niched == [True] * (generations + 1) + [False] * (len(r.history) - generations - 1)
+
+
+def test_archive_keeps_what_the_population_dropped(maps: MapSet, routes: None) -> None:
     # RVEA keeps about one member per active reference vector; the archive keeps every trade-off
-    s = SMALL.replace(evaluations=600)
+    s = SMALL.replace(evaluations=400)
     alone = planner.plan_path(maps, start=START, goal=GOAL, settings=s.replace(pareto_archive=False),
                               algorithm="rvea")
     kept = planner.plan_path(maps, start=START, goal=GOAL, settings=s, algorithm="rvea")
-    assert len(kept) > len(alone)
-    ideal, nadir = metrics.common_bounds([alone.F[alone.feasible], kept.F[kept.feasible]])
-    assert metrics.hypervolume(kept.F[kept.feasible], ideal=ideal, nadir=nadir) >= metrics.hypervolume(
-        alone.F[alone.feasible], ideal=ideal, nadir=nadir)
+    # the archive only watches: the search is the same, generation for generation
+    assert len(alone.history) == len(kept.history)
+    for a, b in zip(alone.history, kept.history, strict=True):
+        np.testing.assert_array_equal(a["F"], b["F"])
+    # so every feasible path the final population reports is in the archive or beaten by a member of it
+    assert kept.feasible.any()
+    for f in alone.F[alone.feasible]:
+        assert _covered(f, kept.F[kept.feasible])
+    if alone.feasible.any():
+        ideal, nadir = metrics.common_bounds([alone.F[alone.feasible], kept.F[kept.feasible]])
+        assert metrics.hypervolume(kept.F[kept.feasible], ideal=ideal, nadir=nadir) >= metrics.hypervolume(
+            alone.F[alone.feasible], ideal=ideal, nadir=nadir) - 1e-12
 
 
-def test_hybrid_hypervolume_exceeds_standard(hybrid, standard):
-    assert standard.n_control == hybrid.n_control
-    h = hybrid.F[hybrid.feasible]
-    s = standard.F[standard.feasible]
-    ideal, nadir = metrics.common_bounds([h] + ([s] if len(s) else []))
-    hv_h = metrics.hypervolume(h, ideal=ideal, nadir=nadir)
-    hv_s = metrics.hypervolume(s, ideal=ideal, nadir=nadir) if len(s) else 0.0
-    assert hv_h > hv_s
+def test_standard_run_starts_from_the_straight_line(maps: MapSet, hybrid: planner.PlanResult) -> None:
+    # one population's worth of budget: the standard run's initial paths, and nothing else
+    s = SMALL.replace(evaluations=20, population=20)
+    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s, standard=True)
+    assert r.standard and not r.niching["enabled"] and r.evaluations == 20
+    assert r.n_control == hybrid.n_control  # ANCP from the same seeds, as the paper compares them
+    ev = PathEvaluator(maps, start=START, goal=GOAL, n_control=r.n_control, settings=s)
+    line = planner.straight_line(ev.control_points(np.zeros((1, ev.n_var)))[0], ev.free)
+    f_line, _ = ev.evaluate(line[None])
+    assert np.isclose(r.history[0]["F"], f_line, rtol=BATCH_RTOL).all(axis=1).any()
+    # the seeds are not in the population, yet their values are reported for reference
+    assert np.isfinite(r.seed_F).all()
 
 
-def test_same_seed_same_result(maps):
+def test_same_seed_same_result(maps: MapSet) -> None:
     s = DEFAULT.replace(population=20, evaluations=200, random_seed=11)
     a = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
     b = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
     np.testing.assert_array_equal(a.F, b.F)
     np.testing.assert_array_equal(a.control, b.control)
-    c = planner.plan_path(maps, start=START, goal=GOAL, settings=s.replace(random_seed=12))
-    assert a.F.shape != c.F.shape or not np.array_equal(a.F, c.F)
+    # another seed draws other perturbed copies around the same seeds: the first population differs
+    c = planner.plan_path(maps, start=START, goal=GOAL, settings=s.replace(random_seed=12, evaluations=20))
+    assert a.history[0]["F"].shape == c.history[0]["F"].shape
+    assert not np.array_equal(a.history[0]["F"], c.history[0]["F"])
 
 
 @pytest.mark.parametrize("algorithm", ["rvea", "smsemoa"])
-def test_other_algorithms_run(maps, algorithm):
+def test_other_algorithms_run(maps: MapSet, routes: None, algorithm: str) -> None:
     s = DEFAULT.replace(population=20, evaluations=240, random_seed=2)
     r = planner.plan_path(maps, start=START, goal=GOAL, settings=s, algorithm=algorithm)
-    assert r.algorithm == algorithm and r.evaluations == 240 and r.feasible.any()
+    assert r.algorithm == algorithm and r.evaluations == 240 and r.history[-1]["evaluations"] == 240
+    # feasible seeds: the archive holds feasible paths whatever the algorithm kept
+    assert r.feasible.all() and len(r) >= 1
 
 
-def test_raw_constraint_handling(maps):
+def test_raw_constraint_handling(maps: MapSet, routes: None) -> None:
+    # pymoo ranks by the raw objectives and G; the feasible seeds merge at once, so the merged population
+    # evolves under pymoo's own feasibility-first rules, and the archive keeps the feasible paths
     s = DEFAULT.replace(population=20, evaluations=200, soft_constraints=False)
     r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
-    assert r.feasible.any()
+    assert r.niching["merged_at"] == 20 and r.evaluations == 200
+    assert len(r) >= 1 and r.feasible.all()
 
 
-def test_run_still_niched_says_so(maps, monkeypatch):
-    real = planner.adaptive_control_points
-
-    def spoiled(seeds, **kw):
-        out = real(seeds, **kw)
-        # pull one control point of the risk seed into the tower block: its niche starts infeasible
-        mid = len(seeds[0].control) // 2
-        seeds[0].control[mid] = [200.0, 160.0, 135.0]
-        return out
-
-    monkeypatch.setattr(planner, "adaptive_control_points", spoiled)
-    # the printed eq. 13 keeps the other three fitted seeds feasible here: only the spoiled one is not
-    s = DEFAULT.replace(population=40, evaluations=40, seed_mutation_sigma=0.1, ancp_normalisation="none")
-    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
-    assert (r.seed_G[0] > 0).any()
-    assert r.niching["still_niched"] and r.niching["merged_at"] is None
-    assert r.evaluations == 40
-    # with budget the niche repairs its seed, then the niches merge (their evaluations counted)
-    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s.replace(evaluations=1000,
-                                                                            seed_mutation_sigma=1.0))
-    assert not r.niching["still_niched"]
-    assert r.niching["generations"] >= 1 and r.niching["merged_at"] > 40
-    assert r.evaluations == 1000
-
-
-def test_a_stalled_niche_stops_holding_up_the_others(maps, monkeypatch):
-    real = planner.adaptive_control_points
-
-    def spoiled(seeds, **kw):
-        out = real(seeds, **kw)
-        seeds[0].control[len(seeds[0].control) // 2] = [200.0, 160.0, 135.0]  # inside the tower block
-        return out
-
-    monkeypatch.setattr(planner, "adaptive_control_points", spoiled)
-    s = DEFAULT.replace(population=40, evaluations=600, seed_mutation_sigma=0.1, ancp_normalisation="none",
-                        niche_stall_generations=2)
-    r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
-    assert r.niching["forced"] and not r.niching["still_niched"]
-    # the niches of 10 ran 2 generations with only the spoiled one infeasible, then merged
-    assert r.niching["generations"] == 2 and r.niching["merged_at"] == 40 + 2 * 40
-    assert r.evaluations == 600 and r.feasible.any()
-    waited = planner.plan_path(maps, start=START, goal=GOAL, settings=s.replace(niche_stall_generations=0))
-    assert not waited.niching["forced"] and waited.niching["generations"] > 2
-
-
-def test_hybrid_can_start_from_the_straight_line_too(maps):
+def test_hybrid_can_start_from_the_straight_line_too(maps: MapSet, routes: None) -> None:
     s = SMALL.replace(hybrid_straight_line=True, evaluations=200)
     r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
     assert r.niching["niches"] == len(r.seeds) + 1 == 5 and r.evaluations == 200
     ev = PathEvaluator(maps, start=START, goal=GOAL, n_control=r.n_control, settings=s)
     line = planner.straight_line(ev.control_points(np.zeros((1, ev.n_var)))[0], ev.free)
     f_line, _ = ev.evaluate(line[None])
-    # each initial niche starts with its path unperturbed (values within a population's sampling, 1 %)
-    assert np.isclose(r.history[0]["F"], f_line, rtol=0.01).all(axis=1).any()
-    assert not np.isclose(planner.plan_path(maps, start=START, goal=GOAL, settings=s.replace(
-        hybrid_straight_line=False)).history[0]["F"], f_line, rtol=0.01).all(axis=1).any()
+    # each initial niche starts with its path unperturbed
+    assert np.isclose(r.history[0]["F"], f_line, rtol=BATCH_RTOL).all(axis=1).any()
+    # without it, nothing in the first population is near the line: the routes fly 100-130 m high and
+    # at least a third longer, and their copies stay within a few metres of them
+    without = planner.plan_path(maps, start=START, goal=GOAL, settings=s.replace(hybrid_straight_line=False))
+    assert not np.isclose(without.history[0]["F"], f_line, rtol=BATCH_RTOL).all(axis=1).any()
 
 
 def test_as_dict_is_json(hybrid):
