@@ -24,7 +24,7 @@ benchmark resumes where it stopped (``--fresh`` ignores stored runs).
 
 Usage::
 
-    python benchmarks/reproduce.py --quick                     # 2 scenarios, smoke run
+    python benchmarks/reproduce.py --quick                     # 2 scenarios, smoke run (to results/quick/)
     python benchmarks/reproduce.py --map sf --scenarios 10     # the default full run
     python benchmarks/reproduce.py --map helsinki --scenario-file ../shared/maps/scenarios.json
 """
@@ -1483,6 +1483,9 @@ def resolve_map(name: str) -> tuple[str, str]:
     raise InputError(f"--map {name!r}: use sf, helsinki or the path of an OSM/PBF file")
 
 
+RESULTS = REPO / "benchmarks" / "results"  # the committed SUMMARY.md lives here; smoke runs go to quick/
+
+
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -1496,7 +1499,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--evaluations", type=int, default=5000, help="evaluation budget of every run")
     ap.add_argument("--min-distance", type=float, default=None,
                     help="start-goal distance of generated scenarios, m (default 1000 SF, 500 Helsinki)")
-    ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results", help="output folder")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output folder (default benchmarks/results; with --quick benchmarks/results/quick, "
+                         "so a smoke run never replaces the committed SUMMARY.md)")
     ap.add_argument("--cache-dir", type=Path, default=REPO / "maps" / "cache", help="map cache folder")
     ap.add_argument("--fresh", action="store_true", help="ignore runs stored by earlier invocations")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
@@ -1515,6 +1520,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         ap.error("--fresh and --report-only exclude each other")
     if args.quick and args.scenario_file is None and args.scenarios is None:
         args.scenarios = 2
+    if args.out is None:
+        args.out = RESULTS / "quick" if args.quick else RESULTS
     if args.scenarios is None and args.scenario_file is None:
         args.scenarios = 10
     try:

@@ -2,8 +2,9 @@
 simulated vehicle, run the main job end to end (``run``: plan → mission → upload → fly → MCAP logs) and
 replay its logs (``replay``).
 
-Every subcommand has ``--help``, a progress bar on stderr (``--no-progress`` hides it), ``--json`` (one
-JSON object on stdout, also on failure) and the exit codes below, so scripts can tell failures apart.
+Every subcommand has ``--help``, a progress bar on stderr (``--quiet`` hides it; ``--no-progress`` is its
+deprecated old name), ``--json`` (one JSON object on stdout, also on failure) and the exit codes below, so
+scripts can tell failures apart.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ EXIT_CODES = {
     13: "vehicle rejected the transfer (MISSION_ACK error code: see the message / --json 'result')",
     14: "verification failed (the vehicle holds something else than what was uploaded)",
     15: "vehicle refused a command (set-current, mission start)",
-    130: "interrupted (Ctrl-C)",
+    130: "interrupted (Ctrl-C); logs written so far are finished, not left half-written",
+    143: "terminated (SIGTERM), as Ctrl-C",
 }
 
 TYPES = {"mission": 0, "fence": 1, "rally": 2}
@@ -50,8 +52,10 @@ def _epilog() -> str:
 # --- shared options -------------------------------------------------------------------------------
 
 def _add_output_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--json", action="store_true", help="print one JSON object with the result on stdout")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    from missionplanner.cli import add_json_option, add_quiet_option
+
+    add_json_option(p)
+    add_quiet_option(p)
 
 
 def _add_timing_options(p: argparse.ArgumentParser) -> None:
@@ -121,7 +125,7 @@ class _Bar:
     """A tqdm bar fed by the protocol's progress(done, total) callbacks."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        self.enabled = not args.no_progress
+        self.enabled = not args.quiet
         self.bar: Any = None
 
     def progress(self, desc: str) -> Callable[[int, int], None]:
@@ -283,12 +287,20 @@ def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
         vlink = FaultyLink(link, drop=args.drop, duplicate=args.dup, reorder=args.reorder, delay=args.delay,
                            seed=args.seed)
     flights: list[str | None] = []
+
+    def flight_ended(path: Path | None) -> None:
+        flights.append(None if path is None else str(path))
+        # said when it happens: the vehicle usually runs until Ctrl-C, and nothing after that is printed
+        if path is not None and not args.json:
+            print(f"flight {len(flights)} ended: track written to {path}", file=sys.stderr)
+
     vehicle = SimVehicle(vlink, firmware=args.firmware, settings=settings, home=home, profile=profile,
-                         fly=args.fly, time_scale=args.time_scale, log=args.log,
-                         on_flight_end=lambda p: flights.append(None if p is None else str(p)))
+                         fly=args.fly, time_scale=args.time_scale, log=args.log, on_flight_end=flight_ended)
     if not args.json:
-        print(f"simulated {args.firmware} vehicle (system {args.system_id}) listening on {args.listen}",
-              file=sys.stderr)
+        from missionplanner.runlog import FLIGHTS_DIR
+
+        print(f"simulated {args.firmware} vehicle (system {args.system_id}) listening on {args.listen}; "
+              f"flight logs go to {args.log or Path(FLIGHTS_DIR) / 'flight-*.mcap'}", file=sys.stderr)
     bar: Any = None
     t_end = None if args.duration is None else time.monotonic() + args.duration
     vehicle.start()
@@ -298,7 +310,7 @@ def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
             if vehicle.error is not None:
                 break
             f = vehicle.flight
-            if f is not None and bar is None and not args.no_progress:
+            if f is not None and bar is None and not args.quiet:
                 from tqdm import tqdm
 
                 from ground_station.flight import NAV_COMMANDS
@@ -318,9 +330,6 @@ def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
             bar.close()
         vehicle.stop()
         vlink.close()
-    for path in flights:
-        if path and not args.json:
-            print(f"flight track written to {path}", file=sys.stderr)
     return {"firmware": args.firmware, "listen": args.listen, "flights": flights,
             "mission_items": len(vehicle.stored(0)), "counts": vehicle.counts,
             "faults": dict(getattr(vlink, "counts", {}))}
@@ -406,9 +415,12 @@ def _parser_vehicle(sub: Any) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="ground-station", description=__doc__, epilog=_epilog(),
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+    from missionplanner import __version__
+    from missionplanner.cli import Parser, plain_help
+
+    parser = Parser(prog="ground-station", description=plain_help(__doc__ or ""), epilog=_epilog(),
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     from ground_station import replay, run  # the main job and its replay (MCAP run logs)
 
@@ -428,22 +440,33 @@ def _error_payload(exc: BaseException, code: int) -> dict[str, Any]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``ground-station`` command; returns the exit code."""
+    from missionplanner.cli import UsageExit, error_object, interrupted_code, sigterm_as_interrupt
+
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help (0) or a usage error (2)
+    except UsageExit as exc:  # the message is on stderr already; --json still gets its one object
+        if "--json" in argv:
+            print(json.dumps(error_object(exc, 2, argv[0] if argv and not argv[0].startswith("-") else None)))
+        return 2
+    except SystemExit as exc:  # --help, --version
         return int(exc.code or 0)
     try:
-        result = args.func(args)
+        with sigterm_as_interrupt():
+            result = args.func(args)
     except MissionPlannerError as exc:
         code = int(getattr(exc, "exit_code", 1))
         if getattr(args, "json", False):
             print(json.dumps(_error_payload(exc, code)))
         print(f"ground-station {args.command}: error: {exc}", file=sys.stderr)
         return code
-    except KeyboardInterrupt:
-        print(f"ground-station {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        code = interrupted_code(exc)
+        if getattr(args, "json", False):
+            print(json.dumps(error_object(exc, code, args.command) | {"message": "interrupted"}))
+        print(f"ground-station {args.command}: {'terminated' if code == 143 else 'interrupted'}", file=sys.stderr)
+        return code
     if args.json:
         print(json.dumps({"ok": True, "command": args.command, **result}, default=str))
     elif args.command != "vehicle":

@@ -382,21 +382,28 @@ def export_mission(log_path: str | Path, out: str | Path) -> Path:
 
 def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the ``replay`` options to a (sub)parser."""
-    parser.add_argument("run", metavar="RUN.mcap", help="run log written by `ground-station run` / RunLogWriter")
+    parser.add_argument("run", metavar="RUN.mcap", help="run log written by ground-station run or missionplanner plan")
     parser.add_argument("--export", metavar="FILE", help="re-export the chosen mission: .plan, .waypoints or .geojson")
     parser.add_argument("--flight", metavar="FLIGHT.mcap", help="flight log to compare planned vs flown")
     parser.add_argument("--plot", metavar="FILE.png", help="with --flight: top view and altitude plot")
-    parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    from missionplanner.cli import add_json_option, add_quiet_option
+
+    add_json_option(parser)
+    add_quiet_option(parser, "no progress output on stderr (replay has none; accepted like on every command)")
     parser.set_defaults(func=cmd_replay)
     return parser
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``replay`` on the ``ground-station`` subcommands."""
+    from ground_station.cli import _epilog
+    from missionplanner.cli import plain_help
+
     return configure_parser(sub.add_parser(
         "replay", help="summarise a run log, re-export its mission, compare planned vs flown",
-        description=__doc__.split("\n\n")[0] + " Re-upload a logged mission with `ground-station upload "
-                    "RUN.mcap --connect URL`.", formatter_class=argparse.RawDescriptionHelpFormatter))
+        description=plain_help((__doc__ or "").split("\n\n")[0] + " Re-upload a logged mission with "
+                               "`ground-station upload RUN.mcap --connect URL`."), epilog=_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter))
 
 
 def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:

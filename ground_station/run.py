@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from missionplanner.errors import InputError, MissionPlannerError
+from missionplanner.errors import InputError, MissionPlannerError, PlanningError
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.runlog import (
     FLIGHTS_DIR,
@@ -135,8 +135,14 @@ def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settin
         say(f"vehicle {info.system}/{info.component} ({info.firmware}) heard")
         reports = client.upload_plan(plan, verify=True)
         out = {str(k): r.as_dict() for k, r in reports.items()}
-        say("uploaded and verified: " + ", ".join(f"{r['mission_type_name']} {r['count']} items in "
-                                                 f"{r['seconds']:.2f} s" for r in out.values()))
+        # the wire count of an ArduPilot mission includes its home at seq 0: say so, or the user sees
+        # "21 items" for the mission and "22 items" uploaded
+        home = plan.firmware == "ardupilot"
+        say("uploaded and verified: " + ", ".join(
+            f"{r['mission_type_name']} {r['count']} items"
+            + (f" (home at seq 0 + the {r['count'] - 1} mission items)"
+               if home and r['mission_type_name'] == "mission" and r['count'] > 0 else "")
+            + f" in {r['seconds']:.2f} s" for r in out.values()))
         if vehicle is None:
             return out, None
         client.start_mission()
@@ -204,6 +210,7 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
         is still written, with status "failed" and the error.
     """
     from ground_station.replay import compare_flight
+    from missionplanner.cli import EtaWarning, check_flight_height, check_selection_index, infeasible_reason
     from missionplanner.maps import load_or_build_maps, settings_with
     from missionplanner.mission.builder import build_mission
     from missionplanner.planner import ALGORITHMS, plan_path, plot_plan
@@ -241,6 +248,8 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
         if f is not None and Path(f).suffix.lower() != suffix:
             raise InputError(f"{what} {f}: expected a {suffix} file name")
     settings = settings_with(settings, **changes) if changes else settings
+    check_flight_height(settings)
+    check_selection_index(rule, settings)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     maps = load_or_build_maps(city, bbox=bbox, towers=towers, settings=settings, cache_dir=Path(cache_dir),
@@ -262,11 +271,13 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
         log.log_maps(maps)
         t1 = time.perf_counter()
         result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, standard=standard,
-                           progress=progress, callback=log.log_history)
+                           progress=progress, callback=EtaWarning(settings.evaluations, log.log_history))
         timings["plan"] = time.perf_counter() - t1
         log.log_plan_result(result)
         index = choose(result.F, rule, feasible=result.feasible)
         log.log_selection(method=rule.kind, index=index, weights=rule.named_weights)
+        if not result.feasible.any():  # the run log keeps the infeasible set (status failed)
+            raise PlanningError(infeasible_reason(result))
         say(f"planned {len(result)} Pareto paths ({int(result.feasible.sum())} feasible) with "
             f"{result.evaluations} evaluations in {timings['plan']:.1f} s; chosen #{index} ({rule})")
         t2 = time.perf_counter()
@@ -315,7 +326,14 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
 def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the ``run`` options to a (sub)parser."""
     from ground_station.cli import add_signing_option
-    from missionplanner.cli import add_set_option
+    from missionplanner.cli import (
+        FIRMWARES,
+        PROFILES,
+        VEHICLES,
+        add_json_option,
+        add_quiet_option,
+        add_set_option,
+    )
 
     p.add_argument("--city", default="helsinki", metavar="helsinki|FILE|place:NAME",
                    help="city: 'helsinki' (embedded sample, default), an .osm/.pbf file, or place:NAME (online)")
@@ -336,9 +354,12 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, metavar="N", help=f"random seed (default {DEFAULT.random_seed})")
     add_set_option(p)
     p.add_argument("--standard", action="store_true", help="the paper's baseline: no seeds, straight initial paths")
-    p.add_argument("--vehicle", choices=("copter", "vtol"), default="copter")
-    p.add_argument("--firmware", choices=("ardupilot", "px4"), default="ardupilot")
-    p.add_argument("--profile", default="paper", metavar="paper|arducopter|px4", help="speed/climb/descent preset")
+    p.add_argument("--vehicle", choices=VEHICLES, default="copter", help="mission vehicle type (default %(default)s)")
+    p.add_argument("--firmware", choices=FIRMWARES, default="ardupilot",
+                   help="mission dialect and simulated firmware (default %(default)s)")
+    p.add_argument("--profile", default="paper", choices=PROFILES,
+                   help="speed/climb/descent preset: paper 14/2/1 m/s, arducopter 10/2.5/1.5, px4 5/3/1.5 "
+                        "(default %(default)s)")
     p.add_argument("--connect", metavar="URL",
                    help="a real vehicle (udpin:/udpout:/tcp:/serial): upload and verify only, never started; "
                         "default: a simulated vehicle on UDP loopback that also flies the mission")
@@ -350,18 +371,21 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--run-log", type=Path, metavar="FILE.mcap", help="default sim_logs/runs/<UTC>_<scenario>.mcap")
     p.add_argument("--flight-log", type=Path, metavar="FILE.mcap", help="default sim_logs/flights/<same name>")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="picture of the run (default: beside the run log)")
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout instead of text")
-    p.add_argument("--no-progress", "--quiet", dest="no_progress", action="store_true",
-                   help="no progress bar or stage lines on stderr")
+    add_json_option(p)
+    add_quiet_option(p, "no progress bar or stage lines on stderr")
     p.set_defaults(func=cmd_run)
     return p
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``run`` on the ``ground-station`` subcommands."""
+    from ground_station.cli import _epilog
+    from missionplanner.cli import plain_help
+
     return configure_parser(sub.add_parser(
         "run", help="the main job: plan, select, build the mission, upload with verify, fly, log",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter))
+        description=plain_help(__doc__ or ""), epilog=_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter))
 
 
 def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
@@ -372,7 +396,7 @@ def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
 
     bbox = parse_bbox(args.bbox) if args.bbox else None
     resolution = parse_resolution(args.resolution) if args.resolution else None
-    quiet = args.no_progress or args.json
+    quiet = args.quiet or args.json
     say = (lambda _m: None) if quiet else (lambda m: print(m, file=sys.stderr))
     job = run_job(city=args.city, start=args.start, goal=args.goal, bbox=bbox, towers=args.towers,
                   select=args.select, algorithm=args.algorithm, evaluations=args.evaluations,

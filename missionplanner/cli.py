@@ -9,21 +9,110 @@
 
 Each subcommand has one ``add_<name>_parser`` function that declares its options and one
 ``run_<name>`` function that does the work; `build_parser` collects them. Errors the user can fix are
-`missionplanner.errors.MissionPlannerError`s: printed as one line on stderr, exit code ≠ 0.
+`missionplanner.errors.MissionPlannerError`s: printed as one line on stderr, exit code ≠ 0 (`EXIT_CODES`);
+with ``--json`` stdout holds exactly one JSON object, the result or an error object, as ``ground-station``'s.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import json
+import re
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from missionplanner.errors import InputError, MissionPlannerError
+from missionplanner import __version__
+from missionplanner.errors import InputError, MissionPlannerError, PlanningError
 from missionplanner.settings import DEFAULT, Settings, parse_overrides
+
+# The subset of ``ground-station``'s exit codes this command can end with (same numbers, same meaning).
+EXIT_CODES = {
+    0: "success",
+    1: "other error",
+    2: "bad command line or input (option, file name, coordinate, --set)",
+    3: "map, towers or mission data corrupt or unusable",
+    4: "planning failed (no seed path between start and goal, no feasible path, mission cannot be built)",
+    130: "interrupted (Ctrl-C); logs written so far are finished, not left half-written",
+    143: "terminated (SIGTERM), as Ctrl-C",
+}
+
+# Mission builder choices, spelled out so that --help needs no import of the (slow to import) builder;
+# tests/test_cli_polish.py checks them against missionplanner.mission.
+VEHICLES = ("copter", "vtol")
+FIRMWARES = ("ardupilot", "px4")
+PROFILES = ("paper", "arducopter", "px4")
+
+
+def exit_codes_epilog(codes: dict[int, str]) -> str:
+    """The ``exit codes:`` block of a ``--help`` text."""
+    return "exit codes:\n" + "\n".join(f"  {k:>3}  {v}" for k, v in codes.items())
+
+
+def plain_help(text: str) -> str:
+    """A docstring as ``--help`` text: reStructuredText literals (````x````) and roles (`x`) without
+    their markup, which a terminal shows raw."""
+    return re.sub(r"`([^`\n]+)`", r"\1", re.sub(r"``([^`\n]+)``", r"\1", text))
+
+
+class DeprecatedFlag(argparse.Action):
+    """A renamed flag that keeps working for one release: it sets the new flag's value and warns on
+    stderr (see CHANGELOG.md)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, *, replacement: str, **kwargs: Any) -> None:
+        self.replacement = replacement
+        super().__init__(option_strings, dest, nargs=0, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        print(f"{parser.prog}: warning: {option_string} is deprecated and will be removed in the next "
+              f"release; use {self.replacement}", file=sys.stderr)
+        setattr(namespace, self.dest, True)
+
+
+def add_quiet_option(p: argparse.ArgumentParser, what: str = "no progress bar on stderr") -> None:
+    """``--quiet`` (every command has it under this name) and its deprecated alias ``--no-progress``."""
+    p.add_argument("--quiet", "-q", action="store_true", help=what)
+    p.add_argument("--no-progress", dest="quiet", action=DeprecatedFlag, replacement="--quiet",
+                   help="deprecated alias of --quiet (removed in the next release)")
+
+
+def add_json_option(p: argparse.ArgumentParser) -> None:
+    """``--json``: one JSON object on stdout, the result or, on failure, an error object."""
+    p.add_argument("--json", action="store_true",
+                   help="print exactly one JSON object on stdout: the result, or on failure an error object "
+                        "(ok false, error, message, exit_code)")
+
+
+class UsageExit(SystemExit):
+    """A command-line usage error (exit code 2) that remembers its message, so that ``--json`` can
+    report it as an error object."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(2)
+        self.message = message
+
+
+class Parser(argparse.ArgumentParser):
+    """`argparse.ArgumentParser` whose usage errors raise `UsageExit` (its subparsers inherit it)."""
+
+    def error(self, message: str) -> Any:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        text = f"{self.prog}: error: {message}"
+        print(text, file=sys.stderr)
+        raise UsageExit(text)
+
+
+def error_object(exc: BaseException, code: int, command: str | None = None) -> dict[str, Any]:
+    """The ``--json`` object of a failure (the same keys ``ground-station`` prints)."""
+    doc: dict[str, Any] = {"ok": False, "error": type(exc).__name__,
+                           "message": getattr(exc, "message", None) or str(exc), "exit_code": code}
+    if command is not None:
+        doc["command"] = command
+    return doc
 
 
 def parse_floats(text: str, *, n: int, what: str) -> tuple[float, ...]:
@@ -101,13 +190,28 @@ def resolved_settings(args: argparse.Namespace, *, top: float | None = None, res
     return settings
 
 
+def check_flight_height(settings: Settings) -> None:
+    """Refuse a box lower than the minimum flight height: no path could cruise in it.
+
+    Raises
+    ------
+    InputError
+        ``top`` ≤ ``min_flight_height``.
+    """
+    if settings.top <= settings.min_flight_height:
+        raise InputError(f"--top {settings.top:g}: the box is not higher than the minimum flight height "
+                         f"{settings.min_flight_height:g} m, so no path can cruise in it; raise --top, or lower "
+                         f"the minimum with --set min_flight_height=M")
+
+
 # --- maps ---------------------------------------------------------------------------------------------
 
 def add_maps_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Declare ``missionplanner maps``."""
     p = sub.add_parser("maps", help="build (or load from the cache) the objective and constraint maps of a city",
                        description="Build the paper's risk, noise and radio-disturbance maps and the height and "
-                                   "obstacle maps of a box, cache them under maps/cache, print a summary.")
+                                   "obstacle maps of a box, cache them under maps/cache, print a summary.",
+                       epilog=exit_codes_epilog(EXIT_CODES), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--city", required=True, metavar="helsinki|FILE|place:NAME",
                    help="'helsinki' (embedded sample), an .osm/.xml/.pbf file, or place:NAME (online)")
     p.add_argument("--bbox", metavar="W,S,E,N", help="planning box in degrees (default: the file's bounds)")
@@ -118,13 +222,14 @@ def add_maps_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="write a picture of the maps")
     p.add_argument("--cache-dir", type=Path, default=Path("maps/cache"), help="cache folder (default %(default)s)")
     p.add_argument("--no-cache", action="store_true", help="build even if cached, and do not write the cache")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_json_option(p)
+    add_quiet_option(p)
     p.set_defaults(run=run_maps)
     return p
 
 
 def run_maps(args: argparse.Namespace) -> int:
-    """``missionplanner maps``: build or load the maps, print the summary, optionally plot."""
+    """``missionplanner maps``: build or load the maps, print the summary (or ``--json``), optionally plot."""
     from missionplanner.city import load_city
     from missionplanner.maps import build_maps, load_or_build_maps, plot_maps
 
@@ -133,38 +238,88 @@ def run_maps(args: argparse.Namespace) -> int:
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {args.plot}: expected a .png file name")
     progress = not args.quiet
+    # with --json, stdout carries only the JSON object: the text goes to stderr
+    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     t0 = time.perf_counter()
     if args.no_cache:
         city = load_city(args.city, bbox=bbox, towers=args.towers, settings=settings, progress=progress)
-        print(city.summary())
+        say(city_summary(city))
         maps = build_maps(city, bbox=bbox, settings=settings, progress=progress)
         maps.metadata["cache"] = "off"
     else:
         maps = load_or_build_maps(args.city, bbox=bbox, towers=args.towers, settings=settings,
                                   cache_dir=args.cache_dir, progress=progress,
-                                  on_city=lambda c: print(c.summary()))
+                                  on_city=lambda c: say(city_summary(c)))
     elapsed = time.perf_counter() - t0
+    if args.plot is not None:
+        plot_maps(maps, args.plot)
+    if args.json:
+        print(json.dumps(maps_document(maps, seconds=elapsed, plot=args.plot), allow_nan=False, default=float))
+        return 0
     print(summarize_maps(maps))
     print(f"  {elapsed:.2f} s ({maps.metadata.get('cache', '')})")
     if args.plot is not None:
-        plot_maps(maps, args.plot)
         print(f"  picture: {args.plot}")
     return 0
 
 
+def city_summary(city: object) -> str:
+    """`CityModel.summary`, said to be about the whole file: the maps summary counts what is in the box."""
+    text = city.summary()  # type: ignore[attr-defined]
+    return text.replace(" areas ()", " areas") + "\n  (the whole file; the box's own counts follow)"
+
+
+def maps_document(maps: object, *, seconds: float, plot: Path | None = None) -> dict[str, Any]:
+    """The ``maps --json`` object: box, grid, counts in the box, the file's counts, each map's range."""
+    m = maps  # a MapSet; typed loosely to keep the CLI import-light
+    meta = m.metadata  # type: ignore[attr-defined]
+    return {"ok": True, "command": "maps", "city": meta.get("city"), "bbox": list(m.frame.bbox),  # type: ignore[attr-defined]
+            "size_m": list(m.frame.size), "resolution_m": list(m.spec.resolution),  # type: ignore[attr-defined]
+            "shape": list(m.spec.shape), "min_flight_height": m.min_flight_height,  # type: ignore[attr-defined]
+            "counts": dict(meta.get("counts", {})), "city_report": meta.get("city_report", {}),
+            "objectives": {name: {"min": float(g.data.min()), "max": float(g.data.max()),
+                                  "shift": float(g.metadata.get("shift", 0))}
+                           for name, g in m.objectives.items()},  # type: ignore[attr-defined]
+            "height_max_m": float(m.height.data.max()),  # type: ignore[attr-defined]
+            "obstacle_max_cells": float(m.obstacle.data.max()),  # type: ignore[attr-defined]
+            "warnings": maps_warnings(m), "cache": meta.get("cache"), "seconds": seconds,
+            "plot": None if plot is None else str(plot)}
+
+
+def maps_warnings(maps: object) -> list[str]:
+    """What about a box the user should know before planning in it."""
+    m = maps
+    top = float(m.frame.size[2])  # type: ignore[attr-defined]
+    tallest = float(m.metadata.get("counts", {}).get("max_height", 0.0))  # type: ignore[attr-defined]
+    out = []
+    if tallest > top:
+        out.append(f"the tallest obstacle in the box ({tallest:.0f} m) is higher than the box top ({top:g} m): "
+                   f"no path can pass over it; raise --top above {tallest:.0f} m to allow that")
+    if top <= m.min_flight_height:  # type: ignore[attr-defined]
+        out.append(f"the box top ({top:g} m) is not above the minimum flight height "
+                   f"({m.min_flight_height:g} m): no path can cruise in it")  # type: ignore[attr-defined]
+    return out
+
+
 def summarize_maps(maps: object) -> str:
-    """A few lines about a `MapSet`."""
+    """A few lines about a `MapSet`: what is in the box, each map's range, and warnings."""
     m = maps  # a MapSet; typed loosely to keep the CLI import-light
     spec, frame, meta = m.spec, m.frame, m.metadata  # type: ignore[attr-defined]
     c = meta.get("counts", {})
+    cr = meta.get("city_report", {})
     w, s, e, n = frame.bbox
+
+    def of_file(key: str) -> str:
+        total = cr.get(key)
+        return f" of {total}" if total is not None and total != c.get(key, 0) else ""
+
     lines = [f"maps of {meta.get('city', '?')}: box W,S,E,N = {w:.6f},{s:.6f},{e:.6f},{n:.6f}",
              f"  {frame.size[0]:.0f} × {frame.size[1]:.0f} × {frame.size[2]:.0f} m, cells "
              f"{' × '.join(f'{r:g}' for r in spec.resolution)} m, nodes {' × '.join(map(str, spec.shape))}",
-             f"  in the box: {c.get('buildings', 0)} buildings ({c.get('sensitive_buildings', 0)} sensitive), "
-             f"{c.get('obstacles', 0)} tall obstacles, {c.get('streets', 0)} streets, tallest {c.get('max_height', 0):.0f} m; "
+             f"  in the box: {c.get('buildings', 0)}{of_file('buildings')} buildings "
+             f"({c.get('sensitive_buildings', 0)} sensitive), {c.get('obstacles', 0)}{of_file('obstacles')} tall "
+             f"obstacles, {c.get('streets', 0)} streets, tallest {c.get('max_height', 0):.0f} m; "
              f"{c.get('towers', 0)} radio towers ({c.get('towers_inside', 0)} inside)"]
-    cr = meta.get("city_report", {})
     if cr:
         rules = ", ".join(f"{k} {v}" for k, v in cr.get("height_rules", {}).items())
         lines.append(f"  city data: {cr.get('buildings', 0)} buildings (height rule: {rules}), "
@@ -174,6 +329,7 @@ def summarize_maps(maps: object) -> str:
                      f"(shift {g.metadata.get('shift', 0):.3g})")
     lines.append(f"  height F_H max {float(m.height.data.max()):.0f} m, obstacle F_O max "  # type: ignore[attr-defined]
                  f"{float(m.obstacle.data.max()):.1f} cells, min flight height {m.min_flight_height:g} m")  # type: ignore[attr-defined]
+    lines += [f"  WARNING: {w}" for w in maps_warnings(m)]
     return "\n".join(lines)
 
 
@@ -184,8 +340,11 @@ def add_plan_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan a Pareto set of 3-D paths between two points and pick one",
                        description="Hybrid many-objective planning (Dijkstra seeds, ANCP, niching, NSGA-III/"
                                    "RVEA/SMS-EMOA) over the maps of a city; prints the Pareto set and the "
-                                   "selected path, optionally as JSON, a picture or a mission file.")
-    p.add_argument("--city", required=True, metavar="helsinki|FILE", help="'helsinki' or an .osm/.pbf file")
+                                   "selected path, optionally as JSON, a picture or a mission file. "
+                                   "Exits 4 when no feasible path is found.",
+                       epilog=exit_codes_epilog(EXIT_CODES), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--city", required=True, metavar="helsinki|FILE|place:NAME",
+                   help="'helsinki' (embedded sample), an .osm/.xml/.pbf file, or place:NAME (online)")
     p.add_argument("--bbox", metavar="W,S,E,N", help="planning box in degrees (default: the file's bounds)")
     p.add_argument("--top", type=float, metavar="M", help=f"box height in metres (default {DEFAULT.top:g})")
     p.add_argument("--resolution", metavar="X,Y,Z", help=f"map cell size in metres (default {_RESOLUTION})")
@@ -204,24 +363,97 @@ def add_plan_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--select", default="knee", metavar="knee|weights:NAME=W,...|index:K",
                    help="which Pareto path to pick (default knee)")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="write a picture of the run")
-    p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
+    add_json_option(p)
     p.add_argument("--export", type=Path, metavar="FILE.plan|.waypoints|.geojson",
                    help="write the selected path as a mission file")
-    p.add_argument("--vehicle", default="copter", help="mission vehicle type for --export (copter|vtol)")
-    p.add_argument("--firmware", default="ardupilot", help="mission dialect for --export (ardupilot|px4)")
-    p.add_argument("--profile", default="paper", help="vehicle speed profile for --export")
+    p.add_argument("--vehicle", default="copter", choices=VEHICLES,
+                   help="mission vehicle type for --export (default %(default)s)")
+    p.add_argument("--firmware", default="ardupilot", choices=FIRMWARES,
+                   help="mission dialect for --export (default %(default)s)")
+    p.add_argument("--profile", default="paper", choices=PROFILES,
+                   help="speed/climb/descent preset for --export: paper 14/2/1 m/s, arducopter 10/2.5/1.5, "
+                        "px4 5/3/1.5 (default %(default)s)")
     p.add_argument("--run-log", type=Path, metavar="FILE.mcap",
                    help="MCAP log of the run (default: sim_logs/runs/<UTC time>_<scenario>.mcap)")
     p.add_argument("--no-run-log", action="store_true", help="do not write the MCAP run log")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_option(p)
     p.set_defaults(run=run_plan)
     return p
 
 
-def run_plan(args: argparse.Namespace) -> int:
-    """``missionplanner plan``: maps → endpoints → plan → select → report (text or JSON), plot, export."""
-    import json
+def check_selection_index(rule: Any, settings: Settings) -> None:
+    """Refuse ``index:K`` before planning when K cannot exist: the Pareto set holds at most one path per
+    evaluation (the archive) and never more than the population without it.
 
+    Raises
+    ------
+    InputError
+        ``K`` at or above that bound.
+    """
+    if rule.kind != "index":
+        return
+    bound = max(settings.evaluations, settings.population) if settings.pareto_archive else settings.population
+    if rule.index >= bound:
+        raise InputError(f"--select index:{rule.index}: the Pareto set of this run has fewer than {bound} paths "
+                         f"(at most one per evaluation{'' if settings.pareto_archive else ' in the final population'}"
+                         "); index:0 is the first; --json lists them all")
+
+
+class EtaWarning:
+    """Wraps the planner's per-generation callback: warns once on stderr when the evolution's rate
+    says the whole budget takes more than ``limit`` seconds (the progress bar alone shows the ETA
+    without comment)."""
+
+    def __init__(self, budget: int, inner: Any = None, *, limit: float = 3600.0,
+                 clock: Any = time.perf_counter, warn: Any = None) -> None:
+        self.budget, self.inner, self.limit, self.clock = budget, inner, limit, clock
+        self.warn = warn or (lambda text: print(text, file=sys.stderr))
+        self.first: tuple[float, int] | None = None
+        self.warned = False
+
+    def __call__(self, entry: dict[str, Any]) -> None:
+        if self.inner is not None:
+            self.inner(entry)
+        done, now = int(entry.get("evaluations", 0)), self.clock()
+        if self.first is None:  # the first generation also paid for the seeds and ANCP: rate from here on
+            self.first = (now, done)
+            return
+        t0, e0 = self.first
+        if self.warned or done <= e0 or now <= t0:
+            return
+        eta = (now - t0) / (done - e0) * (self.budget - done)
+        if eta > self.limit:
+            self.warned = True
+            self.warn(f"warning: at the current rate the remaining {self.budget - done} evaluations take about "
+                      f"{eta / 3600:.1f} h; Ctrl-C stops the run (its log is kept), a smaller --evaluations is "
+                      "faster")
+
+
+def infeasible_reason(result: object) -> str:
+    """Why no Pareto path is feasible, from the least violating path's constraint values."""
+    import numpy as np
+
+    from missionplanner.objectives import CONSTRAINTS
+
+    G = np.asarray(result.G, dtype=float)  # type: ignore[attr-defined]
+    best = int(np.argmin(np.clip(G, 0, None).sum(axis=1)))
+    broken = [f"{name} by {G[best, k]:.3g}" for k, name in enumerate(CONSTRAINTS) if G[best, k] > 0]
+    what = {"min_height": "dips below the minimum flight height", "height_map": "passes below a roof",
+            "obstacle_map": "drifts into a building"}
+    hints = ", ".join(what.get(name, name) for k, name in enumerate(CONSTRAINTS) if G[best, k] > 0)
+    return (f"no feasible path: all {len(G)} Pareto paths break a constraint; the least violating "
+            f"(#{best}) {hints} ({', '.join(broken)}). A goal or start walled in by buildings taller than the "
+            "box top cannot be reached: raise --top, move the point, or give more --evaluations")
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    """``missionplanner plan``: maps → endpoints → plan → select → report (text or JSON), plot, export.
+
+    Raises
+    ------
+    PlanningError
+        No feasible path (exit code 4; the run log and the picture are still written).
+    """
     from missionplanner.maps import load_or_build_maps
     from missionplanner.planner import ALGORITHMS, plan_path, plot_plan
     from missionplanner.scenario import resolve_endpoints
@@ -237,7 +469,9 @@ def run_plan(args: argparse.Namespace) -> int:
         raise InputError(f"--evaluations {settings.evaluations}: the budget must be at least 1 evaluation")
     if settings.population < 2:
         raise InputError(f"--population {settings.population}: need at least 2 paths")
+    check_flight_height(settings)
     rule = parse_selection(args.select)
+    check_selection_index(rule, settings)
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {args.plot}: expected a .png file name")
     if args.export is not None and args.export.suffix.lower() not in (".plan", ".waypoints", ".txt", ".geojson"):
@@ -247,11 +481,15 @@ def run_plan(args: argparse.Namespace) -> int:
     bbox = parse_bbox(args.bbox) if args.bbox else None
     progress = not args.quiet
     say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    if settings.evaluations < settings.population:
+        say(f"  note: --evaluations {settings.evaluations} is below the population ({settings.population}): "
+            "the run evaluates only part of its initial paths and does not evolve them")
     t0 = time.perf_counter()
     maps = load_or_build_maps(args.city, bbox=bbox, towers=args.towers, settings=settings,
                               cache_dir=args.cache_dir, progress=progress)
     t_maps = time.perf_counter() - t0
     ends = resolve_endpoints(maps, start=args.start, goal=args.goal, city=args.city)
+    title = f"{Path(str(args.city)).stem}: {ends.name or 'custom pair'}"
     with contextlib.ExitStack() as stack:
         log = None
         if not args.no_run_log:
@@ -265,12 +503,18 @@ def run_plan(args: argparse.Namespace) -> int:
             log.log_maps(maps)
         result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, algorithm=settings.algorithm,
                            standard=args.standard, progress=progress,
-                           callback=None if log is None else log.log_history)
+                           callback=EtaWarning(settings.evaluations, None if log is None else log.log_history))
         result.timings["maps"] = t_maps
         chosen = select(result.F, rule, feasible=result.feasible)
         if log is not None:
             log.log_plan_result(result)
             log.log_selection(method=rule.kind, index=chosen, weights=rule.named_weights)
+        if not result.feasible.any():
+            # the library returns the infeasible set (the reproduction counts such runs); the command
+            # fails, as --export and `ground-station run` would, after keeping the log and the picture
+            if args.plot is not None:
+                plot_plan(result, maps, args.plot, selected=chosen, title=title + " (no feasible path)")
+            raise PlanningError(infeasible_reason(result))
         exported = None
         if args.export is not None:
             from missionplanner.mission.builder import build_mission
@@ -288,10 +532,9 @@ def run_plan(args: argparse.Namespace) -> int:
                 log.log_mission(build.plan)
     run_log = None if log is None else log_path
     if args.plot is not None:
-        plot_plan(result, maps, args.plot, selected=chosen,
-                  title=f"{Path(str(args.city)).stem}: {ends.name or 'custom pair'}")
+        plot_plan(result, maps, args.plot, selected=chosen, title=title)
     if args.json:
-        doc = result.as_dict(selected=chosen)
+        doc = {"ok": True, "command": "plan", **result.as_dict(selected=chosen)}
         doc["selection"] = str(rule)
         doc["endpoints"] = {"name": ends.name, "start": list(ends.start_geodetic), "goal": list(ends.goal_geodetic)}
         doc["plot"] = str(args.plot) if args.plot is not None else None
@@ -359,10 +602,44 @@ def summarize_plan(result: object, chosen: int, *, rule: str, name: str | None =
 
 # --- the command --------------------------------------------------------------------------------------
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that every open log is finished and renamed
+    (no ``*.mcap.part`` is left behind) before the command exits."""
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Any:
+    """Turn SIGTERM into `Terminated` while the block runs (main thread only; elsewhere a no-op)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def interrupted_code(exc: KeyboardInterrupt) -> int:
+    """130 for Ctrl-C, 143 (128 + 15) for SIGTERM, as shells report them."""
+    return 143 if isinstance(exc, Terminated) else 130
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``missionplanner`` parser with one subparser per subcommand (``add_<name>_parser``)."""
-    parser = argparse.ArgumentParser(prog="missionplanner",
-                                     description="Many-objective urban drone path planning (Hohmann et al. 2023).")
+    parser = Parser(prog="missionplanner",
+                    description="Many-objective urban drone path planning (Hohmann et al. 2023).\n\nEvery "
+                                "command has --help, --json (one JSON object on stdout, also on failure)\n"
+                                "and --quiet (no progress bar).",
+                    epilog=exit_codes_epilog(EXIT_CODES), formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     add_maps_parser(sub)
     add_plan_parser(sub)
@@ -371,19 +648,33 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except UsageExit as exc:  # the message is on stderr already
+        if "--json" in argv:
+            print(json.dumps(error_object(exc, 2, argv[0] if argv and not argv[0].startswith("-") else None)))
+        return 2
+    except SystemExit as exc:  # --help, --version
+        return int(exc.code or 0)
     if getattr(args, "run", None) is None:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args.run(args))
+        with sigterm_as_interrupt():
+            return int(args.run(args))
     except MissionPlannerError as exc:
+        if getattr(args, "json", False):
+            print(json.dumps(error_object(exc, exc.exit_code, args.command), default=str))
         print(f"missionplanner {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
-        print("missionplanner: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        code = interrupted_code(exc)
+        if getattr(args, "json", False):
+            print(json.dumps(error_object(exc, code, args.command) | {"message": "interrupted"}))
+        print(f"missionplanner {args.command}: {'terminated' if code == 143 else 'interrupted'}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":

@@ -212,12 +212,14 @@ def make_algorithm(name: str, *, pop_size: int, n_var: int, settings: Settings =
         kw["sampling"] = sampling
     if key == "nsga3":
         import contextlib
+        import io
 
         from pymoo.algorithms.moo.nsga3 import NSGA3
 
         # pymoo prints a warning on stdout when a (niche) population is smaller than the 4 unit
-        # directions; stdout is the CLI's JSON channel
-        with contextlib.redirect_stdout(sys.stderr):
+        # directions. Small niches are by design (population / seeds), and stdout is the CLI's JSON
+        # channel: the warning is swallowed (the CLI says itself when the budget is below the population)
+        with contextlib.redirect_stdout(io.StringIO()):
             return NSGA3(ref_dirs=reference_directions(len(OBJECTIVES), pop_size), **kw)
     if key == "rvea":
         from pymoo.algorithms.moo.rvea import RVEA

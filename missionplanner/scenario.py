@@ -60,7 +60,8 @@ def parse_point(text: str, *, what: str = "point") -> tuple[float, float, float]
     lat, lon = values[0], values[1]
     alt = values[2] if len(values) == 3 else 0.0
     if not -90.0 <= lat <= 90.0:
-        raise InputError(f"{what} {text!r}: latitude {lat} is outside [-90, 90]")
+        hint = " (swapped? LAT comes first, then LON)" if -90.0 <= lon <= 90.0 else ""
+        raise InputError(f"{what} {text!r}: latitude {lat} is outside [-90, 90]{hint}")
     if not -180.0 <= lon <= 180.0:
         raise InputError(f"{what} {text!r}: longitude {lon} is outside [-180, 180]")
     if alt < 0:
@@ -104,8 +105,11 @@ def check_point(maps: MapSet, point: tuple[float, float, float], *, what: str) -
     label = f"{what} {lat:.6f},{lon:.6f},{alt:g}"
     if not (0.0 <= x <= ex and 0.0 <= y <= ey):
         w, s, e, n = maps.frame.bbox
+        sx, sy, _ = (float(v) for v in maps.frame.to_local(lon, lat, alt)) if abs(lon) <= 90 else (-1.0, -1.0, 0)
+        swapped = (f"; swapped? {lon:.6f},{lat:.6f} (LAT first) lies in the box"
+                   if 0.0 <= sx <= ex and 0.0 <= sy <= ey else "")
         raise InputError(f"{label} lies outside the planning box W,S,E,N = {w:.5f},{s:.5f},{e:.5f},{n:.5f} "
-                         f"(local {x:.0f}, {y:.0f} m; the box is {ex:g} x {ey:g} m)")
+                         f"(local {x:.0f}, {y:.0f} m; the box is {ex:g} x {ey:g} m){swapped}")
     if z > top:
         raise InputError(f"{label}: altitude {z:g} m is above the box top {top:g} m")
     rx, ry = maps.height.spec.resolution[:2]
@@ -113,8 +117,12 @@ def check_point(maps: MapSet, point: tuple[float, float, float], *, what: str) -
     j = int(np.clip(round(y / ry), 0, maps.buildings.shape[1] - 1))
     roof = float(maps.height.data[i, j])
     if bool(maps.buildings[i, j]) and z < roof:
+        # a roof at or above the box top cannot be a take-off or landing point: ALT ≥ roof is refused above
+        rooftop = (f"give ALT ≥ {roof:g} for a rooftop take-off" if roof < top else
+                   f"its roof is not below the box top {top:g} m, so a rooftop point needs --top above "
+                   f"{roof:g} m as well as ALT ≥ {roof:g}")
         raise InputError(f"{label} is inside a building footprint below its roof ({roof:g} m above ground): "
-                         f"move the point to the street or give ALT ≥ {roof:g} for a rooftop take-off")
+                         f"move the point to the street, or {rooftop}")
     return np.array([x, y, z])
 
 

@@ -49,8 +49,8 @@ def parse_selection(text: str, *, objectives: Sequence[str] = OBJECTIVES) -> Sel
     Raises
     ------
     InputError
-        For an unknown rule, an unknown objective name, a weight that is not a non-negative number,
-        all-zero weights, or an index that is not a non-negative integer.
+        For an unknown rule, an unknown or repeated objective name, a weight that is not a non-negative
+        number, all-zero weights, or an index that is not a non-negative integer.
     """
     rule = text.strip()
     if rule == "knee":
@@ -68,6 +68,7 @@ def parse_selection(text: str, *, objectives: Sequence[str] = OBJECTIVES) -> Sel
         return Selection("index", index=k)
     if kind == "weights":
         w = dict.fromkeys(objectives, 0.0)
+        given: set[str] = set()
         if not body.strip():
             raise InputError(f"selection {text!r}: give at least one NAME=W, names {', '.join(objectives)}")
         for part in body.split(","):
@@ -78,6 +79,9 @@ def parse_selection(text: str, *, objectives: Sequence[str] = OBJECTIVES) -> Sel
                                  f"known: {', '.join(objectives)}")
             if not eq:
                 raise InputError(f"selection {text!r}: {name!r} needs a weight, as {name}=1")
+            if name in given:  # silently keeping the last value hides a typo in a script
+                raise InputError(f"selection {text!r}: {name!r} is given twice; give each objective once")
+            given.add(name)
             try:
                 v = float(value)
             except ValueError:

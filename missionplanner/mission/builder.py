@@ -682,9 +682,11 @@ def build_mission(path: NDArray[np.floating], *, maps: MapSet, start_alt: float 
         warnings.append(f"the mission reaches {max_height:.0f} m above ground, more than the usual legal "
                         f"limit of {settings.legal_ceiling:g} m, at {_where(frame, flown[k])}")
     if home_amsl is None:
-        warnings.append("home altitude AMSL unknown: the plan's home altitude is written as 0 "
-                        "(relative altitudes are unaffected)")
-    if lifted.any():
+        # OSM extracts carry no terrain elevation, so this is the usual case; say what it means
+        warnings.append("home altitude AMSL unknown (the map data has no elevation): "
+                        "the file's home altitude is written as 0. Every item's altitude is relative to home, "
+                        "so the flight is unaffected; only a ground station's AMSL display is")
+    if lifted.any() and float(lift.max()) >= 0.005:  # below that the message would read "0.00 m": noise
         warnings.append(f"{int(lifted.sum())} path points raised by up to {float(lift.max()):.2f} m (within "
                         f"the tolerance) so that every leg clears the minimum height and the height map")
     if deviation > tol + 1e-6:

@@ -1,0 +1,368 @@
+"""What a new user meets first (issue 15): --version, one --quiet everywhere, help text without markup,
+one JSON object on --json whatever happens, errors that say what to do, and SIGTERM cleaned up like
+Ctrl-C."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import signal
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+from conftest import REPO
+from planner_city import GOAL, START, synthetic_maps
+
+import missionplanner
+from ground_station import cli as gs_cli
+from missionplanner import cli
+from missionplanner.errors import InputError
+from missionplanner.settings import DEFAULT
+
+MAPS = synthetic_maps()
+WALLED = synthetic_maps(wall=True)
+
+
+def geo(p, maps=MAPS):
+    lat, lon, alt = maps.frame.to_geodetic(*p)
+    return f"{float(lat):.8f},{float(lon):.8f},{float(alt):g}"
+
+
+@pytest.fixture
+def synthetic(monkeypatch, tmp_path):
+    import missionplanner.maps as maps_mod
+
+    monkeypatch.chdir(tmp_path)  # the default run log goes to ./sim_logs/runs
+    monkeypatch.setattr(maps_mod, "load_or_build_maps", lambda source, **kw: MAPS)
+
+
+@pytest.fixture
+def no_maps(monkeypatch):
+    """Loading maps fails the test: the command must stop before that."""
+    import missionplanner.maps as maps_mod
+
+    def fail(*a, **kw):
+        raise AssertionError("maps were loaded although the input could be refused before")
+
+    monkeypatch.setattr(maps_mod, "load_or_build_maps", fail)
+
+
+PLAN = ["plan", "--city", "synthetic.osm", "--start", geo(START), "--goal", geo(GOAL), "--quiet",
+        "--evaluations", "200", "--population", "20"]
+
+
+def subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
+# --- help and flags -------------------------------------------------------------------------------
+
+def test_version_on_both_commands(capsys):
+    version = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]
+    assert missionplanner.__version__ == version
+    assert cli.main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"missionplanner {version}"
+    assert gs_cli.main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"ground-station {version}"
+
+
+@pytest.mark.parametrize("tool", [cli, gs_cli])
+def test_every_command_has_quiet_and_the_old_name_warns(tool, capsys):
+    for name, sub in subcommands(tool.build_parser()).items():
+        options = {o for a in sub._actions for o in a.option_strings}
+        assert {"--quiet", "--json", "--no-progress"} <= options, name
+        quiet = next(a for a in sub._actions if "--quiet" in a.option_strings)
+        old = next(a for a in sub._actions if "--no-progress" in a.option_strings)
+        assert old.dest == quiet.dest == "quiet", name
+    required = {"upload": ["m.plan"], "download": ["-o", "x.plan"], "set-current": ["1"], "replay": ["r.mcap"],
+                "maps": ["--city", "x.osm"], "plan": ["--city", "x.osm"]}
+    for name in subcommands(tool.build_parser()):
+        parser = tool.build_parser()
+        args = parser.parse_args([name, *required.get(name, []), "--no-progress"])
+        assert args.quiet is True
+        err = capsys.readouterr().err
+        assert "--no-progress is deprecated" in err and "use --quiet" in err, name
+        args = parser.parse_args([name, *required.get(name, []), "--quiet"])
+        assert args.quiet is True and capsys.readouterr().err == ""
+
+
+def help_texts(tool) -> dict[str, str]:
+    parser = tool.build_parser()
+    texts = {"": parser.format_help()}
+    texts.update({name: sub.format_help() for name, sub in subcommands(parser).items()})
+    return texts
+
+
+@pytest.mark.parametrize("tool", [cli, gs_cli])
+def test_help_has_no_raw_markup_and_lists_exit_codes(tool):
+    for name, text in help_texts(tool).items():
+        assert "`" not in text, f"{name or 'top'} --help shows reStructuredText markup"
+        assert "exit codes:" in text and "  2  bad command line" in text, name
+
+
+def test_missionplanner_exit_codes_mean_what_ground_station_says():
+    assert "  4  planning failed" in cli.build_parser().format_help()
+    for code, meaning in cli.EXIT_CODES.items():
+        assert code in gs_cli.EXIT_CODES, code
+        if code in (0, 4, 130, 143):
+            assert gs_cli.EXIT_CODES[code].split(" (")[0] == meaning.split(" (")[0].split(";")[0], code
+
+
+def test_plan_city_help_names_every_source():
+    text = subcommands(cli.build_parser())["plan"].format_help()
+    assert "place:NAME" in text and "helsinki" in text and ".pbf" in text
+
+
+def test_builder_choices_are_listed_and_match_the_builder():
+    from missionplanner.mission.builder import VEHICLES
+    from missionplanner.mission.items import FIRMWARES
+    from missionplanner.mission.profiles import PROFILES
+
+    assert cli.VEHICLES == VEHICLES and cli.FIRMWARES == FIRMWARES and cli.PROFILES == tuple(PROFILES)
+    for name, p in PROFILES.items():  # the help spells out each preset's speeds
+        assert f"{name} {p.cruise_speed:g}/{p.climb_rate:g}/{p.descent_rate:g}" in \
+            re.sub(r"\s+", " ", subcommands(cli.build_parser())["plan"].format_help())
+    plan = subcommands(cli.build_parser())["plan"]
+    run = subcommands(gs_cli.build_parser())["run"]
+    for parser in (plan, run):
+        for option, choices in (("--vehicle", VEHICLES), ("--firmware", FIRMWARES), ("--profile", tuple(PROFILES))):
+            action = next(a for a in parser._actions if option in a.option_strings)
+            assert tuple(action.choices) == choices, option
+    with pytest.raises(SystemExit):
+        plan.parse_args(["--city", "x", "--profile", "fast"])
+
+
+# --- one JSON object on --json ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("tool, argv", [
+    (cli, ["plan", "--city", "x.osm", "--evaluations", "many", "--json"]),
+    (cli, ["maps", "--json"]),
+    (gs_cli, ["replay", "--json"]),
+    (gs_cli, ["run", "--vehicle", "plane", "--json"]),
+])
+def test_usage_error_with_json_prints_an_error_object(tool, argv, capsys):
+    assert tool.main(argv) == 2
+    out, err = capsys.readouterr()
+    doc = json.loads(out)
+    assert doc["ok"] is False and doc["exit_code"] == 2 and doc["command"] == argv[0]
+    assert "error:" in doc["message"] and "usage:" in err
+
+
+def test_plan_failure_with_json_prints_an_error_object(no_maps, capsys):
+    assert cli.main(["plan", "--city", "x.osm", "--algorithm", "moead", "--json"]) == 2
+    out, err = capsys.readouterr()
+    doc = json.loads(out)
+    assert doc == {"ok": False, "error": "InputError", "message": doc["message"], "exit_code": 2,
+                   "command": "plan"}
+    assert "moead" in doc["message"] and "moead" in err
+
+
+def test_plan_success_json_says_ok(synthetic, capsys):
+    assert cli.main([*PLAN, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["ok"] is True and doc["command"] == "plan" and doc["pareto"]
+
+
+def test_maps_json_is_one_object_and_text_goes_to_stderr(tmp_path, capsys):
+    from test_city import write_city
+
+    city = write_city(tmp_path / "three.osm")
+    png = tmp_path / "maps.png"
+    argv = ["maps", "--city", str(city), "--top", "100", "--cache-dir", str(tmp_path / "c"), "--quiet",
+            "--json", "--plot", str(png)]
+    assert cli.main(argv) == 0
+    out, err = capsys.readouterr()
+    doc = json.loads(out)  # the whole of stdout
+    assert doc["ok"] is True and doc["command"] == "maps"
+    assert doc["counts"]["buildings"] == 3 and doc["shape"][2] == 11
+    assert set(doc["objectives"]) == {"risk", "radio", "noise"}
+    assert doc["cache"].startswith("miss") and doc["plot"] == str(png) and png.is_file()
+    assert "city " in err  # the city summary, off stdout
+    assert cli.main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["cache"].startswith("hit")
+    rc = cli.main(["maps", "--city", str(tmp_path / "missing.osm"), "--json", "--quiet"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == doc["exit_code"] != 0 and doc["ok"] is False
+
+
+# --- exit codes and messages -----------------------------------------------------------------------
+
+def _infeasible(monkeypatch):
+    """plan_path as it is, with every Pareto path then marked as breaking the obstacle map."""
+    import dataclasses
+
+    import missionplanner.planner as planner
+
+    real = planner.plan_path
+
+    def plan_path(*a, **kw):
+        r = real(*a, **kw)
+        G = np.zeros_like(r.G)
+        G[:, 2] = 3.0
+        return dataclasses.replace(r, G=G, feasible=np.zeros(len(r), dtype=bool))
+
+    monkeypatch.setattr(planner, "plan_path", plan_path)
+
+
+def test_no_feasible_path_exits_4_with_the_reason_and_keeps_the_log(synthetic, monkeypatch, capsys, tmp_path):
+    from missionplanner.runlog import read_run_log
+
+    _infeasible(monkeypatch)
+    log = tmp_path / "r.mcap"
+    png = tmp_path / "r.png"
+    assert cli.main([*PLAN, "--json", "--run-log", str(log), "--plot", str(png)]) == 4
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["ok"] is False and doc["error"] == "PlanningError" and doc["exit_code"] == 4
+    assert "no feasible path" in doc["message"] and "drifts into a building" in doc["message"]
+    run = read_run_log(log)
+    assert run.status["status"] == "failed" and len(run.pareto["F"]) > 0  # the infeasible set is kept
+    assert png.is_file() and not list(tmp_path.rglob("*.part"))
+
+
+def test_run_job_refuses_an_infeasible_set_too(monkeypatch, tmp_path):
+    import missionplanner.maps as maps_mod
+    from ground_station.run import run_job
+    from missionplanner.errors import PlanningError
+
+    monkeypatch.setattr(maps_mod, "load_or_build_maps", lambda source, **kw: MAPS)
+    _infeasible(monkeypatch)
+    with pytest.raises(PlanningError, match="no feasible path"):
+        run_job(city="synthetic.osm", start=geo(START), goal=geo(GOAL), evaluations=200, population=20,
+                dry_run=True, runs_dir=tmp_path, flights_dir=tmp_path, cache_dir=tmp_path / "c")
+
+
+def test_box_below_the_minimum_flight_height(no_maps, capsys):
+    assert cli.main(["plan", "--city", "x.osm", "--top", "40", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "not higher than the minimum flight height 50 m" in err and "enclosed" not in err
+    with pytest.raises(InputError, match="minimum flight height"):
+        cli.check_flight_height(DEFAULT.replace(top=50.0))
+    cli.check_flight_height(DEFAULT.replace(top=60.0))
+
+
+def test_index_beyond_any_pareto_set_is_refused_before_planning(no_maps, capsys):
+    assert cli.main(["plan", "--city", "x.osm", "--select", "index:999", "--evaluations", "500", "--quiet"]) == 2
+    assert "fewer than 500 paths" in capsys.readouterr().err
+    from missionplanner.selection import parse_selection
+
+    rule = parse_selection("index:99")
+    cli.check_selection_index(rule, DEFAULT.replace(evaluations=100, population=100))  # index 99 may exist
+    with pytest.raises(InputError):
+        cli.check_selection_index(parse_selection("index:100"), DEFAULT.replace(evaluations=100, population=20))
+    with pytest.raises(InputError, match="final population"):
+        cli.check_selection_index(rule, DEFAULT.replace(pareto_archive=False, population=50))
+
+
+def test_duplicate_weights_are_refused(no_maps, capsys):
+    assert cli.main(["plan", "--city", "x.osm", "--select", "weights:risk=2,noise=1,risk=3", "--quiet"]) == 2
+    assert "'risk' is given twice" in capsys.readouterr().err
+
+
+def test_swapped_lat_lon_gets_a_hint():
+    from missionplanner.scenario import check_point, parse_point
+
+    lat, lon, _ = (float(v) for v in MAPS.frame.to_geodetic(*GOAL))
+    with pytest.raises(InputError, match=r"swapped\? .* lies in the box"):
+        check_point(MAPS, (lon, lat, 0.0), what="goal")
+    with pytest.raises(InputError) as far:  # a point that is simply elsewhere gets no such hint
+        check_point(MAPS, (lat + 1.0, lon, 0.0), what="goal")
+    assert "swapped" not in str(far.value)
+    with pytest.raises(InputError, match=r"swapped\? LAT comes first"):
+        parse_point("-122.39412,37.78541", what="start")
+
+
+def test_goal_in_a_building_taller_than_the_box_gets_advice_that_can_be_followed():
+    from missionplanner.scenario import check_point
+
+    lat, lon, _ = (float(v) for v in WALLED.frame.to_geodetic(200.0, 100.0, 0.0))  # in the 160 m wall
+    with pytest.raises(InputError) as wall:
+        check_point(WALLED, (lat, lon, 0.0), what="goal")
+    assert "--top above 160" in str(wall.value) and "give ALT ≥ 160 for a rooftop" not in str(wall.value)
+    lat, lon, _ = (float(v) for v in MAPS.frame.to_geodetic(100.0, 60.0, 0.0))  # a 90 m block, box 150 m
+    with pytest.raises(InputError, match="give ALT ≥ 90 for a rooftop take-off"):
+        check_point(MAPS, (lat, lon, 0.0), what="goal")
+
+
+def test_tiny_budget_says_so_without_pymoo_noise(synthetic, capsys):
+    assert cli.main([*PLAN[:-4], "--evaluations", "1", "--no-run-log"]) == 0
+    out, err = capsys.readouterr()
+    assert "WARNING: pop_size" not in out + err
+    assert "--evaluations 1 is below the population" in out
+
+
+def test_eta_over_an_hour_warns_once():
+    clock = iter([0.0, 10.0, 20.0, 30.0]).__next__
+    seen: list[dict] = []
+    said: list[str] = []
+    eta = cli.EtaWarning(100_000, seen.append, clock=clock, warn=said.append)
+    for done in (100, 200, 300, 400):  # 10 s per 100 evaluations: ~2.8 h to go
+        eta({"evaluations": done})
+    assert len(seen) == 4 and len(said) == 1 and "2.8 h" in said[0]
+    quick: list[str] = []
+    short = cli.EtaWarning(1000, clock=iter([0.0, 1.0, 2.0]).__next__, warn=quick.append)
+    for done in (100, 200, 300):
+        short({"evaluations": done})
+    assert quick == []
+
+
+def test_sigterm_during_a_plan_finishes_the_log_like_ctrl_c(synthetic, monkeypatch, capsys, tmp_path):
+    import missionplanner.planner as planner
+    from missionplanner.runlog import read_run_log
+
+    def killed(*a, **kw):
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(1000):  # the handler runs between bytecodes, within the first iterations
+            pass
+        raise AssertionError("SIGTERM was not turned into an exception")
+
+    monkeypatch.setattr(planner, "plan_path", killed)
+    before = signal.getsignal(signal.SIGTERM)
+    log = tmp_path / "r.mcap"
+    assert cli.main([*PLAN, "--run-log", str(log)]) == 143
+    assert "terminated" in capsys.readouterr().err
+    assert not list(tmp_path.rglob("*.part")) and read_run_log(log).status["status"] == "failed"
+    assert signal.getsignal(signal.SIGTERM) == before  # the handler is the command's only
+
+
+def test_mcap_part_files_are_git_ignored():
+    assert "*.mcap.part" in (REPO / ".gitignore").read_text().splitlines()
+
+
+# --- maps summary -------------------------------------------------------------------------------------
+
+def test_maps_summary_counts_the_box_against_the_file_and_warns_about_towers():
+    import dataclasses
+
+    maps = dataclasses.replace(MAPS, metadata={
+        "city": "synthetic", "counts": {"buildings": 5, "obstacles": 0, "max_height": 326.0},
+        "city_report": {"buildings": 5, "obstacles": 8, "height_rules": {}}})
+    text = cli.summarize_maps(maps)
+    assert "5 buildings" in text and "5 of 5" not in text
+    assert "0 of 8 tall obstacles" in text
+    assert "WARNING: the tallest obstacle in the box (326 m) is higher than the box top (150 m)" in text
+    assert "WARNING" not in cli.summarize_maps(dataclasses.replace(maps, metadata={"counts": {"max_height": 140}}))
+
+
+def test_city_summary_drops_empty_parentheses():
+    class City:
+        def summary(self) -> str:
+            return "city x: 1 buildings\n  0 streets, 0 railways, 0 areas ()"
+
+    text = cli.city_summary(City())
+    assert "()" not in text and "0 areas" in text and "whole file" in text
+
+
+# --- the benchmark smoke run --------------------------------------------------------------------------
+
+def test_quick_reproduction_never_writes_the_committed_summary():
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    import reproduce
+
+    assert reproduce.parse_args(["--quick"]).out == REPO / "benchmarks" / "results" / "quick"
+    assert reproduce.parse_args([]).out == REPO / "benchmarks" / "results"
+    assert reproduce.parse_args(["--quick", "--out", "x"]).out.name == "x"
