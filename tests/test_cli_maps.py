@@ -32,6 +32,7 @@ def test_maps_with_plot_and_cache(city_file, tmp_path, capsys):
             "--cache-dir", str(cache), "--plot", str(png), "--quiet"]
     rc, out, err = run(argv, capsys)
     assert rc == 0, err
+    assert "%|" not in err  # --quiet: no progress bar
     assert "3 buildings" in out and "risk" in out and "radio" in out and "noise" in out
     assert "nodes" in out and "miss" in out
     assert png.read_bytes()[:4] == b"\x89PNG"
@@ -46,6 +47,9 @@ def test_no_cache_and_progress_bar_on_stderr(city_file, tmp_path, capsys):
                         "--cache-dir", str(tmp_path / "c")], capsys)
     assert rc == 0 and "off" in out
     assert not (tmp_path / "c").exists()
+    # tqdm bars for reading the city and for building the maps, on stderr only
+    assert "read " + city_file.name in err and "maps:" in err and "%|" in err
+    assert "%|" not in out and "\r" not in out
 
 
 def test_bbox_option(city_file, tmp_path, capsys):

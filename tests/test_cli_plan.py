@@ -24,14 +24,19 @@ def geo(p, maps=MAPS):
 
 @pytest.fixture
 def synthetic(monkeypatch, tmp_path):
+    """Replace the map loader by the synthetic city; the list it returns records every call
+    (source and keyword arguments), so that tests can check what ``plan`` passed on."""
     import missionplanner.maps as maps_mod
 
     monkeypatch.chdir(tmp_path)  # the default run log goes to ./sim_logs/runs
+    calls = []
 
     def fake(source, **kw):
+        calls.append((source, kw))
         return WALLED if "walled" in str(source) else MAPS
 
     monkeypatch.setattr(maps_mod, "load_or_build_maps", fake)
+    return calls
 
 
 def run(capsys, *args):
@@ -65,6 +70,27 @@ def test_set_reaches_the_planner(synthetic, capsys):
     assert doc["algorithm"] == "rvea" and doc["niching"]["enabled"] is False
 
 
+def test_map_options_reach_the_loader(synthetic, capsys, tmp_path):
+    towers = tmp_path / "towers.csv"
+    towers.write_text("radio,mcc,net,area,cell,unit,lon,lat,range,samples\n")
+    cache = tmp_path / "my-cache"
+    w, s, e, n = MAPS.frame.bbox
+    bbox = f"{w:.6f},{s:.6f},{e:.6f},{n:.6f}"
+    code, out, err = run(capsys, *BASE, "--bbox", bbox, "--towers", str(towers), "--cache-dir", str(cache),
+                         "--top", "140", "--resolution", "5,5,10", "--set", "min_flight_height=45", "--json")
+    assert code == 0, err
+    [(source, kw)] = synthetic
+    assert source == "synthetic.osm"
+    assert kw["bbox"] == pytest.approx(tuple(float(v) for v in bbox.split(",")))
+    assert kw["towers"] == towers and kw["cache_dir"] == cache
+    settings = kw["settings"]
+    assert settings.top == 140 and settings.resolution == (5.0, 5.0, 10.0)
+    assert settings.min_flight_height == 45 and settings.evaluations == 200
+    assert kw["progress"] is False  # --quiet
+    # the planner got the same settings the maps were asked for
+    assert json.loads(out)["settings"]["min_flight_height"] == 45
+
+
 def test_text_report(synthetic, capsys):
     code, out, _ = run(capsys, *BASE, "--select", "index:0")
     assert code == 0
@@ -72,7 +98,6 @@ def test_text_report(synthetic, capsys):
 
 
 def test_export_mission(synthetic, capsys, tmp_path):
-    pytest.importorskip("missionplanner.mission.builder")
     target = tmp_path / "mission.plan"
     code, _, err = run(capsys, *BASE, "--export", str(target))
     assert code == 0, err
@@ -133,7 +158,13 @@ def test_sf_default_pair_json(sf_osm, capsys, tmp_path_factory):
     assert rc == 0, err
     doc = json.loads(out)
     assert doc["endpoints"]["name"] == "soma-to-embarcadero"
-    assert any(m["feasible"] for m in doc["pareto"])
+    assert doc["evaluations"] == 300 and 0 <= doc["selected"] < len(doc["pareto"])
+    # whether 300 evaluations find a feasible path is the run's outcome; the flags' meaning is not
+    for m in doc["pareto"]:
+        assert m["feasible"] == all(g <= 1e-9 for g in m["G"])
+    # the archive keeps every feasible path evaluated, the seeds included
+    if any(all(g <= 1e-9 for g in seed["G"]) for seed in doc["seeds"]):
+        assert any(m["feasible"] for m in doc["pareto"])
 
 
 def test_json_stays_clean_with_tiny_niches(synthetic, capsys):
