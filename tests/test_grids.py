@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy import ndimage
 from shapely.geometry import LineString, Point, box
 
 from missionplanner.grids import (
@@ -129,3 +133,92 @@ def test_rasterize_lines_with_width():
     assert narrow[:, 5].all() and narrow.sum() == 11     # the centre line stays connected
     diag = rasterize_lines([LineString([(0.0, 0.0), (10.0, 10.0)])], spec, width=0.0)
     assert all(diag[i, i] for i in range(11))
+
+
+# --- properties (several found by mutation testing, benchmarks/mutation.py) -------------------------
+
+few = settings(max_examples=40, deadline=None)
+small_values = st.floats(-50, 50, allow_nan=False, width=32)
+
+
+@few
+@given(arrays(np.float32, st.tuples(st.integers(1, 7), st.integers(1, 7)), elements=small_values),
+       st.integers(1, 4))
+def test_layer_k_is_the_max_over_a_2k_plus_1_square(base, n):
+    # k passes of a 3×3 maximum filter are one (2k+1)×(2k+1) maximum filter: each layer reads the
+    # one below it, not the base
+    stack = layer_max_filter(base, n)
+    assert stack.shape == base.shape + (n,) and stack.dtype == np.float32
+    for k in range(n):
+        np.testing.assert_array_equal(stack[..., k], ndimage.maximum_filter(base, size=2 * k + 1, mode="nearest"))
+
+
+def test_layer_max_filter_each_layer_spreads_one_cell_further():
+    base = np.zeros((9, 9), dtype=np.float32)
+    base[4, 4] = 1.0
+    stack = layer_max_filter(base, 4)
+    assert [int(stack[..., k].sum()) for k in range(4)] == [1, 9, 25, 49]
+
+
+@few
+@given(st.tuples(st.integers(2, 4), st.integers(2, 4), st.integers(2, 4)),
+       st.tuples(st.floats(0.5, 4.0), st.floats(0.5, 4.0), st.floats(0.5, 4.0)),
+       st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3)),
+       arrays(np.float64, (6, 3), elements=st.floats(-0.2, 1.2)))
+def test_trilinear_sampling_reproduces_an_affine_field(shape, res, coef, frac):
+    # interpolation of an affine function is exact inside the box, and clamps outside it
+    spec = GridSpec(resolution=res, shape=shape)
+    gx, gy, gz = np.meshgrid(spec.axis(0), spec.axis(1), spec.axis(2), indexing="ij")
+    a, bx, by, bz = coef
+    m = GridMap(name="affine", spec=spec, data=(a + bx * gx + by * gy + bz * gz).astype(np.float32))
+    pts = frac * np.array(spec.extent)
+    inside = np.clip(pts, 0.0, spec.extent)
+    want = a + inside @ np.array([bx, by, bz])
+    np.testing.assert_allclose(m.sample(pts), want, atol=1e-4 * (1 + np.abs(want).max()))
+    # at the nodes the samples are the data themselves
+    nodes = np.stack([gx, gy, gz], axis=-1)
+    np.testing.assert_allclose(m.sample(nodes), m.data, rtol=1e-6, atol=1e-5)
+    # a 2-D map of the same field's bottom layer ignores z
+    m2 = GridMap(name="affine2d", spec=spec, data=m.data[..., 0])
+    lifted = pts + np.array([0.0, 0.0, 99.0])
+    np.testing.assert_allclose(m2.sample(lifted), a + inside[:, :2] @ np.array([bx, by]),
+                               atol=1e-4 * (1 + np.abs(want).max()))
+
+
+@few
+@given(st.tuples(st.floats(0.5, 500.0), st.floats(0.5, 500.0), st.floats(0.5, 300.0)),
+       st.tuples(st.floats(0.25, 20.0), st.floats(0.25, 20.0), st.floats(0.25, 20.0)))
+def test_spec_from_size_covers_the_box_with_whole_cells(size, res):
+    spec = GridSpec.from_size(size=size, resolution=res)
+    for i in range(3):
+        axis = spec.axis(i)
+        assert len(axis) == spec.shape[i] >= 1 and axis[0] == 0.0
+        np.testing.assert_allclose(np.diff(axis), res[i])
+        assert spec.extent[i] == pytest.approx(axis[-1])
+        # the last node lies in the box, one more would not
+        assert spec.extent[i] <= size[i] * (1 + 1e-9) + 1e-9 < spec.extent[i] + res[i]
+    assert spec.as_dict() == {"resolution": list(spec.resolution), "shape": list(spec.shape)}
+
+
+@few
+@given(arrays(np.bool_, st.tuples(st.integers(1, 6), st.integers(1, 6))))
+def test_distance_map_is_the_distance_to_the_nearest_true_cell(mask):
+    if not mask.any():
+        with pytest.raises(ValueError):
+            distance_map(mask)
+        return
+    d = distance_map(mask)
+    cells = np.argwhere(mask)
+    for ij in np.ndindex(mask.shape):
+        assert d[ij] == pytest.approx(np.min(np.linalg.norm(cells - np.array(ij), axis=1)), rel=1e-6)
+
+
+@few
+@given(arrays(np.float64, st.integers(1, 8), elements=st.floats(-1e3, 1e3)))
+def test_positive_shift_lifts_the_minimum_to_at_least_one(v):
+    out = positive_shift(v)
+    lift = out.astype(np.float64) - v
+    # one constant lift: none when the minimum is ≥ 1, else exactly enough to make it 1
+    np.testing.assert_allclose(lift, lift[0], atol=1e-3)
+    assert float(out.min()) == pytest.approx(max(1.0, float(v.min())), rel=1e-6, abs=1e-4)
+    assert lift[0] >= -1e-3
