@@ -567,6 +567,10 @@ def plan_from_geojson(doc: Any, *, path: PathLike = "<geojson>") -> MissionPlan:
         if sorted(items) != list(range(len(items))):
             raise s.fail("features", f"items of mission_type {mtype} are not numbered 0…{len(items) - 1}")
         lists[mtype] = [items[i] for i in range(len(items))]
+    try:  # the same fence check as on writing, so that what reads also writes back
+        fence_shapes(lists[1])
+    except DataError as e:
+        raise s.fail("features", str(e)) from None
     return MissionPlan(mission=lists[0], fence=lists[1], rally=lists[2],
                        home=None if home is None else (home[0], home[1], home[2]), firmware=firmware,
                        vehicle=vehicle, cruise_speed=s.number(meta.get("cruise_speed", 14.0), "cruise_speed"),
