@@ -100,7 +100,8 @@ def test_energy_of_a_climb_cruise_descent_path() -> None:
     np.testing.assert_array_equal(G, 0.0)
     s = ev.summary(X)
     np.testing.assert_allclose(s["energy_wh"], F[:, 2] / 3600)
-    np.testing.assert_allclose(s["climb_m"], 50) and np.testing.assert_allclose(s["descent_m"], 50)
+    np.testing.assert_allclose(s["climb_m"], 50)
+    np.testing.assert_allclose(s["descent_m"], 50)
     # 25 s up at 2 m/s, 160 m at 14 m/s, 50 s down at 1 m/s (the corners are rounded a little)
     np.testing.assert_allclose(s["flight_time_s"], 25 + 160 / 14 + 50, rtol=0.01)
 

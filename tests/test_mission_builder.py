@@ -100,7 +100,14 @@ def test_takeoff_first_landing_last_and_seq(maps: MapSet, path: np.ndarray, firm
     assert (above.lat, above.lon) == (landing.lat, landing.lon) and landing.alt == pytest.approx(0.0)
     assert above.alt >= Z_MIN and first.x_int == round(float(lat) * 1e7)
     assert plan.home[:2] == pytest.approx((float(lat), float(lon)))
-    assert build.report.px4_flags == [] or firmware == "px4"
+    # only PX4 missions get a PX4 report; this one passes PX4's mission checks (take-off first, landing
+    # last, first waypoint at home, no speed types 2/3), so all it flags are the paper profile's vertical
+    # rates, slower than PX4's MPC_* defaults
+    if firmware == "px4":
+        assert build.report.px4_flags
+        assert all(f.startswith("vertical legs fly at MPC_") for f in build.report.px4_flags)
+    else:
+        assert build.report.px4_flags == []
 
 
 @pytest.mark.parametrize("firmware", ["ardupilot", "px4"])

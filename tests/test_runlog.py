@@ -75,6 +75,7 @@ def _write_full_log(path: Path) -> tuple[MissionPlan, dict]:
     feasible = np.ones(n_members, dtype=bool)
     feasible[5] = False
     plan = _plan()
+    generations = []
     with RunLogWriter(path) as log:
         log.log_settings(DEFAULT, city="helsinki", start=(60.165, 24.94), goal=(60.175, 24.95, 10.0),
                          algorithm="nsga3", seed=1, bbox=(24.935, 60.164, 24.953, 60.179), name="demo",
@@ -82,7 +83,8 @@ def _write_full_log(path: Path) -> tuple[MissionPlan, dict]:
         log.log_maps(_maps(frame), t=T0 + 1)
         log.log_seeds({"risk": cps[0], "noise": cps[1]}, t=T0 + 2)
         for g in range(40):
-            log.log_generation(g, 100 * (g + 1), rng.random((100, 4)) * 1e3, n_feasible=g, niched=g < 5,
+            generations.append(rng.random((100, 4)) * 1e3)
+            log.log_generation(g, 100 * (g + 1), generations[-1], n_feasible=g, niched=g < 5,
                                t=T0 + 3 + g * 0.01)
         log.log_pareto(control_points=cps, paths=paths, F=F, G=G, feasible=feasible, n_p=n_p, t=T0 + 4)
         log.log_selection(method="weights", index=3, weights={"risk": 2.0}, t=T0 + 5)
@@ -90,7 +92,7 @@ def _write_full_log(path: Path) -> tuple[MissionPlan, dict]:
         for k in range(60):
             frame_bytes = bytes([0xFD, 9, 0, 0, k, 255, 190, 44, 0, 0]) + bytes(range(11))
             log.log_mavlink(frame_bytes, "tx" if k % 2 else "rx", T0 + 7 + k * 0.001)
-    return plan, {"F": F, "paths": paths, "cps": cps, "feasible": feasible}
+    return plan, {"F": F, "paths": paths, "cps": cps, "feasible": feasible, "generations": generations}
 
 
 @pytest.fixture(scope="module")
@@ -201,7 +203,10 @@ def test_read_back_equals_what_was_logged(full_log):
     assert log.maps["counts"]["building_cells"] == 4 and log.maps["spec"]["shape"] == [6, 5, 4]
     assert [s["name"] for s in log.seeds] == ["risk", "noise"]
     assert len(log.generations) == 40 and log.generations[-1]["evaluations"] == 4000
-    assert np.allclose(log.generations[0]["F"], np.asarray(log.generations[0]["F"]), rtol=1e-6)
+    for g, (entry, F) in enumerate(zip(log.generations, data["generations"], strict=True)):
+        assert (entry["generation"], entry["evaluations"], entry["n_feasible"], entry["niched"]) == (
+            g, 100 * (g + 1), g, g < 5)
+        np.testing.assert_allclose(entry["F"], F, rtol=5e-6)  # logged to 6 significant digits
     assert log.selection == {**log.selection, "method": "weights", "index": 3, "weights": {"risk": 2.0}}
     assert log.chosen_index == 3
     assert list(log.chosen_objectives.values()) == pytest.approx(data["F"][3].tolist(), rel=1e-12)

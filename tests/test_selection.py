@@ -57,8 +57,9 @@ def test_index_and_feasibility_pool():
     with pytest.raises(InputError, match="out of range"):
         select(FRONT, "index:4")
     feasible = np.array([True, True, False, True])
-    # the knee among feasible members only (normalised over them)
-    assert select(FRONT, "knee", feasible=feasible) != 2
+    # the knee among feasible members only, normalised over them: 0 → (0, 1, 1, 1), 1 → (1, 0, 1, 0),
+    # 3 → (1, 1, 0, 1), so member 1 is nearest to the ideal point (√2 against √3)
+    assert select(FRONT, "knee", feasible=feasible) == 1
 
 
 @pytest.mark.parametrize("text, match", [
