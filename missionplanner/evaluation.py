@@ -192,13 +192,17 @@ class PathEvaluator:
             raise InputError(f"sample spacing must be positive, got {self.spacing} m")
         m = int(settings.dense_points_per_span) * (n - curve.DEGREE) + 1
         self.u_dense = curve.dense_parameters(n, self.weights, m)
+        # Points and tangents at the dense parameters from the degree + 1 rational basis functions
+        # that are non-zero there (R_i and R_i' vanish outside the span's columns, the denominator
+        # included): O(M) per path whatever n, where a dense (M × n) product grew with n².
+        span, _ = curve.basis_functions(n, self.u_dense)
+        cols = span[:, None] - curve.DEGREE + np.arange(curve.DEGREE + 1)
         r = curve.rational_basis(n, self.u_dense, self.weights)
-        fixed = np.setdiff1d(np.arange(n), self.free)
         dr = curve.rational_basis_derivative(n, self.u_dense, self.weights)
-        # Points and tangents at the dense parameters in one product: [R; R'] of the free points,
-        # plus the fixed points' share, which is the same for every path.
-        self._dense_basis = np.ascontiguousarray(np.vstack([r[:, self.free], dr[:, self.free]]))
-        self._dense_fixed = np.vstack([r[:, fixed], dr[:, fixed]]) @ template[fixed]
+        self._dense_r = np.take_along_axis(r, cols, axis=1)                 # (M, p + 1)
+        self._dense_dr = np.take_along_axis(dr, cols, axis=1)
+        # u_dense is increasing, so each knot span's parameters are one contiguous block
+        self._span_bounds = np.searchsorted(span, np.arange(curve.DEGREE, n + 1))
         self.grid_names = registry.grid_maps()
         self._grid_stack, self._surface_stack = _stacks(maps, self.grid_names)
         self.n_evaluations = 0
@@ -245,14 +249,8 @@ class PathEvaluator:
         p = control.shape[0]
         if p == 0:
             return control, np.zeros((0, 2)), np.zeros((0, 2, 3)), np.zeros((0, 1))
-        free = control[:, self.free]                                       # (P, f, 3)
-        flat = free.transpose(1, 0, 2).reshape(self.free.size, 3 * p)
-        # einsum, not @: a multi-threaded BLAS spends 10-30x longer on this small product when the
-        # cores are busy, and one C loop is fast enough.
-        both = np.einsum("mf,fq->mq", self._dense_basis, flat).reshape(-1, p, 3)
-        both += self._dense_fixed[:, None, :]
+        dense, tangent = self._dense_points(control)                       # (M, P, 3) each
         m = self.u_dense.size
-        dense, tangent = both[:m], both[m:]                                # (M, P, 3) each
         d = np.diff(dense, axis=0)
         seg = np.sqrt(np.einsum("mpc,mpc->pm", d, d))                      # (P, M − 1)
         cum = np.zeros((p, m))
@@ -275,6 +273,27 @@ class PathEvaluator:
         else:
             seg = segment_lengths(points)
         return control, u, points, seg
+
+    def _dense_points(self, control: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Points C(u) and tangents C'(u) of every path at ``u_dense``, each ``(M, P, 3)``.
+
+        Per knot span, its block of parameters times the span's degree + 1 control points of all
+        paths: one small product per span (einsum's C loop: a threaded BLAS is slower on such small
+        products when the cores are busy).
+        """
+        p = control.shape[0]
+        by_point = np.ascontiguousarray(control.transpose(1, 0, 2)).reshape(self.n_control, 3 * p)
+        dense = np.empty((self.u_dense.size, 3 * p))
+        tangent = np.empty_like(dense)
+        b = self._span_bounds
+        for s in range(self.n_control - curve.DEGREE):
+            lo, hi = int(b[s]), int(b[s + 1])
+            if lo == hi:
+                continue
+            window = by_point[s:s + curve.DEGREE + 1]
+            np.einsum("kj,jq->kq", self._dense_r[lo:hi], window, out=dense[lo:hi])
+            np.einsum("kj,jq->kq", self._dense_dr[lo:hi], window, out=tangent[lo:hi])
+        return dense.reshape(-1, p, 3), tangent.reshape(-1, p, 3)
 
     # --- evaluation -----------------------------------------------------------------------------
     def batch(self, X: NDArray[np.floating]) -> PathBatch:

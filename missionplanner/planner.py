@@ -157,7 +157,8 @@ class PlanResult:
             "seeds": [dict(s.as_dict(), F=self.seed_F[i].tolist(), G=self.seed_G[i].tolist())
                       for i, s in enumerate(self.seeds)],
             "ancp": {"n_control": self.ancp.n_control, "per_seed": self.ancp.per_seed,
-                     "reached": self.ancp.reached, "tau": self.settings.ancp_tau},
+                     "reached": self.ancp.reached, "tau": self.settings.ancp_tau,
+                     "criterion": self.settings.ancp_normalisation, "vias_threshold": self.ancp.threshold},
             "settings": _jsonable(self.settings.as_dict()),
         }
         if include_history:

@@ -22,13 +22,21 @@ as the seed has nodes", one per node: ``C(u_k)`` at the fit's parameter of fligh
 vertical legs, the curve point at the node's distance from start or goal (equidistant points would be
 charged for the sampling phase against 10/14/17 m grid steps, up to ~0.5 cell² per node).
 
-How the error is compared with τ is the setting ``ancp_normalisation``. ``"length"`` (default)
-divides eq. 13, taken in metres², by the length of the polyline it is measured against, in metres, as
-the authors' code does (VIAS ``preprocessor.get_optimal_num_cp``: ``error <= threshold * length``);
-τ = 7 is then metres² per metre of path, and n_p grows with curviness rather than with length.
-``"none"`` is eq. 13 as printed, a sum over the seed's nodes in Dijkstra cells²: every node adds
-error, so n_p grows with path length (SF, 1.1–2 km seeds: n_p 29–53, outside the paper's Fig. 8
-range of 5–30, against 13–22 with ``"length"``).
+How the error is compared with a threshold is the setting ``ancp_normalisation``:
+
+- ``"none"`` (default) is eq. 13 as printed: the sum over the seed's nodes of squared distances in
+  Dijkstra cells², both directions, the larger of the two, against τ = 7. Every node can add error,
+  so n_p grows with path length (SF, 1.1–2 km seeds: n_p about 30–55, above the paper's Fig. 8
+  range of 5–30). This is the reading with which the reproduction matched Table 2 (commit 29e148d).
+- ``"vias"`` is the criterion of the authors' released code (VIAS ``Preprocessor.get_optimal_num_cp``),
+  ported: the fitted curve sampled at points ``0.5 × min(resolution)`` apart in arc length (VIAS's
+  ``waypoint_resolution``, from the map resolution), the larger of the two directed sums of
+  *unsquared* nearest-neighbour distances in metres between those points and the smoothed seed's
+  nodes, accepted when ``≤ ancp_vias_threshold × length`` of the smoothed seed (threshold 1.0, so a
+  mean deviation of about ``0.5 × min(resolution)``), with VIAS's own search (`vias_control_points`).
+- ``"length"`` divides eq. 13, taken in metres², by the reference polyline's length in metres and
+  compares that with τ. It mixes the two (squared distances as the paper, per metre as VIAS) and is
+  neither; it was the default between commits e493c89 and this one and is kept to compare with.
 
 What eq. 13 is measured against is the setting ``ancp_reference``: ``"smoothed"`` (default) uses the
 seed's nodes after the paper's smoothing, the polyline the fit approximates; ``"grid"`` uses the raw
@@ -107,8 +115,8 @@ class Seed:
     control
         Fitted control points at the common ``n_p`` (after ANCP), metres.
     chamfer
-        ANCP error of the fit at the common ``n_p`` (`ancp_error`: eq. 13 per metre of path, or
-        Dijkstra cells² with ``ancp_normalisation="none"``).
+        ANCP error of the fit at the common ``n_p`` (`ancp_error`: eq. 13 in Dijkstra cells² by
+        default, per ``settings.ancp_normalisation``).
     own_n_control
         Smallest control-point count for which this seed alone meets τ.
     head, tail
@@ -183,7 +191,8 @@ class AncpResult:
 
     ``per_seed`` holds each seed's own smallest count meeting τ; for the seeds named in ``bounded``
     it is an upper bound (they met τ at the running maximum, so were not scanned below it).
-    ``reached`` is False when some seed missed τ up to ``ancp_max_points``.
+    ``reached`` is False when some seed missed τ up to ``ancp_max_points`` (with the VIAS search:
+    when its threshold had to rise; ``threshold`` is then the one finally met).
     """
 
     n_control: int
@@ -191,6 +200,7 @@ class AncpResult:
     trace: list[dict[str, Any]] = field(default_factory=list)
     reached: bool = True
     bounded: list[str] = field(default_factory=list)
+    threshold: float | None = None
 
 
 def layout_from_evaluator(evaluator: Any) -> ControlLayout:
@@ -584,17 +594,164 @@ def fit_error(seed: Seed, fit: CurveFit, weights: NDArray[np.floating], *,
     return chamfer_distance(pts / scale, seed.reference(reference) / scale)
 
 
+def vias_error(seed: Seed, fit: CurveFit, weights: NDArray[np.floating], *,
+               settings: Settings = DEFAULT) -> float:
+    """The authors' ANCP error (VIAS ``get_optimal_num_cp``) per metre of the reference polyline.
+
+    The curve is sampled at ``ceil(L_c / h)`` points equally spaced in arc length (L_c its length,
+    h = ``0.5 × min(settings.resolution)``, VIAS's ``waypoint_resolution``); the error is the larger
+    of the two directed sums of unsquared nearest-neighbour distances between those points and the
+    reference nodes (``settings.ancp_reference``), metres, divided by the reference's length.
+    """
+    from missionplanner.curve import evaluate_curves, resample_equidistant
+
+    ref = seed.reference(settings.ancp_reference)
+    dense = evaluate_curves(np.asarray(fit.control, dtype=float)[None], np.asarray(weights, dtype=float),
+                            _dense_u(4000))
+    curve_length = float(np.linalg.norm(np.diff(dense[0], axis=0), axis=1).sum())
+    spacing = 0.5 * float(min(settings.resolution))
+    pts = resample_equidistant(dense, max(2, int(np.ceil(curve_length / spacing))))[0]
+    ab = cKDTree(ref).query(pts)[0]
+    ba = cKDTree(pts).query(ref)[0]
+    length = float(np.linalg.norm(np.diff(ref, axis=0), axis=1).sum())
+    return float(max(ab.sum(), ba.sum())) / max(length, 1e-9)
+
+
 def ancp_error(seed: Seed, fit: CurveFit, weights: NDArray[np.floating], *,
                settings: Settings = DEFAULT) -> float:
-    """The error ANCP compares with τ: eq. 13 in metres² divided by the reference polyline's length
-    in metres (``ancp_normalisation="length"``), or eq. 13 in Dijkstra cells² (``"none"``)."""
+    """The error ANCP compares with its threshold, by ``settings.ancp_normalisation``.
+
+    ``"none"``: eq. 13 in Dijkstra cells² (against ``ancp_tau``); ``"vias"``: `vias_error` (against
+    ``ancp_vias_threshold``); ``"length"``: eq. 13 in metres² divided by the reference polyline's
+    length in metres (against ``ancp_tau``).
+    """
     reference = settings.ancp_reference
-    if settings.ancp_normalisation == "none":
+    mode = settings.ancp_normalisation
+    if mode == "none":
         return fit_error(seed, fit, weights, cell=settings.dijkstra_resolution, reference=reference)
+    if mode == "vias":
+        return vias_error(seed, fit, weights, settings=settings)
     # "length" (`Settings` admits no other value)
     ref = seed.reference(reference)
     length = float(np.linalg.norm(np.diff(ref, axis=0), axis=1).sum())
     return fit_error(seed, fit, weights, cell=(1.0, 1.0, 1.0), reference=reference) / max(length, 1e-9)
+
+
+class _NoSuitableApproximation(Exception):
+    """A VIAS search passed its largest control-point count without meeting the threshold."""
+
+
+def max_without_outliers(counts: Sequence[int], *, z: float = 3.0) -> int:
+    """The largest count whose z-score (population standard deviation) is below ``z``, as VIAS
+    chooses n_p over the seeds (``max_without_outliers_zscore``).
+
+    With all counts equal the z-scores are undefined (0 / 0, which makes VIAS's filter empty and its
+    ``np.max`` fail); the common count is returned. With fewer than 11 seeds no |z| reaches 3, so the
+    filter only acts on larger seed sets.
+    """
+    c = np.asarray(counts, dtype=float)
+    if c.size == 0:
+        raise PlanningError("no control-point counts to choose from")
+    sd = c.std()
+    if sd == 0:
+        return int(c[0])
+    return int(c[np.abs((c - c.mean()) / sd) < z].max())
+
+
+def vias_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_control: int,
+                        settings: Settings = DEFAULT, min_height: float | None = None
+                        ) -> AncpResult:
+    """ANCP as the authors' code searches it (VIAS ``Preprocessor.get_optimal_num_cp``), on our fits.
+
+    Per seed: start at the smallest count, step up by 5 until `vias_error` ≤ threshold, then down by
+    1 while it still holds (stopping when it fails, when the smallest count is passed, or when the
+    count below the next one was already tried, as VIAS does); the seed's count is the smallest
+    tried one with error < threshold. n_p is `max_without_outliers` of the seeds' counts. When a
+    seed passes the largest count without meeting the threshold, the threshold rises by 0.1 and all
+    seeds are searched again.
+
+    The largest count is VIAS's ``2.5 × max(box size) / min(resolution)``, lowered per seed to the
+    count our least-squares fit can determine (free points ≤ target points; VIAS densifies the
+    polyline instead).
+
+    Parameters
+    ----------
+    seeds, layout_for, min_n_control, min_height
+        As for `adaptive_control_points`.
+    settings
+        ``ancp_vias_threshold``, ``resolution``, ``top`` and ``ancp_reference``.
+
+    Returns
+    -------
+    AncpResult
+        ``trace`` also records the threshold of each try; ``reached`` is False when the threshold
+        had to rise.
+    """
+    layouts: dict[int, ControlLayout] = {}
+
+    def layout(n: int) -> ControlLayout:
+        if n not in layouts:
+            layouts[n] = layout_for(n)
+        return layouts[n]
+
+    n_fixed = layout(min_n_control).fixed.size
+    size = np.asarray(layout(min_n_control).upper, dtype=float)
+    vias_cap = int(2.5 * float(size.max()) / float(min(settings.resolution)))
+    trace: list[dict[str, Any]] = []
+    threshold = float(settings.ancp_vias_threshold)
+    errors: dict[tuple[int, int], float] = {}   # (seed, n) -> error: the fits do not depend on the threshold
+
+    def error_at(i: int, seed: Seed, n: int) -> float:
+        if (i, n) not in errors:
+            lay = layout(n)
+            errors[i, n] = vias_error(seed, fit_curve(seed.smoothed, lay, min_height=min_height),
+                                      lay.weights, settings=settings)
+        trace.append({"seed": i, "objective": seed.objective, "n_control": n, "chamfer": errors[i, n],
+                      "threshold": threshold})
+        return errors[i, n]
+
+    def search(i: int, seed: Seed) -> int:
+        cap = min(vias_cap, max(min_n_control, len(seed.smoothed) + n_fixed - 2))
+        tried: dict[int, float] = {}
+        filling = False
+        n = min_n_control
+        while True:
+            tried[n] = error_at(i, seed, n)
+            if tried[n] <= threshold:
+                filling = True
+                n -= 1
+                if n < min_n_control or n - 1 in tried:
+                    break
+            else:
+                if filling:
+                    break
+                n += 5
+            if n > cap:
+                raise _NoSuitableApproximation
+        ok = sorted(k for k, e in tried.items() if e < threshold)
+        if not ok:
+            raise _NoSuitableApproximation
+        return ok[0]
+
+    for _ in range(1000):
+        try:
+            counts = [search(i, seed) for i, seed in enumerate(seeds)]
+            break
+        except _NoSuitableApproximation:
+            threshold = round(threshold + 0.1, 10)
+    else:
+        raise PlanningError(f"VIAS ANCP found no approximation up to threshold {threshold:g}")
+    per_seed = {f"{i}:{seed.objective}": c for i, (seed, c) in enumerate(zip(seeds, counts, strict=True))}
+    for seed, c in zip(seeds, counts, strict=True):
+        seed.own_n_control = c
+    n_p = max_without_outliers(counts)
+    lay = layout(n_p)
+    for seed in seeds:
+        fit = fit_curve(seed.smoothed, lay, min_height=min_height)
+        seed.control = fit.control
+        seed.chamfer = vias_error(seed, fit, lay.weights, settings=settings)
+    return AncpResult(n_control=int(n_p), per_seed=per_seed, trace=trace,
+                      reached=threshold == float(settings.ancp_vias_threshold), threshold=threshold)
 
 
 def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_control: int,
@@ -619,6 +776,9 @@ def adaptive_control_points(seeds: Sequence[Seed], *, layout_for: Any, min_n_con
     """
     if not seeds:
         raise PlanningError("ANCP needs at least one seed")
+    if settings.ancp_normalisation == "vias":
+        return vias_control_points(seeds, layout_for=layout_for, min_n_control=min_n_control,
+                                   settings=settings, min_height=min_height)
     tau, cap = settings.ancp_tau, max(settings.ancp_max_points, min_n_control)
     layouts: dict[int, ControlLayout] = {}
 

@@ -125,11 +125,15 @@ class Settings:
     pm_eta: float = _s(20.0, "-", "paper Table 1", "polynomial mutation crowding degree eta_mut")
     pm_prob: float | None = _s(None, "-", "paper Table 1", "mutation probability; None = 1/dim(z)")
     smoothing_passes: int = _s(3, "-", "paper IV-B", "passes of the [1 2 1]/4 kernel over a seed")
-    ancp_tau: float = _s(7.0, "m^2/m", "paper Table 1",
-                         "tau_ANCP: adjusted Chamfer threshold (Dijkstra cells^2 if not normalised)")
+    ancp_tau: float = _s(7.0, "Dijkstra cells^2", "paper Table 1",
+                         "tau_ANCP: eq. 13 threshold ('none'; m^2 per m of seed with 'length')")
     ancp_normalisation: str = _s(
-        "length", "-", "ours (as VIAS)",
-        "eq. 13 per metre of the seed ('length') or the plain sum in Dijkstra cells^2 ('none')")
+        "none", "-", "paper eq. 13 as printed",
+        "'none': eq. 13's sum in Dijkstra cells^2 vs tau; 'vias': the authors' code (unsquared, per metre, "
+        "its own search); 'length': eq. 13 in m^2 per metre of seed (an earlier mixed reading)")
+    ancp_vias_threshold: float = _s(
+        1.0, "m/m", "authors' code (VIAS approximation_error_threshold)",
+        "ancp_normalisation='vias': summed unsquared Chamfer distance per metre of seed; +0.1 per failed search")
     ancp_max_points: int = _s(60, "control points", "ours", "ANCP gives up above this many")
     ancp_reference: str = _s(
         "smoothed", "-", "ours (paper IV-B open)",
@@ -192,7 +196,7 @@ class Settings:
 
 
 _CHOICES: dict[str, tuple[str, ...]] = {
-    "ancp_normalisation": ("length", "none"),
+    "ancp_normalisation": ("none", "vias", "length"),
     "ancp_reference": ("smoothed", "grid"),
 }
 

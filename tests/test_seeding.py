@@ -59,11 +59,10 @@ def test_seed_grid_paths_are_feasible(maps, seeds):
 
 
 def test_tightly_fitted_seeds_are_feasible(maps, seeds):
-    # eq. 13 as printed (a sum over nodes) fits closely enough to keep the seeds out of the buildings;
-    # the default per-metre error may not, which is what niching (IV-C) is there for
-    tight = DEFAULT.replace(ancp_normalisation="none")
+    # eq. 13 as printed (a sum over nodes, the default) fits closely enough to keep the seeds out of
+    # the buildings; the mixed per-metre reading may not, which is what niching (IV-C) is there for
     anc = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
-                                          min_height=maps.min_flight_height, settings=tight)
+                                          min_height=maps.min_flight_height)
     ev = PathEvaluator(maps, start=START, goal=GOAL, n_control=anc.n_control)
     F, G = ev.evaluate(ev.decision_vector(np.stack([s.control for s in seeds])))
     assert np.isfinite(F).all()
@@ -162,7 +161,7 @@ def test_ancp_picks_the_smallest_count_meeting_tau(maps):
     assert all(s.control is not None and s.control.shape == (anc.n_control, 3) for s in seeds)
 
 
-def test_ancp_error_per_metre_of_path(maps):
+def test_ancp_error_readings(maps):
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
     seed = seeds[0]
     lay = _layout(maps, 8)
@@ -170,10 +169,14 @@ def test_ancp_error_per_metre_of_path(maps):
     ref = seed.reference(DEFAULT.ancp_reference)
     length = np.linalg.norm(np.diff(ref, axis=0), axis=1).sum()
     in_m2 = seeding.fit_error(seed, fit, lay.weights, cell=(1.0, 1.0, 1.0))
-    assert seeding.ancp_error(seed, fit, lay.weights) == pytest.approx(in_m2 / length)
-    plain = DEFAULT.replace(ancp_normalisation="none")
-    assert seeding.ancp_error(seed, fit, lay.weights, settings=plain) == pytest.approx(
+    mixed = DEFAULT.replace(ancp_normalisation="length")
+    assert seeding.ancp_error(seed, fit, lay.weights, settings=mixed) == pytest.approx(in_m2 / length)
+    # the default is eq. 13 as printed: the sum in Dijkstra cells²
+    assert DEFAULT.ancp_normalisation == "none"
+    assert seeding.ancp_error(seed, fit, lay.weights) == pytest.approx(
         seeding.fit_error(seed, fit, lay.weights, cell=DEFAULT.dijkstra_resolution))
+    assert seeding.ancp_error(seed, fit, lay.weights, settings=DEFAULT.replace(ancp_normalisation="vias")) \
+        == pytest.approx(seeding.vias_error(seed, fit, lay.weights))
     with pytest.raises(ValueError, match="ancp_normalisation"):
         seeding.ancp_error(seed, fit, lay.weights, settings=DEFAULT.replace(ancp_normalisation="mean"))
 
@@ -181,11 +184,11 @@ def test_ancp_error_per_metre_of_path(maps):
 def test_plain_eq13_grows_n_p_with_path_length(maps):
     # the printed eq. 13 sums over nodes, so τ is met later on a longer seed of the same shape
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
-    plain = DEFAULT.replace(ancp_normalisation="none")
     a = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
-                                        min_height=maps.min_flight_height, settings=plain)
-    b = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                         min_height=maps.min_flight_height)
+    b = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+                                        min_height=maps.min_flight_height,
+                                        settings=DEFAULT.replace(ancp_normalisation="length"))
     assert a.n_control > b.n_control
 
 
@@ -196,3 +199,62 @@ def test_ancp_tau_controls_the_count(maps):
     tight = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                             settings=DEFAULT.replace(ancp_tau=2.0), min_height=50.0)
     assert loose.n_control < tight.n_control
+
+
+def test_max_without_outliers_as_vias_chooses_n_p():
+    assert seeding.max_without_outliers([12, 12, 12]) == 12          # z undefined: the common count
+    assert seeding.max_without_outliers([10, 14, 30, 20]) == 30      # 4 seeds: no |z| can reach 3
+    counts = [20] * 11 + [60]
+    assert seeding.max_without_outliers(counts) == 20                # |z| of 60 is 3.3: dropped
+    with pytest.raises(PlanningError):
+        seeding.max_without_outliers([])
+
+
+def _vias_with(maps, seeds, monkeypatch, error_of_n, threshold=1.0):
+    monkeypatch.setattr(seeding, "vias_error",
+                        lambda seed, fit, weights, settings=DEFAULT: error_of_n(fit.control.shape[0]))
+    s = DEFAULT.replace(ancp_normalisation="vias", ancp_vias_threshold=threshold)
+    return seeding.adaptive_control_points(seeds[:1], layout_for=lambda n: _layout(maps, n), min_n_control=5,
+                                           min_height=maps.min_flight_height, settings=s)
+
+
+def test_vias_search_steps_up_by_five_and_back_by_one(maps, monkeypatch):
+    seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
+    r = _vias_with(maps, seeds, monkeypatch, lambda n: 0.5 if n >= 8 else 2.0)
+    assert [t["n_control"] for t in r.trace] == [5, 10, 9, 8, 7]
+    assert r.n_control == 8 and r.reached and r.threshold == 1.0
+    # VIAS stops stepping down once the count below the next one was tried: 6 is never fitted
+    r = _vias_with(maps, seeds, monkeypatch, lambda n: 0.5 if n >= 6 else 2.0)
+    assert [t["n_control"] for t in r.trace] == [5, 10, 9, 8, 7]
+    assert r.n_control == 7
+
+
+def test_vias_search_raises_its_threshold_when_nothing_meets_it(maps, monkeypatch):
+    seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
+    r = _vias_with(maps, seeds, monkeypatch, lambda n: 1.25)
+    assert r.threshold == pytest.approx(1.3) and not r.reached
+    assert r.n_control == 5
+    assert {t["threshold"] for t in r.trace} >= {1.0, 1.1, 1.2, 1.3}
+
+
+def test_vias_ancp_meets_its_threshold_on_the_city(maps):
+    seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
+    s = DEFAULT.replace(ancp_normalisation="vias")
+    r = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+                                        min_height=maps.min_flight_height, settings=s)
+    assert r.n_control == max(r.per_seed.values())
+    for seed in seeds:
+        lay = _layout(maps, seed.own_n_control)
+        fit = seeding.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
+        assert seeding.vias_error(seed, fit, lay.weights, settings=s) < r.threshold
+
+
+def test_vias_error_grows_with_the_deviation(maps):
+    # a curve lifted by 30 m lies about 30 m from every node: with one sample per 2 m that is ~15 m per metre
+    seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
+    seed = seeds[0]
+    lay = _layout(maps, 12)
+    fit = seeding.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
+    e0 = seeding.vias_error(seed, fit, lay.weights)
+    moved = seeding.CurveFit(control=fit.control + np.array([0.0, 0.0, 30.0]), u=fit.u)
+    assert seeding.vias_error(seed, moved, lay.weights) > e0 + 5.0
