@@ -181,8 +181,8 @@ def test_ancp_error_readings(maps):
         seeding.ancp_error(seed, fit, lay.weights, settings=DEFAULT.replace(ancp_normalisation="mean"))
 
 
-def test_plain_eq13_grows_n_p_with_path_length(maps):
-    # the printed eq. 13 sums over nodes, so τ is met later on a longer seed of the same shape
+def test_plain_eq13_needs_more_points_than_per_metre(maps):
+    # on the city's seeds a sum over nodes in cells² is stricter than the per-metre reading
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
     a = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                         min_height=maps.min_flight_height)
@@ -190,6 +190,37 @@ def test_plain_eq13_grows_n_p_with_path_length(maps):
                                         min_height=maps.min_flight_height,
                                         settings=DEFAULT.replace(ancp_normalisation="length"))
     assert a.n_control > b.n_control
+
+
+def _s_shaped_seed(length: float, *, step: float = 10.0) -> seeding.Seed:
+    """A seed whose flight part is one S-bend at 50 m, a sine period of amplitude 0.15 × ``length``,
+    with nodes ``step`` metres apart as on the Dijkstra grid and vertical legs: one shape at any length."""
+    t = np.linspace(0.0, 1.0, 20001)
+    xy = np.column_stack([100.0 + length * t, 1000.0 + 0.15 * length * np.sin(2 * np.pi * t)])
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    at = np.linspace(0.0, arc[-1], int(round(arc[-1] / step)) + 1)
+    body = np.column_stack([np.interp(at, arc, xy[:, 0]), np.interp(at, arc, xy[:, 1]), np.full(at.size, 50.0)])
+    up = np.column_stack([np.tile(body[0, :2], (5, 1)), np.arange(0.0, 50.0, 10.0)])
+    down = np.column_stack([np.tile(body[-1, :2], (5, 1)), np.arange(40.0, -1.0, -10.0)])
+    return seeding.Seed("risk", nodes=np.vstack([up, body, down]), smoothed=seeding.smooth_path(body),
+                        grid_cost=0.0, head=5, tail=5)
+
+
+def test_plain_eq13_grows_n_p_with_path_length():
+    # the printed eq. 13 sums over nodes, so τ is met later on a longer seed of the same shape
+    plain = DEFAULT.replace(ancp_normalisation="none", ancp_reference="smoothed", ancp_tau=7.0,
+                            dijkstra_resolution=(10.0, 10.0, 10.0))
+    counts = []
+    for length in (200.0, 400.0, 800.0):
+        seed = _s_shaped_seed(length)
+        start, goal = seed.nodes[0], seed.nodes[-1]
+        r = seeding.adaptive_control_points(
+            [seed], min_n_control=5, min_height=50.0, settings=plain,
+            layout_for=lambda n, s=start, g=goal: seeding.control_layout(
+                start=s, goal=g, n_control=n, size=(2000.0, 2000.0, 300.0), min_height=50.0))
+        assert r.reached
+        counts.append(r.n_control)
+    assert counts[0] < counts[1] < counts[2], counts
 
 
 def test_ancp_tau_controls_the_count(maps):
