@@ -124,9 +124,12 @@ def planned_polyline(plan: MissionPlan) -> NDArray[np.float64]:
             elif here is not None:  # lat/lon 0: where it is
                 verts.append((here[0], here[1], _rel_alt(it, home_alt)))
         elif cmd in _LAND:
-            if here is None and not _has_xy(it):
+            if _has_xy(it):
+                lat, lon = it.lat, it.lon
+            elif here is not None:
+                lat, lon = here[0], here[1]
+            else:
                 continue
-            lat, lon = (it.lat, it.lon) if _has_xy(it) else (here[0], here[1])
             if here is not None:
                 verts.append((lat, lon, here[2]))  # over the landing point at the current height
             verts.append((lat, lon, _rel_alt(it, home_alt) if _has_xy(it) else 0.0))

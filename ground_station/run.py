@@ -293,7 +293,7 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
         for key in ("energy_wh", "length_m", "flight_time_s"):
             if key in result.summary:
                 objectives[key] = float(result.summary[key][index])
-        job = JobResult(scenario=name, start=tuple(ends.start_geodetic), goal=tuple(ends.goal_geodetic),
+        job = JobResult(scenario=name, start=ends.start_geodetic, goal=ends.goal_geodetic,
                         selected=int(index), method=str(rule), objectives=objectives, pareto_size=len(result),
                         feasible=int(result.feasible.sum()), waypoints=rep.waypoint_count, items=rep.item_count,
                         timings=timings, warnings=list(rep.warnings))

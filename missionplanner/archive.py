@@ -51,12 +51,12 @@ class ParetoArchive:
         keep = np.asarray(feasible, dtype=bool)
         if not keep.any():
             return
-        X = np.asarray(X, dtype=float)[keep]
-        F = np.asarray(F, dtype=float)[keep]
+        xs = np.asarray(X, dtype=np.float64)[keep]
+        fs = np.asarray(F, dtype=np.float64)[keep]
         if len(self):
-            X = np.vstack([self.X, X])
-            F = np.vstack([self.F, F])
-        nd = non_dominated(F)
-        _, first = np.unique(np.round(F[nd], 9), axis=0, return_index=True)
+            xs = np.vstack([self.X, xs])
+            fs = np.vstack([self.F, fs])
+        nd = non_dominated(fs)
+        _, first = np.unique(np.round(fs[nd], 9), axis=0, return_index=True)
         nd = np.sort(nd[first])
-        self.X, self.F = X[nd], F[nd]
+        self.X, self.F = xs[nd], fs[nd]

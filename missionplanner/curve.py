@@ -260,8 +260,8 @@ def arc_length_positions(cumulative: NDArray[np.floating], n_samples: int
     before = np.ceil(norm * (n_samples - 1)).astype(np.int64)
     per_segment = np.diff(before, axis=1)
     per_segment[:, -1] += 1
-    local = np.repeat(np.tile(np.arange(m - 1, dtype=np.int64), p_count), per_segment.reshape(-1))
-    local = local.reshape(p_count, n_samples)
+    local = np.repeat(np.tile(np.arange(m - 1, dtype=np.int64), p_count),
+                      per_segment.reshape(-1)).reshape(p_count, n_samples)
     flat = norm.reshape(-1)
     g = local + (np.arange(p_count, dtype=np.int64) * m)[:, None]
     lo, hi = flat[g], flat[g + 1]

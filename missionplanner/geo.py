@@ -113,4 +113,4 @@ class LocalFrame:
     def from_dict(cls, d: dict[str, Any]) -> LocalFrame:
         """Inverse of `as_dict`."""
         return cls(lat0=d["lat0"], lon0=d["lon0"], x_offset=d["x_offset"], y_offset=d["y_offset"],
-                   size=tuple(d["size"]))  # type: ignore[arg-type]
+                   size=tuple(d["size"]))

@@ -36,17 +36,19 @@ class GridSpec:
             raise ValueError(f"resolution must be positive in x, y and z, got {resolution}")
         if any(s <= 0 for s in size):
             raise ValueError(f"box size must be positive in x, y and z, got {size}")
-        shape = tuple(int(np.floor(s / r + 1e-9)) + 1 for s, r in zip(size, resolution, strict=True))
-        return cls(resolution=tuple(float(r) for r in resolution), shape=shape)  # type: ignore[arg-type]
+        nx, ny, nz = (int(np.floor(s / r + 1e-9)) + 1 for s, r in zip(size, resolution, strict=True))
+        rx, ry, rz = (float(r) for r in resolution)
+        return cls(resolution=(rx, ry, rz), shape=(nx, ny, nz))
 
     @property
     def extent(self) -> tuple[float, float, float]:
         """Coordinates of the last node on each axis, metres."""
-        return tuple((n - 1) * r for n, r in zip(self.shape, self.resolution, strict=True))  # type: ignore[return-value]
+        ex, ey, ez = ((n - 1) * r for n, r in zip(self.shape, self.resolution, strict=True))
+        return ex, ey, ez
 
     def axis(self, i: int) -> NDArray[np.float64]:
         """Node coordinates along axis ``i`` (0 = x, 1 = y, 2 = z), metres."""
-        return np.arange(self.shape[i]) * self.resolution[i]
+        return np.arange(self.shape[i], dtype=np.float64) * self.resolution[i]
 
     def as_dict(self) -> dict[str, Any]:
         return {"resolution": list(self.resolution), "shape": list(self.shape)}
@@ -235,7 +237,8 @@ def rasterize_polygons(geometries: Any, spec: GridSpec, *, values: Any = None, a
         nx, ny = spec.shape[:2]
         # interiors: node centres inside each polygon, tested on the polygon's own bounding window
         bounds = shapely.bounds(geoms)
-        nonempty = ~np.isnan(bounds).any(axis=1)        # empty geometries (a zero-width band) burn nothing
+        # np.asarray: numpy's stubs type .any(axis=1) as "bool or array"
+        nonempty = np.asarray(~np.isnan(bounds).any(axis=1))  # empty geometries (a zero-width band) burn nothing
         bounds = np.where(nonempty[:, None], bounds, 0.0)
         polygonal = np.isin(shapely.get_type_id(geoms), (3, 6)) & nonempty  # Polygon, MultiPolygon
         i0 = np.clip(np.ceil(bounds[:, 0] / rx - 1e-9), 0, nx).astype(np.int64)

@@ -71,7 +71,8 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from types import TracebackType
+from typing import Any, Self
 
 import numpy as np
 from mcap.reader import make_reader
@@ -476,12 +477,13 @@ class _JsonMcapWriter:
         self._closed = False
         self.messages = 0
 
-    def __enter__(self):
+    def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         if exc is not None:
-            self.close(error=f"{exc_type.__name__}: {exc}")
+            self.close(error=f"{type(exc).__name__}: {exc}")
         else:
             self.close()
 
@@ -859,7 +861,7 @@ class RunLogWriter(_JsonMcapWriter):
                    {"timestamp": _stamp(t), "method": str(method), "index": index,
                     "weights": None if weights is None else {str(k): float(v) for k, v in weights.items()},
                     "F": F}, t)
-        if self._pareto_paths is not None:
+        if self._pareto_paths is not None and F is not None:
             path = self._pareto_paths[index]
             self.write("/scene/paths", "foxglove.SceneUpdate",
                        {"deletions": [], "entities": [_entity("chosen", [_line(path, (0.9, 0.1, 0.1), thickness=4.0)],

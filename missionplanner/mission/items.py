@@ -70,7 +70,7 @@ class MissionItem:
 
     seq: int
     command: int
-    params: tuple[float, float, float, float, float, float, float] = (0.0,) * 7  # type: ignore[assignment]
+    params: tuple[float, float, float, float, float, float, float] = (0.0,) * 7
     frame: int = MAV_FRAME.GLOBAL_RELATIVE_ALT
     current: int = 0
     autocontinue: int = 1
