@@ -229,6 +229,36 @@ def compare_flight(plan: MissionPlan, track: FlightTrack, *, curve: NDArray[np.f
     ------
     DataError
         Empty track or a mission without positions.
+
+    Examples
+    --------
+    A PX4 mission of a 20 m take-off, one waypoint 100 m north and a landing, flown by the kinematic
+    model of `ground_station.flight`, then the same track 5 m higher:
+
+    >>> import numpy as np
+    >>> from ground_station.flight import Flight, FlightProfile
+    >>> from missionplanner.mission.items import MissionItem, MissionPlan
+    >>> from missionplanner.runlog import FlightTrack
+    >>> home = (60.17, 24.94, 10.0)
+    >>> plan = MissionPlan(mission=[MissionItem(seq=0, command=22, params=(0, 0, 0, 0, 0, 0, 20)),
+    ...                             MissionItem(seq=1, command=16, params=(0, 0, 0, 0, 60.1709, 24.94, 20)),
+    ...                             MissionItem(seq=2, command=21, params=(0, 0, 0, 0, 0, 0, 0))],
+    ...                    home=home, firmware="px4")
+    >>> flight = Flight(plan.mission, home=home, profile=FlightProfile(cruise_speed=10))
+    >>> fixes = flight.run(dt=0.5)
+    >>> track = FlightTrack(t=np.array([p.t for p in fixes]), lat=np.array([p.lat for p in fixes]),
+    ...                     lon=np.array([p.lon for p in fixes]), alt=np.array([p.alt for p in fixes]), home=home,
+    ...                     reached=[(0.0, seq) for seq in flight.reached])
+    >>> comparison, series = compare_flight(plan, track)
+    >>> comparison.fixes, comparison.waypoints_reached, round(comparison.duration), round(comparison.planned_length)
+    (85, 3, 40, 140)
+    >>> round(comparison.max_cross_track, 6), round(comparison.max_alt_error, 6)   # flown as planned
+    (0.0, 0.0)
+    >>> high = FlightTrack(t=track.t, lat=track.lat, lon=track.lon, alt=track.alt + 5.0, home=home)
+    >>> round(compare_flight(plan, high)[0].max_alt_error, 6)                       # 5 m too high throughout
+    5.0
+    >>> sorted(series)
+    ['alt_error', 'cross_track', 'distance', 'flown', 'planned']
     """
     if len(track.t) == 0:
         raise DataError("the flight log holds no fixes")
