@@ -5,6 +5,20 @@ Every link encodes and decodes with pymavlink's MAVLink 2 class, so both ends of
 parse real frames, exactly as they would off a socket. A link only moves frames; the mission protocol
 lives in `ground_station.protocol`.
 
+Every link has a `Clock` (``link.clock``) that the protocol client and the simulated vehicle read
+instead of `time.monotonic`. Real links use the wall clock. ``memory_pair(clock=VirtualClock())``
+gives a pair on a *virtual* clock: everything runs in the caller's thread, the simulated vehicle is a
+`VirtualClock` actor (no thread), frames take ``latency`` virtual seconds, and time jumps to the next
+event whenever every party waits. Firmware-true timeouts (ArduPilot's 1 s re-request, 8 s give-up)
+then cost no wall time, and a seeded `FaultyLink` gives the same outcome on every run and every
+machine, however loaded.
+
+>>> clock = VirtualClock()
+>>> a, b = memory_pair(clock=clock, latency=0.05)
+>>> a.send(a.mav.heartbeat_encode(6, 8, 0, 0, 0))
+>>> b.recv(timeout=0.01) is None, b.recv(timeout=1.0).get_type(), round(clock.monotonic(), 3)
+(True, 'HEARTBEAT', 0.05)
+
 >>> gcs, vehicle = memory_pair()
 >>> gcs.send(gcs.mav.heartbeat_encode(6, 8, 0, 0, 0))
 >>> vehicle.recv(timeout=0.1).get_type()
@@ -14,10 +28,12 @@ lives in `ground_station.protocol`.
 from __future__ import annotations
 
 import collections
+import contextlib
 import hashlib
 import os
 import queue
 import random
+import sys
 import threading
 import time
 from collections.abc import Callable, Collection
@@ -31,11 +47,14 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 from missionplanner.errors import MissionPlannerError  # noqa: E402
 
 __all__ = [
+    "REAL_CLOCK",
+    "Clock",
     "FaultyLink",
     "Link",
     "LinkError",
     "MemoryLink",
     "PymavlinkLink",
+    "VirtualClock",
     "memory_pair",
     "mavlink",
     "open_link",
@@ -74,6 +93,90 @@ def signing_key(secret: str) -> bytes:
     return hashlib.sha256(secret.encode()).digest()
 
 
+class Clock:
+    """The wall clock (`time.monotonic`); `VirtualClock` is the simulated one."""
+
+    virtual = False
+
+    def monotonic(self) -> float:
+        return time.monotonic()
+
+    def sleep(self, seconds: float) -> None:
+        time.sleep(max(0.0, seconds))
+
+
+#: The clock of every real link.
+REAL_CLOCK = Clock()
+
+
+class VirtualClock(Clock):
+    """Simulated time for links made by ``memory_pair(clock=...)``, with its actors.
+
+    An actor has ``step(now)`` (handle what has arrived, do what is due) and ``next_wakeup()``
+    (virtual time of its next timer, or None). Whoever waits on a virtual link runs the actors; when
+    nothing is due, time jumps to the earliest of the actors' wake-ups, the frames in flight and the
+    waiter's own deadline. Not thread-safe: use one thread per clock.
+    """
+
+    virtual = True
+
+    def __init__(self, start: float = 0.0) -> None:
+        self.now = float(start)
+        self.actors: list[Any] = []
+        self.links: list[MemoryLink] = []
+        self._stepping = False
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.run_until(self.now + max(0.0, seconds))
+
+    def add_actor(self, actor: Any) -> None:
+        if actor not in self.actors:
+            self.actors.append(actor)
+
+    def remove_actor(self, actor: Any) -> None:
+        if actor in self.actors:
+            self.actors.remove(actor)
+
+    def step_actors(self) -> None:
+        """Let every actor handle what is due now (never re-entered from an actor's own receive)."""
+        if self._stepping:
+            return
+        self._stepping = True
+        try:
+            for actor in list(self.actors):
+                actor.step(self.now)
+        finally:
+            self._stepping = False
+
+    def next_event(self) -> float | None:
+        """The earliest future virtual time anything happens: an actor's timer or a frame's arrival.
+        What is already due has had its chance in `step_actors` (or waits for a reader)."""
+        now = self.now
+        times = [t for t in (a.next_wakeup() for a in self.actors) if t is not None and t > now]
+        times += [t for t in (link.next_arrival() for link in self.links) if t is not None and t > now]
+        return min(times, default=None)
+
+    def advance(self, deadline: float) -> bool:
+        """Jump to the next event if it is no later than ``deadline`` (True), else to ``deadline`` (False)."""
+        nxt = self.next_event()
+        if nxt is None or nxt > deadline:
+            self.now = max(self.now, deadline)
+            return False
+        self.now = nxt
+        return True
+
+    def run_until(self, t: float) -> None:
+        """Run the actors until virtual time ``t``."""
+        while True:
+            self.step_actors()
+            if not self.advance(t):
+                self.step_actors()
+                return
+
+
 class LinkError(MissionPlannerError):
     """A connection cannot be opened or has failed (bad connection string, port in use, device gone)."""
 
@@ -99,6 +202,11 @@ class Link:
         self._taps: list[Tap] = []
         self._send_lock = threading.Lock()
         self.closed = False
+        self.clock: Clock = REAL_CLOCK
+
+    def next_event(self) -> float | None:
+        """When this end next has something to do by itself (held frames of a `FaultyLink`), or None."""
+        return None
 
     # --- identity ---------------------------------------------------------------------------
     @property
@@ -191,20 +299,21 @@ class Link:
     # --- receiving --------------------------------------------------------------------------
     def recv(self, timeout: float = 0.0) -> Any | None:
         """The next message, or None when none arrives within ``timeout`` seconds."""
-        deadline = time.monotonic() + max(0.0, timeout)
+        now = self.clock.monotonic
+        deadline = now() + max(0.0, timeout)
         while True:
             if self._pending:
                 return self._pending.popleft()
             if self.closed:
                 return None
-            data = self._read(max(0.0, deadline - time.monotonic()))
+            data = self._read(max(0.0, deadline - now()))
             if data:
                 self._tap("rx", data)
                 msgs = self.mav.parse_buffer(data)
                 if msgs:
                     self._pending.extend(m for m in msgs if m.get_type() != "BAD_DATA")
                 continue
-            if time.monotonic() >= deadline:
+            if now() >= deadline:
                 return None
 
     def close(self) -> None:
@@ -225,19 +334,65 @@ class Link:
 
 
 class MemoryLink(Link):
-    """One end of an in-memory link (see `memory_pair`); thread-safe, byte-exact frames."""
+    """One end of an in-memory link (see `memory_pair`); thread-safe, byte-exact frames.
 
-    def __init__(self, *, source_system: int, source_component: int, name: str = "memory") -> None:
+    On a `VirtualClock`, frames arrive ``latency`` virtual seconds after they were sent, and waiting
+    in `recv` runs the clock's actors and advances virtual time.
+    """
+
+    def __init__(self, *, source_system: int, source_component: int, name: str = "memory",
+                 clock: VirtualClock | None = None, latency: float = 0.0) -> None:
         super().__init__(source_system=source_system, source_component=source_component)
         self.inbox: queue.Queue[bytes] = queue.Queue()
         self.peer: MemoryLink | None = None
         self.name = name
+        self.latency = float(latency)
+        self._vclock = clock
+        # virtual mode: (arrival time, order, frame), in arrival order
+        self._flight: collections.deque[tuple[float, int, bytes]] = collections.deque()
+        self._order = 0
+        if clock is not None:
+            self.clock = clock
+            clock.links.append(self)
+
+    def next_arrival(self) -> float | None:
+        """Virtual time of the first frame still on its way here (virtual clock only)."""
+        now = self._vclock.now if self._vclock is not None else 0.0
+        for t, _, _ in self._flight:  # in arrival order: one latency per link
+            if t > now:
+                return t
+        return None
 
     def _write(self, frame: bytes) -> None:
-        if self.peer is not None and not self.peer.closed:
-            self.peer.inbox.put(frame)
+        peer = self.peer
+        if peer is None or peer.closed:
+            return
+        if self._vclock is not None:
+            self._order += 1
+            peer._flight.append((self._vclock.now + self.latency, self._order, frame))
+        else:
+            peer.inbox.put(frame)
+
+    def _pop_due(self) -> bytes:
+        assert self._vclock is not None
+        if self._flight and self._flight[0][0] <= self._vclock.now:
+            return self._flight.popleft()[2]
+        return b""
 
     def _read(self, timeout: float) -> bytes:
+        clock = self._vclock
+        if clock is not None:
+            deadline = clock.now + max(0.0, timeout)
+            while True:
+                data = self._pop_due()
+                if data or clock._stepping:  # an actor's own receive never runs the clock
+                    return data
+                clock.step_actors()
+                data = self._pop_due()
+                if data:
+                    return data
+                if timeout <= 0 or not clock.advance(deadline):
+                    return b""
         try:
             return self.inbox.get(timeout=timeout) if timeout > 0 else self.inbox.get_nowait()
         except queue.Empty:
@@ -248,7 +403,8 @@ class MemoryLink(Link):
 
 
 def memory_pair(
-    *, gcs: tuple[int, int] = (255, 190), vehicle: tuple[int, int] = (1, 1)
+    *, gcs: tuple[int, int] = (255, 190), vehicle: tuple[int, int] = (1, 1),
+    clock: VirtualClock | None = None, latency: float = 0.0,
 ) -> tuple[MemoryLink, MemoryLink]:
     """Two connected in-memory ends: (ground-station end, vehicle end).
 
@@ -256,9 +412,14 @@ def memory_pair(
     ----------
     gcs, vehicle
         (system id, component id) of each end; 190 is MAV_COMP_ID_MISSIONPLANNER.
+    clock
+        A `VirtualClock` to run the pair on simulated time; None = wall clock (threads).
+    latency
+        One-way delay of every frame, virtual seconds (virtual clock only).
     """
-    a = MemoryLink(source_system=gcs[0], source_component=gcs[1], name="gcs")
-    b = MemoryLink(source_system=vehicle[0], source_component=vehicle[1], name="vehicle")
+    a = MemoryLink(source_system=gcs[0], source_component=gcs[1], name="gcs", clock=clock, latency=latency)
+    b = MemoryLink(source_system=vehicle[0], source_component=vehicle[1], name="vehicle", clock=clock,
+                   latency=latency)
     a.peer, b.peer = b, a
     return a, b
 
@@ -274,9 +435,12 @@ class PymavlinkLink(Link):
         super().__init__(source_system=source_system, source_component=source_component)
         self.url = url
         try:
-            self.conn = mavutil.mavlink_connection(
-                url, baud=baud, source_system=source_system, source_component=source_component,
-                dialect="ardupilotmega", autoreconnect=False)
+            # pymavlink prints its retries ("[Errno 111] Connection refused sleeping") on stdout, which
+            # would break --json: they go to stderr
+            with contextlib.redirect_stdout(sys.stderr):
+                self.conn = mavutil.mavlink_connection(
+                    url, baud=baud, source_system=source_system, source_component=source_component,
+                    dialect="ardupilotmega", autoreconnect=False)
         except Exception as exc:  # pymavlink raises OSError, ValueError, SerialException...
             raise LinkError(f"cannot open MAVLink connection {url!r}: {exc}") from exc
         if not hasattr(self.conn, "write") or not hasattr(self.conn, "recv"):
@@ -323,6 +487,34 @@ class PymavlinkLink(Link):
         return f"PymavlinkLink({self.url!r}, sysid={self.source_system})"
 
 
+_NETWORK_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
+
+
+def _check_address(url: str) -> None:
+    """Refuse a network connection string whose port is not 0…65535 or whose host does not resolve,
+    before pymavlink sees it (it would fail later, with a traceback or in silence)."""
+    import socket
+
+    prefix = next((p for p in _NETWORK_PREFIXES if url.startswith(p)), None)
+    if prefix is None:
+        return
+    host, sep, port_text = url[len(prefix):].rpartition(":")
+    if not sep:
+        raise LinkError(f"cannot open MAVLink connection {url!r}: expected {prefix}HOST:PORT")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise LinkError(f"cannot open MAVLink connection {url!r}: port {port_text!r} is not a number") from None
+    listening = prefix in ("udpin:", "tcpin:")
+    if not (0 if listening else 1) <= port <= 65535:
+        raise LinkError(f"cannot open MAVLink connection {url!r}: port {port} is outside "
+                        f"{0 if listening else 1}…65535")
+    try:
+        socket.getaddrinfo(host or "0.0.0.0", port)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise LinkError(f"cannot open MAVLink connection {url!r}: unknown host {host!r} ({exc})") from None
+
+
 def open_link(
     url: str, *, source_system: int = 255, source_component: int = 190, baud: int = 57600,
     signing: bytes | None = None,
@@ -342,6 +534,7 @@ def open_link(
     """
     if not url or not isinstance(url, str):
         raise LinkError(f"empty MAVLink connection string {url!r}")
+    _check_address(url)
     link = PymavlinkLink(url, source_system=source_system, source_component=source_component, baud=baud)
     if signing is not None:
         try:
@@ -395,6 +588,7 @@ class FaultyLink(Link):
         # no super().__init__: identity, encoder and taps are the inner link's
         self.inner = inner
         self.mav = inner.mav
+        self.clock = inner.clock
         self.closed = False
         self.rates = {"drop": drop, "duplicate": duplicate, "delay": delay, "reorder": reorder}
         self.delay_s, self.reorder_s = delay_s, reorder_s
@@ -404,7 +598,7 @@ class FaultyLink(Link):
         self._rx_ready: collections.deque[Any] = collections.deque()
         # held frames: [release_time, payload, kind]; kind "reorder" is released by the next frame too
         self._held: dict[str, list[list[Any]]] = {"tx": [], "rx": []}
-        self.counts = collections.Counter()
+        self.counts: collections.Counter[str] = collections.Counter()
 
     def add_tap(self, tap: Tap) -> None:
         self.inner.add_tap(tap)
@@ -424,7 +618,7 @@ class FaultyLink(Link):
         if r.random() < self.rates["duplicate"]:
             self.counts[f"{side}_duplicate"] += 1
             out.append(payload)
-        now = time.monotonic()
+        now = self.clock.monotonic()
         if r.random() < self.rates["delay"]:
             self.counts[f"{side}_delay"] += 1
             self._held[side].append([now + self.delay_s, out.pop(), "delay"])
@@ -439,11 +633,15 @@ class FaultyLink(Link):
         return out
 
     def _due(self, side: str) -> list[Any]:
-        now = time.monotonic()
+        now = self.clock.monotonic()
         due = [h for h in self._held[side] if h[0] <= now]
         if due:
             self._held[side] = [h for h in self._held[side] if h[0] > now]
         return [h[1] for h in due]
+
+    def next_event(self) -> float | None:
+        with self._lock:
+            return min((h[0] for h in self._held["rx"] + self._held["tx"]), default=None)
 
     def _flush_tx(self) -> None:
         with self._lock:
@@ -461,7 +659,7 @@ class FaultyLink(Link):
             self.inner.send_bytes(f)
 
     def recv(self, timeout: float = 0.0) -> Any | None:
-        deadline = time.monotonic() + max(0.0, timeout)
+        deadline = self.clock.monotonic() + max(0.0, timeout)
         polled = False
         while True:
             self._flush_tx()  # held outgoing frames must leave even while this end only listens
@@ -470,7 +668,7 @@ class FaultyLink(Link):
                 if self._rx_ready:
                     return self._rx_ready.popleft()
                 soonest = min((h[0] for h in self._held["rx"] + self._held["tx"]), default=None)
-            now = time.monotonic()
+            now = self.clock.monotonic()
             if now >= deadline and polled:
                 return None
             wait = max(0.0, deadline - now)

@@ -3,31 +3,40 @@
 The client follows https://mavlink.io/en/services/mission.html for mission, fence and rally
 (``mission_type`` 0, 1, 2; MAVLink 2 only):
 
-* **upload**: MISSION_COUNT → the vehicle requests every item (MISSION_REQUEST_INT, or the deprecated
-  MISSION_REQUEST; both are answered with MISSION_ITEM_INT, in whatever order and as often as asked)
-  → MISSION_ACK. COUNT is re-sent while no request comes; once the last item has been served the
-  last item is re-sent while the ACK does not come (vehicles re-acknowledge a duplicate last item).
-  Only the ACK of our mission_type counts; INVALID_SEQUENCE is not final while the vehicle goes on
-  requesting (ArduPilot sends it for every stray duplicate item); every other error code ends the
-  transfer with `MissionRejected`. A transfer fails with `TransferTimeout` after ``max_retries``
-  silent ``item_timeout`` periods, after ``transfer_timeout`` of silence, or at the overall
-  ``transfer_deadline``, because vehicles may drop a transfer without any ACK. A stalled attempt is
-  cancelled (MISSION_ACK OPERATION_CANCELLED to the vehicle) and restarted up to
-  ``transfer_attempts`` times — safe, since a vehicle commits only complete uploads.
-* **download**: MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_REQUEST_INT per item (re-sent on
-  timeout) → our MISSION_ACK.
-* **clear**: MISSION_CLEAR_ALL → MISSION_ACK (never an upload of count 0).
-* **set current**: MISSION_SET_CURRENT → MISSION_CURRENT with the new seq.
-* **verify**: download and compare, allowing only the frame equivalences 0≡5, 3≡6, 10≡11, the 1e7
-  integer encoding of latitude/longitude, float32 rounding of the other params and ArduPilot's home
-  at seq 0.
+* **upload**: every item is checked first (`item_problem`: encodable, positions given and in range),
+  so nothing crashes half-way; then MISSION_COUNT → the vehicle requests every item
+  (MISSION_REQUEST_INT, or the deprecated MISSION_REQUEST; both are answered with MISSION_ITEM_INT, in
+  whatever order and as often as asked) → MISSION_ACK. The vehicle drives the transfer, so a stall
+  continues from where its requests are; while it is silent the client re-sends COUNT (before the first
+  request), the last requested item and the next one, or the last item (until the ACK). It gives up
+  after `MissionClient.silence_limit` — never less than the vehicle's own give-up time (ArduPilot 8 s,
+  PX4 5 s), which spans many of its re-request periods (1 s, 0.25 s) — or at the deadline, which grows
+  with the item count (`MissionClient.deadline_for`). Only the ACK of our mission_type counts;
+  INVALID_SEQUENCE is not final while the vehicle goes on requesting (ArduPilot sends it for every
+  stray item); ERROR or CANCELLED before the first request may answer an earlier operation and is
+  passed over. When every item was sent but no ACCEPTED came — lost, or MAV_MISSION_ERROR in reply to a
+  re-sent last item, which is how ArduPilot answers once it has committed — the outcome is unknown and
+  a download settles it. A stalled attempt is cancelled (MISSION_ACK OPERATION_CANCELLED) and
+  restarted up to ``transfer_attempts`` times; any other abort sends the cancel too. After a failure,
+  PX4 (double-buffered) keeps its previous mission; ArduPilot writes mission and rally items as they
+  arrive, so the error says the stored items may be partial and what the vehicle now holds.
+* **download**: MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_REQUEST_INT per item (re-sent every
+  ``item_timeout``) → our MISSION_ACK. PX4 aborts a download on a request it does not expect; the
+  client then starts over from seq 0, as PX4 requires (ArduPilot: resumes at the first missing item).
+* **clear**: MISSION_CLEAR_ALL → MISSION_ACK (never an upload of count 0); "all" is cleared type by
+  type on ArduPilot, which has no MAV_MISSION_TYPE_ALL.
+* **set current**: MAV_CMD_DO_SET_MISSION_CURRENT → COMMAND_ACK; MISSION_SET_CURRENT → MISSION_CURRENT
+  where the command is unsupported.
+* **verify**: download and compare what the vehicle's firmware keeps of each item (`compare_items`
+  with ``firmware``): ArduPilot keeps altitudes in whole centimetres and, of a copter waypoint's
+  params, only param1; PX4 keeps a waypoint's params 1, 2 and its yaw modulo 360°.
 
 Messages from other systems or addressed to another target are ignored.
 
->>> from ground_station.link import memory_pair
+>>> from ground_station.link import VirtualClock, memory_pair
 >>> from ground_station.vehicle import SimVehicle
 >>> from missionplanner.mission.items import MissionItem
->>> gcs_end, vehicle_end = memory_pair()
+>>> gcs_end, vehicle_end = memory_pair(clock=VirtualClock(), latency=0.03)
 >>> with SimVehicle(vehicle_end, firmware="px4"):
 ...     client = MissionClient(gcs_end)
 ...     info = client.wait_heartbeat()
@@ -44,12 +53,11 @@ import dataclasses
 import functools
 import math
 import struct
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
-from ground_station.link import Link, mavlink
+from ground_station.link import REAL_CLOCK, Link, mavlink
 from missionplanner.errors import InputError, MissionPlannerError
 from missionplanner.mission.items import MISSION_TYPE, MissionItem, MissionPlan
 from missionplanner.settings import DEFAULT, Settings
@@ -64,10 +72,12 @@ __all__ = [
     "TransferTimeout",
     "VehicleInfo",
     "VerifyError",
+    "check_items",
     "compare_items",
     "decode_item",
     "encode_item",
     "firmware_of",
+    "item_problem",
     "plan_from_wire",
     "result_name",
 ]
@@ -244,6 +254,9 @@ class TransferReport:
     invalid_sequence_nacks: int = 0
     ignored: int = 0
     attempts: int = 1
+    stale_acks: int = 0
+    unknown_outcomes: int = 0
+    confirmed_by_download: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         return {**dataclasses.asdict(self), "mission_type_name": MISSION_TYPE_NAMES[self.mission_type]}
@@ -292,7 +305,10 @@ def decode_item(msg: Any) -> MissionItem:
 
 
 def _f32(v: float) -> float:
-    return struct.unpack("<f", struct.pack("<f", v))[0]
+    try:
+        return float(struct.unpack("<f", struct.pack("<f", v))[0])
+    except OverflowError:
+        return math.copysign(math.inf, v)
 
 
 def _same_float(a: float, b: float) -> bool:
@@ -301,13 +317,180 @@ def _same_float(a: float, b: float) -> bool:
     return _f32(a) == _f32(b)
 
 
+# --- what each firmware keeps of an item (for verify) ----------------------------------------------
+#
+# A firmware does not give back what it was sent: it stores each item in its own structure and rebuilds
+# a MISSION_ITEM_INT from that. Verify compares only what the firmware keeps, in the form it keeps it
+# (the simulated vehicle, `ground_station.vehicle`, implements the same sources independently):
+#
+# ArduPilot (copter; AP_Mission::mavlink_int_to_mission_cmd / mission_cmd_to_mavlink_int): a position as
+# int32 1e-7 degrees and the altitude as int32 centimetres (float × 100, truncated); of the params only
+# those of `_AP_KEPT`, converted to the integer type of its storage; commands without a position lose
+# x/y/z and the frame; autocontinue is always read back as 1. Rally points keep x/y and the altitude in
+# whole metres; fence items x/y and param1 (vertex count as uint8, radius as float).
+# ArduPlane packs NAV_WAYPOINT's param2/param3 (acceptance radius, pass-by distance) into one 16-bit
+# field as two bytes; this client does not claim to verify Plane missions beyond x/y/z.
+#
+# PX4 (mavlink_mission.cpp parse/format_mavlink_mission_item): position as double degrees (exact after
+# the int32 round trip), altitude as float; the params of `_PX4_KEPT`; yaw (param4) wrapped to 0…360°;
+# commands in MAV_FRAME_MISSION keep params 1–7 as floats; autocontinue kept (not for fence points).
+
+def _u16(v: float) -> float:
+    return 0.0 if math.isnan(v) else float(max(0, min(65535, int(v)))) if math.isfinite(v) else (
+        65535.0 if v > 0 else 0.0)
+
+
+def _u8(v: float) -> float:
+    return 0.0 if math.isnan(v) else float(max(0, min(255, int(v)))) if math.isfinite(v) else (
+        255.0 if v > 0 else 0.0)
+
+
+def _i16(v: float) -> float:
+    return 0.0 if not math.isfinite(v) else float(max(-32768, min(32767, int(v))))
+
+
+def _i8(v: float) -> float:
+    return 0.0 if not math.isfinite(v) else float(max(-128, min(127, int(v))))
+
+
+def _sign1(v: float) -> float:
+    return -1.0 if v < 0 else 1.0
+
+
+def _positive(v: float) -> float:
+    return 1.0 if v > 0 else 0.0
+
+
+def _signed_u16(v: float) -> float:
+    return math.copysign(_u16(abs(v)), -1.0 if v < 0 else 1.0) if math.isfinite(v) else 0.0
+
+
+_KEEP = Callable[[float], float]
+_AP_LOCATION = frozenset({16, 17, 18, 19, 21, 22, 30, 31, 82, 84, 85, 92, 94, 179, 189, 191, 201})
+_AP_KEPT: dict[int, dict[int, _KEEP]] = {
+    16: {0: _u16}, 22: {0: _u16}, 82: {0: _u16}, 30: {0: _u16}, 179: {0: _u16}, 201: {0: _u16},
+    176: {0: _u16}, 207: {0: _u16}, 208: {0: _u16},
+    17: {2: _signed_u16}, 19: {0: _u16, 2: _sign1, 3: _positive}, 21: {0: _u16, 3: _sign1},
+    18: {0: lambda v: float(int(_u16(v)) & 0xFF), 2: lambda v: _signed_u16(float(int(_u16(abs(v))) & 0xFF)),
+         3: _positive},
+    31: {1: _signed_u16, 3: _positive},
+    20: {}, 84: {}, 85: {}, 189: {}, 191: {},
+    93: {0: _f32, 1: _u8, 2: _u8, 3: _u8}, 112: {0: _f32}, 114: {0: _f32}, 206: {0: _f32},
+    115: {0: _f32, 1: _f32, 2: _i8, 3: _u8}, 177: {0: _u16, 1: _i16}, 178: {0: _u8, 1: _f32, 2: _u8},
+    181: {0: _u8, 1: _u8}, 211: {0: _u8, 1: _u8}, 182: {0: _u8, 1: _i16, 2: _f32}, 183: {0: _u8, 1: _u16},
+    184: {0: _u8, 1: _u16, 2: _i16, 3: _f32}, 205: {0: _f32, 1: _f32, 2: _f32},
+}
+_YAW = "yaw"
+_PX4_KEPT: dict[int, dict[int, Any]] = {
+    16: {0: _f32, 1: _f32, 3: _YAW}, 17: {2: _f32, 3: _YAW}, 19: {0: _f32, 1: _positive, 2: _f32, 3: _positive},
+    21: {1: _f32, 3: _YAW}, 22: {3: _YAW}, 84: {3: _YAW}, 85: {3: _YAW}, 31: {0: _positive, 1: _f32, 3: _positive},
+    5001: {0: lambda v: float(int(_u16(_f32(v + 0.5))))}, 5002: {0: lambda v: float(int(_u16(_f32(v + 0.5))))},
+    5003: {0: _f32}, 5004: {0: _f32}, 5000: {}, 5100: {}, 201: {}, 80: {}, 195: {}, 4501: {},
+}
+
+
+def _ap_alt(z: float) -> float:
+    """ArduPilot's int32 centimetres of an altitude, as it reads it back (float32 metres)."""
+    if not math.isfinite(z):
+        return z
+    cm = int(_f32(_f32(z) * _f32(100.0)))
+    return _f32(cm / 100.0)
+
+
+def _same_yaw(a: float, b: float) -> bool:
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    d = (a - b) % 360.0
+    return min(d, 360.0 - d) < 1e-3
+
+
+def _ap_frame(frame: int) -> int:
+    """ArduPilot's altitude mode of a frame: absolute (0, 2, 5), relative (3, 6), terrain (10, 11)."""
+    return {2: 0, 5: 0, 6: 3, 11: 10}.get(frame, frame)
+
+
+def _frame_class(frame: int) -> int:
+    return FRAME_CLASS.get(frame, frame)
+
+
+def _diff_kept(exp: MissionItem, act: MissionItem, firmware: str, where: str, diffs: list[str]) -> None:
+    """The differences between what ``firmware`` keeps of ``exp`` and ``act``, its read-back."""
+    c, mt = int(exp.command), int(exp.mission_type)
+    p, q = exp.params, act.params
+    scale = _xy_scale(int(exp.frame))
+
+    def xy() -> None:
+        for k, name in ((4, "x"), (5, "y")):
+            if _to_int32(p[k], scale) != int(round(q[k] * scale)) if math.isfinite(q[k]) else True:
+                diffs.append(f"{where}: {name} {q[k]!r} ≠ {p[k]!r}")
+
+    def params(table: dict[int, Any], default_all: bool) -> None:
+        for k in range(4):
+            keep = table.get(k) if not default_all else _f32
+            if keep is None:
+                continue
+            if keep == _YAW:
+                if not _same_yaw(p[k], q[k]):
+                    diffs.append(f"{where}: param{k + 1} (yaw) {q[k]!r} ≠ {p[k]!r}")
+            elif not _same_float(keep(p[k]), q[k]):
+                diffs.append(f"{where}: param{k + 1} {q[k]!r} ≠ {p[k]!r} (kept as {keep(p[k])!r})")
+
+    if firmware == "ardupilot":
+        if mt == MISSION_TYPE.RALLY:
+            xy()
+            if _i16(p[6]) != _i16(q[6]) or not math.isfinite(q[6]):
+                diffs.append(f"{where}: z {q[6]!r} ≠ {p[6]!r} (kept in whole metres)")
+            if _frame_class(act.frame) != _frame_class(exp.frame):
+                diffs.append(f"{where}: frame {act.frame} ≠ {exp.frame}")
+            return
+        if mt == MISSION_TYPE.FENCE:
+            xy()
+            keep = _u8 if c in (5001, 5002) else _f32
+            if not _same_float(keep(p[0]), q[0]):
+                diffs.append(f"{where}: param1 {q[0]!r} ≠ {p[0]!r}")
+            return
+        table = _AP_KEPT.get(c)
+        params(table or {}, default_all=table is None)
+        if c in _AP_LOCATION:
+            xy()
+            if not _same_float(_ap_alt(p[6]), q[6]):
+                diffs.append(f"{where}: param7 {q[6]!r} ≠ {p[6]!r} (kept as {_ap_alt(p[6])!r} m, whole cm)")
+            if _ap_frame(act.frame) != _ap_frame(exp.frame):
+                diffs.append(f"{where}: frame {act.frame} ≠ {exp.frame}")
+        return
+    # PX4
+    if exp.frame == 2:
+        params({}, default_all=True)
+        for k, name in ((4, "x"), (5, "y")):
+            if _f32(float(_to_int32(p[k], 1.0))) != _f32(q[k]):
+                diffs.append(f"{where}: {name} {q[k]!r} ≠ {p[k]!r}")
+        if not _same_float(p[6], q[6]):
+            diffs.append(f"{where}: param7 {q[6]!r} ≠ {p[6]!r}")
+        if act.frame != 2:
+            diffs.append(f"{where}: frame {act.frame} ≠ {exp.frame}")
+    else:
+        params(_PX4_KEPT.get(c, {}), default_all=False)
+        xy()
+        if not _same_float(p[6], q[6]):
+            diffs.append(f"{where}: param7 {q[6]!r} ≠ {p[6]!r}")
+        if mt != MISSION_TYPE.FENCE and _frame_class(act.frame) != _frame_class(exp.frame):
+            diffs.append(f"{where}: frame {act.frame} ≠ {exp.frame}")
+    if mt != MISSION_TYPE.FENCE and act.autocontinue != exp.autocontinue:
+        diffs.append(f"{where}: autocontinue {act.autocontinue} ≠ {exp.autocontinue}")
+
+
 def compare_items(expected: Sequence[MissionItem], actual: Sequence[MissionItem], *,
-                  skip_home: bool = False) -> list[str]:
+                  skip_home: bool = False, firmware: str | None = None) -> list[str]:
     """Differences between uploaded and downloaded wire items, allowing only the legitimate ones.
 
-    Allowed: frames 0≡5, 3≡6, 10≡11; latitude/longitude equal after the int32 encoding of the frame;
-    params 1–4 and z equal in float32 (NaN equals NaN); the ``current`` flag; and, with
-    ``skip_home`` (ArduPilot missions), anything at seq 0, which the vehicle overwrites with home.
+    With ``firmware`` (``"ardupilot"`` or ``"px4"``), only what that firmware keeps of each item is
+    compared, in the form it keeps it (see the table above `compare_items` in the source): ArduPilot's
+    whole centimetres of altitude, a copter waypoint's param1 as a whole number of seconds, PX4's yaw
+    modulo 360°, and so on. Without it, the strict comparison of a vehicle that keeps everything:
+    frames 0≡5, 3≡6, 10≡11; latitude/longitude equal after the int32 encoding of the frame; params 1–4
+    and z equal in float32 (NaN equals NaN). Always: command, seq, mission_type; never the ``current``
+    flag; with ``skip_home`` (ArduPilot missions), anything at seq 0, which the vehicle overwrites
+    with home.
 
     Returns
     -------
@@ -325,10 +508,14 @@ def compare_items(expected: Sequence[MissionItem], actual: Sequence[MissionItem]
             diffs.append(f"{where}: came back as seq {act.seq}")
         if act.command != exp.command:
             diffs.append(f"{where}: command {act.command} ≠ {exp.command}")
-        if FRAME_CLASS.get(act.frame, act.frame) != FRAME_CLASS.get(exp.frame, exp.frame):
-            diffs.append(f"{where}: frame {act.frame} ≠ {exp.frame}")
+            continue
         if act.mission_type != exp.mission_type:
             diffs.append(f"{where}: mission_type {act.mission_type} ≠ {exp.mission_type}")
+        if firmware is not None:
+            _diff_kept(exp, act, firmware, where, diffs)
+            continue
+        if FRAME_CLASS.get(act.frame, act.frame) != FRAME_CLASS.get(exp.frame, exp.frame):
+            diffs.append(f"{where}: frame {act.frame} ≠ {exp.frame}")
         if act.autocontinue != exp.autocontinue:
             diffs.append(f"{where}: autocontinue {act.autocontinue} ≠ {exp.autocontinue}")
         for k in (0, 1, 2, 3, 6):
@@ -339,6 +526,54 @@ def compare_items(expected: Sequence[MissionItem], actual: Sequence[MissionItem]
             if _to_int32(exp.params[k], scale) != _to_int32(act.params[k], scale):
                 diffs.append(f"{where}: {name} {act.params[k]!r} ≠ {exp.params[k]!r}")
     return diffs
+
+
+# --- checks before anything is sent --------------------------------------------------------------
+
+#: Commands whose x/y is a position that must be given (NaN, null or out of range is refused).
+POSITION_COMMANDS = frozenset({16, 17, 18, 19, 31, 82, 5001, 5002, 5003, 5004, 5100})
+#: Commands whose x/y may be left unset (NaN, sent as 0 = "where the vehicle is"), but not out of range.
+OPTIONAL_POSITION_COMMANDS = frozenset({21, 22, 84, 85, 201, 5000})
+
+
+def item_problem(item: MissionItem) -> str | None:
+    """Why ``item`` cannot go on the wire (or must not: a position-bearing command without a valid
+    position), or None. Checked for every item before MISSION_COUNT, so nothing crashes mid-transfer."""
+    c, f = item.command, item.frame
+    for name, v, hi in (("command", c, 65535), ("frame", f, 255), ("autocontinue", item.autocontinue, 255),
+                        ("mission_type", item.mission_type, 255), ("seq", item.seq, 65535)):
+        if not isinstance(v, int) or not 0 <= v <= hi:
+            return f"{name} {v!r} is outside 0…{hi}"
+    p = item.params
+    for k in (0, 1, 2, 3, 6):
+        if math.isfinite(p[k]) and abs(p[k]) > 3.4028234663852886e38:
+            return f"param{k + 1} {p[k]!r} does not fit a float32"
+    scale = _xy_scale(int(f))
+    global_frame = f in GLOBAL_FRAMES
+    for k, name, lim in ((4, "latitude", 90.0), (5, "longitude", 180.0)):
+        v = p[k]
+        if math.isnan(v):
+            if global_frame and c in POSITION_COMMANDS:
+                return f"{name} is missing (null/NaN) on command {c}, which needs a position"
+            continue
+        if not math.isfinite(v):
+            return f"{name} {v!r} is not a number"
+        if global_frame and (c in POSITION_COMMANDS or c in OPTIONAL_POSITION_COMMANDS) and abs(v) > lim:
+            return f"{name} {v!r} is outside ±{lim:g}°"
+        if not -(2**31) <= round(v * scale) < 2**31:
+            return f"{'x' if k == 4 else 'y'} {v!r} does not fit MISSION_ITEM_INT's int32 (× {scale:g})"
+    if global_frame and c in POSITION_COMMANDS | OPTIONAL_POSITION_COMMANDS and not math.isfinite(p[6]):
+        return f"altitude {p[6]!r} is not a number on command {c}"
+    return None
+
+
+def check_items(items: Sequence[MissionItem]) -> None:
+    """Raise `InputError` naming the first item that `item_problem` refuses."""
+    for it in items:
+        problem = item_problem(it)
+        if problem is not None:
+            raise InputError(f"item {it.seq} ({MISSION_TYPE_NAMES.get(it.mission_type, it.mission_type)}): "
+                             f"{problem}; nothing was sent")
 
 
 def plan_from_wire(items: dict[int, list[MissionItem]], *, firmware: str) -> MissionPlan:
@@ -368,16 +603,28 @@ class _Stats:
     by_type: dict[str, int] = field(default_factory=dict)
 
 
+class _Unknown(Exception):
+    """Every item was sent, but no final ACCEPTED came (lost, or an error in reply to a re-sent last
+    item): only a download can tell what the vehicle holds."""
+
+    def __init__(self, why: str) -> None:
+        super().__init__(why)
+        self.why = why
+
+
 class MissionClient:
     """Ground-station side of the mission protocol over one `Link`.
 
     Parameters
     ----------
     link
-        The link to the vehicle; this client's MAVLink identity is the link's.
+        The link to the vehicle; this client's MAVLink identity is the link's, and its clock
+        (``link.clock``) times every wait.
     settings
-        ``item_timeout``, ``transfer_timeout``, ``max_retries``, ``heartbeat_timeout`` and
-        ``transfer_deadline`` are used.
+        ``item_timeout``, ``transfer_timeout``, ``max_retries``, ``heartbeat_timeout``,
+        ``transfer_deadline``, ``transfer_seconds_per_item``, ``transfer_attempts`` and the firmware
+        timings ``ardupilot_request_period``, ``vehicle_upload_timeout``, ``px4_request_period``,
+        ``px4_protocol_timeout`` are used.
     target_system, target_component
         Talk only to this vehicle; None = the first autopilot heard.
     """
@@ -385,17 +632,21 @@ class MissionClient:
     def __init__(self, link: Link, *, settings: Settings = DEFAULT, target_system: int | None = None,
                  target_component: int | None = None) -> None:
         self.link = link
+        self.clock = getattr(link, "clock", REAL_CLOCK)
         self.settings = settings
         self.target_system = target_system
         self.target_component = target_component
         self.vehicle: VehicleInfo | None = None
         self.stats = _Stats()
-        self._last_heartbeat = 0.0
+        self._last_heartbeat = -1e18
+
+    def _now(self) -> float:
+        return self.clock.monotonic()
 
     # --- low-level receive ------------------------------------------------------------------
     def _gcs_heartbeat(self, *, force: bool = False) -> None:
         # udpin vehicles learn our address from what we send; 1 Hz as a GCS should
-        now = time.monotonic()
+        now = self._now()
         if force or now - self._last_heartbeat >= 1.0:
             self._last_heartbeat = now
             self.link.send(self.link.mav.heartbeat_encode(
@@ -409,13 +660,13 @@ class MissionClient:
     def _recv(self, timeout: float, types: frozenset[str] | set[str]) -> Any | None:
         """The next message of ``types`` from our vehicle and addressed to us, within ``timeout``."""
         vehicle = self._need_vehicle()
-        deadline = time.monotonic() + timeout
+        deadline = self._now() + timeout
         while True:
             self._gcs_heartbeat()
-            remaining = deadline - time.monotonic()
-            msg = self.link.recv(timeout=max(0.0, remaining))
+            remaining = deadline - self._now()
+            msg = self.link.recv(timeout=max(0.0, min(remaining, 1.0)))
             if msg is None:
-                if time.monotonic() >= deadline:
+                if self._now() >= deadline:
                     return None
                 continue
             kind = msg.get_type()
@@ -426,6 +677,14 @@ class MissionClient:
             self.stats.by_type[kind] = self.stats.by_type.get(kind, 0) + 1
             return msg
 
+    def _drain(self) -> int:
+        """Drop what has already arrived: a reply to an earlier operation cannot answer the next one."""
+        n = 0
+        while self.link.recv(timeout=0.0) is not None:
+            n += 1
+        self.stats.ignored += n
+        return n
+
     def _need_vehicle(self) -> VehicleInfo:
         if self.vehicle is None:
             raise ProtocolError("no vehicle yet: call wait_heartbeat() first")
@@ -434,6 +693,27 @@ class MissionClient:
     def _target(self) -> tuple[int, int]:
         v = self._need_vehicle()
         return v.system, v.component
+
+    @property
+    def firmware(self) -> str:
+        return self._need_vehicle().firmware
+
+    def silence_limit(self) -> float:
+        """How long a transfer waits without hearing the vehicle before it gives up: ``transfer_timeout``,
+        but never less than the vehicle's own give-up time (ArduPilot: ``vehicle_upload_timeout``, 8 s
+        without an accepted item; PX4: ``px4_protocol_timeout``, 5 s) plus one ``item_timeout``, which
+        spans many of its re-request periods (1 s; 0.25 s). Until then the vehicle keeps the transfer
+        open, so giving up earlier would throw away a transfer that can still finish."""
+        s = self.settings
+        own = s.vehicle_upload_timeout if self.firmware == "ardupilot" else s.px4_protocol_timeout
+        period = s.ardupilot_request_period if self.firmware == "ardupilot" else s.px4_request_period
+        return max(s.transfer_timeout, own + s.item_timeout, 2 * period + s.item_timeout)
+
+    def deadline_for(self, count: int) -> float:
+        """The overall bound of a transfer of ``count`` items: ``transfer_deadline`` plus
+        ``transfer_seconds_per_item`` per item."""
+        s = self.settings
+        return s.transfer_deadline + max(0, count) * s.transfer_seconds_per_item
 
     # --- heartbeat ------------------------------------------------------------------------------
     @_signing_explained
@@ -446,11 +726,11 @@ class MissionClient:
             When none arrives within ``timeout`` (default ``settings.heartbeat_timeout``).
         """
         timeout = self.settings.heartbeat_timeout if timeout is None else timeout
-        deadline = time.monotonic() + timeout
+        deadline = self._now() + timeout
         self._gcs_heartbeat(force=True)
-        while time.monotonic() < deadline:
+        while self._now() < deadline:
             self._gcs_heartbeat()
-            msg = self.link.recv(timeout=min(0.5, max(0.0, deadline - time.monotonic())))
+            msg = self.link.recv(timeout=min(0.5, max(0.0, deadline - self._now())))
             if msg is None or msg.get_type() != "HEARTBEAT":
                 continue
             if msg.type == mavlink.MAV_TYPE_GCS or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
@@ -467,22 +747,61 @@ class MissionClient:
                                "connection string, that the vehicle is on, and its system id")
 
     def _cancel(self, mission_type: int) -> None:
-        """Tell the vehicle we gave up (MISSION_ACK OPERATION_CANCELLED), so it stops waiting for us."""
+        """Tell the vehicle we gave up (MISSION_ACK OPERATION_CANCELLED), so it stops waiting for us
+        (PX4 ends the transfer; ArduPilot ignores it and times out by itself)."""
         ts, tc = self._target()
-        self.link.send(self.link.mav.mission_ack_encode(ts, tc, mavlink.MAV_MISSION_OPERATION_CANCELLED,
-                                                        int(mission_type)))
+        try:
+            self.link.send(self.link.mav.mission_ack_encode(ts, tc, mavlink.MAV_MISSION_OPERATION_CANCELLED,
+                                                            int(mission_type)))
+        except Exception:  # noqa: BLE001 - a cancel is best effort (the link may be gone)
+            pass
+
+    def _keeps_previous(self, mtype: int) -> bool:
+        """Whether a failed upload of ``mtype`` leaves the vehicle's previous items untouched: PX4
+        double-buffers every type; ArduPilot buffers only the fence and writes mission and rally items
+        through as they arrive."""
+        return self.firmware != "ardupilot" or mtype == MISSION_TYPE.FENCE
+
+    def _what_it_holds(self, items: list[MissionItem], mtype: int) -> str:
+        """After a failed ArduPilot upload: download what the vehicle now holds and say how much of it
+        is the new upload."""
+        name = MISSION_TYPE_NAMES.get(mtype, str(mtype))
+        try:
+            held = self.download(mission_type=mtype, deadline=self.deadline_for(len(items)))
+        except ProtocolError as exc:
+            return f"; reading it back failed too ({exc.__class__.__name__})"
+        same = 0
+        first = 1 if mtype == MISSION_TYPE.MISSION else 0
+        for exp, act in zip(items[first:], held[first:], strict=False):
+            if compare_items([exp], [act], firmware="ardupilot"):
+                break
+            same += 1
+        n = len(held) - first
+        return (f"; it now holds {n} {name} item(s), the first {same} of them from this upload "
+                f"({len(items) - first} sent): upload again, or delete it with `ground-station clear "
+                f"--type {name}`")
 
     # --- upload -------------------------------------------------------------------------------
     @_signing_explained
     def upload(self, items: Sequence[MissionItem], *, mission_type: int | None = None,
                progress: Progress | None = None, deadline: float | None = None) -> TransferReport:
         """Upload wire items (seq 0, 1, …; for ArduPilot missions seq 0 is home, see
-        `MissionPlan.wire_items`).
+        `MissionPlan.wire_items`). Every item is checked (`item_problem`) before MISSION_COUNT.
+
+        The vehicle drives the transfer: every request is answered, in whatever order and as often as it
+        comes, so a stalled transfer continues from where the vehicle's requests are. While the vehicle is
+        silent the client re-sends what nobody else will: MISSION_COUNT before the first request, the last
+        requested item and the one after it (ArduPilot accepts the item it waits for and answers any other
+        with INVALID_SEQUENCE; PX4 ignores items of the wrong seq), and the last item until the ACK comes.
+        When every item was sent but no ACCEPTED came — the ACK lost, or MAV_MISSION_ERROR in reply to a
+        re-sent last item, which is how ArduPilot answers once it has committed — the outcome is unknown
+        and a download settles it. A stalled attempt is cancelled and restarted up to
+        ``transfer_attempts`` times.
 
         Raises
         ------
         InputError
-            Empty list (use `clear`), seq not 0…n−1, mixed mission types.
+            Empty list (use `clear`), seq not 0…n−1, mixed mission types, an item that cannot be sent.
         MissionRejected
             The vehicle sent a final error ACK (the code is on the exception).
         TransferTimeout
@@ -499,76 +818,127 @@ class MissionClient:
                 raise InputError(f"upload: item {k} is of mission_type {it.mission_type}, not {mtype}")
         if len(items) > 65535:
             raise InputError(f"upload: {len(items)} items exceed MAVLink's 65535")
+        check_items(items)
+        # current = 0 on every item: ArduPilot takes current 2 and 3 as guided-mode commands
+        items = [dataclasses.replace(it, current=0) if it.current else it for it in items]
         s = self.settings
         count = len(items)
         report = TransferReport(operation="upload", mission_type=mtype, count=count)
         ignored0 = self.stats.ignored
-        t0 = time.monotonic()
-        end = t0 + (s.transfer_deadline if deadline is None else deadline)
+        t0 = self._now()
+        end = t0 + (self.deadline_for(count) if deadline is None else deadline)
         n_attempts = max(1, s.transfer_attempts)
-        for attempt in range(1, n_attempts + 1):
-            report.attempts = attempt
-            try:
-                self._upload_once(items, mtype, report, end, progress)
-            except (TransferTimeout, MissionRejected) as exc:
-                if isinstance(exc, TransferTimeout):
+        name = MISSION_TYPE_NAMES.get(mtype, str(mtype))
+        started = False
+        done = False
+        try:
+            for attempt in range(1, n_attempts + 1):
+                report.attempts = attempt
+                try:
+                    started = True
+                    self._upload_once(items, mtype, report, end, progress)
+                except _Unknown as unknown:
+                    report.unknown_outcomes += 1
+                    if self._settle_by_download(items, mtype, end):
+                        report.confirmed_by_download = True
+                        done = True
+                        break
+                    if attempt >= n_attempts or self._now() >= end:
+                        raise TransferTimeout(f"{name} upload: {unknown.why}, and the {name} read back "
+                                              "differs from the upload") from None
+                    continue
+                except (TransferTimeout, MissionRejected) as exc:
                     self._cancel(mtype)
-                # a stall (silence, cancel, final INVALID_SEQUENCE) leaves the old mission on the vehicle,
-                # so starting over is safe; a real NACK (bad item, no space, denied) is final
-                retryable = isinstance(exc, TransferTimeout) or exc.result in (
-                    mavlink.MAV_MISSION_OPERATION_CANCELLED, mavlink.MAV_MISSION_INVALID_SEQUENCE)
-                if not retryable or attempt >= n_attempts or time.monotonic() >= end:
-                    if retryable and attempt > 1:
-                        exc.args = (f"{exc} (attempt {attempt} of {n_attempts})",)
-                    raise
-                continue
-            report.seconds = time.monotonic() - t0
-            report.ignored = self.stats.ignored - ignored0
-            return report
-        raise AssertionError("unreachable")
+                    # a stall (silence, cancel, INVALID_SEQUENCE, an ERROR for a dropped transfer) may be
+                    # retried; a real NACK (bad item, no space, denied, unsupported) is final
+                    retryable = isinstance(exc, TransferTimeout) or exc.result in (
+                        mavlink.MAV_MISSION_OPERATION_CANCELLED, mavlink.MAV_MISSION_INVALID_SEQUENCE,
+                        mavlink.MAV_MISSION_ERROR)
+                    if not retryable or attempt >= n_attempts or self._now() >= end:
+                        if retryable and attempt > 1:
+                            exc.args = (f"{exc} (attempt {attempt} of {n_attempts})",)
+                        raise
+                    continue
+                done = True
+                break
+        except ProtocolError as exc:
+            if started:
+                if self._keeps_previous(mtype):
+                    exc.args = (f"{exc}; the vehicle keeps its previous {name}",)
+                else:
+                    exc.args = (f"{exc}; ArduPilot writes {name} items as they arrive, so the stored {name} may "
+                                f"now be partial" + self._what_it_holds(items, mtype),)
+                exc.vehicle_keeps_previous = self._keeps_previous(mtype)  # type: ignore[attr-defined]
+            raise
+        except BaseException:
+            if started and not done:
+                self._cancel(mtype)  # Ctrl-C, a broken link, a bug: never leave the vehicle waiting
+            raise
+        report.seconds = self._now() - t0
+        report.ignored = self.stats.ignored - ignored0
+        return report
+
+    def _settle_by_download(self, items: list[MissionItem], mtype: int, end: float) -> bool:
+        """Whether the vehicle holds ``items`` (after an upload whose outcome is unknown)."""
+        try:
+            held = self.download(mission_type=mtype, deadline=max(1.0, end - self._now()))
+        except ProtocolError:
+            return False
+        skip_home = self.firmware == "ardupilot" and mtype == MISSION_TYPE.MISSION
+        return not compare_items(items, held, skip_home=skip_home, firmware=self.firmware)
 
     def _upload_once(self, items: list[MissionItem], mtype: int, report: TransferReport, end: float,
                      progress: Progress | None) -> None:
-        """One attempt: COUNT, serve requests, until the ACK. Raises on failure."""
+        """One attempt: COUNT, serve requests, until the ACK. Raises on failure, `_Unknown` when every
+        item was sent but the outcome is not known."""
         s = self.settings
         ts, tc = self._target()
         count = len(items)
         name = MISSION_TYPE_NAMES.get(mtype, str(mtype))
+        self._drain()
         count_msg = self.link.mav.mission_count_encode(ts, tc, count, mtype)
         self.link.send(count_msg)
-        last_sent: Any = count_msg
         served: set[int] = set()
-        last_requested = False
-        last_heard = time.monotonic()
-        silent_periods = 0
-        last_seq: int | None = None
+        last_seq: int | None = None  # the last seq the vehicle asked for
+        sent_last = False  # the last item has gone out at least once
+        heard = self._now()
         nacked_sequence = False
+        limit = self.silence_limit()
         if progress:
             progress(0, count)
+
+        def encode(seq: int) -> Any:
+            return encode_item(self.link, items[seq], target_system=ts, target_component=tc)
+
         while True:
-            now = time.monotonic()
+            now = self._now()
             if now >= end:
+                if sent_last:
+                    raise _Unknown("the deadline passed after the last item was sent")
                 raise TransferTimeout(
-                    f"{name} upload did not finish within its deadline "
-                    f"({len(served)}/{count} items requested); the vehicle keeps its previous {name}")
+                    f"{name} upload did not finish within its deadline ({len(served)}/{count} items requested)")
             msg = self._recv(min(s.item_timeout, end - now), {*REQUEST_TYPES, "MISSION_ACK"})
             if msg is None:
-                silent_periods += 1
-                silence = time.monotonic() - last_heard
-                if silent_periods > s.max_retries or silence >= s.transfer_timeout:
+                silence = self._now() - heard
+                if silence >= limit:
+                    if sent_last:
+                        raise _Unknown(f"no ACK within {silence:.1f} s after the last item")
                     if nacked_sequence:
                         raise MissionRejected(mavlink.MAV_MISSION_INVALID_SEQUENCE, mission_type=mtype,
                                               operation="upload", seq=last_seq)
-                    stage = ("no item request after MISSION_COUNT" if not served else
-                             "no ACK after the last item" if last_requested else
+                    stage = ("no item request after MISSION_COUNT" if last_seq is None else
                              f"no request after item {last_seq} ({len(served)}/{count} served)")
-                    raise TransferTimeout(
-                        f"{name} upload: vehicle silent for {silence:.2f} s ({stage}); "
-                        f"gave up after {s.max_retries} retries")
-                # the vehicle drives the transfer; we repeat only what nobody else will repeat
-                if not served or last_requested:
-                    self.link.send(last_sent)
+                    raise TransferTimeout(f"{name} upload: vehicle silent for {silence:.2f} s ({stage})")
+                # the vehicle drives the transfer; we repeat only what nobody else will
+                if last_seq is None:
+                    self.link.send(count_msg)
                     report.resends += 1
+                else:
+                    for seq in (last_seq, last_seq + 1):
+                        if seq < count:
+                            self.link.send(encode(seq))
+                            report.resends += 1
+                            sent_last = sent_last or seq == count - 1
                 continue
             if msg.mission_type != mtype:
                 continue
@@ -577,24 +947,22 @@ class MissionClient:
                 if seq >= count:
                     continue  # a request beyond our count is stale (an earlier transfer); ignore it
                 # only requests count as the vehicle going on: a stream of NACKs must still end the transfer
-                last_heard = time.monotonic()
-                silent_periods = 0
+                heard = self._now()
                 nacked_sequence = False
                 report.requests += 1
                 if seq in served:
                     report.duplicate_requests += 1
-                last_sent = encode_item(self.link, items[seq], target_system=ts, target_component=tc)
-                self.link.send(last_sent)
+                self.link.send(encode(seq))
                 served.add(seq)
                 last_seq = seq
-                if seq == count - 1:
-                    last_requested = True
+                sent_last = sent_last or seq == count - 1
                 if progress:
                     progress(len(served), count)
                 continue
             result = int(msg.type)
             if result == mavlink.MAV_MISSION_ACCEPTED:
-                if not last_requested:
+                if not sent_last:
+                    report.stale_acks += 1
                     continue  # stale ACK of an earlier transfer: the vehicle cannot have our items yet
                 if progress:
                     progress(count, count)
@@ -604,6 +972,14 @@ class MissionClient:
                 report.invalid_sequence_nacks += 1
                 nacked_sequence = True
                 continue
+            if last_seq is None and result in (mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_OPERATION_CANCELLED):
+                # before the first request these may answer an earlier operation (a late or repeated ACK)
+                report.stale_acks += 1
+                continue
+            if sent_last and result in (mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_OPERATION_CANCELLED):
+                # ArduPilot answers a re-sent last item with ERROR once it has committed (no longer
+                # receiving); only a download tells whether it has our mission
+                raise _Unknown(f"{result_name(result)} in reply to the last item")
             raise MissionRejected(result, mission_type=mtype, operation="upload", seq=last_seq)
 
     # --- download -----------------------------------------------------------------------------
@@ -611,6 +987,13 @@ class MissionClient:
     def download(self, *, mission_type: int = MISSION_TYPE.MISSION, progress: Progress | None = None,
                  deadline: float | None = None) -> list[MissionItem]:
         """Download the vehicle's wire items of one mission_type (ArduPilot missions include home at seq 0).
+
+        Each request is re-sent every ``item_timeout`` until the vehicle answers or `silence_limit` passes.
+        PX4 serves only the seq it expects or the one before, and aborts with MAV_MISSION_ERROR otherwise
+        (a duplicated request arriving late does it): the download then starts over with
+        MISSION_REQUEST_LIST from seq 0, as PX4 requires. ArduPilot serves any seq, so there a restart
+        resumes at the first missing item. DENIED (ArduPilot is receiving an upload) is retried until
+        the silence limit; ACKs that cannot answer a download (a late ACK of the last upload) are ignored.
 
         Raises
         ------
@@ -620,61 +1003,88 @@ class MissionClient:
         ts, tc = self._target()
         mtype = int(mission_type)
         name = MISSION_TYPE_NAMES.get(mtype, str(mtype))
-        t0 = time.monotonic()
-        end = t0 + (s.transfer_deadline if deadline is None else deadline)
+        t0 = self._now()
+        end = [t0 + (s.transfer_deadline if deadline is None else deadline)]
+        limit = self.silence_limit()
+        px4 = self.firmware != "ardupilot"
 
-        def exchange(request: Any, want: set[str], accept: Callable[[Any], bool], what: str) -> Any:
+        class _Restart(Exception):
+            pass
+
+        def exchange(request: Any, want: set[str], accept: Callable[[Any], bool], what: str,
+                     in_items: bool) -> Any:
             self.link.send(request)
-            tries = 0
+            heard = self._now()
+            denied = False
             while True:
-                now = time.monotonic()
-                if now >= end:
-                    raise TransferTimeout(f"{name} download did not finish within its {end - t0:g} s deadline")
-                msg = self._recv(min(s.item_timeout, end - now), want | {"MISSION_ACK"})
+                now = self._now()
+                if now >= end[0]:
+                    raise TransferTimeout(f"{name} download did not finish within its {end[0] - t0:g} s deadline")
+                msg = self._recv(min(s.item_timeout, end[0] - now), want | {"MISSION_ACK"})
                 if msg is None:
-                    tries += 1
-                    if tries > s.max_retries:
-                        raise TransferTimeout(f"{name} download: no answer to {what} after "
-                                              f"{s.max_retries} retries")
+                    if self._now() - heard >= limit:
+                        if denied:
+                            raise MissionRejected(mavlink.MAV_MISSION_DENIED, mission_type=mtype,
+                                                  operation="download")
+                        raise TransferTimeout(f"{name} download: no answer to {what} within {limit:g} s")
                     self.link.send(request)
                     continue
                 if getattr(msg, "mission_type", 0) != mtype:
                     continue
                 if msg.get_type() == "MISSION_ACK":
-                    if int(msg.type) in (mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_INVALID_SEQUENCE):
-                        # late ACK/NACK of the preceding upload (we only request seqs below the count)
+                    code = int(msg.type)
+                    if code == mavlink.MAV_MISSION_UNSUPPORTED:
+                        raise MissionRejected(code, mission_type=mtype, operation="download")
+                    if code == mavlink.MAV_MISSION_DENIED:
+                        denied = True  # ArduPilot is receiving an upload: alive, ask again
+                        heard = self._now()
                         continue
-                    raise MissionRejected(int(msg.type), mission_type=mtype, operation="download")
+                    if code == mavlink.MAV_MISSION_ERROR and in_items:
+                        raise _Restart()  # PX4 aborted (an unexpected seq), or ArduPilot's count changed
+                    continue  # a late ACK of an earlier operation cannot answer this download
                 if accept(msg):
                     return msg
 
         got: list[MissionItem | None] = []
         n_attempts = max(1, s.transfer_attempts)
-        for attempt in range(1, n_attempts + 1):
+        restarts = 0
+        self._drain()
+        attempt = 1
+        while True:
             try:
                 count_msg = exchange(self.link.mav.mission_request_list_encode(ts, tc, mtype), {"MISSION_COUNT"},
-                                     lambda m: True, "MISSION_REQUEST_LIST")
+                                     lambda m: True, "MISSION_REQUEST_LIST", False)
                 count = int(count_msg.count)
-                if len(got) != count:
-                    got = [None] * count  # a resumed download keeps what it has only if the count held
+                if deadline is None:
+                    end[0] = max(end[0], t0 + self.deadline_for(count))
+                if len(got) != count or px4:
+                    got = [None] * count  # PX4 serves from 0 again; ArduPilot resumes if the count held
                 if progress:
                     progress(sum(it is not None for it in got), count)
                 for seq in range(count):
                     if got[seq] is None:
                         msg = exchange(self.link.mav.mission_request_int_encode(ts, tc, seq, mtype),
                                        set(ITEM_TYPES), lambda m, seq=seq: int(m.seq) == seq,
-                                       f"MISSION_REQUEST_INT {seq}")
+                                       f"MISSION_REQUEST_INT {seq}", True)
                         got[seq] = decode_item(msg)
                         if progress:
                             progress(sum(it is not None for it in got), count)
                 break
+            except _Restart:
+                restarts += 1
+                if self._now() >= end[0]:
+                    raise TransferTimeout(f"{name} download: the vehicle aborted it {restarts} time(s) "
+                                          "(MAV_MISSION_ERROR) before the deadline") from None
+                continue
             except TransferTimeout as exc:
                 self._cancel(mtype)
-                if attempt >= n_attempts or time.monotonic() >= end:
+                if attempt >= n_attempts or self._now() >= end[0]:
                     if attempt > 1:
                         exc.args = (f"{exc} (attempt {attempt} of {n_attempts})",)
                     raise
+                attempt += 1
         self.link.send(self.link.mav.mission_ack_encode(ts, tc, mavlink.MAV_MISSION_ACCEPTED, mtype))
+        self.last_download_restarts = restarts
         return [it for it in got if it is not None]
 
     # --- clear, set current, start ---------------------------------------------------------------
@@ -683,10 +1093,11 @@ class MissionClient:
         timeout, until ``handle`` returns something other than `_WAIT` for a reply of ``types``;
         `_WAIT` when every attempt went unanswered."""
         s = self.settings
+        self._drain()
         for attempt in range(s.max_retries + 1):
             self.link.send(request(attempt))
-            end = time.monotonic() + s.item_timeout
-            while (remaining := end - time.monotonic()) > 0:
+            end = self._now() + s.item_timeout
+            while (remaining := end - self._now()) > 0:
                 msg = self._recv(remaining, types)
                 if msg is None:
                     continue
@@ -697,9 +1108,14 @@ class MissionClient:
 
     @_signing_explained
     def clear(self, *, mission_type: int = MISSION_TYPE.MISSION) -> None:
-        """Delete the vehicle's items of one mission_type (255 = all) with MISSION_CLEAR_ALL."""
+        """Delete the vehicle's items of one mission_type (255 = all) with MISSION_CLEAR_ALL. ArduPilot
+        has no MAV_MISSION_TYPE_ALL (it answers UNSUPPORTED), so "all" clears each type in turn there."""
         ts, tc = self._target()
         mtype = int(mission_type)
+        if mtype == mavlink.MAV_MISSION_TYPE_ALL and self.firmware == "ardupilot":
+            for t in (MISSION_TYPE.MISSION, MISSION_TYPE.FENCE, MISSION_TYPE.RALLY):
+                self.clear(mission_type=t)
+            return
         request = self.link.mav.mission_clear_all_encode(ts, tc, mtype)
 
         def handle(msg: Any) -> Any:
@@ -709,15 +1125,39 @@ class MissionClient:
                 return True
             raise MissionRejected(int(msg.type), mission_type=mtype, operation="clear")
 
-        if self._exchange(lambda _: request, types={"MISSION_ACK"}, handle=handle) is _WAIT:
+        try:
+            out = self._exchange(lambda _: request, types={"MISSION_ACK"}, handle=handle)
+        except MissionRejected as exc:
+            if mtype == mavlink.MAV_MISSION_TYPE_ALL and exc.result == mavlink.MAV_MISSION_UNSUPPORTED:
+                for t in (MISSION_TYPE.MISSION, MISSION_TYPE.FENCE, MISSION_TYPE.RALLY):
+                    self.clear(mission_type=t)
+                return
+            raise
+        if out is _WAIT:
             raise TransferTimeout(f"clear {MISSION_TYPE_NAMES.get(mtype, mtype)}: no MISSION_ACK after "
                                   f"{self.settings.max_retries} retries")
 
     @_signing_explained
     def set_current(self, seq: int) -> None:
-        """Make mission item ``seq`` the current one (MISSION_SET_CURRENT → MISSION_CURRENT)."""
+        """Make mission item ``seq`` the current one: MAV_CMD_DO_SET_MISSION_CURRENT (acknowledged by
+        COMMAND_ACK), which supersedes MISSION_SET_CURRENT; a vehicle that answers UNSUPPORTED or not at
+        all gets MISSION_SET_CURRENT, confirmed by its MISSION_CURRENT."""
         if seq < 0 or seq > 65535:
             raise InputError(f"set-current: seq {seq} is outside 0…65535")
+        cmd = mavlink.MAV_CMD_DO_SET_MISSION_CURRENT
+
+        def on_ack(msg: Any) -> Any:
+            if int(msg.command) != cmd:
+                return _WAIT
+            return int(msg.result)
+
+        result = self._command_long(cmd, float(seq), types={"COMMAND_ACK"}, handle=on_ack)
+        if result in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
+            return
+        if result is not _WAIT and result != mavlink.MAV_RESULT_UNSUPPORTED:
+            name = mavlink.enums["MAV_RESULT"][int(result)].name
+            raise CommandRejected(f"set-current {seq}: the vehicle refused MAV_CMD_DO_SET_MISSION_CURRENT: "
+                                  f"{name} (is {seq} beyond its mission?)")
         ts, tc = self._target()
         request = self.link.mav.mission_set_current_encode(ts, tc, int(seq))
         seen: list[int] = []
@@ -794,8 +1234,9 @@ class MissionClient:
             mission_type = expected[0].mission_type if expected else MISSION_TYPE.MISSION
         mtype = int(mission_type)
         actual = self.download(mission_type=mtype, progress=progress)
-        skip_home = self._need_vehicle().firmware == "ardupilot" and mtype == MISSION_TYPE.MISSION
-        diffs = compare_items(expected, actual, skip_home=skip_home)
+        firmware = self.firmware
+        skip_home = firmware == "ardupilot" and mtype == MISSION_TYPE.MISSION
+        diffs = compare_items(expected, actual, skip_home=skip_home, firmware=firmware)
         if diffs:
             raise VerifyError(diffs, mission_type=mtype)
         return actual

@@ -178,6 +178,19 @@ class Settings:
     vehicle_upload_timeout: float = _s(
         8.0, "s", "ArduPilot upload_timeout_ms", "simulated ArduPilot cancels a stalled upload after this")
     vehicle_capacity: int = _s(700, "items", "ours", "items per mission_type the simulated vehicle stores")
+    ardupilot_request_period: float = _s(
+        1.0, "s", "ArduPilot MissionItemProtocol::update (1000 ms + stream slowdown)",
+        "ArduPilot re-requests an unanswered item after this (simulated vehicle; client's silence floor)")
+    px4_request_period: float = _s(
+        0.25, "s", "PX4 MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT",
+        "PX4 re-requests an unanswered item after this (simulated vehicle; client's silence floor)")
+    px4_protocol_timeout: float = _s(
+        5.0, "s", "PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT",
+        "PX4 drops a transfer silently after this long without a message from the ground station")
+    transfer_seconds_per_item: float = _s(
+        0.5, "s/item", "ours", "the overall deadline grows by this per item (a stall costs retry periods)")
+    link_latency: float = _s(
+        0.03, "s", "ours (a telemetry radio)", "one-way delay of the virtual-clock links of tests and benchmarks")
     transfer_attempts: int = _s(
         3, "-", "ours", "whole upload/download restarts after a stalled transfer (vehicle keeps its old one)")
 

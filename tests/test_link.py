@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from ground_station.link import FaultyLink, LinkError, mavlink, memory_pair, open_link
+from ground_station.link import FaultyLink, LinkError, VirtualClock, mavlink, memory_pair, open_link
 
 
 def _heartbeat(link):
@@ -36,10 +36,24 @@ def test_memory_pair_moves_real_mavlink2_frames_and_taps_see_them():
 
 
 def test_recv_timeout_is_bounded():
-    gcs, _ = memory_pair()
-    t = time.monotonic()
+    clock = VirtualClock()  # exact on the virtual clock, whatever the machine's load
+    gcs, _ = memory_pair(clock=clock)
     assert gcs.recv(timeout=0.1) is None
-    assert 0.09 <= time.monotonic() - t < 1.0
+    assert clock.monotonic() == pytest.approx(0.1)
+    real, _ = memory_pair()  # on the wall clock only the lower bound is a property of recv
+    t = time.monotonic()
+    assert real.recv(timeout=0.1) is None
+    assert time.monotonic() - t >= 0.1 - 1e-3
+
+
+def test_virtual_links_deliver_after_their_latency_and_in_order():
+    clock = VirtualClock()
+    a, b = memory_pair(clock=clock, latency=0.25)
+    for k in range(3):
+        a.send(a.mav.mission_request_int_encode(1, 1, k, 0))
+    assert b.recv(timeout=0.2) is None
+    assert [b.recv(timeout=1.0).seq for _ in range(3)] == [0, 1, 2]
+    assert clock.monotonic() == pytest.approx(0.25)
 
 
 def test_udp_loopback_both_ways_on_a_free_port():
@@ -76,7 +90,9 @@ def test_tcp_loopback():
         server.close()
 
 
-@pytest.mark.parametrize("url", ["", "udpin:127.0.0.1:notaport", "udpout:nohost", "/dev/no-such-serial-port"])
+@pytest.mark.parametrize("url", ["", "udpin:127.0.0.1:notaport", "udpout:nohost", "/dev/no-such-serial-port",
+                                 "udpout:127.0.0.1:99999", "udpout:no-such-host.invalid:14550",
+                                 "tcp:127.0.0.1:0"])
 def test_bad_connection_string_is_a_link_error(url):
     with pytest.raises(LinkError, match="connection"):
         open_link(url)
@@ -90,7 +106,9 @@ def test_closed_link_refuses_to_send():
 
 
 def _counted(drop=0.0, duplicate=0.0, reorder=0.0, delay=0.0, seed=3, n=2000):
-    gcs, veh = memory_pair()
+    # a virtual clock: a held frame is released by the next frame or after its hold, never by the
+    # machine being slow, so the counts depend on the seed alone
+    gcs, veh = memory_pair(clock=VirtualClock())
     faulty = FaultyLink(veh, drop=drop, duplicate=duplicate, reorder=reorder, delay=delay, seed=seed,
                         direction="rx", delay_s=0.02, reorder_s=0.02)
     for k in range(n):
@@ -211,3 +229,16 @@ def test_bad_signing_setup_is_a_link_error(key, match):
     gcs, _ = memory_pair()
     with pytest.raises(LinkError, match=match):
         gcs.sign(key, link_id=300 if key == KEY else 0)
+
+
+def test_pymavlinks_retry_lines_never_reach_stdout(capsys):
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()  # nobody listens there: pymavlink prints "[Errno 111] Connection refused sleeping"
+    with pytest.raises(LinkError, match="refused"):
+        open_link(f"tcp:127.0.0.1:{port}")
+    out = capsys.readouterr()
+    assert out.out == "" and "sleeping" in out.err

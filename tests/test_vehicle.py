@@ -10,15 +10,14 @@ import pytest
 from pyproj import Geod
 
 from ground_station.flight import LOCATION_FIX_SCHEMA, Flight, FlightProfile, write_track_mcap
-from ground_station.link import mavlink, memory_pair
-from ground_station.protocol import MissionClient, MissionRejected, encode_item
+from ground_station.link import VirtualClock, mavlink, memory_pair
+from ground_station.protocol import MissionClient, MissionRejected, ProtocolError, compare_items, encode_item
 from ground_station.vehicle import SimVehicle, validate_item
 from missionplanner.errors import InputError
 from missionplanner.mission.items import MissionItem, MissionPlan
 from missionplanner.settings import DEFAULT
 
-FAST = DEFAULT.replace(item_timeout=0.01, transfer_timeout=0.2, heartbeat_timeout=3.0,
-                       vehicle_upload_timeout=0.3, transfer_deadline=20.0, transfer_attempts=1)
+FAST = DEFAULT.replace(heartbeat_timeout=3.0, transfer_attempts=1)  # real-clock flights (lossless)
 HOME = (52.5163, 13.3777, 34.0)
 GEOD = Geod(ellps="WGS84")
 
@@ -47,154 +46,271 @@ def wire(items, firmware):
     return MissionPlan(mission=items, home=HOME, firmware=firmware).wire_items(0)
 
 
+def vstart(firmware, settings=DEFAULT, **kw):
+    """Client and vehicle on a virtual clock, the vehicle with its firmware's own timings."""
+    clock = VirtualClock()
+    gcs, vend = memory_pair(clock=clock, latency=DEFAULT.link_latency)
+    veh = SimVehicle(vend, firmware=firmware, settings=settings, home=HOME, log=False, **kw).start()
+    client = MissionClient(gcs, settings=settings)
+    client.wait_heartbeat()
+    return client, veh
+
+
 # --- validation ------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("item,code", [
-    (MissionItem(seq=0, command=999), mavlink.MAV_MISSION_UNSUPPORTED),
-    (MissionItem(seq=0, command=5100), mavlink.MAV_MISSION_UNSUPPORTED),  # rally point in a mission
-    (wp(0, 10, 10, 10, frame=1), mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
-    (wp(0, 10, 10, 10, frame=2), mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
-    (wp(0, 91, 10, 10), mavlink.MAV_MISSION_INVALID_PARAM5_X),
-    (wp(0, math.nan, 10, 10), mavlink.MAV_MISSION_INVALID_PARAM5_X),
-    (wp(0, 10, -181, 10), mavlink.MAV_MISSION_INVALID_PARAM6_Y),
-    (wp(0, 10, 10, math.nan), mavlink.MAV_MISSION_INVALID_PARAM7),
-    (MissionItem(seq=0, command=16, params=(-1, 0, 0, 0, 10, 10, 10)), mavlink.MAV_MISSION_INVALID_PARAM1),
-    (MissionItem(seq=0, command=178, frame=2, params=(7, 5, -1, 0, 0, 0, 0)), mavlink.MAV_MISSION_INVALID_PARAM1),
-    (MissionItem(seq=0, command=178, frame=2, params=(1, 500, -1, 0, 0, 0, 0)), mavlink.MAV_MISSION_INVALID_PARAM2),
-    (MissionItem(seq=0, command=5001, frame=0, mission_type=1, params=(2, 0, 0, 0, 1, 1, 0)),
-     mavlink.MAV_MISSION_INVALID_PARAM1),
-    (MissionItem(seq=0, command=16, mission_type=1, params=(0, 0, 0, 0, 1, 1, 0)), mavlink.MAV_MISSION_UNSUPPORTED),
-    (wp(0, 10, 10, 10), None),
-    (MissionItem(seq=0, command=178, frame=2, params=(1, 8, -1, 0, 0, 0, 0)), None),
-    (MissionItem(seq=0, command=5003, frame=0, mission_type=1, params=(30, 0, 0, 0, 1, 1, 0)), None),
+# (item, ArduPilot's answer, PX4's answer) as each firmware's parse step gives it
+@pytest.mark.parametrize("item,ardupilot,px4", [
+    (MissionItem(seq=0, command=999), mavlink.MAV_MISSION_UNSUPPORTED, mavlink.MAV_MISSION_UNSUPPORTED),
+    (MissionItem(seq=0, command=5100), mavlink.MAV_MISSION_UNSUPPORTED, mavlink.MAV_MISSION_ERROR),  # rally in a mission
+    (wp(0, 10, 10, 10, frame=1), mavlink.MAV_MISSION_UNSUPPORTED_FRAME, mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
+    (wp(0, 10, 10, 10, frame=2), None, mavlink.MAV_MISSION_UNSUPPORTED),  # AP: MISSION frame = absolute
+    (wp(0, 10, 10, 10, frame=10), None, mavlink.MAV_MISSION_UNSUPPORTED_FRAME),  # PX4 has no terrain frame
+    (wp(0, 91, 10, 10), mavlink.MAV_MISSION_INVALID_PARAM5_X, None),  # PX4 checks positions on activation
+    (wp(0, 10, -181, 10), mavlink.MAV_MISSION_INVALID_PARAM6_Y, None),
+    (wp(0, 10, 10, math.nan), mavlink.MAV_MISSION_INVALID_PARAM7, None),
+    (wp(0, 10, 10, 90000), mavlink.MAV_MISSION_INVALID_PARAM7, None),
+    (MissionItem(seq=0, command=16, params=(math.nan, 0, 0, 0, 10, 10, 10)), mavlink.MAV_MISSION_INVALID_PARAM1, None),
+    (MissionItem(seq=0, command=16, params=(0, math.inf, 0, 0, 10, 10, 10)), mavlink.MAV_MISSION_INVALID_PARAM2, None),
+    (MissionItem(seq=0, command=178, frame=2, params=(1, 5, -1, math.nan, 0, 0, 0)),
+     mavlink.MAV_MISSION_INVALID_PARAM4, None),  # NaN is allowed only in a waypoint's, take-off's, landing's param4
+    (MissionItem(seq=0, command=5001, frame=0, mission_type=1, params=(2, 0, 0, 0, 1, 1, 0)), None,
+     mavlink.MAV_MISSION_ERROR),  # PX4: too few vertices
+    (MissionItem(seq=0, command=5001, frame=0, mission_type=1, params=(300, 0, 0, 0, 1, 1, 0)),
+     mavlink.MAV_MISSION_INVALID_PARAM1, None),
+    (MissionItem(seq=0, command=16, mission_type=1, params=(0, 0, 0, 0, 1, 1, 0)), mavlink.MAV_MISSION_UNSUPPORTED,
+     None),
+    (MissionItem(seq=0, command=5100, frame=0, mission_type=2, params=(0, 0, 0, 0, 1, 1, 0)),
+     mavlink.MAV_MISSION_UNSUPPORTED_FRAME, None),  # ArduPilot rally points are relative only
+    (wp(0, 10, 10, 10), None, None),
+    (MissionItem(seq=0, command=178, frame=2, params=(1, 8, -1, 0, 0, 0, 0)), None, None),
+    (MissionItem(seq=0, command=5003, frame=0, mission_type=1, params=(30, 0, 0, 0, 1, 1, 0)), None, None),
 ])
-def test_validate_item(item, code):
-    assert validate_item(item) == code
+def test_validate_item_per_firmware(item, ardupilot, px4):
+    assert validate_item(item, firmware="ardupilot") == ardupilot
+    assert validate_item(item, firmware="px4") == px4
 
 
-@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
 @pytest.mark.parametrize("bad,code", [
     (MissionItem(seq=0, command=31000), mavlink.MAV_MISSION_UNSUPPORTED),
     (wp(0, 47, 8, 30, frame=4), mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
-    (wp(0, 95, 8, 30), mavlink.MAV_MISSION_INVALID_PARAM5_X),
-    (wp(0, 47, 190, 30), mavlink.MAV_MISSION_INVALID_PARAM6_Y),
 ])
-def test_a_rejected_upload_keeps_the_previous_mission(firmware, bad, code):
-    client, veh = start(firmware, log=False)
-    try:
-        good = wire(route(8), firmware)
-        client.upload(good)
-        before = veh.stored(0)
-        items = route(30)
-        items[17] = bad.with_seq(17)
-        with pytest.raises(MissionRejected) as info:
-            client.upload(wire(items, firmware))
-        assert info.value.result == code
-        assert info.value.seq == 17 + (firmware == "ardupilot")
-        assert veh.stored(0) == before
-    finally:
-        veh.stop()
+def test_a_rejected_px4_upload_keeps_the_previous_mission(bad, code):
+    client, veh = vstart("px4")
+    good = wire(route(8), "px4")
+    client.upload(good)
+    before = veh.stored(0)
+    items = route(30)
+    items[17] = bad.with_seq(17)
+    with pytest.raises(MissionRejected) as info:
+        client.upload(wire(items, "px4"))
+    assert info.value.result == code and info.value.seq == 17
+    assert veh.stored(0) == before and "keeps its previous mission" in str(info.value)
 
 
-def test_no_space_and_denied_while_flying():
-    client, veh = start("px4", settings=FAST.replace(vehicle_capacity=20), log=False, time_scale=1.0)
-    try:
-        with pytest.raises(MissionRejected, match="NO_SPACE"):
-            client.upload(route(21))
-        client.upload(route(8))
-        client.start_mission()
-        with pytest.raises(MissionRejected, match="DENIED"):
-            client.upload(route(6))
-        with pytest.raises(MissionRejected, match="DENIED"):
-            client.clear()
-        assert len(veh.stored(0)) == 8
-        # fence and rally may still change in flight
-        client.upload([MissionItem(seq=0, command=5100, mission_type=2, params=(0, 0, 0, 0, HOME[0], HOME[1], 20))])
-    finally:
-        veh.stop()
+def test_a_rejected_ardupilot_upload_has_written_the_items_before_it():
+    client, veh = vstart("ardupilot")
+    old = wire(route(40), "ardupilot")
+    client.upload(old)
+    items = route(30)
+    items[17] = MissionItem(seq=17, command=31000)
+    new = wire(items, "ardupilot")
+    with pytest.raises(MissionRejected, match="may now be partial") as info:
+        client.upload(new)
+    assert info.value.result == mavlink.MAV_MISSION_UNSUPPORTED and info.value.seq == 18
+    held = veh.stored(0)
+    assert len(held) == 31  # truncated at MISSION_COUNT
+    assert compare_items(new[1:18], held[1:18], firmware="ardupilot") == []  # written through
+    assert compare_items(old[18:31], held[18:31], firmware="ardupilot") == []  # the old tail
+    assert "first 17 of them from this upload" in str(info.value)
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_no_space_and_uploads_are_accepted_in_flight(firmware):
+    client, veh = vstart(firmware, settings=DEFAULT.replace(vehicle_capacity=20))
+    with pytest.raises(MissionRejected, match="NO_SPACE"):
+        client.upload(wire(route(21), firmware))
+    client.upload(wire(route(8), firmware))
+    client.start_mission()
+    assert veh.flight is not None
+    client.upload(wire(route(6), firmware))  # both autopilots take a new mission in flight
+    assert len(veh.stored(0)) == 6 + (firmware == "ardupilot")
+    client.upload([MissionItem(seq=0, command=5100, mission_type=2, params=(0, 0, 0, 0, HOME[0], HOME[1], 20))])
 
 
 # --- firmware behaviours on the wire -----------------------------------------------------------------
 
-def raw_client(firmware, settings=FAST):
-    gcs, vend = memory_pair()
+def raw(firmware, settings=DEFAULT):
+    """A bare ground-station end, the vehicle and their clock."""
+    clock = VirtualClock()
+    gcs, vend = memory_pair(clock=clock, latency=DEFAULT.link_latency)
     veh = SimVehicle(vend, firmware=firmware, settings=settings, home=HOME, log=False).start()
-    return gcs, veh
+    return gcs, veh, clock
 
 
-def next_of(link, kinds, timeout=1.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        m = link.recv(timeout=0.05)
+def next_of(link, kinds, timeout=30.0):
+    """The next message of ``kinds`` within ``timeout`` virtual seconds, or None."""
+    clock = link.clock
+    end = clock.monotonic() + timeout
+    while clock.monotonic() < end:
+        m = link.recv(timeout=end - clock.monotonic())
         if m is not None and m.get_type() in kinds:
             return m
     return None
 
 
-def test_ardupilot_nacks_out_of_sequence_and_goes_on():
-    gcs, veh = raw_client("ardupilot")
-    try:
-        assert next_of(gcs, {"HEARTBEAT"}).autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
-        items = wire(route(4), "ardupilot")
-        gcs.send(gcs.mav.mission_count_encode(1, 1, len(items), 0))
-        req = next_of(gcs, {"MISSION_REQUEST", "MISSION_REQUEST_INT"})
-        assert req.get_type() == "MISSION_REQUEST" and req.seq == 0
-        gcs.send(encode_item(gcs, items[2], target_system=1, target_component=1))  # out of order
-        ack = next_of(gcs, {"MISSION_ACK"})
-        assert ack.type == mavlink.MAV_MISSION_INVALID_SEQUENCE
-        req = next_of(gcs, {"MISSION_REQUEST"})
-        assert req.seq == 0  # and it keeps asking for what it needs
-        for it in items:
-            gcs.send(encode_item(gcs, it, target_system=1, target_component=1))
-            m = next_of(gcs, {"MISSION_REQUEST", "MISSION_ACK"})
-        assert m.get_type() == "MISSION_ACK" and m.type == mavlink.MAV_MISSION_ACCEPTED
-        assert len(veh.stored(0)) == len(items)
-        # a duplicate of the last item (our ACK lost) is acknowledged again
-        gcs.send(encode_item(gcs, items[-1], target_system=1, target_component=1))
-        assert next_of(gcs, {"MISSION_ACK"}).type == mavlink.MAV_MISSION_ACCEPTED
-    finally:
-        veh.stop()
+def collect(link, kinds, seconds):
+    """(virtual time, message) of every message of ``kinds`` for ``seconds``."""
+    clock = link.clock
+    end = clock.monotonic() + seconds
+    out = []
+    while clock.monotonic() < end:
+        m = link.recv(timeout=end - clock.monotonic())
+        if m is not None and m.get_type() in kinds:
+            out.append((clock.monotonic(), m))
+    return out
 
 
-def test_ardupilot_cancels_a_stalled_upload_px4_drops_it_silently():
-    gcs, veh = raw_client("ardupilot")
-    try:
-        gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
-        t = time.monotonic()
-        ack = next_of(gcs, {"MISSION_ACK"}, timeout=3.0)
-        assert ack.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
-        assert time.monotonic() - t >= FAST.vehicle_upload_timeout * 0.9
-        assert veh.upload is None and len(veh.stored(0)) == 1  # home only
-    finally:
-        veh.stop()
-    gcs, veh = raw_client("px4")
-    try:
-        assert next_of(gcs, {"HEARTBEAT"}).autopilot == mavlink.MAV_AUTOPILOT_PX4
-        gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
-        seen = []
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end:
-            m = gcs.recv(timeout=0.02)
-            if m is not None and m.get_type() in ("MISSION_REQUEST_INT", "MISSION_ACK"):
-                seen.append(m.get_type())
-        assert seen and set(seen) == {"MISSION_REQUEST_INT"}
-        assert len(seen) == FAST.max_retries + 1 and veh.upload is None and veh.counts["dropped"] == 1
-    finally:
-        veh.stop()
+def send_item(gcs, it):
+    gcs.send(encode_item(gcs, it, target_system=1, target_component=1))
+
+
+def test_ardupilot_nacks_out_of_sequence_goes_on_and_answers_a_late_last_item_with_error():
+    gcs, veh, _ = raw("ardupilot")
+    assert next_of(gcs, {"HEARTBEAT"}).autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    items = wire(route(4), "ardupilot")
+    gcs.send(gcs.mav.mission_count_encode(1, 1, len(items), 0))
+    req = next_of(gcs, {"MISSION_REQUEST", "MISSION_REQUEST_INT"})
+    assert req.get_type() == "MISSION_REQUEST" and req.seq == 0
+    send_item(gcs, items[2])  # out of order
+    ack = next_of(gcs, {"MISSION_ACK"})
+    assert ack.type == mavlink.MAV_MISSION_INVALID_SEQUENCE
+    req = next_of(gcs, {"MISSION_REQUEST"})
+    assert req.seq == 0  # and it keeps asking for what it needs
+    for it in items:
+        send_item(gcs, it)
+        m = next_of(gcs, {"MISSION_REQUEST", "MISSION_ACK"})
+    assert m.get_type() == "MISSION_ACK" and m.type == mavlink.MAV_MISSION_ACCEPTED
+    assert len(veh.stored(0)) == len(items)
+    # a re-sent last item (our ACK lost): ArduPilot is no longer receiving and answers MAV_MISSION_ERROR
+    send_item(gcs, items[-1])
+    assert next_of(gcs, {"MISSION_ACK"}).type == mavlink.MAV_MISSION_ERROR
+
+
+def test_px4_reacks_a_late_last_item_ignores_out_of_sequence_and_refuses_a_second_count():
+    gcs, veh, _ = raw("px4")
+    items = route(4)
+    gcs.send(gcs.mav.mission_count_encode(1, 1, 4, 0))
+    assert next_of(gcs, {"MISSION_REQUEST_INT"}).seq == 0
+    send_item(gcs, items[2])  # ignored: no answer, and item 0 is asked for again
+    assert next_of(gcs, {"MISSION_REQUEST_INT", "MISSION_ACK"}).seq == 0
+    send_item(gcs, items[0])
+    assert next_of(gcs, {"MISSION_REQUEST_INT"}).seq == 1
+    gcs.send(gcs.mav.mission_count_encode(1, 1, 4, 0))  # busy, already receiving
+    assert next_of(gcs, {"MISSION_ACK"}).type == mavlink.MAV_MISSION_ERROR
+    for it in items[1:]:
+        send_item(gcs, it)
+    m = next_of(gcs, {"MISSION_ACK"})
+    assert m.type == mavlink.MAV_MISSION_ACCEPTED and len(veh.stored(0)) == 4
+    send_item(gcs, items[-1])
+    assert next_of(gcs, {"MISSION_ACK"}).type == mavlink.MAV_MISSION_ACCEPTED  # "did not receive the last ack"
+
+
+def test_ardupilot_re_requests_every_second_and_cancels_after_8_s():
+    gcs, veh, clock = raw("ardupilot")
+    gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
+    t0 = clock.monotonic()
+    seen = collect(gcs, {"MISSION_REQUEST", "MISSION_ACK"}, 10.0)
+    reqs = [t - t0 for t, m in seen if m.get_type() == "MISSION_REQUEST"]
+    acks = [(t - t0, m.type) for t, m in seen if m.get_type() == "MISSION_ACK"]
+    gaps = [b - a for a, b in zip(reqs, reqs[1:], strict=False)]
+    assert all(DEFAULT.ardupilot_request_period <= g <= DEFAULT.ardupilot_request_period + 0.01 for g in gaps)
+    assert len(acks) == 1 and acks[0][1] == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    assert DEFAULT.vehicle_upload_timeout <= acks[0][0] <= DEFAULT.vehicle_upload_timeout + 0.1
+    assert veh.upload is None and len(veh.stored(0)) == 1  # home only: truncated to the count at once
+
+
+def test_px4_re_requests_every_250_ms_and_drops_a_transfer_silently_after_5_s():
+    gcs, veh, clock = raw("px4")
+    assert next_of(gcs, {"HEARTBEAT"}).autopilot == mavlink.MAV_AUTOPILOT_PX4
+    gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
+    t0 = clock.monotonic()
+    seen = collect(gcs, {"MISSION_REQUEST_INT", "MISSION_ACK"}, 7.0)
+    assert seen and {m.get_type() for _, m in seen} == {"MISSION_REQUEST_INT"}
+    last = seen[-1][0] - t0
+    assert DEFAULT.px4_protocol_timeout - DEFAULT.px4_request_period <= last <= DEFAULT.px4_protocol_timeout
+    assert len(seen) == pytest.approx(DEFAULT.px4_protocol_timeout / DEFAULT.px4_request_period, abs=1)
+    assert veh.upload is None and veh.counts["dropped"] == 1
+
+
+def test_ardupilot_denies_downloads_while_receiving_and_ignores_cancels():
+    gcs, veh, _ = raw("ardupilot")
+    gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
+    assert next_of(gcs, {"MISSION_REQUEST"}).seq == 0
+    gcs.send(gcs.mav.mission_request_list_encode(1, 1, 0))
+    assert next_of(gcs, {"MISSION_ACK", "MISSION_COUNT"}).type == mavlink.MAV_MISSION_DENIED
+    gcs.send(gcs.mav.mission_request_int_encode(1, 1, 0, 0))
+    assert next_of(gcs, {"MISSION_ACK", "MISSION_ITEM_INT"}).type == mavlink.MAV_MISSION_DENIED
+    gcs.send(gcs.mav.mission_ack_encode(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0))
+    assert next_of(gcs, {"MISSION_REQUEST"}).seq == 0  # still receiving: the cancel was ignored
+    assert veh.upload is not None and veh.counts["gcs_ack_ignored"] == 1
+    gcs.send(gcs.mav.mission_clear_all_encode(1, 1, 0))
+    assert next_of(gcs, {"MISSION_ACK"}).type == mavlink.MAV_MISSION_ERROR
+
+
+def test_px4_download_serves_only_the_expected_seq_or_the_one_before():
+    gcs, veh, _ = raw("px4")
+    veh.preload(0, route(6))
+    gcs.send(gcs.mav.mission_request_list_encode(1, 1, 0))
+    assert next_of(gcs, {"MISSION_COUNT"}).count == 6
+    for seq in (0, 1, 1, 2):  # 1 again is served
+        gcs.send(gcs.mav.mission_request_int_encode(1, 1, seq, 0))
+        assert next_of(gcs, {"MISSION_ITEM_INT"}).seq == seq
+    gcs.send(gcs.mav.mission_request_int_encode(1, 1, 1, 0))  # two back: abort
+    assert next_of(gcs, {"MISSION_ACK", "MISSION_ITEM_INT"}).type == mavlink.MAV_MISSION_ERROR
+    assert veh.download is None and veh.counts["download_aborted"] == 1
+    gcs.send(gcs.mav.mission_request_int_encode(1, 1, 3, 0))  # no transfer: silently ignored
+    assert next_of(gcs, {"MISSION_ACK", "MISSION_ITEM_INT"}, timeout=2.0) is None
+    gcs.send(gcs.mav.mission_request_list_encode(1, 1, 0))  # a new list starts at 0
+    assert next_of(gcs, {"MISSION_COUNT"}).count == 6
+
+
+def test_px4_ignores_a_download_request_during_an_upload():
+    gcs, veh, _ = raw("px4")
+    gcs.send(gcs.mav.mission_count_encode(1, 1, 3, 0))
+    assert next_of(gcs, {"MISSION_REQUEST_INT"}).seq == 0
+    gcs.send(gcs.mav.mission_request_list_encode(1, 1, 0))
+    assert next_of(gcs, {"MISSION_COUNT", "MISSION_ACK"}, timeout=2.0) is None
+    assert veh.counts["request_list_ignored"] >= 1
+
+
+def test_what_each_firmware_stores_of_an_item():
+    item = MissionItem(seq=1, command=16, params=(2.7, 1.5, 3.0, math.nan, 47.123456789, 8.5, 51.367), frame=3)
+    land = MissionItem(seq=2, command=21, params=(0, 0, 0, math.nan, 0, 0, 0))
+    gcs, veh, _ = raw("ardupilot")
+    veh.preload(0, [wp(0, *HOME), item, land])
+    back = veh.stored(0)
+    assert back[1].params[:4] == (2.0, 0.0, 0.0, 0.0)  # param1 as uint16 seconds; params 2–4 not kept
+    assert back[1].alt == pytest.approx(51.36, abs=1e-6) and back[1].frame == 3  # whole centimetres
+    assert back[1].lat == pytest.approx(47.1234568, abs=1e-9)  # int32 1e-7 degrees
+    assert back[2].params[3] == 1.0 and back[2].autocontinue == 1  # the sign of param4; NaN is not negative
+    gcs, veh, _ = raw("px4")
+    veh.preload(0, [item.with_seq(0), MissionItem(seq=1, command=16, params=(0, 0, 0, -90, 47.1, 8.5, 20))])
+    back = veh.stored(0)
+    assert back[0].params[0] == pytest.approx(2.7) and back[0].params[1] == 1.5 and back[0].params[2] == 0.0
+    assert math.isnan(back[0].params[3]) and back[0].frame == 6
+    assert back[0].alt == pytest.approx(51.367, rel=1e-7)  # float
+    assert back[1].params[3] == pytest.approx(270.0, abs=1e-4)  # yaw wrapped to 0…360°
 
 
 def test_ardupilot_home_at_seq0_and_empty_download():
-    client, veh = start("ardupilot", log=False)
-    try:
-        got = client.download()
-        assert len(got) == 1 and (got[0].lat, got[0].lon) == pytest.approx(HOME[:2])
-        client.upload(wire(route(5), "ardupilot"))
-        got = client.download()
-        assert len(got) == 6 and got[0].alt == pytest.approx(HOME[2])
-        client.clear()
-        assert len(client.download()) == 1
-    finally:
-        veh.stop()
+    client, veh = vstart("ardupilot")
+    got = client.download()
+    assert len(got) == 1 and (got[0].lat, got[0].lon) == pytest.approx(HOME[:2])
+    client.upload(wire(route(5), "ardupilot"))
+    got = client.download()
+    assert len(got) == 6 and got[0].alt == pytest.approx(HOME[2])
+    client.clear()
+    assert len(client.download()) == 1
 
 
 def test_bad_vehicle_options():
@@ -205,6 +321,14 @@ def test_bad_vehicle_options():
         SimVehicle(vend, time_scale=0)
     with pytest.raises(InputError, match="climb_speed"):
         FlightProfile(climb_speed=-1)
+
+
+def test_the_vehicle_does_not_import_the_client_codec():
+    import ground_station.vehicle as vehicle
+
+    source = open(vehicle.__file__, encoding="utf-8").read()
+    assert "from ground_station.protocol" not in source and "import ground_station.protocol" not in source
+    assert "FIRMWARE_SOURCES" in source and all(v for v in vehicle.FIRMWARE_SOURCES.values())
 
 
 # --- kinematic flight ------------------------------------------------------------------------------
@@ -300,7 +424,7 @@ def test_vehicle_flies_on_mission_start_and_logs_mcap(tmp_path):
         client.upload(wire(items, "ardupilot"))
         client.start_mission()
         reached, positions, currents = [], 0, []
-        end = time.monotonic() + 10
+        end = time.monotonic() + 60  # a deadline for a loaded machine, not a timing assertion
         while not ended and time.monotonic() < end:
             m = client.link.recv(timeout=0.05)
             if m is None:
@@ -358,16 +482,13 @@ def test_vehicle_without_home_stands_where_the_mission_starts():
         veh.stop()
 
 
-def test_ground_station_cancel_ends_the_upload_and_keeps_the_old_mission():
-    gcs, veh = raw_client("px4")
-    try:
-        gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
-        assert next_of(gcs, {"MISSION_REQUEST_INT"}).seq == 0
-        gcs.send(gcs.mav.mission_ack_encode(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0))
-        time.sleep(0.05)
-        assert veh.upload is None and veh.counts["cancelled_by_gcs"] == 1 and veh.stored(0) == []
-    finally:
-        veh.stop()
+def test_ground_station_cancel_ends_a_px4_upload_and_keeps_the_old_mission():
+    gcs, veh, _ = raw("px4")
+    gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
+    assert next_of(gcs, {"MISSION_REQUEST_INT"}).seq == 0
+    gcs.send(gcs.mav.mission_ack_encode(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0))
+    gcs.recv(timeout=0.5)  # virtual time: the cancel has arrived and been handled
+    assert veh.upload is None and veh.counts["cancelled_by_gcs"] == 1 and veh.stored(0) == []
 
 
 def test_fly_after_upload():
@@ -375,7 +496,7 @@ def test_fly_after_upload():
     client, veh = start("px4", log=False, fly=True, time_scale=1000.0, on_flight_end=ended.append)
     try:
         client.upload(route(5))
-        end = time.monotonic() + 10
+        end = time.monotonic() + 60  # a deadline for a loaded machine, not a timing assertion
         while not ended and time.monotonic() < end:
             time.sleep(0.02)
         assert ended == [None] and veh.last_flight.reached == [0, 1, 2, 3, 4]
