@@ -208,6 +208,22 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
     MissionPlannerError
         Any failure (bad input, data, planning, link, protocol), with its own exit code. The run log
         is still written, with status "failed" and the error.
+
+    Examples
+    --------
+    ``run_job(city="helsinki")`` runs the whole job: maps, planning, upload, simulated flight, logs and
+    a picture. Even on a two-building city with 40 evaluations that takes seconds (the picture alone
+    takes most of them), too slow for an example. Its cheap checks come first, so a typo fails before
+    anything is loaded or planned:
+
+    >>> run_job(city="helsinki", select="best")
+    Traceback (most recent call last):
+        ...
+    missionplanner.errors.InputError: unknown selection 'best': use knee, weights:NAME=W,... or index:K
+    >>> run_job(city="helsinki", time_scale=0)
+    Traceback (most recent call last):
+        ...
+    missionplanner.errors.InputError: --time-scale 0: must be a positive number
     """
     from ground_station.replay import compare_flight
     from missionplanner.cli import EtaWarning, check_flight_height, check_selection_index, infeasible_reason
@@ -412,7 +428,21 @@ def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def format_job(job: JobResult) -> str:
-    """The job's summary: chosen path's objectives, waypoint count, upload, flight, files written."""
+    """The job's summary: chosen path's objectives, waypoint count, upload, flight, files written.
+
+    Examples
+    --------
+    The summary of a dry run (no upload, no flight):
+
+    >>> job = JobResult(scenario="custom", start=(60.1701, 24.9402, 0.0), goal=(60.1718, 24.9438, 0.0),
+    ...                 selected=5, method="knee", pareto_size=17, feasible=17, waypoints=9, items=18,
+    ...                 objectives={"risk": 1513.2, "radio": 27587.0, "energy": 14402.5, "noise": 7820.1})
+    >>> print(format_job(job))
+    scenario   custom: 60.170100,24.940200 → 60.171800,24.943800
+    chosen     #5 of 17 Pareto paths (17 feasible) by knee
+    objectives risk 1513.2, radio 27587, energy 14402, noise 7820.1
+    mission    9 waypoints, 18 items, not uploaded (dry run)
+    """
     o = job.objectives
     lines = [f"scenario   {job.scenario}: {job.start[0]:.6f},{job.start[1]:.6f} → {job.goal[0]:.6f},{job.goal[1]:.6f}",
              f"chosen     #{job.selected} of {job.pareto_size} Pareto paths ({job.feasible} feasible) by {job.method}",
