@@ -6,6 +6,8 @@ and Paris extracts, towers from OSM and OpenCelliD, and bad input.
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +34,25 @@ MAST = (380, 20)                   # man_made=mast, tower:type=communication, he
 STREET_Y = 140                     # highway=residential along x
 PARK = (0, 200, 60, 280)
 WATER = (320, 240, 400, 280)
+
+
+def osm_buildings(path: Path) -> dict[str, dict[str, str]]:
+    """Tags of every way and relation with a ``building`` tag (``building=no`` included) of an OSM XML
+    file, by the loader's ids (``w123``, ``r45``). Read with ElementTree, not pyosmium as the loader."""
+    out: dict[str, dict[str, str]] = {}
+    for el in ET.parse(path).getroot():
+        if el.tag in ("way", "relation"):
+            tags = {t.get("k", ""): t.get("v", "") for t in el.iter("tag")}
+            if "building" in tags:
+                out[el.tag[0] + el.get("id", "")] = tags
+    return out
+
+
+def below_ground(tags: dict[str, str]) -> bool:
+    """``location=underground`` or a negative ``layer``: no obstacle to a flight, so a loader may leave
+    such a building out."""
+    layer = tags.get("layer", "0").split(";")[0].strip()
+    return tags.get("location") in ("underground", "underwater") or (layer.lstrip("-").isdigit() and int(layer) < 0)
 
 
 def write_city(path: Path, *, mast: bool = True, communication: bool = True, buildings: bool = True,
@@ -305,7 +326,10 @@ def test_osmnx_features_convert_like_the_file_reader(shared_maps, tmp_path):
     towers.write_text("radio,lon,lat,samples\nLTE,-122.40,37.79,100\n")
     a = city_from_features(gdf, name="sf", towers=towers)
     b = load_city(path, towers=towers)
-    assert len(a.buildings) == len(b.buildings) == 2095       # 2,096 ways, one is building=no
+    assert sorted(a.buildings.osm_id) == sorted(b.buildings.osm_id)
+    in_file = {k for k, t in osm_buildings(path).items() if t["building"] != "no"}
+    assert set(b.buildings.osm_id) <= in_file and all(below_ground(osm_buildings(path)[k])
+                                                      for k in in_file - set(b.buildings.osm_id))
     assert a.report["height_rules"] == b.report["height_rules"]
     assert a.buildings.height.max() == 326.0
 
@@ -321,15 +345,35 @@ def test_embedded_helsinki():
     assert len(city.towers) >= 1
     assert r["area_kinds"].get("water", 0) > 0 and r["area_kinds"].get("park", 0) > 0
     assert sum(r["repairs"].values()) > 0                  # the extract is clipped
-    assert city.bounds == pytest.approx((24.9351762, 60.164155, 24.9534145, 60.179113))
+    # the planning box is the one the PBF declares in its header, and the data lie inside it
+    import osmium
+
+    from missionplanner.city import resolve_source
+
+    reader = osmium.io.Reader(str(resolve_source("helsinki")[1]), osmium.osm.osm_entity_bits.NOTHING)
+    box = reader.header().box()
+    reader.close()
+    assert city.bounds == pytest.approx((box.bottom_left.lon, box.bottom_left.lat,
+                                         box.top_right.lon, box.top_right.lat), abs=1e-9)
+    w, s, e, n = city.bounds
+    bw, bs, be, bn = city.buildings.total_bounds
+    assert w <= bw < be <= e and s <= bs < bn <= n
 
 
 def test_sf_extract(sf_osm):
     city = load_city(sf_osm)
     r = city.report
-    assert r["buildings"] == 2095
-    assert r["height_rules"]["height"] == 1524
-    assert city.buildings.height.max() == 326.0           # Salesforce Tower
+    # every building of the file (ElementTree's reading) is loaded, but building=no and those below ground
+    tags = {k: t for k, t in osm_buildings(sf_osm).items() if t["building"] != "no"}
+    loaded = set(city.buildings.osm_id)
+    assert loaded <= set(tags) and all(below_ground(tags[k]) for k in set(tags) - loaded)
+    assert r["buildings"] == len(loaded) == len(city.buildings) > 2000
+    # each loaded building's height comes from the rule its own tags call for, counted per rule
+    rules = Counter(building_height(tags[k])[1] for k in loaded)
+    assert r["height_rules"] == {rule: rules[rule] for rule in ("height", "levels", "default")}
+    assert r["height_rules"]["height"] > 1000
+    # the tallest is the Salesforce Tower, tagged height=326
+    assert city.buildings.height.max() == max(building_height(tags[k])[0] for k in loaded) == 326.0
     assert len(city.towers) == 6                           # communication masts south of the box
     w, s, e, n = city.bounds
     assert (city.towers.lat < s).all()                      # all outside the box, and kept

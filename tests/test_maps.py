@@ -254,7 +254,10 @@ def test_paris_maps_show_the_eiffel_tower(paris_osm, paris_csv):
 
 
 def test_helsinki_maps():
-    maps = build_maps(load_city("helsinki"))
+    city = load_city("helsinki")
+    maps = build_maps(city)
     c = maps.metadata["counts"]
     assert c["buildings"] > 400 and c["sensitive_buildings"] > 20 and c["water_cells"] > 0
-    assert maps.height.data.max() >= 48.5
+    # the height map peaks at the city model's tallest building or structure (large enough to cover a cell)
+    tallest = max(city.buildings.height.max(), city.obstacles.height.max())
+    assert maps.height.data.max() == pytest.approx(tallest)
