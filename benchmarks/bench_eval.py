@@ -106,7 +106,10 @@ class ReferenceEvaluator:
         self.interp = {n: RegularGridInterpolator(axes3, maps.objectives[n].data.astype(np.float64))
                        for n in ("risk", "radio", "noise")}
         axes2 = axes3[:2]
-        self.height = RegularGridInterpolator(axes2, maps.height.data.astype(np.float64))
+        # g2 reads the height map at the nearest node (settings.height_sampling)
+        self.height = RegularGridInterpolator(axes2, maps.height.data.astype(np.float64),
+                                              method="nearest" if settings.height_sampling == "nearest"
+                                              else "linear")
         self.obstacle = RegularGridInterpolator(axes2, maps.obstacle.data.astype(np.float64))
         self.hi = np.array(spec.extent)
         self.ev, self.settings = ev, settings

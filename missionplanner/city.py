@@ -171,6 +171,18 @@ def building_height(tags: dict[str, str], *, settings: Settings = DEFAULT) -> tu
     return settings.default_building_height, "default"
 
 
+def is_underground(tags: dict[str, str]) -> bool:
+    """Whether a building, part or structure lies below ground: ``location=underground`` or a
+    negative ``layer`` (an underground station, a car park). Such elements are no obstacle to a
+    flight and no sensitive roof, so the city model leaves them out."""
+    if tags.get("location", "").strip().lower() in ("underground", "underwater"):
+        return True
+    try:
+        return float(tags.get("layer", "0").split(";")[0]) < 0
+    except ValueError:
+        return False
+
+
 def _sensitive_matchers(settings: Settings) -> list[tuple[str, str]]:
     out = []
     for item in settings.sensitive_tags:
@@ -409,6 +421,9 @@ def _collector_to_city(col: _Collector, *, name: str, settings: Settings) -> dic
             return
         b = tags.get("building")
         mm = tags.get("man_made")
+        if (b is not None or "building:part" in tags or mm is not None) and is_underground(tags):
+            repairs["underground_left_out"] += 1
+            return
         if mm in col.obstacle_kinds:
             h = parse_length(tags.get("height"))
             rule = "height" if h is not None and 0 < h <= s.max_building_height else "default"
@@ -491,11 +506,15 @@ def _collector_to_city(col: _Collector, *, name: str, settings: Settings) -> dic
             repairs["relations_repaired"] += 1
         add_polygonal(f"r{osm_id}", tags, poly)
 
-    for osm_id, tags, poly in col.polygons:
-        add_polygonal(osm_id, tags, _polygonal(poly))
+    for poly_id, tags, poly in col.polygons:
+        add_polygonal(poly_id, tags, _polygonal(poly))
 
     sensitive_points = []
     for lon, lat, tags, nid in col.points:
+        if is_underground(tags):
+            # an underground station's node marks no building above it as sensitive
+            repairs["underground_left_out"] += 1
+            continue
         mm = tags.get("man_made")
         if mm in col.obstacle_kinds:
             h = parse_length(tags.get("height"))

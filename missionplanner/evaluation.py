@@ -111,20 +111,34 @@ class PathBatch:
     def _located(self) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
         """Cells and fractions of the samples on the 3-D grid, shared by both samplers."""
         if "located" not in self._cache:
+            if self.grid_stack is None:
+                raise DataError("no grid-objective maps were stacked for this evaluator")
             self._cache["located"] = self.grid_stack.locate(self.points)
         return self._cache["located"]
 
     @property
     def surface(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """Height map (m) and obstacle map (cells) at every sample, each ``(P, K)``."""
+        """Height map (m) and obstacle map (cells) at every sample, each ``(P, K)``.
+
+        The height map is read at the nearest node (``settings.height_sampling="nearest"``): its
+        nodes hold the tallest roof touching their cell, so a sample inside a footprint is tested
+        against that roof's full height, and a sample in the street only against a roof that
+        touches its own cell (bilinear reading lowers a roof within one cell of its wall and
+        raises the street beside it). The obstacle map, which only steers unsafe samples sideways,
+        stays bilinear.
+        """
         if "surface" not in self._cache:
             if self.grid_stack is not None and self.surface_stack.shares_axes(self.grid_stack):
-                v = self.surface_stack.sample_located(*self._located)        # same x, y cells
+                i0, t = self._located                                         # same x, y cells
             else:
                 i0, t = self.surface_stack.locate(self.points)
-                v = self.surface_stack.sample_located(i0, t)
-            v = v.reshape(self.points.shape[:2] + (2,))
-            self._cache["surface"] = (v[..., 0], v[..., 1])
+            v = self.surface_stack.sample_located(i0, t).reshape(self.points.shape[:2] + (2,))
+            height = v[..., 0]
+            if self.settings.height_sampling == "nearest":
+                data = self.maps.height.data
+                near = i0[:, :2] + (t[:, :2] >= 0.5)
+                height = data[near[:, 0], near[:, 1]].reshape(self.points.shape[:2])
+            self._cache["surface"] = (height, v[..., 1])
         return self._cache["surface"]
 
 

@@ -33,7 +33,9 @@ from missionplanner.objectives.risk import risk_layer, risk_map
 from missionplanner.settings import DEFAULT, Settings
 
 #: bump when the map definitions change, so old cache files are not reused
-MAPS_VERSION = 3
+#: (4: metadata["underlay"], the street, water and building masks the pictures draw;
+#: 5: water and industrial land win over residential land and parks, underground buildings left out)
+MAPS_VERSION = 5
 #: settings that change the maps (the cache key)
 MAP_SETTINGS = ("resolution", "top", "min_flight_height", "level_height", "default_building_height",
                 "default_obstacle_height", "point_obstacle_radius", "tower_radio", "tower_min_samples", "sensitive_tags",

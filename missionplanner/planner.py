@@ -187,6 +187,36 @@ def _reference_directions(n_obj: int, pop_size: int) -> NDArray[np.float64]:
     return get_reference_directions("das-dennis", n_obj, n_partitions=p)
 
 
+def grid_gaussian_mutation(cell: Sequence[float], *, prob_var: float) -> Any:
+    """The authors' code's mutation (VIAS ``mutGaussian``): each variable, with probability
+    ``prob_var``, moves by a Gaussian step of σ = one map cell of its axis (x, y, z of every free
+    control point in turn), clipped to the bounds. pymoo's bounded polynomial mutation scales its step
+    to the variable's whole range instead (≈ 90 m on a 2 km box against 20–30 m street canyons).
+
+    Parameters
+    ----------
+    cell
+        σ per axis, metres (``settings.resolution``).
+    prob_var
+        Probability that one variable is mutated (Table 1: 1 / n_var).
+    """
+    from pymoo.core.mutation import Mutation
+    from pymoo.operators.repair.to_bound import set_to_bounds_if_outside
+
+    sigma_axis = np.asarray(cell, dtype=float).reshape(3)
+
+    class GridGaussianMutation(Mutation):
+        def _do(self, problem: Any, X: Any, *args: Any, random_state: Any = None, **kwargs: Any) -> Any:
+            rng = random_state if random_state is not None else np.random.default_rng()
+            x = np.asarray(X, dtype=float)
+            sigma = np.tile(sigma_axis, x.shape[1] // 3)
+            hit = rng.random(x.shape) < prob_var
+            step = rng.normal(size=x.shape) * sigma[None, :]
+            return set_to_bounds_if_outside(np.where(hit, x + step, x), problem.xl, problem.xu)
+
+    return GridGaussianMutation(prob=1.0, prob_var=prob_var)
+
+
 def make_algorithm(name: str, *, pop_size: int, n_var: int, settings: Settings = DEFAULT,
                    sampling: Any = None) -> Any:
     """A pymoo algorithm with the paper's operators: SBX (η, p) and polynomial mutation (η, 1/n_var).
@@ -202,11 +232,15 @@ def make_algorithm(name: str, *, pop_size: int, n_var: int, settings: Settings =
     key = name.lower().replace("-", "").replace("_", "")
     if key not in ALGORITHMS:
         raise InputError(f"unknown algorithm {name!r}: choose one of {', '.join(ALGORITHMS)}")
+    prob_var = settings.pm_prob if settings.pm_prob is not None else 1.0 / n_var
+    if settings.mutation == "grid_gaussian":
+        mutation: Any = grid_gaussian_mutation(settings.resolution, prob_var=prob_var)
+    else:
+        mutation = PM(eta=settings.pm_eta, prob=1.0, prob_var=prob_var)
     kw: dict[str, Any] = {
         "pop_size": pop_size,
         "crossover": SBX(eta=settings.sbx_eta, prob=settings.sbx_prob),
-        "mutation": PM(eta=settings.pm_eta, prob=1.0,
-                       prob_var=settings.pm_prob if settings.pm_prob is not None else 1.0 / n_var),
+        "mutation": mutation,
         "eliminate_duplicates": True,
     }
     if sampling is not None:

@@ -56,14 +56,14 @@ class Settings:
          "amenity=school", "amenity=university", "amenity=college", "amenity=kindergarten",
          "building=hospital", "amenity=hospital", "healthcare=hospital",
          "building=military", "building=barracks", "building=bunker", "military=*", "landuse=military",
-         "building=train_station", "building=transportation", "railway=station", "railway=halt",
-         "public_transport=station",
+         "building=train_station", "railway=station", "railway=halt",
          "building=church", "building=cathedral", "building=chapel", "building=mosque",
          "building=synagogue", "building=temple", "building=shrine", "building=religious",
          "building=monastery", "amenity=place_of_worship", "amenity=monastery"),
         "key=value", "paper III-C1 (tags ours)",
         "tags that make a building sensitive (education, hospital, military, railway, worship), on the "
-        "building, on a point inside it or on an area around it; clinics are not hospitals")
+        "building, on a point inside it or on an area around it; clinics are not hospitals, "
+        "public_transport=station and building=transportation (bus, ferry) are not railway")
     obstacle_kinds: tuple[str, ...] = _s(
         ("tower", "mast", "chimney", "communications_tower", "water_tower", "silo", "flare"), "man_made",
         "ours", "man_made values mapped as tall obstacles (height map, obstacle map)")
@@ -111,6 +111,9 @@ class Settings:
     penalty_xi: float = _s(1e6, "-", "paper eq. 8 (value ours)", "xi: soft-constraint penalty weight")
     soft_constraints: bool = _s(True, "-", "paper eq. 8", "optimise eq. 8; False = pymoo's own handling")
     locked_weight: float = _s(100.0, "-", "paper III-D1", "weight of the locked take-off/landing points")
+    height_sampling: str = _s(
+        "nearest", "-", "ours (paper III-D2 open)",
+        "g2/g3 read the height map at the nearest node ('nearest': full roof inside a footprint) or 'bilinear'")
     sample_spacing: float = _s(
         0.5, "cells", "ours (as VIAS)", "largest path-sample spacing, in finest map cells")
     dense_points_per_span: int = _s(
@@ -122,6 +125,10 @@ class Settings:
     evaluations: int = _s(5000, "evaluations", "paper V-B1", "evaluation budget of one run")
     sbx_eta: float = _s(20.0, "-", "paper Table 1", "SBX crowding degree eta_X")
     sbx_prob: float = _s(0.9, "-", "paper Table 1", "SBX crossover probability p_X")
+    mutation: str = _s(
+        "pm", "-", "paper Table 1",
+        "'pm': polynomial mutation (step scaled to the box); 'grid_gaussian': Gaussian, sigma = one map cell "
+        "(the authors' code)")
     pm_eta: float = _s(20.0, "-", "paper Table 1", "polynomial mutation crowding degree eta_mut")
     pm_prob: float | None = _s(None, "-", "paper Table 1", "mutation probability; None = 1/dim(z)")
     smoothing_passes: int = _s(3, "-", "paper IV-B", "passes of the [1 2 1]/4 kernel over a seed")
@@ -211,6 +218,8 @@ class Settings:
 _CHOICES: dict[str, tuple[str, ...]] = {
     "ancp_normalisation": ("none", "vias", "length"),
     "ancp_reference": ("smoothed", "grid"),
+    "height_sampling": ("nearest", "bilinear"),
+    "mutation": ("pm", "grid_gaussian"),
 }
 
 DEFAULT = Settings()

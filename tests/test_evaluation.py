@@ -148,10 +148,13 @@ def test_path_through_a_building_violates_g2_and_g3_one_around_it_does_not() -> 
     around = np.array([[10, 80, 60], [40, 100, 60], [60, 140, 60], [90, 150, 60], [110, 150, 60],
                        [140, 140, 60], [160, 100, 60], [175, 85, 60], [190, 80, 60]], dtype=float)
     over = line_decision(ev, ev.start + [0, 0, 40], ev.goal + [0, 0, 40])
-    F, G = ev.evaluate(np.vstack([through, around[ev.free].reshape(1, -1), over]))
+    population = np.vstack([through, around[ev.free].reshape(1, -1), over])
+    F, G = ev.evaluate(population)
     assert G[0, 1] > 0 and G[0, 2] > 0
-    # Straight through at 60 m: about 40 m of samples 20 m deep (bilinear edges smear a little).
-    assert 20 * 40 / ev.spacing * 0.7 < G[0, 1] < 20 * 60 / ev.spacing
+    # Straight through at 60 m: the height map is read at the nearest node, so every sample whose
+    # nearest node is in the block (x in [78, 122) m) is 20 m deep, and no other sample is.
+    x = ev.sample(population)[0, :, 0]           # one sample count K for the population
+    assert G[0, 1] == pytest.approx(20.0 * ((x >= 78.0) & (x < 122.0)).sum())
     np.testing.assert_array_equal(G[1], 0.0)
     assert G[2, 1] == 0 and G[2, 2] == 0 and G[2, 0] == 0
     assert np.isfinite(F).all()

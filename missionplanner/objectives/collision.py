@@ -6,7 +6,7 @@ unsafe samples up.
 
 g3: the summed obstacle-map value ``Σ F_O(π×)`` over the unsafe samples, cells (F_O is the
 distance to the nearest free cell, 0 outside buildings). It drifts unsafe samples sideways, out of
-buildings. Both maps are sampled bilinearly (`MapSet.height`, `MapSet.obstacle`).
+buildings. The height map is read at the nearest node (`PathBatch.surface`), the obstacle map bilinearly.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ def noise_layer(streets: NDArray[np.bool_], *, quiet: NDArray[np.bool_] | None =
     streets
         Street mask (roads with motor traffic).
     quiet
-        Water and industrial land: set to ``settings.noise_low_value``.
+        Water and industrial land: set to ``settings.noise_low_value``, also where ``loud`` overlaps.
     loud
         Parks and residential land: set to ``settings.noise_high_value`` (``None``: the layer's maximum).
 
@@ -42,10 +42,13 @@ def noise_layer(streets: NDArray[np.bool_], *, quiet: NDArray[np.bool_] | None =
                         "the data needs highway=* ways (see settings.noise_street_classes)")
     layer = distance_map(s)
     high = float(layer.max()) if settings.noise_high_value is None else float(settings.noise_high_value)
-    if quiet is not None:
-        layer[np.asarray(quiet, dtype=bool) & ~s] = settings.noise_low_value
+    # Where areas overlap, water and industrial land win (painted last): a river through a
+    # residential polygon stays quiet (paper Fig. 4: water is low); OSM's residential multipolygons
+    # often cover whole districts, rivers included.
     if loud is not None:
         layer[np.asarray(loud, dtype=bool) & ~s] = high
+    if quiet is not None:
+        layer[np.asarray(quiet, dtype=bool) & ~s] = settings.noise_low_value
     return layer
 
 
