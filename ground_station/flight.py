@@ -15,15 +15,6 @@ the profile). Other commands are passed over.
 DO items run when the firmware runs them: PX4 after the preceding NAV item is reached, ArduPilot as
 soon as the NAV item before them becomes active (so ArduPilot's speed for the leg to waypoint j sits
 after j in the mission, as `missionplanner.mission.builder` places it).
-
->>> from missionplanner.mission.items import MissionItem
->>> items = [MissionItem(seq=0, command=22, params=(0, 0, 0, 0, 0, 0, 20)),
-...          MissionItem(seq=1, command=16, params=(0, 0, 0, 0, 60.1709, 24.94, 20)),
-...          MissionItem(seq=2, command=21, params=(0, 0, 0, 0, 0, 0, 0))]
->>> flight = Flight(items, home=(60.17, 24.94, 10.0), profile=FlightProfile(cruise_speed=10))
->>> track = flight.run(dt=0.1)
->>> flight.reached, round(track[-1].rel_alt, 6), round(track[-1].t, 1)
-([0, 1, 2], 0.0, 40.0)
 """
 
 from __future__ import annotations
@@ -131,6 +122,19 @@ class Flight:
         Seq of the first item to fly.
     firmware
         ``"px4"`` or ``"ardupilot"``: when the DO items run (see the module doc).
+
+    Examples
+    --------
+    A 20 m take-off, a waypoint 100 m north and a landing at 10 m/s:
+
+    >>> from missionplanner.mission.items import MissionItem
+    >>> items = [MissionItem(seq=0, command=22, params=(0, 0, 0, 0, 0, 0, 20)),
+    ...          MissionItem(seq=1, command=16, params=(0, 0, 0, 0, 60.1709, 24.94, 20)),
+    ...          MissionItem(seq=2, command=21, params=(0, 0, 0, 0, 0, 0, 0))]
+    >>> flight = Flight(items, home=(60.17, 24.94, 10.0), profile=FlightProfile(cruise_speed=10))
+    >>> track = flight.run(dt=0.1)
+    >>> flight.reached, round(track[-1].rel_alt, 6), round(track[-1].t, 1)
+    ([0, 1, 2], 0.0, 40.0)
     """
 
     def __init__(self, items: Sequence[MissionItem], *, home: tuple[float, float, float],

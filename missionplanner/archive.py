@@ -4,15 +4,6 @@ A many-objective algorithm's final population is not the best it has seen: RVEA 
 active reference vector (about 20 of 100 with four objectives here), and NSGA-III and SMS-EMOA may drop
 a non-dominated path to keep the population spread. The operator wants every trade-off found, so the
 planner offers the union of all feasible non-dominated evaluations (setting ``pareto_archive``).
-
-Example
--------
->>> import numpy as np
->>> a = ParetoArchive()
->>> a.add(np.array([[0.0], [1.0]]), np.array([[1.0, 2.0], [2.0, 1.0]]), np.array([True, True]))
->>> a.add(np.array([[2.0]]), np.array([[0.5, 0.5]]), np.array([True]))
->>> a.F.tolist()
-[[0.5, 0.5]]
 """
 
 from __future__ import annotations
@@ -27,6 +18,17 @@ class ParetoArchive:
     """Non-dominated feasible decision vectors and their raw objectives, updated per evaluation batch.
 
     Exact duplicates (same objectives to 1e-9) are kept once. Infeasible paths are never archived.
+
+    Examples
+    --------
+    Two batches; the second path dominates both of the first:
+
+    >>> import numpy as np
+    >>> a = ParetoArchive()
+    >>> a.add(np.array([[0.0], [1.0]]), np.array([[1.0, 2.0], [2.0, 1.0]]), np.array([True, True]))
+    >>> a.add(np.array([[2.0]]), np.array([[0.5, 0.5]]), np.array([True]))
+    >>> a.F.tolist()
+    [[0.5, 0.5]]
     """
 
     def __init__(self) -> None:

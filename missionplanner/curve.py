@@ -5,13 +5,6 @@ points), parameters ``u`` lie in [0, 1]. The B-spline basis follows Piegl & Till
 algorithms A2.1/A2.2), vectorised over ``u``; a curve is ``C(u) = Σ R_i(u) P_i`` with the rational
 basis ``R_i = N_i w_i / Σ_j N_j w_j``, so one precomputed ``R`` evaluates a population in one
 matrix product. geomdl is the reference in the tests.
-
->>> import numpy as np
->>> clamped_uniform_knots(5).tolist()
-[0.0, 0.0, 0.0, 0.3333333333333333, 0.6666666666666666, 1.0, 1.0, 1.0]
->>> line = np.array([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0]]])
->>> evaluate_curves(line, np.ones(3), np.array([0.0, 0.5, 1.0]))[0, :, 0].tolist()
-[0.0, 1.0, 2.0]
 """
 
 from __future__ import annotations
@@ -142,6 +135,17 @@ def evaluate_curves(control: NDArray[np.floating], weights: NDArray[np.floating]
     -------
     ndarray
         ``(P, m, 3)`` (``(m, 3)`` for a single curve).
+
+    Examples
+    --------
+    The knots of a five-point curve, and a straight three-point line evaluated at its ends and middle:
+
+    >>> import numpy as np
+    >>> clamped_uniform_knots(5).tolist()
+    [0.0, 0.0, 0.0, 0.3333333333333333, 0.6666666666666666, 1.0, 1.0, 1.0]
+    >>> line = np.array([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0]]])
+    >>> evaluate_curves(line, np.ones(3), np.array([0.0, 0.5, 1.0]))[0, :, 0].tolist()
+    [0.0, 1.0, 2.0]
     """
     ctrl, single = _check_control(control)
     n = ctrl.shape[1]

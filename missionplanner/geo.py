@@ -2,12 +2,6 @@
 
 A transverse Mercator projection centred on the box, shifted so that the box's south-west ground
 corner is (0, 0, 0): x east, y north, z metres above the ground. All conversions are vectorised.
-
->>> frame = LocalFrame.from_bbox(west=24.935, south=60.164, east=24.953, north=60.179)
->>> x, y, z = frame.to_local(60.17, 24.94, 30.0)
->>> lat, lon, alt = frame.to_geodetic(x, y, z)
->>> round(float(lat), 6), round(float(lon), 6), float(alt)
-(60.17, 24.94, 30.0)
 """
 
 from __future__ import annotations
@@ -32,6 +26,16 @@ class LocalFrame:
         Projected coordinates of the box's south-west corner, metres; subtracted so it becomes (0, 0).
     size
         Box extent (Lx, Ly, top) in metres.
+
+    Examples
+    --------
+    A box over central Helsinki; a point goes to local metres and back:
+
+    >>> frame = LocalFrame.from_bbox(west=24.935, south=60.164, east=24.953, north=60.179)
+    >>> x, y, z = frame.to_local(60.17, 24.94, 30.0)
+    >>> lat, lon, alt = frame.to_geodetic(x, y, z)
+    >>> round(float(lat), 6), round(float(lon), 6), float(alt)
+    (60.17, 24.94, 30.0)
     """
 
     lat0: float

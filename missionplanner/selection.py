@@ -2,11 +2,6 @@
 
 All rules work on the objective values after min–max normalisation over the Pareto set, so an
 objective measured in joules does not drown one measured in map units.
-
->>> import numpy as np
->>> F = np.array([[0.0, 10.0, 1, 1], [5.0, 5.0, 1, 1], [10.0, 0.0, 1, 1]])
->>> select(F, "knee"), select(F, "weights:risk=1"), select(F, "index:2")
-(1, 0, 2)
 """
 
 from __future__ import annotations
@@ -135,6 +130,15 @@ def select(F: NDArray[np.floating], rule: str | Selection, *,
     -------
     int
         Index into ``F``.
+
+    Examples
+    --------
+    Three paths trading the first objective against the second:
+
+    >>> import numpy as np
+    >>> F = np.array([[0.0, 10.0, 1, 1], [5.0, 5.0, 1, 1], [10.0, 0.0, 1, 1]])
+    >>> select(F, "knee"), select(F, "weights:risk=1"), select(F, "index:2")
+    (1, 0, 2)
     """
     sel = parse_selection(rule) if isinstance(rule, str) else rule
     F = np.asarray(F, dtype=float)

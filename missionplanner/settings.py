@@ -4,9 +4,6 @@ A run uses a `Settings` value; change one with ``DEFAULT.replace(min_flight_heig
 command-line ``NAME=VALUE`` strings with `parse_overrides` (the CLIs' ``--set``). ``settings_table()``
 renders the table that the README shows, so the documentation cannot drift from the code.
 
->>> parse_overrides(["niching=false", "ancp_tau=5", "resolution=[5, 5, 10]"])
-{'niching': False, 'ancp_tau': 5.0, 'resolution': (5.0, 5.0, 10.0)}
-
 Sources: "paper" is Hohmann et al., IEEE OJ-ITS 2023 (equation or table); "ours" marks a choice the
 paper leaves open, documented here and settable.
 """
@@ -291,6 +288,11 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     InputError
         No ``=``, an unknown setting (with the closest names), a value of the wrong type, or one
         `Settings` rejects.
+
+    Examples
+    --------
+    >>> parse_overrides(["niching=false", "ancp_tau=5", "resolution=[5, 5, 10]"])
+    {'niching': False, 'ancp_tau': 5.0, 'resolution': (5.0, 5.0, 10.0)}
     """
     fields = {f.name: str(f.type) for f in dataclasses.fields(Settings)}
     out: dict[str, Any] = {}

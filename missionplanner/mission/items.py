@@ -1,9 +1,4 @@
-"""The mission item, as MAVLink's MISSION_ITEM_INT carries it, with degrees kept as floats.
-
->>> item = MissionItem(seq=1, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, float("nan"), 60.17, 24.94, 50))
->>> item.lat, item.lon, item.alt, item.x_int
-(60.17, 24.94, 50.0, 601700000)
-"""
+"""The mission item, as MAVLink's MISSION_ITEM_INT carries it, with degrees kept as floats."""
 
 from __future__ import annotations
 
@@ -66,6 +61,12 @@ class MissionItem:
         MAVLink flags.
     mission_type
         0 mission, 1 fence, 2 rally.
+
+    Examples
+    --------
+    >>> item = MissionItem(seq=1, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, float("nan"), 60.17, 24.94, 50))
+    >>> item.lat, item.lon, item.alt, item.x_int
+    (60.17, 24.94, 50.0, 601700000)
     """
 
     seq: int

@@ -1,9 +1,4 @@
 """Vehicle profiles: the speeds a mission may command — horizontal cruise, climb and descent rates.
-
->>> vehicle_profile("px4")
-VehicleProfile(name='px4', cruise_speed=5.0, climb_rate=3.0, descent_rate=1.5)
->>> vehicle_profile("paper", cruise_speed=10).cruise_speed
-10.0
 """
 
 from __future__ import annotations
@@ -73,6 +68,13 @@ def vehicle_profile(profile: str | VehicleProfile = "paper", *, cruise_speed: fl
     ------
     InputError
         For an unknown preset or a non-positive value.
+
+    Examples
+    --------
+    >>> vehicle_profile("px4")
+    VehicleProfile(name='px4', cruise_speed=5.0, climb_rate=3.0, descent_rate=1.5)
+    >>> vehicle_profile("paper", cruise_speed=10).cruise_speed
+    10.0
     """
     if isinstance(profile, VehicleProfile):
         base = profile

@@ -3,11 +3,6 @@
 |Π_xy| is the length of the path projected on the ground plane, |Π_z↑| and |Π_z↓| the summed
 climb and descent (the factors 10 and 15 are settings ``climb_factor`` and ``descent_factor``).
 The kinetic term ½ m v_xy² is the same for every path; it is kept so the values match the paper.
-
->>> import numpy as np
->>> path = np.array([[[0.0, 0, 0], [0, 0, 50], [100, 0, 50], [100, 0, 0]]])
->>> round(float(path_energy(path)[0]), 1)  # 117.6 + 9.12 * (100 + 10*50 + 15*50)
-12429.6
 """
 
 from __future__ import annotations
@@ -56,7 +51,17 @@ def energy_from_components(horizontal: NDArray[np.floating], climb: NDArray[np.f
 
 
 def path_energy(points: NDArray[np.floating], *, settings: Settings = DEFAULT) -> NDArray[np.float64]:
-    """Eq. 5 for sampled paths ``(P, K, 3)`` → ``(P,)`` joules."""
+    """Eq. 5 for sampled paths ``(P, K, 3)`` → ``(P,)`` joules.
+
+    Examples
+    --------
+    50 m up, 100 m across, 50 m down:
+
+    >>> import numpy as np
+    >>> path = np.array([[[0.0, 0, 0], [0, 0, 50], [100, 0, 50], [100, 0, 0]]])
+    >>> round(float(path_energy(path)[0]), 1)  # 117.6 + 9.12 * (100 + 10*50 + 15*50)
+    12429.6
+    """
     c = path_components(points)
     return energy_from_components(c["horizontal"], c["climb"], c["descent"], settings=settings)
 

@@ -6,14 +6,6 @@ one weighted sum (each sample's weight is half of its two neighbouring segment l
 `GridStack` samples several maps that share one lattice in a single pass: the maps are
 interleaved node by node and each node's channels are read as one wide element, so a population
 of 100 paths × 2000 samples costs 8 gathers (4 for 2-D maps), not 8 per map.
-
->>> import numpy as np
->>> from missionplanner.grids import GridMap, GridSpec
->>> spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(3, 3, 3))
->>> stack = GridStack([GridMap(name="one", spec=spec, data=np.ones((3, 3, 3)))])
->>> path = np.array([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0]]])
->>> float(line_integral(stack.sample(path)[..., 0], segment_lengths(path))[0])
-2.0
 """
 
 from __future__ import annotations
@@ -145,7 +137,20 @@ def trapezoid_weights(seg: NDArray[np.floating]) -> NDArray[np.float64]:
 
 def line_integral(values: NDArray[np.floating], seg: NDArray[np.floating]) -> NDArray[np.float64]:
     """Eq. 3 for a population: ``values`` ``(P, K)`` or ``(P, K, C)`` at the samples, ``seg`` the
-    ``(P, K − 1)`` segment lengths; returns ``(P,)`` or ``(P, C)``, accumulated in float64."""
+    ``(P, K − 1)`` segment lengths; returns ``(P,)`` or ``(P, C)``, accumulated in float64.
+
+    Examples
+    --------
+    A map of ones integrates to the path's length:
+
+    >>> import numpy as np
+    >>> from missionplanner.grids import GridMap, GridSpec
+    >>> spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(3, 3, 3))
+    >>> stack = GridStack([GridMap(name="one", spec=spec, data=np.ones((3, 3, 3)))])
+    >>> path = np.array([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0]]])
+    >>> float(line_integral(stack.sample(path)[..., 0], segment_lengths(path))[0])
+    2.0
+    """
     v = np.asarray(values, dtype=np.float64)
     w = trapezoid_weights(seg)
     if v.ndim == 2:
