@@ -1,6 +1,7 @@
 """``missionplanner plan``: JSON output, picture, export, and every bad input with its exit code.
 
 The map loader is replaced by the synthetic city (fast); one slow test runs the real SF extract.
+Every assertion holds for any planning run (structure, flags, bookkeeping), never one run's outcome.
 """
 
 from __future__ import annotations
