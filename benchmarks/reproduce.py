@@ -484,11 +484,25 @@ class RunTask:
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(source: str, cache_dir: str, overrides: dict[str, Any] | None = None) -> None:
+def map_options(overrides: dict[str, Any], *, bbox: Sequence[float] | None = None,
+                towers: str | Path | None = None) -> dict[str, Any]:
+    """Keyword arguments of `load_or_build_maps` for a run: the box, the tower file and the map
+    settings among the ``--set`` overrides (e.g. ``min_flight_height=60`` for the Paris scenario)."""
+    from missionplanner.maps import MAP_SETTINGS
+    from missionplanner.settings import DEFAULT
+
+    return {"bbox": None if bbox is None else tuple(float(v) for v in bbox),
+            "towers": None if towers is None else Path(towers),
+            "settings": DEFAULT.replace(**{k: v for k, v in overrides.items() if k in MAP_SETTINGS})}
+
+
+def _init_worker(source: str, cache_dir: str, overrides: dict[str, Any] | None = None,
+                 bbox: Sequence[float] | None = None, towers: str | None = None) -> None:
     """Pool initialiser: load the cached maps once per worker process; keep the settings overrides."""
     from missionplanner.maps import load_or_build_maps
 
-    _WORKER["maps"] = load_or_build_maps(source, cache_dir=Path(cache_dir))
+    _WORKER["maps"] = load_or_build_maps(source, cache_dir=Path(cache_dir),
+                                         **map_options(dict(overrides or {}), bbox=bbox, towers=towers))
     _WORKER["overrides"] = dict(overrides or {})
 
 
@@ -575,6 +589,8 @@ class Runner:
     code: str = field(default_factory=code_version)
     map_id: str = ""
     overrides: dict[str, Any] = field(default_factory=dict)
+    bbox: tuple[float, float, float, float] | None = None
+    towers: str | None = None
 
     def __post_init__(self) -> None:
         if self.overrides:  # runs with other settings are other runs
@@ -630,7 +646,7 @@ class Runner:
                     todo.extend(done(t, r))
             return results
         if self.workers <= 1:
-            _init_worker(self.source, str(self.cache_dir), self.overrides)
+            _init_worker(self.source, str(self.cache_dir), self.overrides, self.bbox, self.towers)
             todo = list(queue)
             while todo:
                 t = todo.pop(0)
@@ -638,7 +654,8 @@ class Runner:
                 todo.extend(done(t, r))
             return results
         with ProcessPoolExecutor(max_workers=self.workers, initializer=_init_worker,
-                                 initargs=(self.source, str(self.cache_dir), self.overrides),
+                                 initargs=(self.source, str(self.cache_dir), self.overrides, self.bbox,
+                                           self.towers),
                                  mp_context=_mp_context()) as pool:
             pending: dict[Future[dict[str, Any]], RunTask] = {}
 
@@ -694,6 +711,42 @@ def map_spread(maps: Any, *, top: float = 150.0) -> dict[str, float]:
         lo = float(np.percentile(d, 5))
         out[k] = float(np.percentile(d, 95)) / lo if lo > 0 else math.inf
     return out
+
+
+def strata_of(scenarios: Sequence[Scenario], *, line_heights: dict[str, float],
+              min_flight_height: float) -> dict[str, list[str]]:
+    """Scenario names by stratum (issue 19, item 4): the straight line blocked or free at the minimum
+    flight height (something under it reaches z_f,min), and the shorter / longer half by distance."""
+    names = [s.name for s in scenarios]
+    dist = {s.name: s.distance for s in scenarios}
+    median = float(np.median(list(dist.values()))) if dist else math.nan
+    out = {"line blocked at z_min": [n for n in names if line_heights.get(n, math.nan) >= min_flight_height],
+           "line free at z_min": [n for n in names if line_heights.get(n, math.nan) < min_flight_height],
+           f"distance ≤ {median:.0f} m": [n for n in names if dist[n] <= median],
+           f"distance > {median:.0f} m": [n for n in names if dist[n] > median]}
+    return out
+
+
+def table2_by_stratum(per_scenario: dict[str, Any], strata: dict[str, list[str]]) -> dict[str, Any]:
+    """Normalised HV per solver and the hybrid-vs-standard Mann–Whitney p inside each stratum."""
+    out: dict[str, Any] = {}
+    for name, members in strata.items():
+        use = [k for k in members if k in per_scenario and per_scenario[k]["best"] is not None]
+        row: dict[str, Any] = {"n": len(use)}
+        for n in SOLVERS:
+            row[n] = mean_sd(per_scenario[k]["runs"][n]["hv_norm"] for k in use)
+        for _, label in ALGORITHMS:
+            row[f"p {label}"] = mann_whitney([per_scenario[k]["runs"][f"H-{label}"]["hv_norm"] for k in use],
+                                             [per_scenario[k]["runs"][label]["hv_norm"] for k in use],
+                                             higher_is_better=True)["p"]
+        out[name] = row
+    return out
+
+
+def quartiles(values: Iterable[float]) -> list[float]:
+    """Minimum, quartiles and maximum (``[]`` for no values)."""
+    v = np.asarray(list(values), dtype=float)
+    return [] if v.size == 0 else np.percentile(v, [0, 25, 50, 75, 100]).tolist()
 
 
 def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *, evaluations: int,
@@ -913,6 +966,15 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
                          for s in scenarios if ok(by[s.name].get("H-NSGA-III"))},
         "feasible_counts": {n: [int(np.sum(by[s.name][n]["feasible"])) if ok(by[s.name].get(n)) else None
                                 for s in scenarios] for n in (*SOLVERS, NO_NICHE)},
+        "strata": table2_by_stratum(per_scenario, strata_of(scenarios, line_heights=dict(line_heights or {}),
+                                                            min_flight_height=min_flight_height)),
+        "distance_quartiles": quartiles(s.distance for s in scenarios),
+        "n_p_quartiles": quartiles(by[s.name]["H-NSGA-III"]["n_control"] for s in scenarios
+                                   if ok(by[s.name].get("H-NSGA-III"))),
+        # hybrid runs whose last generation was still niched (a seed's niche never became feasible)
+        "ended_niched": {n: sum(bool(by[s.name][n]["history"] and by[s.name][n]["history"][-1]["niched"])
+                                for s in scenarios if ok(by[s.name].get(n)))
+                         for n in SOLVERS if n.startswith("H-")},
     }
 
 
@@ -1293,6 +1355,22 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
     L.append("\nFinal population size (mean; NSGA-III and SMS-EMOA keep 100, pymoo's RVEA keeps at most one "
              "member per reference vector): " + ", ".join(
         f"{n} {_f(a['final_pop'][n][0], 0)}" for n in SOLVERS) + ".")
+    if a.get("strata"):
+        L.append("\nBy stratum (normalised HV μ; p: hybrid vs standard, Mann–Whitney, two-sided):\n")
+        L.append("| stratum | n | " + " | ".join(SOLVERS) + " | " + " | ".join(f"p {lb}" for _, lb in ALGORITHMS) + " |")
+        L.append("|---|---:|" + "---:|" * (len(SOLVERS) + len(ALGORITHMS)))
+        for name, row in a["strata"].items():
+            L.append(f"| {name} | {row['n']} | " + " | ".join(_pct(row[n][0]) for n in SOLVERS) + " | "
+                     + " | ".join(_p(row[f'p {lb}']) for _, lb in ALGORITHMS) + " |")
+    if a.get("distance_quartiles"):
+        q = a["distance_quartiles"]
+        L.append("\nScenario distances (min / quartiles / max): " + " / ".join(f"{v:.0f}" for v in q) + " m.")
+    if a.get("n_p_quartiles"):
+        q = a["n_p_quartiles"]
+        L.append("ANCP n_p (min / quartiles / max): " + " / ".join(f"{v:g}" for v in q) + ".")
+    if a.get("ended_niched"):
+        L.append("Hybrid runs that ended still niched: " + ", ".join(
+            f"{n} {k}" for n, k in a["ended_niched"].items()) + ".")
     L.append("\nMann–Whitney U (two-sided; the paper reports p < 0.05 for all three metrics):\n")
     L.append("| pair | HV U | HV p | GD p | IGD p |")
     L.append("|---|---:|---:|---:|---:|")
@@ -1502,6 +1580,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, default=None,
                     help="output folder (default benchmarks/results; with --quick benchmarks/results/quick, "
                          "so a smoke run never replaces the committed SUMMARY.md)")
+    ap.add_argument("--bbox", default=None, metavar="W,S,E,N",
+                    help="planning box in degrees (default: the map file's declared bounds), e.g. the "
+                         "authors' Paris scenario box")
+    ap.add_argument("--towers", type=Path, default=None, metavar="CSV",
+                    help="OpenCelliD tower export for the radio map (default: the map's own towers)")
     ap.add_argument("--cache-dir", type=Path, default=REPO / "maps" / "cache", help="map cache folder")
     ap.add_argument("--fresh", action="store_true", help="ignore runs stored by earlier invocations")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
@@ -1528,6 +1611,16 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         args.overrides = parse_overrides(args.overrides)
     except InputError as exc:
         ap.error(str(exc))
+    if args.bbox is not None:
+        try:
+            box = tuple(float(v) for v in str(args.bbox).split(","))
+        except ValueError:
+            box = ()
+        if len(box) != 4 or not (box[0] < box[2] and box[1] < box[3]):
+            ap.error(f"--bbox {args.bbox!r}: give W,S,E,N in degrees, west < east and south < north")
+        args.bbox = box
+    if args.towers is not None and not args.towers.is_file():
+        ap.error(f"--towers {args.towers}: no such file")
     return args
 
 
@@ -1567,7 +1660,8 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     # worker processes each use one core; BLAS threads on top would oversubscribe the machine
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    maps = load_or_build_maps(source, cache_dir=args.cache_dir, progress=False)
+    maps = load_or_build_maps(source, cache_dir=args.cache_dir, progress=False,
+                              **map_options(args.overrides, bbox=args.bbox, towers=args.towers))
     cache = maps.metadata.get("cache", "")
     if pairs is not None:
         scenarios = file_scenarios(maps, pairs, seed=args.seed, where=f"scenario file {args.scenario_file}")
@@ -1588,7 +1682,8 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     runner = Runner(source=source, cache_dir=args.cache_dir, store=out / "runs" / key,
                     evaluations=args.evaluations, workers=args.workers, fresh=args.fresh,
                     execute=not args.report_only,
-                    log=lambda m: print(m, flush=True), map_id=map_id, overrides=args.overrides)
+                    log=lambda m: print(m, flush=True), map_id=map_id, overrides=args.overrides,
+                    bbox=args.bbox, towers=None if args.towers is None else str(args.towers))
     results = runner.run(scenarios)
     wall = time.perf_counter() - t_start
     from missionplanner.settings import DEFAULT
