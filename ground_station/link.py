@@ -12,17 +12,6 @@ gives a pair on a *virtual* clock: everything runs in the caller's thread, the s
 event whenever every party waits. Firmware-true timeouts (ArduPilot's 1 s re-request, 8 s give-up)
 then cost no wall time, and a seeded `FaultyLink` gives the same outcome on every run and every
 machine, however loaded.
-
->>> clock = VirtualClock()
->>> a, b = memory_pair(clock=clock, latency=0.05)
->>> a.send(a.mav.heartbeat_encode(6, 8, 0, 0, 0))
->>> b.recv(timeout=0.01) is None, b.recv(timeout=1.0).get_type(), round(clock.monotonic(), 3)
-(True, 'HEARTBEAT', 0.05)
-
->>> gcs, vehicle = memory_pair()
->>> gcs.send(gcs.mav.heartbeat_encode(6, 8, 0, 0, 0))
->>> vehicle.recv(timeout=0.1).get_type()
-'HEARTBEAT'
 """
 
 from __future__ import annotations
@@ -416,6 +405,24 @@ def memory_pair(
         A `VirtualClock` to run the pair on simulated time; None = wall clock (threads).
     latency
         One-way delay of every frame, virtual seconds (virtual clock only).
+
+    Examples
+    --------
+    On the wall clock, each end is read from its own thread (here, both from this one):
+
+    >>> gcs, vehicle = memory_pair()
+    >>> gcs.send(gcs.mav.heartbeat_encode(6, 8, 0, 0, 0))
+    >>> vehicle.recv(timeout=0.1).get_type()
+    'HEARTBEAT'
+
+    On a virtual clock a frame arrives ``latency`` virtual seconds after it was sent, and a wait jumps
+    to the next event instead of sleeping:
+
+    >>> clock = VirtualClock()
+    >>> a, b = memory_pair(clock=clock, latency=0.05)
+    >>> a.send(a.mav.heartbeat_encode(6, 8, 0, 0, 0))
+    >>> b.recv(timeout=0.01) is None, b.recv(timeout=1.0).get_type(), round(clock.monotonic(), 3)
+    (True, 'HEARTBEAT', 0.05)
     """
     a = MemoryLink(source_system=gcs[0], source_component=gcs[1], name="gcs", clock=clock, latency=latency)
     b = MemoryLink(source_system=vehicle[0], source_component=vehicle[1], name="vehicle", clock=clock,
