@@ -3,12 +3,6 @@ layer-wise maximum filter of III-C1), plus vectorised trilinear sampling.
 
 Convention: node k of an axis sits at ``k * resolution`` (edges included), arrays are indexed
 ``[x, y, z]`` (or ``[x, y]`` for 2-D maps), data are float32, sampling clamps to the box.
-
->>> import numpy as np
->>> spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(2, 2, 2))
->>> m = GridMap(name="ramp", spec=spec, data=np.arange(8, dtype=np.float32).reshape(2, 2, 2))
->>> float(m.sample(np.array([[0.5, 0.5, 0.5]]))[0])
-3.5
 """
 
 from __future__ import annotations
@@ -68,6 +62,16 @@ class GridMap:
         float32 values, shape ``spec.shape`` or ``spec.shape[:2]``.
     metadata
         Free-form facts worth keeping with the map (unit, source counts, settings used).
+
+    Examples
+    --------
+    A 2 × 2 × 2 ramp sampled at the centre of its cell, trilinearly:
+
+    >>> import numpy as np
+    >>> spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(2, 2, 2))
+    >>> m = GridMap(name="ramp", spec=spec, data=np.arange(8, dtype=np.float32).reshape(2, 2, 2))
+    >>> float(m.sample(np.array([[0.5, 0.5, 0.5]]))[0])
+    3.5
     """
 
     name: str
