@@ -19,7 +19,7 @@ import re
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import geopandas as gpd
 import numpy as np
@@ -107,7 +107,8 @@ class CityModel:
 
     def streets_by_class(self) -> dict[str, gpd.GeoDataFrame]:
         """The streets grouped by their ``highway`` class."""
-        return {str(k): g for k, g in self.streets.groupby("highway")}
+        # pandas-stubs types the groups of a GeoDataFrame as plain DataFrames; they are GeoDataFrames
+        return {str(k): g for k, g in self.streets.groupby("highway")}  # type: ignore[misc]
 
     def extent(self) -> tuple[float, float, float, float]:
         """The buildings' extent (W, S, E, N), degrees; the box when nothing else declares one."""
@@ -234,7 +235,7 @@ class _Collector:
         self.ways: list[tuple[int, dict[str, str], np.ndarray, bool]] = []  # (id, tags, coords, closed)
         self.relations: list[tuple[int, dict[str, str], list[tuple[int, str]]]] = []
         self.polygons: list[tuple[str, dict[str, str], Any]] = []  # already assembled (osmnx input)
-        self.repairs = Counter()
+        self.repairs: Counter[str] = Counter()
         self.negative_nodes: dict[int, tuple[float, float]] = {}
 
     # node: only tagged points of interest (towers, obstacles, sensitive amenities)
@@ -318,7 +319,9 @@ def _assemble_relation(members: list[tuple[int, str]], way_coords: dict[int, np.
     """Polygon of a multipolygon relation from the member ways present, and how many members are
     missing (≥ 1 also when open chains had to be closed at the cut). Closed rings come from
     polygonizing the member lines, open ones from `_close_open_chains`."""
-    outer, inner, missing = [], [], 0
+    outer: list[LineString] = []
+    inner: list[LineString] = []
+    missing = 0
     for ref, role in members:
         c = way_coords.get(ref)
         if c is None:
@@ -340,8 +343,7 @@ def _assemble_relation(members: list[tuple[int, str]], way_coords: dict[int, np.
         holes = list(shapely.polygonize(inner).geoms)
         if holes:
             shape = shape.difference(shapely.union_all(holes))
-    shape = _polygonal(shape)
-    return shape, missing
+    return _polygonal(shape), missing
 
 
 def _close_open_chains(lines: list[LineString]) -> list[Polygon]:
@@ -389,15 +391,15 @@ def _polygonal(geom: Any) -> Polygon | MultiPolygon | None:
     parts = [g for g in getattr(geom, "geoms", []) if isinstance(g, (Polygon, MultiPolygon))]
     if not parts:
         return None
-    return shapely.union_all(parts)
+    # the union of polygonal parts is polygonal; shapely types every union as BaseGeometry
+    return cast(Polygon | MultiPolygon, shapely.union_all(parts))
 
 
 def _ring_polygon(coords: np.ndarray) -> Polygon | MultiPolygon | None:
     if len(coords) < 4:
         return None
-    poly = Polygon(coords)
-    if not poly.is_valid:
-        poly = _polygonal(shapely.make_valid(poly))
+    ring = Polygon(coords)
+    poly = ring if ring.is_valid else _polygonal(shapely.make_valid(ring))
     if poly is None or poly.is_empty or poly.area == 0:
         return None
     return poly
@@ -560,24 +562,27 @@ def _mark_sensitive_inside(buildings: gpd.GeoDataFrame, points: list[tuple[float
     if buildings.empty:
         return
     geoms = buildings.geometry.values
+    # a unique column's get_loc is its position (a slice or mask only for duplicated names)
+    sensitive = cast(int, buildings.columns.get_loc("sensitive"))
+    reason = cast(int, buildings.columns.get_loc("sensitive_reason"))
     if points:
         pts = shapely.points(np.array([(p[0], p[1]) for p in points]))
         tree = shapely.STRtree(geoms)
         pi, bi = tree.query(pts, predicate="within")
         for p, b in zip(pi, bi, strict=True):
-            if not buildings.iat[b, buildings.columns.get_loc("sensitive")]:
-                buildings.iat[b, buildings.columns.get_loc("sensitive")] = True
-                buildings.iat[b, buildings.columns.get_loc("sensitive_reason")] = "point " + points[p][2]
+            if not buildings.iat[b, sensitive]:
+                buildings.iat[b, sensitive] = True
+                buildings.iat[b, reason] = "point " + points[p][2]
     sens_areas = areas[areas["sensitive_reason"] != ""] if not areas.empty else areas
     if len(sens_areas):
+        area_reason = cast(int, sens_areas.columns.get_loc("sensitive_reason"))
         cents = shapely.point_on_surface(geoms)
         tree = shapely.STRtree(sens_areas.geometry.values)
         ci, ai = tree.query(cents, predicate="within")
         for c, a in zip(ci, ai, strict=True):
-            if not buildings.iat[c, buildings.columns.get_loc("sensitive")]:
-                buildings.iat[c, buildings.columns.get_loc("sensitive")] = True
-                buildings.iat[c, buildings.columns.get_loc("sensitive_reason")] = (
-                    "area " + sens_areas.iat[a, sens_areas.columns.get_loc("sensitive_reason")])
+            if not buildings.iat[c, sensitive]:
+                buildings.iat[c, sensitive] = True
+                buildings.iat[c, reason] = "area " + str(sens_areas.iat[a, area_reason])
 
 
 # --- towers -------------------------------------------------------------------------------------------
@@ -828,14 +833,16 @@ def _load_online(source: str, *, bbox: tuple[float, float, float, float] | None,
         if source.startswith("place:"):
             gdf = ox.features_from_place(source[len("place:"):].strip(), tags)
         else:
-            if bbox is None and source.startswith("bbox:"):
+            box: tuple[float, ...] | None = bbox
+            if box is None and source.startswith("bbox:"):
                 try:
-                    bbox = tuple(float(v) for v in source[len("bbox:"):].split(","))  # type: ignore[assignment]
+                    box = tuple(float(v) for v in source[len("bbox:"):].split(","))
                 except ValueError as exc:
                     raise InputError(f"city {source!r}: expected bbox:W,S,E,N in degrees") from exc
-            if bbox is None or len(bbox) != 4:
+            if box is None or len(box) != 4:
                 raise InputError("an online city needs --bbox W,S,E,N (or use place:NAME or bbox:W,S,E,N)")
-            gdf = ox.features_from_bbox(tuple(bbox), tags)
+            w, s, e, n = box
+            gdf = ox.features_from_bbox((w, s, e, n), tags)
     except InputError:
         raise
     except Exception as exc:  # osmnx raises requests/HTTP/its own errors offline
@@ -929,9 +936,10 @@ def repair_osm_file(source: str | Path, target: str | Path) -> dict[str, int]:
         writer = osmium.SimpleWriter(str(tmp))
         try:
             for obj in osmium.FileProcessor(str(src)):
-                if obj.is_way() and not ways.get(obj.id, False):
+                # pyosmium's stubs include changesets, which FileProcessor yields only when asked to
+                if obj.is_way() and not ways.get(obj.id, False):  # type: ignore[union-attr]
                     continue
-                if obj.is_relation() and not keep_rel.get(obj.id, False):
+                if obj.is_relation() and not keep_rel.get(obj.id, False):  # type: ignore[union-attr]
                     continue
                 writer.add(obj)
         finally:
