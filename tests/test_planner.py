@@ -28,7 +28,8 @@ from missionplanner.settings import DEFAULT
 
 SMALL = DEFAULT.replace(population=40, evaluations=800, random_seed=3)
 # Values of one path evaluated alone and inside a population differ a little (the population is sampled
-# with one K, set by its longest member): this relative slack covers that, nothing else.
+# with one K, set by its longest member): this relative slack covers that, nothing else (measured on the
+# routes: at most 0.2 % beside 35 copies perturbed by 60 m).
 BATCH_RTOL = 0.01
 
 
