@@ -31,7 +31,8 @@ EXIT_CODES = {
     9: "other MAVLink protocol error",
     10: "connection cannot be opened (bad connection string, port in use, no device)",
     11: "no vehicle heartbeat (vehicle off, wrong address or system id)",
-    12: "transfer timed out (vehicle stopped answering; it keeps its previous mission)",
+    12: "transfer timed out (vehicle stopped answering; PX4 keeps its previous mission, ArduPilot's may be "
+        "partial: the message says what it holds)",
     13: "vehicle rejected the transfer (MISSION_ACK error code: see the message / --json 'result')",
     14: "verification failed (the vehicle holds something else than what was uploaded)",
     15: "vehicle refused a command (set-current, mission start)",
@@ -40,8 +41,12 @@ EXIT_CODES = {
 }
 
 TYPES = {"mission": 0, "fence": 1, "rally": 2}
-DEFAULT_CONNECT = "udpout:127.0.0.1:14550"
-DEFAULT_LISTEN = "udpin:127.0.0.1:14550"
+# As QGroundControl and MAVProxy: the ground station listens on UDP 14550, where SITL and MAVProxy send
+# (``--out udp:127.0.0.1:14550``); loopback only. 0.0.0.0 is needed for a vehicle or radio bridge on
+# another host, and exposes the port to the whole network.
+DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
+# The simulated vehicle sends to that port, as SITL does.
+DEFAULT_LISTEN = "udpout:127.0.0.1:14550"
 SIGNING_ENV = "MAVLINK_SIGNING_KEY"
 
 
@@ -90,8 +95,10 @@ def signing_from_args(args: argparse.Namespace) -> bytes | None:
 
 def _add_client_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", "-c", default=DEFAULT_CONNECT, metavar="URL",
-                   help="pymavlink connection string: udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT, "
-                        f"or a serial device (default {DEFAULT_CONNECT})")
+                   help="pymavlink connection string: udpin:HOST:PORT (listen), udpout:HOST:PORT, "
+                        f"tcp:HOST:PORT, or a serial device (default {DEFAULT_CONNECT}, where SITL and "
+                        "MAVProxy send; use udpin:0.0.0.0:14550 for a vehicle or radio bridge on another host, "
+                        "which opens the port to the whole network)")
     p.add_argument("--baud", type=int, default=57600, help="serial baud rate (default 57600)")
     add_signing_option(p)
     p.add_argument("--target-system", type=int, metavar="ID", help="talk only to this system id")
@@ -176,10 +183,12 @@ def cmd_upload(args: argparse.Namespace) -> dict[str, Any]:
         raise InputError(f"{path}: upload takes a .plan or .waypoints file, or a run log .mcap")
     else:
         plan = read_mission_file(path)
-    types = _types(args.type)
+    kind = args.type or "all"
+    types = _types(kind)
     if not any(plan.items(t) for t in types):
-        raise InputError(f"{path}: no {args.type} items to upload (to delete a mission use "
+        raise InputError(f"{path}: no {kind} items to upload (to delete a mission use "
                          "`ground-station clear`)")
+    _check_positions(plan, path, types)
     bar = _Bar(args)
     try:
         with _client(args) as client:
@@ -200,7 +209,35 @@ def cmd_upload(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         bar.close()
     return {"file": str(path), "vehicle": vehicle, "verified": bool(args.verify), "started": bool(args.start),
-            "transfers": [r.as_dict() for r in reports.values()]}
+            "transfers": [r.as_dict() for r in reports.values()],
+            "summary": upload_summary(reports, vehicle["firmware"], verified=bool(args.verify))}
+
+
+def upload_summary(reports: dict[int, Any], firmware: str, *, verified: bool) -> str:
+    """One line: counts per type, firmware, time and retries, e.g. ``uploaded mission 13, rally 1 to
+    ardupilot in 2.1 s, 3 retries, verified``."""
+    names = {v: k for k, v in TYPES.items()}
+    parts = ", ".join(f"{names[t]} {r.count}" for t, r in reports.items())
+    seconds = sum(r.seconds for r in reports.values())
+    retries = sum(r.resends + r.attempts - 1 for r in reports.values())
+    unknown = sum(r.unknown_outcomes for r in reports.values())
+    extra = f", {unknown} final ACK(s) lost and settled by download" if unknown else ""
+    return (f"uploaded {parts} to {firmware} in {seconds:.1f} s, {retries} retr{'y' if retries == 1 else 'ies'}"
+            f"{extra}{', verified' if verified else ''}")
+
+
+def _check_positions(plan: Any, path: Path, types: Sequence[int]) -> None:
+    """A file whose position-bearing item has no valid position (null, NaN, out of range) is corrupt
+    (exit 3): it would upload, verify, and send the vehicle to latitude 0."""
+    from ground_station.protocol import item_problem
+    from missionplanner.errors import DataError
+
+    names = {v: k for k, v in TYPES.items()}
+    for t in types:
+        for it in plan.items(t):
+            problem = item_problem(it)
+            if problem is not None:
+                raise DataError(f"{path}: {names[t]} item {it.seq + 1} (command {it.command}): {problem}")
 
 
 def cmd_download(args: argparse.Namespace) -> dict[str, Any]:
@@ -344,7 +381,9 @@ def _parser_upload(sub: Any) -> None:
                                    "mission protocol; items are numbered for the firmware the vehicle's "
                                    "heartbeat reports (ArduPilot: home at seq 0).")
     p.add_argument("file", help="mission file (.plan, .waypoints) or run log (.mcap, its chosen mission)")
-    p.add_argument("--type", choices=[*TYPES, "all"], default="mission", help="what to upload (default mission)")
+    p.add_argument("--type", choices=[*TYPES, "all"],
+                   help="what to upload (default: all that the file holds, as QGroundControl does: mission, "
+                        "fence and rally of a .plan or run log; the mission of a .waypoints file)")
     p.add_argument("--verify", action="store_true", help="download again and compare after the upload")
     p.add_argument("--start", action="store_true", help="send MAV_CMD_MISSION_START after the upload")
     _add_client_options(p)
@@ -388,7 +427,8 @@ def _parser_vehicle(sub: Any) -> None:
                                    "optionally over a lossy link, and flies its mission kinematically on "
                                    "MAV_CMD_MISSION_START (or --fly), logging the track to MCAP.")
     p.add_argument("--listen", "-l", default=DEFAULT_LISTEN, metavar="URL",
-                   help=f"pymavlink connection string to serve (default {DEFAULT_LISTEN})")
+                   help=f"pymavlink connection string to serve (default {DEFAULT_LISTEN}: sends to a ground "
+                        "station listening on 14550, as SITL does; udpin:HOST:PORT to wait for one instead)")
     p.add_argument("--baud", type=int, default=57600, help="serial baud rate")
     add_signing_option(p)
     p.add_argument("--firmware", choices=("ardupilot", "px4"), default="ardupilot")
@@ -439,7 +479,44 @@ def _error_payload(exc: BaseException, code: int) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``ground-station`` command; returns the exit code."""
+    """Run the ``ground-station`` command; returns the exit code.
+
+    Examples
+    --------
+    ``ground-station upload --verify`` and ``ground-station download`` against a simulated PX4 on UDP
+    loopback:
+
+    >>> import contextlib, io, json, pathlib, tempfile
+    >>> from ground_station.link import open_link
+    >>> from ground_station.vehicle import SimVehicle
+    >>> from missionplanner.mission.files import read_mission_file, write_mission_file
+    >>> from missionplanner.mission.items import MissionItem, MissionPlan
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> sent, back = pathlib.Path(tmp.name) / "m.plan", pathlib.Path(tmp.name) / "back.plan"
+    >>> plan = MissionPlan(mission=[MissionItem(seq=0, command=22, params=(0, 0, 0, 0, 60.1701, 24.9402, 60)),
+    ...                             MissionItem(seq=1, command=16, params=(0, 0, 0, 0, 60.1718, 24.9438, 60)),
+    ...                             MissionItem(seq=2, command=21, params=(0, 0, 0, 0, 60.1718, 24.9438, 0))],
+    ...                    firmware="px4")
+    >>> _ = write_mission_file(plan, sent)
+    >>> vehicle_end = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1)
+    >>> url = f"udpout:127.0.0.1:{vehicle_end.local_address[1]}"    # the port the OS gave the vehicle
+    >>> vehicle = SimVehicle(vehicle_end, firmware="px4", log=False)
+    >>> with vehicle, contextlib.redirect_stdout(io.StringIO()) as out:
+    ...     codes = [main(["upload", str(sent), "--connect", url, "--verify", "--json", "--quiet"]),
+    ...              main(["download", "--connect", url, "-o", str(back), "--json", "--quiet"])]
+    >>> up, down = (json.loads(line) for line in out.getvalue().splitlines())
+    >>> codes, up["verified"], [(t["mission_type_name"], t["count"]) for t in up["transfers"]]
+    ([0, 0], True, [('mission', 3)])
+    >>> up["vehicle"]["firmware"], down["mission"]
+    ('px4', 3)
+    >>> where = [(i.command, i.lat, i.lon, i.alt) for i in read_mission_file(back).mission]
+    >>> where == [(i.command, i.lat, i.lon, i.alt) for i in plan.mission]
+    True
+    >>> [i.frame for i in read_mission_file(back).mission]   # PX4 keeps frame 3 as its _INT variant 6
+    [6, 6, 6]
+    >>> vehicle_end.close()
+    >>> tmp.cleanup()
+    """
     from missionplanner.cli import UsageExit, error_object, interrupted_code, sigterm_as_interrupt
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -467,10 +544,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(json.dumps(error_object(exc, code, args.command) | {"message": "interrupted"}))
         print(f"ground-station {args.command}: {'terminated' if code == 143 else 'interrupted'}", file=sys.stderr)
         return code
+    except Exception as exc:  # a bug, not the user's fault: still one error and an exit code, no traceback
+        code = 1
+        message = f"internal error: {type(exc).__name__}: {exc} (please report it)"
+        if getattr(args, "json", False):
+            print(json.dumps({"ok": False, "error": type(exc).__name__, "message": message, "exit_code": code}))
+        print(f"ground-station {args.command}: {message}", file=sys.stderr)
+        return code
     if args.json:
         print(json.dumps({"ok": True, "command": args.command, **result}, default=str))
     elif args.command != "vehicle":
-        print(f"{args.command}: ok", file=sys.stderr)
+        print(result.get("summary") or f"{args.command}: ok", file=sys.stderr)
     return 0
 
 

@@ -40,9 +40,16 @@ def vehicle(request):
     link.close()
 
 
+LAST_ERR = {"text": ""}
+
+
 def run_json(capsys, argv):
+    """Exit code and the one JSON object on stdout; the run's stderr is kept in ``LAST_ERR``."""
     code = main(argv + ["--json"])
-    out = capsys.readouterr().out.strip().splitlines()
+    captured = capsys.readouterr()
+    LAST_ERR["text"] = captured.err
+    out = captured.out.strip().splitlines()
+    assert len(out) <= 1, out  # --json: one object, nothing else on stdout
     return code, json.loads(out[-1]) if out else None
 
 
@@ -58,8 +65,7 @@ def test_help_of_every_subcommand_lists_the_exit_codes(capsys):
 
 def test_upload_verify_download_clear_set_current(vehicle, tmp_path, capsys):
     plan_file = write_plan_file(the_plan(), tmp_path / "m.plan")
-    code, out = run_json(capsys, ["upload", str(plan_file), "--connect", vehicle.url, "--verify",
-                                  "--type", "all", *TIMING])
+    code, out = run_json(capsys, ["upload", str(plan_file), "--connect", vehicle.url, "--verify", *TIMING])
     assert code == 0 and out["ok"] and out["verified"]
     assert out["vehicle"]["firmware"] == vehicle.firmware
     assert [t["mission_type"] for t in out["transfers"]] == [0, 2]
@@ -100,11 +106,12 @@ def test_upload_waypoints_file(tmp_path, capsys):
 def test_rejected_upload_exit_code_and_json_carry_the_nack(vehicle, tmp_path, capsys):
     p = the_plan()
     bad = p.mission[5]
-    p.mission[5] = MissionItem(seq=5, command=31000, params=bad.params)  # a command no autopilot knows
+    # a command no autopilot knows (param4 a number: ArduPilot checks NaN params before the command)
+    p.mission[5] = MissionItem(seq=5, command=31000, params=(*bad.params[:3], 0.0, *bad.params[4:]))
     f = write_plan_file(p, tmp_path / "bad.plan")
     code, out = run_json(capsys, ["upload", str(f), "--connect", vehicle.url, *TIMING])
     assert code == 13 and out["result"] == 3 and out["result_name"] == "MAV_MISSION_UNSUPPORTED"
-    assert "MAV_MISSION_UNSUPPORTED" in capsys.readouterr().err or out["message"]
+    assert "MAV_MISSION_UNSUPPORTED" in out["message"] and "MAV_MISSION_UNSUPPORTED" in LAST_ERR["text"]
 
 
 def free_udp_port():
@@ -215,3 +222,67 @@ def test_set_tunes_the_client_and_the_vehicle(capsys):
     assert _settings(build_parser().parse_args(["vehicle", "--set", "vehicle_capacity=20"])).vehicle_capacity == 20
     code, out = run_json(capsys, ["download", "-o", "x.plan", "--set", "transfer_attempts=some", "--no-progress"])
     assert code == 2 and "whole number" in out["message"]
+
+
+def test_upload_sends_everything_in_the_file_and_prints_one_summary_line(vehicle, tmp_path, capsys):
+    plan_file = write_plan_file(the_plan(), tmp_path / "m.plan")  # mission and rally, as QGroundControl
+    assert main(["upload", str(plan_file), "--connect", vehicle.url, *TIMING]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    ardu = vehicle.firmware == "ardupilot"
+    assert len(vehicle.stored(0)) == 12 + ardu and len(vehicle.stored(2)) == 1
+    assert err[-1].startswith(f"uploaded mission {12 + ardu}, rally 1 to {vehicle.firmware} in ")
+    assert "retr" in err[-1]
+    code, out = run_json(capsys, ["upload", str(plan_file), "--connect", vehicle.url, "--type", "mission",
+                                  *TIMING])
+    assert code == 0 and [t["mission_type"] for t in out["transfers"]] == [0]
+
+
+@pytest.mark.parametrize("lat", [None, "NaN", 95.0])
+def test_a_plan_with_a_missing_or_bad_position_is_corrupt(tmp_path, capsys, lat):
+    f = write_plan_file(the_plan(), tmp_path / "m.plan")
+    doc = json.loads(f.read_text())
+    doc["mission"]["items"][3]["params"][4] = lat  # a NAV_WAYPOINT's latitude
+    f.write_text(json.dumps(doc).replace('"NaN"', "NaN"))
+    code, out = run_json(capsys, ["upload", str(f), "--no-progress"])
+    assert code == 3 and ("NaN" in out["message"] if lat == "NaN" else  # the reader refuses bare NaN
+                          "latitude" in out["message"] and "item 4" in out["message"])
+
+
+def test_a_stray_exception_is_reported_with_an_exit_code(monkeypatch, capsys, tmp_path):
+    import ground_station.cli as cli
+
+    def broken(args):
+        raise RuntimeError("boom")
+    f = write_plan_file(the_plan(), tmp_path / "m.plan")
+    monkeypatch.setattr(cli, "cmd_upload", broken)
+    code, out = run_json(capsys, ["upload", str(f)])
+    assert code == 1 and out["error"] == "RuntimeError" and "boom" in out["message"]
+    assert "Traceback" not in LAST_ERR["text"]
+
+
+def test_the_usual_sitl_direction_is_the_default():
+    from ground_station.cli import DEFAULT_CONNECT, DEFAULT_LISTEN
+
+    assert DEFAULT_CONNECT == "udpin:127.0.0.1:14550" and DEFAULT_LISTEN == "udpout:127.0.0.1:14550"
+    text = build_parser()._subparsers._group_actions[0].choices["upload"].format_help()
+    assert "0.0.0.0" in text and "14550" in text
+
+
+@pytest.mark.parametrize("url", ["udpout:127.0.0.1:99999", "udpout:no-such-host.invalid:14550"])
+def test_bad_addresses_are_exit_10(tmp_path, capsys, url):
+    f = write_plan_file(the_plan(), tmp_path / "m.plan")
+    code, out = run_json(capsys, ["upload", str(f), "--connect", url, "--heartbeat-timeout", "0.3"])
+    assert code == 10 and out["error"] == "LinkError"
+
+
+def test_clear_all_on_ardupilot_clears_each_type(tmp_path, capsys):
+    link = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1)
+    veh = SimVehicle(link, firmware="ardupilot", settings=FAST, home=HOME, log=False).start()
+    url = f"udpout:127.0.0.1:{link.local_address[1]}"
+    try:
+        assert main(["upload", str(write_plan_file(the_plan(), tmp_path / "m.plan")), "--connect", url, *TIMING]) == 0
+        code, out = run_json(capsys, ["clear", "--type", "all", "--connect", url, *TIMING])
+        assert code == 0 and len(veh.stored(0)) == 1 and veh.stored(2) == []
+    finally:
+        veh.stop()
+        link.close()
