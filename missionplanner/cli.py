@@ -23,11 +23,16 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from missionplanner import __version__
 from missionplanner.errors import InputError, MissionPlannerError, PlanningError
 from missionplanner.settings import DEFAULT, Settings, parse_overrides
+
+if TYPE_CHECKING:  # for the annotations only: the CLI imports the planner's modules when a command runs
+    from missionplanner.city import CityModel
+    from missionplanner.grids import MapSet
+    from missionplanner.planner import PlanResult
 
 # The subset of ``ground-station``'s exit codes this command can end with (same numbers, same meaning).
 EXIT_CODES = {
@@ -99,7 +104,7 @@ class UsageExit(SystemExit):
 class Parser(argparse.ArgumentParser):
     """`argparse.ArgumentParser` whose usage errors raise `UsageExit` (its subparsers inherit it)."""
 
-    def error(self, message: str) -> Any:  # type: ignore[override]
+    def error(self, message: str) -> Any:
         self.print_usage(sys.stderr)
         text = f"{self.prog}: error: {message}"
         print(text, file=sys.stderr)
@@ -134,7 +139,8 @@ def parse_resolution(text: str) -> tuple[float, float, float]:
         else parse_floats(text, n=3, what="--resolution")
     if any(v <= 0 for v in vals):
         raise InputError(f"--resolution {text!r}: cell sizes must be positive metres")
-    return vals  # type: ignore[return-value]
+    x, y, z = vals
+    return x, y, z
 
 
 def parse_bbox(text: str) -> tuple[float, float, float, float]:
@@ -263,48 +269,48 @@ def run_maps(args: argparse.Namespace) -> int:
     return 0
 
 
-def city_summary(city: object) -> str:
+def city_summary(city: CityModel) -> str:
     """`CityModel.summary`, said to be about the whole file: the maps summary counts what is in the box."""
-    text = city.summary()  # type: ignore[attr-defined]
+    text = city.summary()
     return text.replace(" areas ()", " areas") + "\n  (the whole file; the box's own counts follow)"
 
 
-def maps_document(maps: object, *, seconds: float, plot: Path | None = None) -> dict[str, Any]:
+def maps_document(maps: MapSet, *, seconds: float, plot: Path | None = None) -> dict[str, Any]:
     """The ``maps --json`` object: box, grid, counts in the box, the file's counts, each map's range."""
-    m = maps  # a MapSet; typed loosely to keep the CLI import-light
-    meta = m.metadata  # type: ignore[attr-defined]
-    return {"ok": True, "command": "maps", "city": meta.get("city"), "bbox": list(m.frame.bbox),  # type: ignore[attr-defined]
-            "size_m": list(m.frame.size), "resolution_m": list(m.spec.resolution),  # type: ignore[attr-defined]
-            "shape": list(m.spec.shape), "min_flight_height": m.min_flight_height,  # type: ignore[attr-defined]
+    m = maps
+    meta = m.metadata
+    return {"ok": True, "command": "maps", "city": meta.get("city"), "bbox": list(m.frame.bbox),
+            "size_m": list(m.frame.size), "resolution_m": list(m.spec.resolution),
+            "shape": list(m.spec.shape), "min_flight_height": m.min_flight_height,
             "counts": dict(meta.get("counts", {})), "city_report": meta.get("city_report", {}),
             "objectives": {name: {"min": float(g.data.min()), "max": float(g.data.max()),
                                   "shift": float(g.metadata.get("shift", 0))}
-                           for name, g in m.objectives.items()},  # type: ignore[attr-defined]
-            "height_max_m": float(m.height.data.max()),  # type: ignore[attr-defined]
-            "obstacle_max_cells": float(m.obstacle.data.max()),  # type: ignore[attr-defined]
+                           for name, g in m.objectives.items()},
+            "height_max_m": float(m.height.data.max()),
+            "obstacle_max_cells": float(m.obstacle.data.max()),
             "warnings": maps_warnings(m), "cache": meta.get("cache"), "seconds": seconds,
             "plot": None if plot is None else str(plot)}
 
 
-def maps_warnings(maps: object) -> list[str]:
+def maps_warnings(maps: MapSet) -> list[str]:
     """What about a box the user should know before planning in it."""
     m = maps
-    top = float(m.frame.size[2])  # type: ignore[attr-defined]
-    tallest = float(m.metadata.get("counts", {}).get("max_height", 0.0))  # type: ignore[attr-defined]
+    top = float(m.frame.size[2])
+    tallest = float(m.metadata.get("counts", {}).get("max_height", 0.0))
     out = []
     if tallest > top:
         out.append(f"the tallest obstacle in the box ({tallest:.0f} m) is higher than the box top ({top:g} m): "
                    f"no path can pass over it; raise --top above {tallest:.0f} m to allow that")
-    if top <= m.min_flight_height:  # type: ignore[attr-defined]
+    if top <= m.min_flight_height:
         out.append(f"the box top ({top:g} m) is not above the minimum flight height "
-                   f"({m.min_flight_height:g} m): no path can cruise in it")  # type: ignore[attr-defined]
+                   f"({m.min_flight_height:g} m): no path can cruise in it")
     return out
 
 
-def summarize_maps(maps: object) -> str:
+def summarize_maps(maps: MapSet) -> str:
     """A few lines about a `MapSet`: what is in the box, each map's range, and warnings."""
-    m = maps  # a MapSet; typed loosely to keep the CLI import-light
-    spec, frame, meta = m.spec, m.frame, m.metadata  # type: ignore[attr-defined]
+    m = maps
+    spec, frame, meta = m.spec, m.frame, m.metadata
     c = meta.get("counts", {})
     cr = meta.get("city_report", {})
     w, s, e, n = frame.bbox
@@ -324,11 +330,11 @@ def summarize_maps(maps: object) -> str:
         rules = ", ".join(f"{k} {v}" for k, v in cr.get("height_rules", {}).items())
         lines.append(f"  city data: {cr.get('buildings', 0)} buildings (height rule: {rules}), "
                      f"{cr.get('sensitive', 0)} sensitive; towers from {cr.get('tower_source', '?')}")
-    for name, g in m.objectives.items():  # type: ignore[attr-defined]
+    for name, g in m.objectives.items():
         lines.append(f"  {name:6s} F̃ in [{float(g.data.min()):.3g}, {float(g.data.max()):.3g}] "
                      f"(shift {g.metadata.get('shift', 0):.3g})")
-    lines.append(f"  height F_H max {float(m.height.data.max()):.0f} m, obstacle F_O max "  # type: ignore[attr-defined]
-                 f"{float(m.obstacle.data.max()):.1f} cells, min flight height {m.min_flight_height:g} m")  # type: ignore[attr-defined]
+    lines.append(f"  height F_H max {float(m.height.data.max()):.0f} m, obstacle F_O max "
+                 f"{float(m.obstacle.data.max()):.1f} cells, min flight height {m.min_flight_height:g} m")
     lines += [f"  WARNING: {w}" for w in maps_warnings(m)]
     return "\n".join(lines)
 
@@ -429,13 +435,13 @@ class EtaWarning:
                       "faster")
 
 
-def infeasible_reason(result: object) -> str:
+def infeasible_reason(result: PlanResult) -> str:
     """Why no Pareto path is feasible, from the least violating path's constraint values."""
     import numpy as np
 
     from missionplanner.objectives import CONSTRAINTS
 
-    G = np.asarray(result.G, dtype=float)  # type: ignore[attr-defined]
+    G = np.asarray(result.G, dtype=float)
     best = int(np.argmin(np.clip(G, 0, None).sum(axis=1)))
     broken = [f"{name} by {G[best, k]:.3g}" for k, name in enumerate(CONSTRAINTS) if G[best, k] > 0]
     what = {"min_height": "dips below the minimum flight height", "height_map": "passes below a roof",
@@ -569,16 +575,16 @@ def table_rows(F: Any, feasible: Any, chosen: int, *, limit: int = 12) -> list[i
     return sorted(keep)
 
 
-def summarize_plan(result: object, chosen: int, *, rule: str, name: str | None = None) -> str:
+def summarize_plan(result: PlanResult, chosen: int, *, rule: str, name: str | None = None) -> str:
     """The Pareto set as a small table (a large set: the chosen path, each objective's best and a
     spread of others), the selection marked."""
-    r = result  # a PlanResult; typed loosely to keep the CLI import-light
-    F, feas, sm = r.F, r.feasible, r.summary  # type: ignore[attr-defined]
-    t = r.timings  # type: ignore[attr-defined]
-    nich = r.niching  # type: ignore[attr-defined]
-    lines = [f"{'standard' if r.standard else 'hybrid'} {r.algorithm}{f' on {name}' if name else ''}: "  # type: ignore[attr-defined]
-             f"{len(F)} Pareto paths ({int(feas.sum())} feasible), n_p = {r.n_control}, "  # type: ignore[attr-defined]
-             f"{r.evaluations} evaluations in {t.get('total', 0):.2f} s "  # type: ignore[attr-defined]
+    r = result
+    F, feas, sm = r.F, r.feasible, r.summary
+    t = r.timings
+    nich = r.niching
+    lines = [f"{'standard' if r.standard else 'hybrid'} {r.algorithm}{f' on {name}' if name else ''}: "
+             f"{len(F)} Pareto paths ({int(feas.sum())} feasible), n_p = {r.n_control}, "
+             f"{r.evaluations} evaluations in {t.get('total', 0):.2f} s "
              f"(seeds {t.get('grid', 0) + t.get('seeds', 0):.2f}, ANCP {t.get('ancp', 0):.2f}, "
              f"evolution {t.get('evolution', 0):.2f} s)"]
     if nich.get("still_niched"):
