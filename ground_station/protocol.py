@@ -273,22 +273,72 @@ def _xy_scale(frame: int) -> float:
 
 
 def _to_int32(value: float, scale: float) -> int:
+    """x or y as MISSION_ITEM_INT's int32: ``value × scale`` rounded; NaN as 0, an empty x/y's default."""
     if math.isnan(value):
         return 0
-    v = int(round(value * scale))
-    if not -(2**31) <= v < 2**31:
-        raise InputError(f"value {value} does not fit MISSION_ITEM_INT's int32 x/y (× {scale:g})")
+    scaled = value * scale
+    v = int(round(scaled)) if math.isfinite(scaled) else None
+    if v is None or not -(2**31) <= v < 2**31:
+        raise InputError(f"{value} does not fit MISSION_ITEM_INT's int32 (× {scale:g})")
     return v
 
 
-def encode_item(link: Link, item: MissionItem, *, target_system: int, target_component: int) -> Any:
-    """A MISSION_ITEM_INT message for ``item``."""
+#: MISSION_ITEM_INT's unsigned fields and their largest values (uint16 seq and command, uint8 the rest).
+_UINT_FIELDS = {"seq": 0xFFFF, "command": 0xFFFF, "frame": 0xFF, "current": 0xFF, "autocontinue": 0xFF,
+                "mission_type": 0xFF}
+
+
+@functools.cache
+def _xy_unused(command: int) -> bool:
+    """Whether the MAVLink spec marks a command's param5 and param6 (x, y) empty or reserved."""
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    if entry is None:
+        return False  # unknown to the dialect: its x/y may be a position
+    words = (entry.param.get(k, "").split(maxsplit=1) for k in (5, 6))
+    return all(not w or w[0].strip(".").lower() in ("empty", "reserved") for w in words)
+
+
+def _wire_xy(item: MissionItem, target_system: int, target_component: int) -> tuple[int, int]:
+    """x and y as int32, after checking that every field of ``item`` fits MISSION_ITEM_INT.
+
+    pymavlink checks nothing until it packs the frame, and then fails with struct.error or
+    OverflowError deep inside `Link.send`; this names the item and the field instead.
+    """
+    where = f"mission item {item.seq} (command {int(item.command)})"
+    for name, top in _UINT_FIELDS.items():
+        value = int(getattr(item, name))
+        if not 0 <= value <= top:
+            raise InputError(f"{where}: {name} {value} is outside MISSION_ITEM_INT's 0…{top}")
+    for name, value in (("target system", target_system), ("target component", target_component)):
+        if not 0 <= int(value) <= 0xFF:
+            raise InputError(f"{where}: {name} {value} is outside 0…255")
+    for k in (0, 1, 2, 3, 6):
+        try:
+            struct.pack("<f", item.params[k])  # NaN and ±inf pack; finite values beyond float32 do not
+        except OverflowError:
+            raise InputError(f"{where}: param{k + 1} {item.params[k]!r} is beyond float32 (±3.4e38), "
+                             "the type MISSION_ITEM_INT carries it in") from None
     scale = _xy_scale(int(item.frame))
+    xy = []
+    for k, name in ((4, "x"), (5, "y")):
+        value = item.params[k]
+        if math.isnan(value) and scale != 1.0 and not _xy_unused(int(item.command)):
+            raise InputError(f"{where}: {name} (param{k + 1}) is NaN, but it is a position and "
+                             "MISSION_ITEM_INT's int32 has no 'unset' (0 would be 0°N 0°E); give the position")
+        try:
+            xy.append(_to_int32(value, scale))
+        except InputError as e:
+            raise InputError(f"{where}: {name} (param{k + 1}) {e}") from None
+    return xy[0], xy[1]
+
+
+def encode_item(link: Link, item: MissionItem, *, target_system: int, target_component: int) -> Any:
+    """A MISSION_ITEM_INT message for ``item``; `InputError` for a field the message cannot carry."""
+    x, y = _wire_xy(item, target_system, target_component)
     p = item.params
     return link.mav.mission_item_int_encode(
         target_system, target_component, int(item.seq), int(item.frame), int(item.command),
-        int(item.current), int(item.autocontinue), p[0], p[1], p[2], p[3],
-        _to_int32(p[4], scale), _to_int32(p[5], scale), p[6], int(item.mission_type))
+        int(item.current), int(item.autocontinue), p[0], p[1], p[2], p[3], x, y, p[6], int(item.mission_type))
 
 
 def decode_item(msg: Any) -> MissionItem:
