@@ -22,7 +22,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -293,8 +293,30 @@ def compare_flight(plan: MissionPlan, track: FlightTrack, *, curve: NDArray[np.f
     return comp, series
 
 
-def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *, title: str = "") -> Path:
-    """Top view (planned vs flown, local metres) and height above home over flown distance, as PNG."""
+def map_underlay(log: RunLog, plan: MissionPlan) -> dict[str, Any] | None:
+    """The buildings, streets and water of a run log's maps, placed in `compare_flight`'s home-centred
+    frame: ``image`` (for ``imshow(origin="lower")``), ``extent``, the maps' ``frame`` and the home's
+    position in it (``dx``, ``dy``). None when the log has no maps or no underlay (older logs)."""
+    from missionplanner.maps import underlay, underlay_image
+
+    m = log.maps or {}
+    masks = underlay(m.get("metadata") or {})
+    if not masks or not m.get("frame"):
+        return None
+    frame = LocalFrame.from_dict(m["frame"])
+    verts = planned_polyline(plan)
+    origin = plan.home if plan.home is not None else (verts[0, 0], verts[0, 1], 0.0)
+    hx, hy, _ = (float(v) for v in frame.to_local(origin[0], origin[1], 0.0))
+    lx, ly = float(frame.size[0]), float(frame.size[1])
+    # both frames are transverse Mercator a city apart: between them a shift, well under a metre otherwise
+    return {"image": underlay_image(masks), "extent": (-hx, lx - hx, -hy, ly - hy), "frame": frame,
+            "dx": hx, "dy": hy}
+
+
+def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *, title: str = "",
+                    background: dict[str, Any] | None = None) -> Path:
+    """Top view (planned vs flown over the map's buildings, streets and water when ``background`` is
+    given, `map_underlay`) and height above home over flown distance, as PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -304,16 +326,34 @@ def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *,
     if path.suffix.lower() != ".png":
         raise InputError(f"plot file {path}: the name must end in .png")
     planned, flown = series["planned"], series["flown"]
-    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw={"width_ratios": [1, 1.4]})
+    fig, (top, side) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1.3]},
+                                    layout="constrained")
+    if background is not None:
+        top.imshow(background["image"], origin="lower", extent=background["extent"], interpolation="nearest",
+                   zorder=0)
     top.plot(planned[:, 0], planned[:, 1], "-o", color="tab:blue", ms=3, label="planned (mission)")
     if "curve" in series:
         top.plot(series["curve"][:, 0], series["curve"][:, 1], "--", color="tab:green", lw=1, label="planned curve")
     top.plot(flown[:, 0], flown[:, 1], "-", color="tab:red", lw=1, label="flown")
-    top.set_aspect("equal", adjustable="datalim")
+    xy = np.vstack([planned[:, :2], flown[:, :2]])
+    pad = max(40.0, 0.1 * float(np.ptp(xy, axis=0).max()))
+    (x0, y0), (x1, y1) = xy.min(axis=0) - pad, xy.max(axis=0) + pad
+    half = max(x1 - x0, y1 - y0) / 2  # a square view around both tracks: the map shows the neighbourhood
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    top.set_xlim(cx - half, cx + half)
+    top.set_ylim(cy - half, cy + half)
+    top.set_aspect("equal")
     top.set_xlabel("east of home (m)")
     top.set_ylabel("north of home (m)")
-    top.legend(loc="best")
-    top.set_title("top view")
+    top.legend(loc="best", fontsize=8, framealpha=0.85)
+    if background is not None:
+        from missionplanner.maps import add_geodetic_axes
+
+        add_geodetic_axes(top, background["frame"], dx=background["dx"], dy=background["dy"])
+        top.set_title("top view: buildings grey, streets orange, water blue (© OpenStreetMap contributors)",
+                      fontsize=9)
+    else:
+        top.set_title("top view")
     planned_z = flown[:, 2] - series["alt_error"]
     side.plot(series["distance"], planned_z, "-", color="tab:blue", label="planned height")
     side.plot(series["distance"], flown[:, 2], "-", color="tab:red", lw=1, label="flown height")
@@ -324,9 +364,17 @@ def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *,
                    f"max altitude error {np.abs(series['alt_error']).max():.2f} m")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
     save_figure(fig, path)
     return path
+
+
+def comparison_title(summary: dict[str, Any], run: str | Path) -> str:
+    """``plan vs flight: SCENARIO on CITY, FIRMWARE, chosen #K by RULE (RUN.mcap)``."""
+    city = summary.get("city")
+    sel = summary.get("selection") or {}
+    where = f"{summary.get('scenario') or 'custom pair'}" + (f" on {Path(str(city)).stem}" if city else "")
+    chosen = f", chosen #{sel['index']} by {sel.get('method')}" if sel.get("index") is not None else ""
+    return f"planned vs flown: {where}, {summary.get('firmware') or '?'}{chosen} ({Path(run).name})"
 
 
 def _positional_count(plan: MissionPlan) -> int:
@@ -394,7 +442,14 @@ def format_summary(summary: dict[str, Any], comparison: FlightComparison | None 
     return "\n".join(lines)
 
 
-def planned_curve(log: RunLog) -> dict[str, Any]:
+class CurveArguments(TypedDict, total=False):
+    """The keyword arguments of `compare_flight` that `planned_curve` supplies."""
+
+    curve: NDArray[np.floating]
+    curve_frame: LocalFrame
+
+
+def planned_curve(log: RunLog) -> CurveArguments:
     """``curve`` and ``curve_frame`` keyword arguments of `compare_flight` from a run log (empty if the
     log lacks the chosen path or the map frame)."""
     frame = (log.maps or {}).get("frame")
@@ -466,7 +521,8 @@ def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
         track = read_flight_log(args.flight)
         comparison, series = compare_flight(log.mission, track, **planned_curve(log))
         if args.plot:
-            files["plot"] = str(plot_comparison(series, args.plot, title=Path(args.run).name))
+            files["plot"] = str(plot_comparison(series, args.plot, title=comparison_title(summary, args.run),
+                                                background=map_underlay(log, log.mission)))
     if not args.json:
         print(format_summary(summary, comparison))
         for what, f in files.items():

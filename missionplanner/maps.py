@@ -239,7 +239,9 @@ def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAUL
     metadata = {"maps_version": MAPS_VERSION, "city": city.name, "source_hash": city.source_hash,
                 "bbox": list(frame.bbox), "requested_bbox": None if bbox is None else list(check_bbox(bbox)),
                 "counts": counts, "city_report": _jsonable(city.report), "settings": map_settings(settings),
-                "timings": timings, "towers_local": txyz.tolist()}
+                "timings": timings, "towers_local": txyz.tolist(),
+                "underlay": {"streets": pack_mask(street_mask), "water": pack_mask(kind_masks["water"]),
+                             "buildings": pack_mask(built)}}
     return MapSet(frame=frame, spec=spec, objectives={"risk": risk, "radio": radio, "noise": noise},
                   height=height, obstacle=obstacle, buildings=built,
                   min_flight_height=float(settings.min_flight_height), metadata=metadata)
@@ -420,6 +422,133 @@ def settings_with(settings: Settings, **changes: Any) -> Settings:
 
 # --- picture ------------------------------------------------------------------------------------------
 
+def pack_mask(mask: Any) -> dict[str, Any]:
+    """A 2-D boolean mask as a small JSON value (bits, zlib, base64): the pictures' street, water and
+    building underlay travels in the maps' metadata, so in the cache and in every run log, without the
+    city data. `unpack_mask` reverses it.
+
+    Examples
+    --------
+    >>> m = np.zeros((3, 5), dtype=bool); m[1, 2] = True
+    >>> bool((unpack_mask(pack_mask(m)) == m).all())
+    True
+    """
+    import base64
+    import zlib
+
+    a = np.asarray(mask, dtype=bool)
+    if a.ndim != 2:
+        raise ValueError(f"pack_mask: expected a 2-D mask, got shape {a.shape}")
+    return {"shape": list(a.shape),
+            "bits": base64.b64encode(zlib.compress(np.packbits(a, axis=None).tobytes(), 9)).decode("ascii")}
+
+
+def unpack_mask(doc: Any) -> np.ndarray | None:
+    """The mask of `pack_mask`, or None for anything else (an older cache or log has no underlay)."""
+    import base64
+    import binascii
+    import zlib
+
+    if not isinstance(doc, dict) or "shape" not in doc or "bits" not in doc:
+        return None
+    try:
+        nx, ny = (int(v) for v in doc["shape"])
+        bits = np.frombuffer(zlib.decompress(base64.b64decode(doc["bits"])), dtype=np.uint8)
+        return np.unpackbits(bits, count=nx * ny).astype(bool).reshape(nx, ny)
+    except (ValueError, TypeError, zlib.error, binascii.Error):
+        return None
+
+
+def underlay(metadata: Any) -> dict[str, np.ndarray]:
+    """The masks of ``metadata["underlay"]`` that are there and readable, by name."""
+    raw = metadata.get("underlay", {}) if isinstance(metadata, dict) else {}
+    out = {}
+    for name, doc in (raw.items() if isinstance(raw, dict) else []):
+        mask = unpack_mask(doc)
+        if mask is not None:
+            out[name] = mask
+    return out
+
+
+WATER_RGB = (0.62, 0.79, 0.90)
+STREET_RGB = (0.99, 0.87, 0.62)
+
+
+def underlay_image(masks: dict[str, np.ndarray], height: Any = None, *, vmax: float | None = None
+                   ) -> np.ndarray:
+    """An RGB image ``(ny, nx, 3)`` for ``imshow(origin="lower")``: water blue, streets pale orange,
+    buildings grey (darker = taller, from ``height`` when given), the rest white."""
+    shapes = [m.shape for m in masks.values()] + ([np.shape(height)] if height is not None else [])
+    if not shapes:
+        raise ValueError("underlay_image: no mask and no height map")
+    img = np.ones((*shapes[0], 3))
+    for name, rgb in (("water", WATER_RGB), ("streets", STREET_RGB)):
+        if name in masks:
+            img[masks[name]] = rgb
+    built = masks.get("buildings")
+    if height is not None:
+        h = np.asarray(height, dtype=float)
+        built = h > 0 if built is None else built | (h > 0)
+        top = float(vmax) if vmax else max(float(h.max()), 1.0)
+        grey = 0.82 - 0.62 * np.clip(h / top, 0.0, 1.0)  # roof 0 m light grey, the tallest near black
+        img[built] = grey[built][:, None]
+    elif built is not None:
+        img[built] = 0.55
+    return img.transpose(1, 0, 2)
+
+
+def add_geodetic_axes(ax: Any, frame: Any, *, dx: float = 0.0, dy: float = 0.0) -> None:
+    """Longitude (top) and latitude (right) ticks on a local-metre axes; ``dx``, ``dy`` shift the plot's
+    x, y to the frame's (plot x + dx = frame x). Read along the box's middle lines, where the transverse
+    Mercator frame is exact; a city box bends them by far less than a tick."""
+    lx, ly = float(frame.size[0]), float(frame.size[1])
+    lat_mid, lon_mid, _ = (float(v) for v in frame.to_geodetic(lx / 2, ly / 2, 0.0))
+
+    def x_to_lon(x: Any) -> Any:
+        return np.asarray(frame.to_geodetic(np.asarray(x, dtype=float) + dx, np.full(np.shape(x), ly / 2), 0.0)[1])
+
+    def lon_to_x(lon: Any) -> Any:
+        return np.asarray(frame.to_local(np.full(np.shape(lon), lat_mid), np.asarray(lon, dtype=float), 0.0)[0]) - dx
+
+    def y_to_lat(y: Any) -> Any:
+        return np.asarray(frame.to_geodetic(np.full(np.shape(y), lx / 2), np.asarray(y, dtype=float) + dy, 0.0)[0])
+
+    def lat_to_y(lat: Any) -> Any:
+        return np.asarray(frame.to_local(np.asarray(lat, dtype=float), np.full(np.shape(lat), lon_mid), 0.0)[1]) - dy
+
+    from matplotlib.ticker import FormatStrFormatter
+
+    top = ax.secondary_xaxis("top", functions=(x_to_lon, lon_to_x))
+    top.set_xlabel("longitude (°)", fontsize=8)
+    right = ax.secondary_yaxis("right", functions=(y_to_lat, lat_to_y))
+    right.set_ylabel("latitude (°)", fontsize=8)
+    for axis in (top.xaxis, right.yaxis):
+        axis.set_major_formatter(FormatStrFormatter("%.4f"))
+    top.tick_params(labelsize=7)
+    right.tick_params(labelsize=7)
+
+
+def colour_norm(data: Any, *, levels: int = 10) -> tuple[Any, bool]:
+    """A colour normalisation chosen from the data: linear over the full range, unless the middle 80 %
+    of the values fill less than a third of it (one radio tower puts nearly the whole box at one end
+    of a linear scale); then one colour step per decile. Returns the norm and whether it is by deciles."""
+    from matplotlib.colors import BoundaryNorm, Normalize
+
+    d = np.asarray(data, dtype=float)
+    d = d[np.isfinite(d)]
+    if d.size == 0 or not float(d.max()) > float(d.min()):
+        lo = float(d.min()) if d.size else 0.0
+        return Normalize(lo - 0.5, lo + 0.5), False
+    lo, hi = float(d.min()), float(d.max())
+    p10, p90 = (float(v) for v in np.percentile(d, [10, 90]))
+    if p90 - p10 >= (hi - lo) / 3:
+        return Normalize(lo, hi), False
+    edges = np.unique(np.percentile(d, np.linspace(0, 100, levels + 1)))
+    if len(edges) < 3:
+        return Normalize(lo, hi), False
+    return BoundaryNorm(edges, ncolors=256), True
+
+
 def plot_maps(maps: MapSet, path: str | Path, *, altitude: float | None = None) -> Path:
     """A PNG with each objective map at one altitude (default as the paper's Figs. 3-5: risk and noise
     at z = 0 m, radio at the antenna height z_R), the height map F_H, the obstacle map F_O and the
@@ -452,12 +581,17 @@ def plot_maps(maps: MapSet, path: str | Path, *, altitude: float | None = None) 
     panels.append(("building heights F_H (eq. 10)", maps.height.data, "viridis", "m"))
     panels.append(("obstacle map F_O (eq. 11)", maps.obstacle.data, "magma", "cells"))
     fig, axes = plt.subplots(2, 3, figsize=(16, 10), constrained_layout=True)
-    for ax, (title, data, cmap, unit) in zip(axes.flat, panels, strict=False):
-        im = ax.imshow(data.T, origin="lower", extent=extent, cmap=cmap, interpolation="nearest")
+    for k, (ax, (title, data, cmap, unit)) in enumerate(zip(axes.flat, panels, strict=False)):
+        # objective panels: the scale from the data (colour_norm); heights and F_O read best in metres
+        # and cells on a linear scale
+        norm, deciles = colour_norm(data) if k < 3 else (None, False)
+        im = ax.imshow(data.T, origin="lower", extent=extent, cmap=cmap, interpolation="nearest", norm=norm)
         ax.set_title(title)
         ax.set_xlabel("x east [m]")
         ax.set_ylabel("y north [m]")
-        fig.colorbar(im, ax=ax, shrink=0.85, label=unit)
+        bar = fig.colorbar(im, ax=ax, shrink=0.85, label=unit + (", one colour per decile" if deciles else ""))
+        if deciles:
+            bar.ax.tick_params(labelsize=7)
     ax = axes.flat[5]
     ax.imshow(maps.buildings.T, origin="lower", extent=extent, cmap="Greys", interpolation="nearest")
     towers = np.asarray(maps.metadata.get("towers_local", []), dtype=float).reshape(-1, 3)

@@ -366,3 +366,141 @@ def test_quick_reproduction_never_writes_the_committed_summary():
     assert reproduce.parse_args(["--quick"]).out == REPO / "benchmarks" / "results" / "quick"
     assert reproduce.parse_args([]).out == REPO / "benchmarks" / "results"
     assert reproduce.parse_args(["--quick", "--out", "x"]).out.name == "x"
+
+
+# --- pictures -----------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def small_run():
+    from missionplanner.planner import plan_path
+
+    return plan_path(MAPS, start=START, goal=GOAL, settings=DEFAULT.replace(evaluations=200, population=20))
+
+
+def test_plan_picture(small_run, monkeypatch, tmp_path):
+    import dataclasses
+
+    import missionplanner.planner as planner
+    from missionplanner.maps import STREET_RGB, WATER_RGB, pack_mask
+    from missionplanner.objectives.registry import OBJECTIVE_TERMS
+
+    figures = []
+    monkeypatch.setattr(planner, "save_figure", lambda fig, path, **kw: figures.append(fig) or path)
+    street = np.zeros(MAPS.buildings.shape, dtype=bool)
+    street[:, 5:8] = True
+    water = np.zeros_like(street)
+    water[80:90, 70:75] = True
+    maps = dataclasses.replace(MAPS, metadata={"underlay": {"streets": pack_mask(street),
+                                                            "water": pack_mask(water)}})
+    planner.plot_plan(small_run, maps, tmp_path / "p.png", selected=0, title="synthetic: a pair")
+    fig = figures[0]
+    ax_pc, ax_prof, _text, ax_top = fig.axes[:4]
+    assert fig._suptitle.get_text() == "synthetic: a pair"
+    ticks = [t.get_text() for t in ax_pc.get_xticklabels()]
+    for term, tick in zip(OBJECTIVE_TERMS, ticks, strict=True):  # every objective with its unit
+        assert tick.startswith(f"{term.name} ({term.unit})")
+    # seeds and the selection are drawn over the Pareto lines
+    lines = [ln for ln in ax_pc.get_lines() if len(ln.get_xdata())]
+    pareto = [ln.get_zorder() for ln in lines if ln.get_label().startswith("_")]
+    on_top = [ln.get_zorder() for ln in lines if not ln.get_label().startswith("_")]
+    assert pareto and len(on_top) >= 2 and min(on_top) > max(pareto)
+    # altitude profiles: each path from 0 to 1 of its own length, so the landings coincide (no barcode)
+    profiles = [ln.get_xdata() for ln in ax_prof.get_lines() if len(ln.get_xdata()) > 2]
+    assert len(profiles) == len(small_run)
+    assert all(float(x[0]) == 0.0 and abs(float(x[-1]) - 1.0) < 1e-12 for x in profiles)
+    # top view: streets and water drawn under the paths, latitude and longitude on the other axes
+    image = ax_top.images[0].get_array()
+    assert np.allclose(image[6, 3], STREET_RGB) and np.allclose(image[72, 85], WATER_RGB)
+    labels = [a.get_xlabel() for a in ax_top.child_axes] + [a.get_ylabel() for a in ax_top.child_axes]
+    assert "longitude (°)" in labels and "latitude (°)" in labels
+
+
+def test_plan_picture_is_written(small_run, tmp_path):
+    from missionplanner.planner import plot_plan
+
+    png = plot_plan(small_run, MAPS, tmp_path / "p.png", selected=None)
+    assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 20_000
+
+
+def test_geodetic_axes_read_the_frame():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from missionplanner.maps import add_geodetic_axes
+
+    fig, ax = plt.subplots()
+    ax.set_xlim(0, MAPS.frame.size[0])
+    ax.set_ylim(0, MAPS.frame.size[1])
+    add_geodetic_axes(ax, MAPS.frame)
+    fig.canvas.draw()  # secondary axes take their limits when drawn
+    lon_axis = next(a for a in ax.child_axes if a.get_xlabel() == "longitude (°)")
+    lat_axis = next(a for a in ax.child_axes if a.get_ylabel() == "latitude (°)")
+    lx, ly, _ = MAPS.frame.size
+    _, w, _ = MAPS.frame.to_geodetic(0.0, ly / 2)
+    _, e, _ = MAPS.frame.to_geodetic(lx, ly / 2)
+    s, _, _ = MAPS.frame.to_geodetic(lx / 2, 0.0)
+    n, _, _ = MAPS.frame.to_geodetic(lx / 2, ly)
+    assert np.allclose(lon_axis.get_xlim(), (w, e), atol=1e-9, rtol=0)
+    assert np.allclose(lat_axis.get_ylim(), (s, n), atol=1e-9, rtol=0)
+    assert e - w > 0.005 and n - s > 0.002  # 400 × 320 m at 60° N
+    plt.close(fig)
+
+
+def test_mask_packing_round_trip_and_bad_input():
+    from missionplanner.maps import pack_mask, underlay, unpack_mask
+
+    rng = np.random.default_rng(3)
+    mask = rng.random((37, 23)) < 0.3
+    doc = json.loads(json.dumps(pack_mask(mask)))  # it travels as JSON
+    assert np.array_equal(unpack_mask(doc), mask)
+    assert unpack_mask({"shape": [2, 2], "bits": "not base64!"}) is None
+    assert unpack_mask(None) is None and underlay({}) == {}
+    assert set(underlay({"underlay": {"water": doc, "streets": {"shape": [1]}}})) == {"water"}
+    with pytest.raises(ValueError):
+        pack_mask(np.zeros(4, dtype=bool))
+
+
+def test_colour_scale_follows_the_data():
+    from matplotlib.colors import BoundaryNorm
+
+    from missionplanner.maps import colour_norm
+
+    x, y = np.meshgrid(np.linspace(0, 1000, 200), np.linspace(0, 1600, 300), indexing="ij")
+    r = np.hypot(x - 640, y - 100)
+    radio = 98.4 - 100.0 / (0.01 * r + 1.0) ** 2  # one tower: nearly the whole box near the top value
+    norm, deciles = colour_norm(radio)
+    assert deciles and isinstance(norm, BoundaryNorm) and len(norm.boundaries) == 11
+    # a linear scale would give 80 % of the box less than a third of the colours; deciles give each a tenth
+    share = np.histogram(norm(radio.ravel()), bins=10, range=(0, 255))[0] / radio.size
+    assert share.max() < 0.2
+    norm, deciles = colour_norm(x)  # evenly spread values stay linear
+    assert not deciles and (norm.vmin, norm.vmax) == (0.0, 1000.0)
+    assert not colour_norm(np.full((3, 3), 2.0))[1]
+
+
+def test_simulated_vehicle_says_where_each_flight_log_goes(tmp_path, capsys):
+    import threading
+
+    from test_ground_station_cli import free_udp_port, the_plan
+
+    from missionplanner.mission.files import write_plan_file
+
+    port = free_udp_port()
+    log = tmp_path / "flight.mcap"
+    result = {}
+
+    def serve():  # in a thread: the SIGTERM handler is the main thread's only, and must not fail here
+        result["code"] = gs_cli.main(["vehicle", "--listen", f"udpin:127.0.0.1:{port}", "--time-scale", "500",
+                                      "--log", str(log), "--exit-after-flight", "--duration", "20", "--quiet"])
+
+    t = threading.Thread(target=serve, daemon=True)
+    t.start()
+    plan = write_plan_file(the_plan(), tmp_path / "m.plan")
+    assert gs_cli.main(["upload", str(plan), "--connect", f"udpout:127.0.0.1:{port}", "--start", "--quiet",
+                        "--heartbeat-timeout", "3", "--retries", "10"]) == 0
+    t.join(25)
+    assert result.get("code") == 0 and log.exists()
+    err = capsys.readouterr().err
+    assert f"flight logs go to {log}" in err and f"flight 1 ended: track written to {log}" in err

@@ -193,3 +193,64 @@ def test_the_simulated_vehicles_track_log_replays(tmp_path):
     assert comp.max_cross_track < 0.01 and comp.max_alt_error < 0.01
     assert comp.waypoints_reached == comp.waypoints_planned == 4
     assert comp.duration == pytest.approx(track[-1].t - track[0].t)
+
+
+def _maps_frame():
+    from missionplanner.geo import LocalFrame
+
+    # a 600 × 600 m box whose south-west corner lies 100 m west and 100 m south of home
+    lat0, lon0 = _geo(-100.0, -100.0)
+    lat1, lon1 = _geo(500.0, 500.0)
+    return LocalFrame.from_bbox(west=lon0, south=lat0, east=lon1, north=lat1, top=150.0)
+
+
+def test_map_underlay_puts_the_buildings_where_they_stand(tmp_path):
+    from missionplanner.maps import pack_mask
+    from missionplanner.runlog import read_run_log
+
+    frame = _maps_frame()
+    nx, ny = int(frame.size[0] // 4) + 1, int(frame.size[1] // 4) + 1
+    mask = np.zeros((nx, ny), dtype=bool)
+    mask[50, 30] = True  # a building node at (200, 120) m in the maps' frame
+    run = tmp_path / "run.mcap"
+    with RunLogWriter(run) as log:
+        log.log_maps({"frame": frame.as_dict(), "metadata": {"underlay": {"buildings": pack_mask(mask)}}})
+        log.log_mission(_plan("ardupilot"))
+    rl = read_run_log(run)
+    bg = replay.map_underlay(rl, rl.mission)
+    assert bg is not None and bg["image"].shape == (ny, nx, 3)
+    x0, x1, y0, y1 = bg["extent"]
+    # where the building node lands in the home-centred frame of compare_flight ...
+    bx = x0 + 50 * (x1 - x0) / (nx - 1)
+    by = y0 + 30 * (y1 - y0) / (ny - 1)
+    # ... is where it is on the ground, within a metre
+    lat, lon, _ = frame.to_geodetic(50 * frame.size[0] / (nx - 1), 30 * frame.size[1] / (ny - 1), 0.0)
+    hx, hy, _ = FRAME.to_local(lat, lon, 0.0)
+    assert abs(bx - float(hx)) < 1.0 and abs(by - float(hy)) < 1.0
+    assert bg["image"][30, 50].tolist() != [1.0, 1.0, 1.0]  # drawn (row = y, column = x)
+    assert bg["image"][0, 0].tolist() == [1.0, 1.0, 1.0]
+    without = tmp_path / "old.mcap"  # a log from before the underlay: plain picture, no error
+    with RunLogWriter(without) as log:
+        log.log_maps({"frame": frame.as_dict(), "metadata": {}})
+        log.log_mission(_plan("ardupilot"))
+    old = read_run_log(without)
+    assert replay.map_underlay(old, old.mission) is None
+
+
+def test_comparison_picture_has_the_map_and_a_real_title(logs, monkeypatch, tmp_path):
+    run, flight, plan = logs
+    figures = []
+    monkeypatch.setattr(replay, "save_figure", lambda fig, path, **kw: figures.append(fig))
+    comp, series = compare_flight(plan, read_flight_log(flight))
+    image = np.ones((10, 10, 3))
+    bg = {"image": image, "extent": (-100.0, 500.0, -100.0, 500.0), "frame": _maps_frame(), "dx": 100.0,
+          "dy": 100.0}
+    title = replay.comparison_title(replay.summarize_run(replay.read_run_log(run)), run)
+    assert title == "planned vs flown: square on synthetic, ardupilot, chosen #1 by knee (run.mcap)"
+    replay.plot_comparison(series, tmp_path / "cmp.png", title=title, background=bg)
+    fig = figures[0]
+    top = fig.axes[0]
+    assert fig._suptitle.get_text() == title
+    assert top.images and top.images[0].get_array().shape == image.shape
+    labels = [a.get_xlabel() for a in top.child_axes] + [a.get_ylabel() for a in top.child_axes]
+    assert "longitude (°)" in labels and "latitude (°)" in labels
