@@ -319,14 +319,14 @@ def _wire_xy(item: MissionItem, target_system: int, target_component: int) -> tu
             raise InputError(f"{where}: param{k + 1} {item.params[k]!r} is beyond float32 (±3.4e38), "
                              "the type MISSION_ITEM_INT carries it in") from None
     scale = _xy_scale(int(item.frame))
-    xy = []
+    xy: list[int] = []
     for k, name in ((4, "x"), (5, "y")):
-        value = item.params[k]
-        if math.isnan(value) and scale != 1.0 and not _xy_unused(int(item.command)):
+        coordinate = item.params[k]
+        if math.isnan(coordinate) and scale != 1.0 and not _xy_unused(int(item.command)):
             raise InputError(f"{where}: {name} (param{k + 1}) is NaN, but it is a position and "
                              "MISSION_ITEM_INT's int32 has no 'unset' (0 would be 0°N 0°E); give the position")
         try:
-            xy.append(_to_int32(value, scale))
+            xy.append(_to_int32(coordinate, scale))
         except InputError as e:
             raise InputError(f"{where}: {name} (param{k + 1}) {e}") from None
     return xy[0], xy[1]
