@@ -22,7 +22,10 @@ Format facts kept here:
   autocontinue``; line 0 is always home (the format's convention, as ArduPilot's seq 0). For PX4 the
   home line is not uploaded, so line k is wire seq k − 1; for ArduPilot line k is wire seq k. Either
   way line k is canonical item k − 1, so reading does not depend on the firmware. Mission items only
-  (the format has no fence or rally).
+  (the format has no fence or rally). It has no item count either: a file cut at the end of a line
+  reads as the shorter mission of its complete lines (a cut anywhere else is a `DataError`).
+* JSON (.plan and GeoJSON) is read strictly: ``NaN``/``Infinity`` and numbers beyond the float range
+  are a `DataError`, since no writer could write them back (unset params are null).
 * GeoJSON: a FeatureCollection with a 3-D LineString of the mission path ([lon, lat, alt] in the
   items' altitude frame), a home Point, one Feature per item (Point geometry for items with a
   location, null for others such as DO_CHANGE_SPEED) whose properties carry seq, command, frame,
