@@ -418,6 +418,14 @@ def write_waypoints_file(plan: MissionPlan, path: PathLike) -> Path:
 _WPL_HEADER_RE = re.compile(r"^QGC\s+WPL\s+(\S+)$")
 
 
+def _wpl_integer(text: str) -> int | float:
+    """An integer column: exact as an int (float() rounds beyond 2**53), else a float such as "16.0"."""
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
 def waypoints_from_text(text: str, *, path: PathLike = "<waypoints>", firmware: str | None = None,
                         vehicle: str = "copter") -> MissionPlan:
     """Parse ``QGC WPL 110`` text; any whitespace separates columns, blank lines are skipped."""
@@ -439,11 +447,11 @@ def waypoints_from_text(text: str, *, path: PathLike = "<waypoints>", firmware: 
             raise DataError(f"{path}: line {lineno}: expected 12 columns (index, current, frame, command, "
                             f"param1–4, x, y, z, autocontinue), got {len(cols)}")
         try:
-            ints = [float(cols[i]) for i in (0, 1, 2, 3, 11)]
+            ints = [_wpl_integer(cols[i]) for i in (0, 1, 2, 3, 11)]
             params = tuple(float(c) for c in cols[4:11])
         except ValueError as e:
             raise DataError(f"{path}: line {lineno}: not a number ({e})") from None
-        if any(not math.isfinite(v) or v != int(v) for v in ints):
+        if any(not isinstance(v, int) and (not math.isfinite(v) or v != int(v)) for v in ints):
             raise DataError(f"{path}: line {lineno}: index, current, frame, command and autocontinue "
                             f"must be integers, got {[cols[i] for i in (0, 1, 2, 3, 11)]}")
         index, current, frame, command, autocontinue = (int(v) for v in ints)
