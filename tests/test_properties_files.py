@@ -187,6 +187,16 @@ def test_waypoints_keep_every_integer_column(folder: Path, items: list[MissionIt
     assert_same(read_back(path, plan), plan)
 
 
+def test_waypoints_read_integer_columns_exactly(folder: Path) -> None:
+    """float() reads 9007199254740993 as …992: another command, silently (the codec then refuses either)."""
+    plan = MissionPlan(mission=[MissionItem(seq=0, command=2**53 + 1, frame=2**60 + 1)])
+    back = read_mission_file(write_mission_file(plan, folder / "big.waypoints"))
+    assert (back.mission[0].command, back.mission[0].frame) == (2**53 + 1, 2**60 + 1)
+    path = folder / "float.waypoints"  # integer columns written as floats, as some tools do, still read
+    path.write_text("QGC WPL 110\n0 1 0 16 0 0 0 0 0 0 0 1\n1.0 0.0 3.0 16.0 0 0 0 0 47 8 50 1.0\n")
+    assert read_mission_file(path).mission[0].command == 16
+
+
 @pytest.mark.parametrize("suffix", JSON_SUFFIXES)
 @FEW
 @given(plan=mission_plan(infinite=True, fence_and_rally=False))
