@@ -43,7 +43,8 @@ import sys
 import tempfile
 import time
 import tomllib
-from dataclasses import asdict, dataclass
+from collections import Counter
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -316,6 +317,7 @@ def collect(module: str, *, functions: list[str] | None = None,
     c = _Collector()
     c.visit(tree)
     out: list[Mutant] = []
+    cols: list[int] = []
     seen: set[str] = set()
     for node, text, op, change, _ in c.found:
         line = node.lineno  # type: ignore[attr-defined]
@@ -332,6 +334,11 @@ def collect(module: str, *, functions: list[str] | None = None,
             continue
         seen.add(mutated)
         out.append(Mutant(module, line, op, change, text_lines[line - 1].strip(), mutated))
+        cols.append(node.col_offset)  # type: ignore[attr-defined]
+    # the same change twice on one line (two 1s in "-1, n - 1"): the column tells them apart
+    twice = Counter((m.line, m.change) for m in out)
+    out = [replace(m, change=f"{m.change} (col {c})") if twice[(m.line, m.change)] > 1 else m
+           for m, c in zip(out, cols, strict=True)]
     for mod, old, new in SPOT_CHECK:
         if mod != module or (operators and "spot-check" not in operators):
             continue
@@ -390,12 +397,11 @@ PRELOAD = ("numpy", "scipy.ndimage", "scipy.spatial", "shapely", "pyproj", "pand
 def serve(copy: str) -> None:
     """Worker loop (``--serve COPY``): one JSON request per stdin line, one JSON answer per line.
 
-    A request is ``{"args": [pytest arguments], "timeout": seconds or null}``; the answer
-    ``{"status": "passed" | "failed" | "timeout", "seconds": s}``. Each request runs in a forked child
-    in its own process group, killed whole at the timeout.
+    A request is ``{"groups": [[pytest arguments], ...], "timeout": seconds or null}``; the answer
+    ``{"status": "passed" | "failed" | "timeout", "seconds": s}``. Each group runs in a forked child
+    in its own process group, killed whole at the timeout; the first group that fails ends the request.
     """
     import importlib
-    import signal
 
     sys.path[:] = [copy] + [p for p in sys.path if Path(p).resolve() != Path(__file__).resolve().parent]
     os.chdir(copy)
@@ -408,30 +414,40 @@ def serve(copy: str) -> None:
     for line in sys.stdin:
         req = json.loads(line)
         t0 = time.perf_counter()
-        pid = os.fork()
-        if pid == 0:
-            os.setpgid(0, 0)
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, 1)
-            os.dup2(devnull, 2)
-            import pytest
-            try:
-                code = int(pytest.main(req["args"]))
-            except BaseException:  # noqa: BLE001 - any crash of the run is a failing run
-                code = 3
-            os._exit(code)
-        status = "timeout"
         deadline = None if req["timeout"] is None else t0 + req["timeout"]
-        while deadline is None or time.perf_counter() < deadline:
-            done, code = os.waitpid(pid, os.WNOHANG)
-            if done:
-                status = "passed" if os.waitstatus_to_exitcode(code) == 0 else "failed"
+        status = "passed"
+        for args in req["groups"]:             # one file at a time: a kill skips the later collections
+            status = _run_child(args, deadline)
+            if status != "passed":
                 break
-            time.sleep(0.05)
-        else:
-            os.killpg(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
         print(json.dumps({"status": status, "seconds": time.perf_counter() - t0}), flush=True)
+
+
+def _run_child(args: list[str], deadline: float | None) -> str:
+    """Fork, run ``pytest.main(args)`` in the child, and wait for it until ``deadline``."""
+    import signal
+
+    pid = os.fork()
+    if pid == 0:
+        os.setpgid(0, 0)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        import pytest
+        try:
+            code = int(pytest.main(args))
+        except BaseException:  # noqa: BLE001 - any crash of the run is a failing run
+            code = 3
+        os._exit(code)
+    while deadline is None or time.perf_counter() < deadline:
+        done, code = os.waitpid(pid, os.WNOHANG)
+        if done:
+            # 5: nothing collected (a module without docstring examples), not a failure
+            return "passed" if os.waitstatus_to_exitcode(code) in (0, 5) else "failed"
+        time.sleep(0.05)
+    os.killpg(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
+    return "timeout"
 
 
 class Worker:
@@ -445,9 +461,10 @@ class Worker:
 
     def run(self, tests: list[str], module: str, timeout: float | None) -> tuple[str, float]:
         """``("passed" | "failed" | "timeout", seconds)`` of one pytest run in the copy."""
-        args = ["-x", "-q", "-p", "no:cacheprovider", "--no-header", "--doctest-modules", *tests, module]
+        common = ["-x", "-q", "-p", "no:cacheprovider", "--no-header"]
+        groups = [common + ["--doctest-modules", module]] + [common + [t] for t in tests]
         assert self.proc.stdin is not None and self.proc.stdout is not None
-        self.proc.stdin.write(json.dumps({"args": args, "timeout": timeout}) + "\n")
+        self.proc.stdin.write(json.dumps({"groups": groups, "timeout": timeout}) + "\n")
         self.proc.stdin.flush()
         answer = json.loads(self.proc.stdout.readline())
         return answer["status"], answer["seconds"]
@@ -473,12 +490,29 @@ def check_copy_is_used(worker: Worker, module: str, tests: list[str]) -> None:
         path.write_text(good)
 
 
+def _plain_key(m: dict) -> tuple[str, str, str]:
+    """A stored mutant's key without the column that tells twins on one line apart (older runs lack it)."""
+    return (m["module"], m["line_text"], m["change"].split(" (col ")[0])
+
+
+def result_path(module: str) -> Path:
+    return RESULTS / (module.replace("/", "_")[:-3] + ".json")
+
+
 def run_module(module: str, tests: list[str], *, workers: int, timeout_factor: float, sample: int | None,
                seed: int, functions: list[str] | None, operators: set[str] | None,
-               extra_env: dict[str, str]) -> dict:
+               extra_env: dict[str, str], rerun: bool = False) -> dict:
     mutants = collect(module, functions=functions, operators=operators)
     total_generated = len(mutants)
-    if sample is not None and sample < len(mutants):
+    previous = json.loads(result_path(module).read_text()) if rerun else None
+    if previous is not None:
+        # the survivors of the stored run, found again by their stable key (lines may have moved)
+        keys = {_plain_key(m) for m in previous["mutants"] if m["outcome"] == "survived"}
+        mutants = [m for m in mutants if _plain_key(asdict(m)) in keys]
+        missing = keys - {_plain_key(asdict(m)) for m in mutants}
+        if missing:
+            print(f"{module}: {len(missing)} stored survivors no longer exist (code changed)")
+    elif sample is not None and sample < len(mutants):
         mutants = sorted(random.Random(seed).sample(mutants, sample), key=lambda m: m.line)
     tests = [t for t in tests if (REPO / t).exists()]
     with tempfile.TemporaryDirectory(prefix="mutation-") as tmp:
@@ -515,6 +549,19 @@ def run_module(module: str, tests: list[str], *, workers: int, timeout_factor: f
             results = list(pool.map(one, mutants))
         for worker in pool_:
             worker.close()
+    if previous is not None:
+        again = {_plain_key(r) for r in results}
+        survivors = [m for m in previous["mutants"] if m["outcome"] == "survived"]
+        for m in survivors:
+            if _plain_key(m) not in again:
+                m["outcome"] = "gone"        # the code it mutated was rewritten since
+        kept = [m for m in previous["mutants"] if m["outcome"] != "survived"] + results
+        kept.sort(key=lambda m: m["line"])
+        previous.setdefault("first_survivors", len(survivors))
+        previous["mutants"] = kept
+        previous["rerun"] = (f"Survivors re-run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} "
+                             f"with {' '.join(tests)}")
+        return previous
     return {"module": module, "tests": tests, "generated": total_generated, "run": len(mutants),
             "sample_seed": seed if sample is not None else None, "functions": functions,
             "operators": sorted(operators) if operators else None, "baseline_s": round(baseline, 1),
@@ -529,7 +576,8 @@ def write_report() -> None:
     rows, details = [], []
     for path in sorted(RESULTS.glob("*.json")):
         r = json.loads(path.read_text())
-        ms = r["mutants"]
+        gone = sum(m["outcome"] == "gone" for m in r["mutants"])
+        ms = [m for m in r["mutants"] if m["outcome"] != "gone"]
         killed = sum(m["outcome"] == "killed" for m in ms)
         timeout = sum(m["outcome"] == "timeout" for m in ms)
         surv = [m for m in ms if m["outcome"] == "survived"]
@@ -540,11 +588,13 @@ def write_report() -> None:
         scope = f"{r['run']} of {r['generated']}" + (" (sample)" if r["sample_seed"] is not None else "")
         if r["functions"]:
             scope += " in " + ", ".join(f"`{f}`" for f in r["functions"])
+        if gone:
+            scope += f", {gone} gone since"
         rows.append(f"| `{r['module']}` | {scope} | {killed} | {timeout} | {len(live)} | {len(equiv)} "
                     f"| **{100 * score:.1f} %** | {r['wall_s'] / 60:.1f} min, {r['finished']} |")
         details.append(f"\n### `{r['module']}`\n\nTests: {', '.join(f'`{t}`' for t in r['tests'])} and the "
                        f"module's docstring examples; baseline {r['baseline_s']} s, mutant timeout "
-                       f"{r['timeout_s']} s.\n")
+                       f"{r['timeout_s']} s." + (f" {r['first_survivors']} survived the first run; {r['rerun']}." if r.get("rerun") else "") + "\n")
         details.append("Surviving mutants:\n" if live else "No surviving mutant.\n")
         details += [f"- `{m['module']}:{m['line']}` [{m['operator']}] `{m['change']}`" for m in live]
         if equiv:
@@ -574,6 +624,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout-factor", type=float, default=10.0)
     p.add_argument("--list", action="store_true", help="print the mutants and exit")
     p.add_argument("--report-only", action="store_true")
+    p.add_argument("--rerun-survivors", action="store_true",
+                   help="run only the stored run's survivors again (after new tests) and update it")
     p.add_argument("--serve", metavar="COPY", help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.serve:
@@ -594,9 +646,10 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"no test mapping for {module}: give --tests")
         r = run_module(module, a.tests or TESTS[module], workers=a.workers, timeout_factor=a.timeout_factor,
                        sample=a.sample, seed=a.seed, functions=functions, operators=ops,
-                       extra_env=PROTOCOL_ENV if module == "ground_station/protocol.py" else {})
+                       extra_env=PROTOCOL_ENV if module == "ground_station/protocol.py" else {},
+                       rerun=a.rerun_survivors)
         RESULTS.mkdir(parents=True, exist_ok=True)
-        (RESULTS / (module.replace("/", "_")[:-3] + ".json")).write_text(json.dumps(r, indent=1))
+        result_path(module).write_text(json.dumps(r, indent=1))
     if not a.list:
         write_report()
     return 0

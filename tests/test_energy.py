@@ -117,8 +117,10 @@ def test_flight_time_of_single_legs() -> None:
         [[0.0, 0, 6], [0, 0, 0]],          # 6 m down at 0.5 m/s
         [[0.0, 0, 0], [3, 0, 6]],          # diagonal: the climb (4 s) is slower than the 3 m (1 s)
         [[0.0, 0, 0], [30, 0, 1.5]],       # diagonal: the 30 m (10 s) is slower than the climb (1 s)
+        [[0.0, 0, 0], [0, 0, 0.6]],        # a climb shorter than a metre is still a climb
+        [[0.0, 0, 0.6], [0, 0, 0]],
     ])
-    np.testing.assert_allclose(flight_time(legs, settings=ODD), [50 / 3, 4.0, 12.0, 4.0, 10.0])
+    np.testing.assert_allclose(flight_time(legs, settings=ODD), [50 / 3, 4.0, 12.0, 4.0, 10.0, 0.4, 1.2])
 
 
 @few

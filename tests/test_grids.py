@@ -161,7 +161,7 @@ def test_layer_max_filter_each_layer_spreads_one_cell_further():
 
 
 @few
-@given(st.tuples(st.integers(2, 4), st.integers(2, 4), st.integers(2, 4)),
+@given(st.tuples(st.integers(1, 4), st.integers(1, 4), st.integers(1, 4)),
        st.tuples(st.floats(0.5, 4.0), st.floats(0.5, 4.0), st.floats(0.5, 4.0)),
        st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3)),
        arrays(np.float64, (6, 3), elements=st.floats(-0.2, 1.2)))
@@ -183,6 +183,23 @@ def test_trilinear_sampling_reproduces_an_affine_field(shape, res, coef, frac):
     lifted = pts + np.array([0.0, 0.0, 99.0])
     np.testing.assert_allclose(m2.sample(lifted), a + inside[:, :2] @ np.array([bx, by]),
                                atol=1e-4 * (1 + np.abs(want).max()))
+
+
+@few
+@given(st.tuples(st.integers(1, 5), st.integers(1, 5), st.integers(1, 5)).flatmap(
+    lambda shape: st.tuples(arrays(np.float32, shape, elements=small_values),
+                            arrays(np.float64, (8, 3), elements=st.floats(-0.3, 1.3)))))
+def test_samples_are_weighted_means_of_their_cell(case):
+    # every sample is a convex combination of its cell's corners, so it stays within the data's range
+    # (an index or weight off by one extrapolates); at a node it is the node's value
+    data, frac = case
+    spec = GridSpec(resolution=(2.0, 1.0, 10.0), shape=data.shape)
+    m = GridMap(name="random", spec=spec, data=data)
+    s = m.sample(frac * np.array(spec.extent))
+    assert np.all(s >= data.min() - 1e-4) and np.all(s <= data.max() + 1e-4)
+    idx = np.round(np.clip(frac, 0, 1) * (np.array(data.shape) - 1)).astype(int)
+    nodes = idx * np.array(spec.resolution)
+    np.testing.assert_allclose(m.sample(nodes), data[tuple(idx.T)], atol=1e-5)
 
 
 @few
@@ -222,3 +239,97 @@ def test_positive_shift_lifts_the_minimum_to_at_least_one(v):
     np.testing.assert_allclose(lift, lift[0], atol=1e-3)
     assert float(out.min()) == pytest.approx(max(1.0, float(v.min())), rel=1e-6, abs=1e-4)
     assert lift[0] >= -1e-3
+
+
+def _lattice(r: float, lo: int, hi: int) -> st.SearchStrategy[float]:
+    # multiples of r/8 plus r/64: never on a node (k·r) nor on a cell edge ((k + ½)·r), so no ties
+    return st.integers(lo * 8, hi * 8).map(lambda k: (k / 8 + 1 / 64) * r)
+
+
+def _reference(boxes, values, spec, all_touched):
+    """Brute force over the nodes: a node inside a box, or (all_touched) a cell meeting its outline."""
+    (nx, ny), (rx, ry) = spec.shape[:2], spec.resolution[:2]
+    out = np.full((nx, ny), -np.inf)
+    for (x0, y0, x1, y1), v in zip(boxes, values, strict=True):
+        for i, j in np.ndindex(nx, ny):
+            inside = x0 < i * rx < x1 and y0 < j * ry < y1
+            cx0, cx1, cy0, cy1 = (i - 0.5) * rx, (i + 0.5) * rx, (j - 0.5) * ry, (j + 0.5) * ry
+            meets = cx0 <= x1 and cx1 >= x0 and cy0 <= y1 and cy1 >= y0
+            within = x0 < cx0 and cx1 < x1 and y0 < cy0 and cy1 < y1
+            if inside or (all_touched and meets and not within):
+                out[i, j] = max(out[i, j], v)
+    return out
+
+
+@st.composite
+def boxes_on_a_grid(draw):
+    nx, ny = draw(st.integers(1, 6)), draw(st.integers(1, 6))
+    rx, ry = draw(st.sampled_from([1.0, 2.0])), draw(st.sampled_from([1.0, 2.0]))
+    boxes = []
+    for _ in range(draw(st.integers(1, 3))):
+        xs = sorted(draw(st.lists(_lattice(rx, -2, nx + 1), min_size=2, max_size=2, unique=True)))
+        ys = sorted(draw(st.lists(_lattice(ry, -2, ny + 1), min_size=2, max_size=2, unique=True)))
+        boxes.append((xs[0], ys[0], xs[1], ys[1]))
+    values = draw(st.lists(st.floats(1.0, 100.0, width=32), min_size=len(boxes), max_size=len(boxes)))
+    return GridSpec(resolution=(rx, ry, 1.0), shape=(nx, ny, 1)), boxes, values
+
+
+@settings(max_examples=60, deadline=None)
+@given(boxes_on_a_grid(), st.booleans())
+def test_rasterized_boxes_match_brute_force(case, all_touched):
+    # boxes partly or wholly outside the grid included: what lies outside is dropped, never wrapped
+    spec, boxes, values = case
+    want = _reference(boxes, values, spec, all_touched)
+    polys = [box(*b) for b in boxes]
+    got = rasterize_polygons(polys, spec, values=values, all_touched=all_touched, fill=-7.0)
+    np.testing.assert_array_equal(got, np.where(np.isinf(want), -7.0, want).astype(np.float32))
+    mask = rasterize_polygons(np.array(polys, dtype=object), spec, all_touched=all_touched)
+    np.testing.assert_array_equal(mask, ~np.isinf(want))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 6), st.integers(1, 6), st.data())
+def test_rasterized_axis_lines_match_brute_force(nx, ny, data):
+    spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(nx, ny, 1))
+    x0, x1 = sorted(data.draw(st.lists(_lattice(1.0, -2, nx + 1), min_size=2, max_size=2, unique=True)))
+    c = data.draw(_lattice(1.0, -1, ny))
+    half = data.draw(st.integers(0, 16).map(lambda k: k / 8))
+    horizontal = data.draw(st.booleans())
+    # the band of a straight line with flat caps is a rectangle; the centre line adds the cells it crosses
+    want = ~np.isinf(_reference([(x0, c - half, x1, c + half)], [1.0], spec, False)) if half else \
+        np.zeros((nx, ny), dtype=bool)
+    j, i0, i1 = (int(np.floor(v + 0.5)) for v in (c, x0, x1))
+    if 0 <= j < ny:
+        want[max(i0, 0):max(i1 + 1, 0), j] = True
+    if not horizontal:                     # the same case turned by 90° on the transposed grid
+        spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(ny, nx, 1))
+        line, want = LineString([(c, x0), (c, x1)]), want.T
+    else:
+        line = LineString([(x0, c), (x1, c)])
+    np.testing.assert_array_equal(rasterize_lines([line], spec, width=2 * half), want)
+
+
+def test_nodes_just_inside_an_edge_are_not_lost_to_rounding():
+    spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(5, 5, 1))
+    eps = 1e-12
+    got = rasterize_polygons([box(1 - eps, 1 - eps, 3 + eps, 3 + eps)], spec)
+    want = np.zeros((5, 5), dtype=bool)
+    want[1:4, 1:4] = True
+    np.testing.assert_array_equal(got, want)
+
+
+def test_uncovered_cells_default_to_zero():
+    spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(4, 4, 1))
+    h = rasterize_polygons([box(0.5, 0.5, 1.5, 1.5)], spec, values=[9.0])
+    assert h[1, 1] == 9.0 and h.sum() == 9.0 and h.dtype == np.float32
+
+
+@pytest.mark.slow
+def test_a_polygon_larger_than_one_batch_is_burnt_whole():
+    # the interior test runs in batches of 4 million candidate nodes; one polygon with more than that
+    # must still be burnt (and the loop must advance), as must the polygon after it
+    spec = GridSpec(resolution=(1.0, 1.0, 1.0), shape=(2101, 2001, 1))
+    got = rasterize_polygons([box(0.5, 0.5, 2099.5, 1999.5), box(2099.6, 1999.6, 2100.4, 2000.4)], spec,
+                             values=[1.0, 2.0])
+    assert got[1:2100, 1:2000].min() == 1.0 and got[2100, 2000] == 2.0
+    assert got.sum() == 2099 * 1999 + 2.0
