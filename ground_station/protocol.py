@@ -590,10 +590,11 @@ def item_problem(item: MissionItem) -> str | None:
     """Why ``item`` cannot go on the wire (or must not: a position-bearing command without a valid
     position), or None. Checked for every item before MISSION_COUNT, so nothing crashes mid-transfer."""
     c, f = item.command, item.frame
-    for name, v, hi in (("command", c, 65535), ("frame", f, 255), ("autocontinue", item.autocontinue, 255),
-                        ("mission_type", item.mission_type, 255), ("seq", item.seq, 65535)):
-        if not isinstance(v, int) or not 0 <= v <= hi:
-            return f"{name} {v!r} is outside 0…{hi}"
+    for name, field_value, hi in (("command", c, 65535), ("frame", f, 255),
+                                  ("autocontinue", item.autocontinue, 255),
+                                  ("mission_type", item.mission_type, 255), ("seq", item.seq, 65535)):
+        if not isinstance(field_value, int) or not 0 <= field_value <= hi:
+            return f"{name} {field_value!r} is outside 0…{hi}"
     p = item.params
     for k in (0, 1, 2, 3, 6):
         if math.isfinite(p[k]) and abs(p[k]) > 3.4028234663852886e38:
@@ -601,7 +602,7 @@ def item_problem(item: MissionItem) -> str | None:
     scale = _xy_scale(int(f))
     global_frame = f in GLOBAL_FRAMES
     for k, name, lim in ((4, "latitude", 90.0), (5, "longitude", 180.0)):
-        v = p[k]
+        v: float = p[k]
         if math.isnan(v):
             if global_frame and c in POSITION_COMMANDS:
                 return f"{name} is missing (null/NaN) on command {c}, which needs a position"
@@ -1113,9 +1114,10 @@ class MissionClient:
                     progress(sum(it is not None for it in got), count)
                 for seq in range(count):
                     if got[seq] is None:
+                        def is_seq(m: Any, seq: int = seq) -> bool:
+                            return int(m.seq) == seq
                         msg = exchange(self.link.mav.mission_request_int_encode(ts, tc, seq, mtype),
-                                       set(ITEM_TYPES), lambda m, seq=seq: int(m.seq) == seq,
-                                       f"MISSION_REQUEST_INT {seq}", True)
+                                       set(ITEM_TYPES), is_seq, f"MISSION_REQUEST_INT {seq}", True)
                         got[seq] = decode_item(msg)
                         if progress:
                             progress(sum(it is not None for it in got), count)

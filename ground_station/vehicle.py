@@ -224,7 +224,8 @@ def _ap_parse_mission(w: _Wire) -> _APCommand | int:
         return mavlink.MAV_MISSION_INVALID
     if c not in _AP_COMMANDS:
         return mavlink.MAV_MISSION_UNSUPPORTED
-    p1, content, ccw, xtrack = 0, (), False, False
+    p1, ccw, xtrack = 0, False, False
+    content: tuple[float, ...] = ()
     if c in (16, 19, 22, 82, 30):
         p1 = _u16(p[0])
         if c == 19:
@@ -248,7 +249,7 @@ def _ap_parse_mission(w: _Wire) -> _APCommand | int:
         content = (_f32(p[0]), _f32(p[1]), _c_int(p[2], 8, signed=True), _u8(p[3]))
     elif c == 177:
         content = (_u16(p[0]), _i16(p[1]))
-        if content[0] == 0:
+        if _u16(p[0]) == 0:
             return mavlink.MAV_MISSION_ERROR  # MissionItemProtocol_Waypoints: jump to 0
     elif c == 178:
         content = (_u8(p[0]), _f32(p[1]), _u8(p[2]))
@@ -505,16 +506,21 @@ def validate_item(item: MissionItem, *, firmware: str = "px4") -> int | None:
     return out if isinstance(out, int) else None
 
 
+_AP_PARSE: dict[int, Callable[[_Wire], Any]] = {_MISSION: _ap_parse_mission, _FENCE: _ap_parse_fence,
+                                                _RALLY: _ap_parse_rally}
+_AP_FORMAT: dict[int, Callable[[Any], _Out]] = {_MISSION: _ap_format_mission, _FENCE: _ap_format_fence,
+                                               _RALLY: _ap_format_rally}
+
+
 def _parse(firmware: str, w: _Wire) -> Any:
     if firmware == "ardupilot":
-        return {_MISSION: _ap_parse_mission, _FENCE: _ap_parse_fence, _RALLY: _ap_parse_rally}[w.mission_type](w)
+        return _AP_PARSE[w.mission_type](w)
     return _px4_parse(w, mission_type=w.mission_type)
 
 
 def _format(firmware: str, record: Any, mission_type: int) -> _Out:
     if firmware == "ardupilot":
-        return {_MISSION: _ap_format_mission, _FENCE: _ap_format_fence,
-                _RALLY: _ap_format_rally}[mission_type](record)
+        return _AP_FORMAT[mission_type](record)
     return _px4_format(record, mission_type=mission_type)
 
 
@@ -665,7 +671,8 @@ class SimVehicle:
             x = 0 if math.isnan(lat) else int(round(lat * (1e7 if it.frame != 2 else 1)))
             y = 0 if math.isnan(lon) else int(round(lon * (1e7 if it.frame != 2 else 1)))
             w = _Wire(seq=it.seq, frame=it.frame, command=it.command, current=0, autocontinue=it.autocontinue,
-                      p=it.params[:4], x=x, y=y, z=it.params[6], mission_type=int(mission_type))  # type: ignore[arg-type]
+                      p=(it.params[0], it.params[1], it.params[2], it.params[3]), x=x, y=y, z=it.params[6],
+                      mission_type=int(mission_type))
             rec = _parse(self.firmware, w)
             if isinstance(rec, int):
                 raise InputError(f"preload: item {it.seq} refused with {rec}")
@@ -817,7 +824,7 @@ class SimVehicle:
         if partner != up.partner:
             self._ack(partner, mavlink.MAV_MISSION_DENIED, mtype)
             return
-        rec = {_MISSION: _ap_parse_mission, _FENCE: _ap_parse_fence, _RALLY: _ap_parse_rally}[mtype](w)
+        rec = _AP_PARSE[mtype](w)
         if isinstance(rec, int):
             self.upload = None
             self._ack(partner, rec, mtype)

@@ -408,7 +408,7 @@ def test_lossy_100_items_seeded_uploads_all_verify_and_never_corrupt(firmware):
     for seed in range(8):
         lossy = {}
 
-        def wrap(v, seed=seed):
+        def wrap(v, seed=seed, lossy=lossy):
             lossy["link"] = FaultyLink(v, drop=0.2, duplicate=0.1, reorder=0.1, seed=seed)
             return lossy["link"]
         client, veh, clock = sim(firmware, wrap_vehicle=wrap)

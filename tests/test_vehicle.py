@@ -11,7 +11,7 @@ from pyproj import Geod
 
 from ground_station.flight import LOCATION_FIX_SCHEMA, Flight, FlightProfile, write_track_mcap
 from ground_station.link import VirtualClock, mavlink, memory_pair
-from ground_station.protocol import MissionClient, MissionRejected, ProtocolError, compare_items, encode_item
+from ground_station.protocol import MissionClient, MissionRejected, compare_items, encode_item
 from ground_station.vehicle import SimVehicle, validate_item
 from missionplanner.errors import InputError
 from missionplanner.mission.items import MissionItem, MissionPlan
