@@ -294,7 +294,7 @@ def cmd_set_current(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
     from ground_station.flight import FlightProfile
-    from ground_station.link import FaultyLink, open_link
+    from ground_station.link import FaultyLink, Link, open_link
     from ground_station.vehicle import SimVehicle
 
     for name in ("drop", "dup", "reorder", "delay"):
@@ -303,14 +303,15 @@ def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
             raise InputError(f"--{name} must be a rate in [0, 1], got {v}")
     if args.time_scale <= 0:
         raise InputError(f"--time-scale must be > 0, got {args.time_scale}")
-    home = None
+    home: tuple[float, float, float] | None = None
     if args.home:
         try:
-            home = tuple(float(v) for v in args.home.split(","))
+            values = tuple(float(v) for v in args.home.split(","))
         except ValueError:
-            home = ()
-        if len(home) != 3 or not (-90 <= home[0] <= 90 and -180 <= home[1] <= 180):
+            values = ()
+        if len(values) != 3 or not (-90 <= values[0] <= 90 and -180 <= values[1] <= 180):
             raise InputError(f"--home must be LAT,LON,ALT_AMSL in degrees and metres, got {args.home!r}")
+        home = (values[0], values[1], values[2])
     base = FlightProfile.from_settings(DEFAULT)
     profile = FlightProfile(args.cruise_speed or base.cruise_speed, args.climb_speed or base.climb_speed,
                             args.descent_speed or base.descent_speed)
@@ -319,7 +320,7 @@ def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
     settings = _settings(args)
     link = open_link(args.listen, source_system=args.system_id, source_component=1, baud=args.baud,
                      signing=signing_from_args(args))
-    vlink = link
+    vlink: Link = link
     if args.drop or args.dup or args.reorder or args.delay:
         vlink = FaultyLink(link, drop=args.drop, duplicate=args.dup, reorder=args.reorder, delay=args.delay,
                            seed=args.seed)

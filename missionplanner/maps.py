@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+from numpy.typing import NDArray
 
 from missionplanner.city import CityModel, file_hash, load_city, resolve_source
 from missionplanner.errors import DataError, InputError
@@ -92,7 +93,7 @@ def frame_for(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAULT
                             f"(W,S,E,N = {dw:.5f},{ds:.5f},{de:.5f},{dn:.5f})")
     try:
         return LocalFrame.from_bbox(west=w, south=s, east=e, north=n, top=settings.top,
-                                    multiple_of=tuple(settings.resolution[:2]))
+                                    multiple_of=(settings.resolution[0], settings.resolution[1]))
     except ValueError as exc:
         raise InputError(str(exc)) from exc
 
@@ -166,7 +167,7 @@ def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAUL
 
     t = time.perf_counter()
     frame = frame_for(city, bbox=bbox, settings=settings)
-    spec = GridSpec.from_size(size=frame.size, resolution=tuple(settings.resolution))
+    spec = GridSpec.from_size(size=frame.size, resolution=settings.resolution)
     margin = 2.0 * max(spec.resolution[:2])
 
     b = city.buildings
@@ -283,11 +284,12 @@ def save_maps(maps: MapSet, path: str | Path) -> Path:
             "min_flight_height": maps.min_flight_height, "metadata": _jsonable(maps.metadata),
             "map_metadata": {k: _jsonable(m.metadata) for k, m in
                              [*maps.objectives.items(), ("height", maps.height), ("obstacle", maps.obstacle)]}}
-    arrays = {k: m.data for k, m in maps.objectives.items()}
+    arrays: dict[str, NDArray[Any]] = {k: m.data for k, m in maps.objectives.items()}
     arrays.update(height=maps.height.data, obstacle=maps.obstacle.data, buildings=maps.buildings)
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        np.savez_compressed(f, **arrays)
+        # numpy's stub cannot tell that no key of `arrays` is allow_pickle
+        np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
     return path
 
 
