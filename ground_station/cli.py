@@ -37,6 +37,7 @@ EXIT_CODES = {
     14: "verification failed (the vehicle holds something else than what was uploaded)",
     15: "vehicle refused a command (set-current, mission start)",
     130: "interrupted (Ctrl-C); logs written so far are finished, not left half-written",
+    141: "stdout closed early (its reader, such as head, exited first)",
     143: "terminated (SIGTERM), as Ctrl-C",
 }
 
@@ -518,7 +519,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     >>> vehicle_end.close()
     >>> tmp.cleanup()
     """
-    from missionplanner.cli import UsageExit, error_object, interrupted_code, sigterm_as_interrupt
+    from missionplanner.cli import (
+        UsageExit,
+        error_object,
+        interrupted_code,
+        sigterm_as_interrupt,
+        stdout_gone,
+    )
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -545,6 +552,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(json.dumps(error_object(exc, code, args.command) | {"message": "interrupted"}))
         print(f"ground-station {args.command}: {'terminated' if code == 143 else 'interrupted'}", file=sys.stderr)
         return code
+    except BrokenPipeError:  # before Exception: stdout's reader left (| head), the run itself is fine
+        return stdout_gone()
     except Exception as exc:  # a bug, not the user's fault: still one error and an exit code, no traceback
         code = 1
         message = f"internal error: {type(exc).__name__}: {exc} (please report it)"
@@ -552,10 +561,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(json.dumps({"ok": False, "error": type(exc).__name__, "message": message, "exit_code": code}))
         print(f"ground-station {args.command}: {message}", file=sys.stderr)
         return code
-    if args.json:
-        print(json.dumps({"ok": True, "command": args.command, **result}, default=str))
-    elif args.command != "vehicle":
-        print(result.get("summary") or f"{args.command}: ok", file=sys.stderr)
+    try:
+        if args.json:
+            print(json.dumps({"ok": True, "command": args.command, **result}, default=str))
+        elif args.command != "vehicle":
+            print(result.get("summary") or f"{args.command}: ok", file=sys.stderr)
+    except BrokenPipeError:
+        return stdout_gone()
     return 0
 
 

@@ -42,6 +42,7 @@ EXIT_CODES = {
     3: "map, towers or mission data corrupt or unusable",
     4: "planning failed (no seed path between start and goal, no feasible path, mission cannot be built)",
     130: "interrupted (Ctrl-C); logs written so far are finished, not left half-written",
+    141: "stdout closed early (its reader, such as head, exited first)",
     143: "terminated (SIGTERM), as Ctrl-C",
 }
 
@@ -633,6 +634,16 @@ def sigterm_as_interrupt() -> Any:
         signal.signal(signal.SIGTERM, previous)
 
 
+def stdout_gone() -> int:
+    """Exit code 141 when stdout's reader has gone (``| head``): nothing is wrong with the run, so no
+    traceback; stdout is pointed at /dev/null so that Python's own flush at exit stays silent too."""
+    import os
+
+    with contextlib.suppress(OSError, ValueError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 141
+
+
 def interrupted_code(exc: KeyboardInterrupt) -> int:
     """130 for Ctrl-C, 143 (128 + 15) for SIGTERM, as shells report them."""
     return 143 if isinstance(exc, Terminated) else 130
@@ -706,6 +717,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with sigterm_as_interrupt():
             return int(args.run(args))
+    except BrokenPipeError:
+        return stdout_gone()
     except MissionPlannerError as exc:
         if getattr(args, "json", False):
             print(json.dumps(error_object(exc, exc.exit_code, args.command), default=str))

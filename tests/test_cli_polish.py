@@ -504,3 +504,19 @@ def test_simulated_vehicle_says_where_each_flight_log_goes(tmp_path, capsys):
     assert result.get("code") == 0 and log.exists()
     err = capsys.readouterr().err
     assert f"flight logs go to {log}" in err and f"flight 1 ended: track written to {log}" in err
+
+
+@pytest.mark.parametrize("tool, argv", [(cli, ["maps", "--city", "x.osm", "--json"]),
+                                        (gs_cli, ["replay", "r.mcap", "--json"])])
+def test_a_closed_stdout_is_exit_141_without_a_traceback(tool, argv, monkeypatch, capsys):
+    import missionplanner.cli as mp_cli
+    from ground_station import replay
+
+    def closed(args):
+        raise BrokenPipeError(32, "Broken pipe")  # what print() raises once `| head` has exited
+
+    monkeypatch.setattr(mp_cli, "run_maps", closed)
+    monkeypatch.setattr(replay, "cmd_replay", closed)
+    assert tool.main(argv) == 141
+    assert "Traceback" not in capsys.readouterr().err
+    assert 141 in cli.EXIT_CODES and 141 in gs_cli.EXIT_CODES
