@@ -282,3 +282,33 @@ def test_failed_write_keeps_previous_file(tmp_path: Path, monkeypatch: pytest.Mo
     with pytest.raises(OSError):
         write_waypoints_file(sample_plan(), path)
     assert path.read_text() == before and [p.name for p in tmp_path.iterdir()] == ["m.plan"]
+
+
+# --- found by mutation testing (benchmarks/mutation.py) ---------------------------------------------
+
+@pytest.mark.parametrize("command, located", [
+    (15, False), (MAV_CMD.NAV_WAYPOINT, True), (MAV_CMD.NAV_TAKEOFF, True), (95, True), (96, False),
+    (MAV_CMD.DO_CHANGE_SPEED, False), (4999, False), (5000, True), (MAV_CMD.NAV_RALLY_POINT, True),
+    (5199, True), (5200, False),
+])
+def test_which_commands_carry_a_position(command: int, located: bool) -> None:
+    # MAVLink: NAV commands are 16..95 (16 is NAV_WAYPOINT), fence and rally items 5000..5199
+    from missionplanner.mission.files import has_location
+
+    assert has_location(command) is located
+
+
+def test_fence_and_rally_items_leave_reserved_params_zero() -> None:
+    square = [(LAT, LON), (LAT + 1e-3, LON), (LAT + 1e-3, LON + 1e-3), (LAT, LON + 1e-3)]
+    items = fence_items([(True, square), (False, square[:3])], [(True, (LAT, LON), 250.0)])
+    assert [it.seq for it in items] == list(range(8))
+    assert [it.params[0] for it in items] == [4] * 4 + [3] * 3 + [250.0]
+    assert [it.command for it in items] == ([MAV_CMD.NAV_FENCE_POLYGON_VERTEX_INCLUSION] * 4
+                                            + [MAV_CMD.NAV_FENCE_POLYGON_VERTEX_EXCLUSION] * 3
+                                            + [MAV_CMD.NAV_FENCE_CIRCLE_INCLUSION])
+    for it in items:
+        # param2..4 and z are reserved for fence items (MAVLink), so the wire carries 0
+        assert it.params[1:4] == (0, 0, 0) and it.params[6] == 0 and it.frame == MAV_FRAME.GLOBAL
+    rally = rally_items([(LAT, LON, 30.0), (LAT + 1e-3, LON, 40.0)])
+    assert [it.seq for it in rally] == [0, 1] and [it.params[6] for it in rally] == [30.0, 40.0]
+    assert all(it.params[:4] == (0, 0, 0, 0) and it.frame == MAV_FRAME.GLOBAL_RELATIVE_ALT for it in rally)
