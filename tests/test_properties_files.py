@@ -291,8 +291,13 @@ def test_a_corrupted_file_fails_or_reads_consistently(folder: Path, suffix: str,
         assert_consistent(path, back)
 
 
-json_value = st.recursive(
-    st.none() | st.booleans() | st.integers(-(10**400), 10**400) | finite | st.text(max_size=5),
+# json.dumps writes a float NaN/inf as the non-JSON NaN/Infinity, which Python's reader would take;
+# JSON integers have no size limit, so some are beyond any float
+json_scalar = (st.none() | st.booleans() | st.integers() | st.sampled_from([10**400, -(10**400)]) | st.floats()
+               | st.text(max_size=5))
+# scalars half the time: st.recursive alone draws mostly containers
+json_value = json_scalar | st.recursive(
+    json_scalar,
     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner, max_size=3),
     max_leaves=6)
 
