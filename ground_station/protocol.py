@@ -463,7 +463,19 @@ def _frame_class(frame: int) -> int:
     return FRAME_CLASS.get(frame, frame)
 
 
-def _diff_kept(exp: MissionItem, act: MissionItem, firmware: str, where: str, diffs: list[str]) -> None:
+def _byte_capped(v: float) -> float:
+    return min(255.0, _u16(v))
+
+
+# ArduPlane (AP_Mission, APM_BUILD_ArduPlane): p1 = pass-by << 8 | acceptance radius, each capped at 255
+_AP_PLANE_KEPT: dict[int, dict[int, _KEEP]] = {**_AP_KEPT, 16: {1: _byte_capped, 2: _byte_capped}}
+
+#: MAV_TYPE values of fixed-wing and VTOL aircraft (ArduPlane)
+PLANE_TYPES = frozenset({1, 19, 20, 21, 22, 23, 24, 25})
+
+
+def _diff_kept(exp: MissionItem, act: MissionItem, firmware: str, where: str, diffs: list[str], *,
+               plane: bool = False) -> None:
     """The differences between what ``firmware`` keeps of ``exp`` and ``act``, its read-back."""
     c, mt = int(exp.command), int(exp.mission_type)
     p, q = exp.params, act.params
@@ -499,7 +511,7 @@ def _diff_kept(exp: MissionItem, act: MissionItem, firmware: str, where: str, di
             if not _same_float(keep(p[0]), q[0]):
                 diffs.append(f"{where}: param1 {q[0]!r} ≠ {p[0]!r}")
             return
-        table = _AP_KEPT.get(c)
+        table = (_AP_PLANE_KEPT if plane else _AP_KEPT).get(c)
         params(table or {}, default_all=table is None)
         if c in _AP_LOCATION:
             xy()
@@ -530,13 +542,14 @@ def _diff_kept(exp: MissionItem, act: MissionItem, firmware: str, where: str, di
 
 
 def compare_items(expected: Sequence[MissionItem], actual: Sequence[MissionItem], *,
-                  skip_home: bool = False, firmware: str | None = None) -> list[str]:
+                  skip_home: bool = False, firmware: str | None = None, plane: bool = False) -> list[str]:
     """Differences between uploaded and downloaded wire items, allowing only the legitimate ones.
 
     With ``firmware`` (``"ardupilot"`` or ``"px4"``), only what that firmware keeps of each item is
     compared, in the form it keeps it (see the table above `compare_items` in the source): ArduPilot's
     whole centimetres of altitude, a copter waypoint's param1 as a whole number of seconds, PX4's yaw
-    modulo 360°, and so on. Without it, the strict comparison of a vehicle that keeps everything:
+    modulo 360°, and so on; ``plane`` (ArduPlane) keeps a waypoint's params 2 and 3 as bytes (capped
+    at 255) instead of param1. Without it, the strict comparison of a vehicle that keeps everything:
     frames 0≡5, 3≡6, 10≡11; latitude/longitude equal after the int32 encoding of the frame; params 1–4
     and z equal in float32 (NaN equals NaN). Always: command, seq, mission_type; never the ``current``
     flag; with ``skip_home`` (ArduPilot missions), anything at seq 0, which the vehicle overwrites
@@ -562,7 +575,7 @@ def compare_items(expected: Sequence[MissionItem], actual: Sequence[MissionItem]
         if act.mission_type != exp.mission_type:
             diffs.append(f"{where}: mission_type {act.mission_type} ≠ {exp.mission_type}")
         if firmware is not None:
-            _diff_kept(exp, act, firmware, where, diffs)
+            _diff_kept(exp, act, firmware, where, diffs, plane=plane)
             continue
         if FRAME_CLASS.get(act.frame, act.frame) != FRAME_CLASS.get(exp.frame, exp.frame):
             diffs.append(f"{where}: frame {act.frame} ≠ {exp.frame}")
@@ -1288,7 +1301,8 @@ class MissionClient:
         actual = self.download(mission_type=mtype, progress=progress)
         firmware = self.firmware
         skip_home = firmware == "ardupilot" and mtype == MISSION_TYPE.MISSION
-        diffs = compare_items(expected, actual, skip_home=skip_home, firmware=firmware)
+        plane = firmware == "ardupilot" and self._need_vehicle().vehicle_type in PLANE_TYPES
+        diffs = compare_items(expected, actual, skip_home=skip_home, firmware=firmware, plane=plane)
         if diffs:
             raise VerifyError(diffs, mission_type=mtype)
         return actual

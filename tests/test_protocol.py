@@ -204,6 +204,13 @@ def test_compare_per_firmware_is_what_each_keeps():
                                                frame=6)], firmware="px4")
 
 
+def test_arduplane_keeps_a_waypoints_acceptance_radius_and_pass_by_as_bytes():
+    sent_wp = MissionItem(seq=1, command=16, params=(5.0, 300.0, 12.6, 0, 47.0, 8.0, 80.0), frame=3)
+    plane = MissionItem(seq=1, command=16, params=(0.0, 255.0, 12.0, 0.0, 47.0, 8.0, 80.0), frame=3)
+    assert compare_items([sent_wp], [plane], firmware="ardupilot", plane=True) == []
+    assert compare_items([sent_wp], [plane], firmware="ardupilot")  # a copter keeps param1 instead
+
+
 def test_every_result_code_has_a_clear_message():
     for code in range(1, 16):
         exc = MissionRejected(code, mission_type=1, operation="upload", seq=3)
@@ -658,7 +665,7 @@ def test_an_aborted_upload_sends_a_cancel():
     with pytest.raises(KeyboardInterrupt):
         client.upload(mission(8), progress=interrupt)
     assert [m.type for m in cancels] == [mavlink.MAV_MISSION_OPERATION_CANCELLED]
-    client.link.recv(timeout=0.5)  # let the cancel arrive
+    client.clock.sleep(0.5)  # virtual time: the cancel has arrived and been handled
     assert veh.upload is None and veh.counts["cancelled_by_gcs"] == 1
 
 
@@ -816,9 +823,10 @@ def test_messages_for_another_target_or_type_are_ignored():
     client.verify(items)
     assert client.stats.ignored >= 20
     # and the vehicle ignores what is addressed to another vehicle
+    ignored = veh.counts.get("ignored", 0)
     client.link.send(client.link.mav.mission_clear_all_encode(7, 1, 0))
-    client.link.recv(timeout=0.5)
-    assert len(veh.stored(0)) == 20
+    clock.sleep(0.5)  # virtual time: the frame has arrived and been handled, not skipped
+    assert veh.counts.get("ignored", 0) == ignored + 1 and len(veh.stored(0)) == 20
 
 
 def test_other_vehicles_heartbeats_are_not_mistaken():

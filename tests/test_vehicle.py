@@ -483,11 +483,11 @@ def test_vehicle_without_home_stands_where_the_mission_starts():
 
 
 def test_ground_station_cancel_ends_a_px4_upload_and_keeps_the_old_mission():
-    gcs, veh, _ = raw("px4")
+    gcs, veh, clock = raw("px4")
     gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
     assert next_of(gcs, {"MISSION_REQUEST_INT"}).seq == 0
     gcs.send(gcs.mav.mission_ack_encode(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0))
-    gcs.recv(timeout=0.5)  # virtual time: the cancel has arrived and been handled
+    clock.sleep(0.5)  # virtual time: the cancel has arrived and been handled
     assert veh.upload is None and veh.counts["cancelled_by_gcs"] == 1 and veh.stored(0) == []
 
 
