@@ -9,6 +9,10 @@
 
     python benchmarks/bench_upload.py                       # spec timeouts (item 0.25 s), 50 runs
     python benchmarks/bench_upload.py --item-timeout 0.05   # a loopback-sized timeout, faster
+
+The vehicles play their firmware's own timings (ArduPilot re-requests every 1 s, PX4 every 0.25 s), so
+lossy runs here take real seconds per stall; the reliability acceptance (>= 1,000 seeded transfers on a
+virtual clock, verified / clearly failed / silently wrong) is `benchmarks/bench_torture.py`.
 """
 
 from __future__ import annotations
