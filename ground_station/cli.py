@@ -338,7 +338,8 @@ def cmd_vehicle(args: argparse.Namespace) -> dict[str, Any]:
     if not args.json:
         from missionplanner.runlog import FLIGHTS_DIR
 
-        print(f"simulated {args.firmware} vehicle (system {args.system_id}) listening on {args.listen}; "
+        where = "listening on" if args.listen.startswith(("udpin:", "tcpin:")) else "on"
+        print(f"simulated {args.firmware} vehicle (system {args.system_id}) {where} {args.listen}; "
               f"flight logs go to {args.log or Path(FLIGHTS_DIR) / 'flight-*.mcap'}", file=sys.stderr)
     bar: Any = None
     t_end = None if args.duration is None else time.monotonic() + args.duration
