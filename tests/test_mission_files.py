@@ -312,3 +312,26 @@ def test_fence_and_rally_items_leave_reserved_params_zero() -> None:
     rally = rally_items([(LAT, LON, 30.0), (LAT + 1e-3, LON, 40.0)])
     assert [it.seq for it in rally] == [0, 1] and [it.params[6] for it in rally] == [30.0, 40.0]
     assert all(it.params[:4] == (0, 0, 0, 0) and it.frame == MAV_FRAME.GLOBAL_RELATIVE_ALT for it in rally)
+
+
+@pytest.mark.parametrize("frames, items_mode, plan_mode", [
+    # QGroundControl's AltMode: 1 relative to home, 2 absolute (AMSL), 4 above terrain; 0 = mixed
+    ([MAV_FRAME.GLOBAL_RELATIVE_ALT, MAV_FRAME.GLOBAL_RELATIVE_ALT_INT], [1, 1], 1),
+    ([MAV_FRAME.GLOBAL, MAV_FRAME.GLOBAL_INT], [2, 2], 2),
+    ([MAV_FRAME.GLOBAL_TERRAIN_ALT, MAV_FRAME.GLOBAL_TERRAIN_ALT_INT], [4, 4], 4),
+    ([MAV_FRAME.GLOBAL, MAV_FRAME.GLOBAL_RELATIVE_ALT], [2, 1], 0),
+    ([], [], 1),                                   # nothing positioned: QGC's default, relative
+])
+def test_plan_altitude_modes_follow_the_frames(tmp_path: Path, frames: list[int], items_mode: list[int],
+                                                plan_mode: int) -> None:
+    mission = [MissionItem(seq=k, command=MAV_CMD.NAV_WAYPOINT, frame=f, params=(0, 0, 0, NAN, LAT, LON, 20.0 + k))
+               for k, f in enumerate(frames)]
+    mission.append(MissionItem(seq=len(mission), command=MAV_CMD.DO_CHANGE_SPEED, frame=MAV_FRAME.MISSION,
+                               params=(1, 5.0, -1, 0, 0, 0, 0)))
+    plan = MissionPlan(mission=mission, fence=[], rally=[], home=(LAT, LON, 10.0), firmware="ardupilot",
+                       vehicle="copter", cruise_speed=14.0, hover_speed=5.0)
+    write_plan_file(plan, tmp_path / "m.plan")
+    m = json.loads((tmp_path / "m.plan").read_text())["mission"]
+    assert [it["AltitudeMode"] for it in m["items"] if "AltitudeMode" in it] == items_mode
+    assert m["globalPlanAltitudeMode"] == plan_mode
+    assert read_plan_file(tmp_path / "m.plan") == plan
