@@ -65,12 +65,13 @@ TESTS: dict[str, list[str]] = {
 DEFAULT_MODULES = [m for m in TESTS if not m.startswith("ground_station/")]
 
 # The targeted set of protocol.py: the retry, sequence, ACK and deadline logic (issue 13).
+# Timeouts cost no wall time there: tests/test_protocol.py runs the exchanges on a VirtualClock, and its
+# few real-transport tests use shortened timeouts (its UDP settings), so no extra fixture is needed.
 PROTOCOL_FUNCTIONS = [
-    "MissionClient._recv", "MissionClient.upload", "MissionClient._upload_once",
-    "MissionClient.download", "MissionClient._exchange", "MissionClient._cancel",
+    "MissionClient._recv", "MissionClient.silence_limit", "MissionClient.deadline_for",
+    "MissionClient._cancel", "MissionClient.upload", "MissionClient._settle_by_download",
+    "MissionClient._upload_once", "MissionClient.download", "MissionClient._exchange",
 ]
-# Short protocol timeouts for the targeted run, read by tests/test_protocol.py's fixtures when set.
-PROTOCOL_ENV = {"MISSIONPLANNER_TEST_SHORT_TIMEOUTS": "1"}
 
 _LOG_NAMES = {"log", "logger", "logging", "LOG", "_log", "warnings"}
 _LOG_METHODS = {"debug", "info", "warning", "warn", "error", "exception", "critical"}
@@ -82,17 +83,22 @@ _BIN_SWAP: dict[type, type] = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast
                                ast.FloorDiv: ast.Div, ast.Mod: ast.FloorDiv, ast.Pow: ast.Mult,
                                ast.BitAnd: ast.BitOr, ast.BitOr: ast.BitAnd, ast.BitXor: ast.BitOr,
                                ast.LShift: ast.RShift, ast.RShift: ast.LShift}
-# The spot check of issue 13, as whole-line changes (module, line as written, replacement line).
-# Lines that a rewrite has removed are reported as not found and skipped.
-SPOT_CHECK: list[tuple[str, str, str]] = [
+# The spot check of issue 13, as whole-line changes (module, line as written, replacement line, which
+# occurrence of the line). Lines that a rewrite has removed are reported as not found and skipped.
+SPOT_CHECK: list[tuple[str, str, str, int]] = [
     ("missionplanner/selection.py", "return int(np.argmin(np.linalg.norm(N, axis=1)))",
-     "return int(np.argmin(np.abs(N).max(axis=1)))"),
+     "return int(np.argmin(np.abs(N).max(axis=1)))", 0),
     ("missionplanner/objectives/energy.py", "+ s.climb_factor * np.asarray(climb, dtype=np.float64)",
-     "+ s.descent_factor * np.asarray(climb, dtype=np.float64)"),
+     "+ s.descent_factor * np.asarray(climb, dtype=np.float64)", 0),
     ("missionplanner/objectives/energy.py", "+ s.descent_factor * np.asarray(descent, dtype=np.float64))",
-     "+ s.climb_factor * np.asarray(descent, dtype=np.float64))"),
+     "+ s.climb_factor * np.asarray(descent, dtype=np.float64))", 0),
     ("missionplanner/grids.py", "layers[..., k] = ndimage.maximum_filter(layers[..., k - 1], size=3, mode=\"nearest\")",
-     "layers[..., k] = ndimage.maximum_filter(layers[..., 0], size=3, mode=\"nearest\")"),
+     "layers[..., k] = ndimage.maximum_filter(layers[..., 0], size=3, mode=\"nearest\")", 0),
+    # upload retries ×10 (first occurrence: upload; the second is download's)
+    ("ground_station/protocol.py", "n_attempts = max(1, s.transfer_attempts)",
+     "n_attempts = max(1, 10 * s.transfer_attempts)", 0),
+    # a MISSION_ACK(ACCEPTED) before the last item has gone out is taken as success
+    ("ground_station/protocol.py", "if not sent_last:", "if False:", 0),
 ]
 
 OPERATORS = ("spot-check", "compare", "arith", "unary", "boolean", "not", "number", "bool-const", "return",
@@ -339,14 +345,14 @@ def collect(module: str, *, functions: list[str] | None = None,
     twice = Counter((m.line, m.change) for m in out)
     out = [replace(m, change=f"{m.change} (col {c})") if twice[(m.line, m.change)] > 1 else m
            for m, c in zip(out, cols, strict=True)]
-    for mod, old, new in SPOT_CHECK:
+    for mod, old, new, nth in SPOT_CHECK:
         if mod != module or (operators and "spot-check" not in operators):
             continue
         hits = [i for i, t in enumerate(text_lines) if t.strip() == old]
-        if len(hits) != 1:
-            print(f"spot-check line not found once in {module}: {old}", file=sys.stderr)
+        if len(hits) <= nth:
+            print(f"spot-check line not found in {module}: {old}", file=sys.stderr)
             continue
-        i = hits[0]
+        i = hits[nth]
         if ranges and not any(a <= i + 1 <= b for a, b in ranges):
             continue
         indent = text_lines[i][: len(text_lines[i]) - len(text_lines[i].lstrip())]
@@ -513,7 +519,10 @@ def run_module(module: str, tests: list[str], *, workers: int, timeout_factor: f
         if missing:
             print(f"{module}: {len(missing)} stored survivors no longer exist (code changed)")
     elif sample is not None and sample < len(mutants):
-        mutants = sorted(random.Random(seed).sample(mutants, sample), key=lambda m: m.line)
+        # the spot check's mutants always run; the sample is drawn from the others
+        spot = [m for m in mutants if m.operator == "spot-check"]
+        rest = [m for m in mutants if m.operator != "spot-check"]
+        mutants = sorted(spot + random.Random(seed).sample(rest, min(sample, len(rest))), key=lambda m: m.line)
     tests = [t for t in tests if (REPO / t).exists()]
     with tempfile.TemporaryDirectory(prefix="mutation-") as tmp:
         copies = [copy_repo(Path(tmp) / f"w{i}") for i in range(workers)]
@@ -646,7 +655,7 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"no test mapping for {module}: give --tests")
         r = run_module(module, a.tests or TESTS[module], workers=a.workers, timeout_factor=a.timeout_factor,
                        sample=a.sample, seed=a.seed, functions=functions, operators=ops,
-                       extra_env=PROTOCOL_ENV if module == "ground_station/protocol.py" else {},
+                       extra_env={},
                        rerun=a.rerun_survivors)
         RESULTS.mkdir(parents=True, exist_ok=True)
         result_path(module).write_text(json.dumps(r, indent=1))

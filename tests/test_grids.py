@@ -264,7 +264,7 @@ def _reference(boxes, values, spec, all_touched):
 @st.composite
 def boxes_on_a_grid(draw):
     nx, ny = draw(st.integers(1, 6)), draw(st.integers(1, 6))
-    rx, ry = draw(st.sampled_from([1.0, 2.0])), draw(st.sampled_from([1.0, 2.0]))
+    rx, ry = draw(st.sampled_from([0.5, 1.0, 2.0])), draw(st.sampled_from([0.5, 1.0, 2.0]))
     boxes = []
     for _ in range(draw(st.integers(1, 3))):
         xs = sorted(draw(st.lists(_lattice(rx, -2, nx + 1), min_size=2, max_size=2, unique=True)))

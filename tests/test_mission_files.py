@@ -321,6 +321,7 @@ def test_fence_and_rally_items_leave_reserved_params_zero() -> None:
     ([MAV_FRAME.GLOBAL_TERRAIN_ALT, MAV_FRAME.GLOBAL_TERRAIN_ALT_INT], [4, 4], 4),
     ([MAV_FRAME.GLOBAL, MAV_FRAME.GLOBAL_RELATIVE_ALT], [2, 1], 0),
     ([], [], 1),                                   # nothing positioned: QGC's default, relative
+    ([1, 1], [1, 1], 1),                           # MAV_FRAME_LOCAL_NED has no AltMode: QGC's default
 ])
 def test_plan_altitude_modes_follow_the_frames(tmp_path: Path, frames: list[int], items_mode: list[int],
                                                 plan_mode: int) -> None:
@@ -335,3 +336,45 @@ def test_plan_altitude_modes_follow_the_frames(tmp_path: Path, frames: list[int]
     assert [it["AltitudeMode"] for it in m["items"] if "AltitudeMode" in it] == items_mode
     assert m["globalPlanAltitudeMode"] == plan_mode
     assert read_plan_file(tmp_path / "m.plan") == plan
+
+
+@pytest.mark.parametrize("change", [
+    lambda doc: doc.update(type="Feature"),
+    lambda doc: doc["missionplanner"].update(format="someone-elses-mission"),
+    lambda doc: doc["missionplanner"].update(version=99),
+])
+def test_geojson_header_is_checked(tmp_path: Path, change) -> None:
+    # a GeoJSON of another kind or writer must not be read as a mission, even if its features fit
+    path = write_geojson_file(sample_plan(), tmp_path / "m.geojson")
+    doc = json.loads(path.read_text())
+    change(doc)
+    path.write_text(json.dumps(doc))
+    with pytest.raises(DataError):
+        read_geojson_file(path)
+
+
+@pytest.mark.parametrize("home", [None, (LAT, LON, 35.0)])
+def test_geojson_path_skips_items_without_a_place(tmp_path: Path, home: tuple[float, float, float] | None) -> None:
+    # lat = lon = 0 means "where the vehicle is" (e.g. a take-off in place): not a point to draw
+    mission = [MissionItem(seq=0, command=MAV_CMD.NAV_TAKEOFF, params=(0, 0, 0, NAN, 0, 0, 30.0)),
+               MissionItem(seq=1, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, LAT, LON, 40.0)),
+               MissionItem(seq=2, command=MAV_CMD.DO_CHANGE_SPEED, frame=MAV_FRAME.MISSION, params=(1, 5, -1, 0, 0, 0, 0)),
+               MissionItem(seq=3, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, LAT + 1e-3, LON, 45.0))]
+    plan = MissionPlan(mission=mission, fence=[], rally=[], home=home, firmware="ardupilot", vehicle="copter",
+                       cruise_speed=14.0, hover_speed=5.0)
+    doc = json.loads(write_geojson_file(plan, tmp_path / "m.geojson").read_text())
+    assert doc["missionplanner"]["version"] == 1            # the format's documented version
+    paths = [f["geometry"]["coordinates"] for f in doc["features"] if f["properties"].get("role") == "path"]
+    want = [[LON, LAT, 40.0], [LON, LAT + 1e-3, 45.0]]
+    if home is not None:                                     # the climb from the ground at home first
+        want.insert(0, [LON, LAT, 0.0])
+    assert paths == [want]
+    assert read_geojson_file(tmp_path / "m.geojson") == plan
+
+
+def test_geojson_has_no_path_for_a_single_point(tmp_path: Path) -> None:
+    mission = [MissionItem(seq=0, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, LAT, LON, 40.0))]
+    plan = MissionPlan(mission=mission, fence=[], rally=[], home=None, firmware="px4", vehicle="copter",
+                       cruise_speed=14.0, hover_speed=5.0)
+    doc = json.loads(write_geojson_file(plan, tmp_path / "m.geojson").read_text())
+    assert not [f for f in doc["features"] if f["properties"].get("role") == "path"]
