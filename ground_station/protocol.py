@@ -32,19 +32,6 @@ The client follows https://mavlink.io/en/services/mission.html for mission, fenc
   params, only param1; PX4 keeps a waypoint's params 1, 2 and its yaw modulo 360°.
 
 Messages from other systems or addressed to another target are ignored.
-
->>> from ground_station.link import VirtualClock, memory_pair
->>> from ground_station.vehicle import SimVehicle
->>> from missionplanner.mission.items import MissionItem
->>> gcs_end, vehicle_end = memory_pair(clock=VirtualClock(), latency=0.03)
->>> with SimVehicle(vehicle_end, firmware="px4"):
-...     client = MissionClient(gcs_end)
-...     info = client.wait_heartbeat()
-...     items = [MissionItem(seq=k, command=16, params=(0, 0, 0, 0, 60.17 + k * 1e-4, 24.94, 50))
-...              for k in range(3)]
-...     report = client.upload(items)
-...     [round(it.lat, 7) for it in client.download()]
-[60.17, 60.1701, 60.1702]
 """
 
 from __future__ import annotations
@@ -691,6 +678,23 @@ class MissionClient:
         ``px4_protocol_timeout`` are used.
     target_system, target_component
         Talk only to this vehicle; None = the first autopilot heard.
+
+    Examples
+    --------
+    Three waypoints up to a simulated PX4 and back, on a virtual clock:
+
+    >>> from ground_station.link import VirtualClock, memory_pair
+    >>> from ground_station.vehicle import SimVehicle
+    >>> from missionplanner.mission.items import MissionItem
+    >>> gcs_end, vehicle_end = memory_pair(clock=VirtualClock(), latency=0.03)
+    >>> with SimVehicle(vehicle_end, firmware="px4"):
+    ...     client = MissionClient(gcs_end)
+    ...     info = client.wait_heartbeat()
+    ...     items = [MissionItem(seq=k, command=16, params=(0, 0, 0, 0, 60.17 + k * 1e-4, 24.94, 50))
+    ...              for k in range(3)]
+    ...     report = client.upload(items)
+    ...     [round(it.lat, 7) for it in client.download()]
+    [60.17, 60.1701, 60.1702]
     """
 
     def __init__(self, link: Link, *, settings: Settings = DEFAULT, target_system: int | None = None,

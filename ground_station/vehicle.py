@@ -579,6 +579,27 @@ class SimVehicle:
         False = no log.
     on_flight_end
         Called with the track-log path (or None) when a flight ends.
+
+    Examples
+    --------
+    ArduPilot on a virtual-clock link pair (no thread, no wall time spent waiting): seq 0 reads back as
+    the vehicle's home, a waypoint keeps only param1 (hold seconds) and its altitude in whole
+    centimetres:
+
+    >>> from ground_station.link import VirtualClock, memory_pair
+    >>> from ground_station.protocol import MissionClient
+    >>> from missionplanner.mission.items import MissionItem
+    >>> gcs_end, vehicle_end = memory_pair(clock=VirtualClock(), latency=0.03)
+    >>> hold = MissionItem(seq=1, command=16, params=(5, 2.5, 0, 0, 60.1701, 24.9402, 50.005))
+    >>> with SimVehicle(vehicle_end, firmware="ardupilot", home=(60.17, 24.94, 12.0)) as vehicle:
+    ...     client = MissionClient(gcs_end)
+    ...     info = client.wait_heartbeat()
+    ...     report = client.upload([MissionItem(seq=0, command=16), hold])
+    ...     kept = vehicle.stored()
+    >>> info.firmware, report.count
+    ('ardupilot', 2)
+    >>> [(it.seq, it.params[:2], round(it.lat, 7), round(it.alt, 3)) for it in kept]
+    [(0, (0.0, 0.0), 60.17, 12.0), (1, (5.0, 0.0), 60.1701, 50.0)]
     """
 
     def __init__(self, link: Link, *, firmware: str = "ardupilot", settings: Settings = DEFAULT,
