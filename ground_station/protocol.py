@@ -546,6 +546,17 @@ def compare_items(expected: Sequence[MissionItem], actual: Sequence[MissionItem]
     -------
     list of str
         One line per difference; empty when the vehicle holds what was uploaded.
+
+    Examples
+    --------
+    ArduPilot keeps a copter waypoint's hold time as whole seconds and its altitude in whole centimetres:
+
+    >>> sent = MissionItem(seq=1, command=16, params=(2.7, 1.5, 0, float("nan"), 47.0, 8.0, 51.367))
+    >>> held = MissionItem(seq=1, command=16, params=(2.0, 0, 0, 0, 47.0, 8.0, 51.36))
+    >>> compare_items([sent], [held], firmware="ardupilot")
+    []
+    >>> compare_items([sent], [held])[0]
+    'item 1: param1 2.0 ≠ 2.7'
     """
     diffs: list[str] = []
     if len(expected) != len(actual):
@@ -588,7 +599,17 @@ OPTIONAL_POSITION_COMMANDS = frozenset({21, 22, 84, 85, 201, 5000})
 
 def item_problem(item: MissionItem) -> str | None:
     """Why ``item`` cannot go on the wire (or must not: a position-bearing command without a valid
-    position), or None. Checked for every item before MISSION_COUNT, so nothing crashes mid-transfer."""
+    position), or None. Checked for every item before MISSION_COUNT, so nothing crashes mid-transfer.
+
+    Examples
+    --------
+    >>> nan = float("nan")
+    >>> item_problem(MissionItem(seq=1, command=16, params=(0, 0, 0, nan, 47.4, 8.5, 30)))  # None: fine
+    >>> item_problem(MissionItem(seq=1, command=16, params=(0, 0, 0, 0, nan, 8.5, 30)))
+    'latitude is missing (null/NaN) on command 16, which needs a position'
+    >>> item_problem(MissionItem(seq=1, command=70000))
+    'command 70000 is outside 0…65535'
+    """
     c, f = item.command, item.frame
     for name, field_value, hi in (("command", c, 65535), ("frame", f, 255),
                                   ("autocontinue", item.autocontinue, 255),

@@ -487,7 +487,16 @@ def _has_position(command: int) -> bool:
 def validate_item(item: MissionItem, *, firmware: str = "px4") -> int | None:
     """The MAV_MISSION_RESULT error ``firmware`` answers for ``item`` when it arrives at seq 1 of a
     mission_type's upload, or None when it is stored (PX4 checks positions only when a mission is
-    activated, so it accepts what ArduPilot refuses as INVALID_PARAM5_X…7)."""
+    activated, so it accepts what ArduPilot refuses as INVALID_PARAM5_X…7).
+
+    Examples
+    --------
+    >>> far_north = MissionItem(seq=1, command=16, params=(0, 0, 0, 0, 91.0, 8.5, 30))
+    >>> validate_item(far_north, firmware="ardupilot") == mavlink.MAV_MISSION_INVALID_PARAM5_X
+    True
+    >>> validate_item(far_north, firmware="px4") is None  # PX4's feasibility check comes later
+    True
+    """
     lat, lon = item.params[4], item.params[5]
     scale = 1.0 if int(item.frame) == 2 else 1e7
     xy = []
