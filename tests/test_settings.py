@@ -41,7 +41,7 @@ def test_every_kind_of_setting_can_be_overridden():
     ("resolution=[1, 2]", "3 values"),
     ("resolution=4", "JSON list"),
     ("street_widths=[[\"primary\"]]", "2-element lists"),
-    ("ancp_normalisation=mean", "choose one of length, none"),
+    ("ancp_normalisation=mean", "choose one of none, vias, length"),
 ])
 def test_bad_overrides_say_what_is_wrong(item, match):
     with pytest.raises(InputError, match=match):
