@@ -486,36 +486,31 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Examples
     --------
-    ``ground-station upload --verify`` and ``ground-station download`` against a simulated PX4 on UDP
-    loopback:
+    ``ground-station upload --verify`` to a simulated PX4 on UDP loopback (``download``, ``clear`` and
+    ``set-current`` take the same ``--connect``):
 
     >>> import contextlib, io, json, pathlib, tempfile
     >>> from ground_station.link import open_link
     >>> from ground_station.vehicle import SimVehicle
-    >>> from missionplanner.mission.files import read_mission_file, write_mission_file
+    >>> from missionplanner.mission.files import write_mission_file
     >>> from missionplanner.mission.items import MissionItem, MissionPlan
     >>> tmp = tempfile.TemporaryDirectory()
-    >>> sent, back = pathlib.Path(tmp.name) / "m.plan", pathlib.Path(tmp.name) / "back.plan"
     >>> plan = MissionPlan(mission=[MissionItem(seq=0, command=22, params=(0, 0, 0, 0, 60.1701, 24.9402, 60)),
     ...                             MissionItem(seq=1, command=16, params=(0, 0, 0, 0, 60.1718, 24.9438, 60)),
     ...                             MissionItem(seq=2, command=21, params=(0, 0, 0, 0, 60.1718, 24.9438, 0))],
     ...                    firmware="px4")
-    >>> _ = write_mission_file(plan, sent)
+    >>> sent = write_mission_file(plan, pathlib.Path(tmp.name) / "m.plan")
     >>> vehicle_end = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1)
     >>> url = f"udpout:127.0.0.1:{vehicle_end.local_address[1]}"    # the port the OS gave the vehicle
     >>> vehicle = SimVehicle(vehicle_end, firmware="px4", log=False)
     >>> with vehicle, contextlib.redirect_stdout(io.StringIO()) as out:
-    ...     codes = [main(["upload", str(sent), "--connect", url, "--verify", "--json", "--quiet"]),
-    ...              main(["download", "--connect", url, "-o", str(back), "--json", "--quiet"])]
-    >>> up, down = (json.loads(line) for line in out.getvalue().splitlines())
-    >>> codes, up["verified"], [(t["mission_type_name"], t["count"]) for t in up["transfers"]]
-    ([0, 0], True, [('mission', 3)])
-    >>> up["vehicle"]["firmware"], down["mission"]
-    ('px4', 3)
-    >>> where = [(i.command, i.lat, i.lon, i.alt) for i in read_mission_file(back).mission]
-    >>> where == [(i.command, i.lat, i.lon, i.alt) for i in plan.mission]
-    True
-    >>> [i.frame for i in read_mission_file(back).mission]   # PX4 keeps frame 3 as its _INT variant 6
+    ...     code = main(["upload", str(sent), "--connect", url, "--verify", "--json", "--quiet"])
+    >>> doc = json.loads(out.getvalue())
+    >>> code, doc["verified"], [(t["mission_type_name"], t["count"]) for t in doc["transfers"]]
+    (0, True, [('mission', 3)])
+    >>> doc["vehicle"]["firmware"], [(i.command, i.lat, i.alt) for i in vehicle.stored()]
+    ('px4', [(22, 60.1701, 60.0), (16, 60.1718, 60.0), (21, 60.1718, 0.0)])
+    >>> [i.frame for i in vehicle.stored()]   # PX4 keeps frame 3 (relative altitude) as its _INT variant 6
     [6, 6, 6]
     >>> vehicle_end.close()
     >>> tmp.cleanup()

@@ -164,6 +164,43 @@ class PathEvaluator:
     second-to-last point for the goal, each side on its own. Locked points are no decision
     variables. The decision vector is ``[x_1, y_1, z_1, …]`` of the free inner points (eq. 1),
     bounded to the box ``[0, Lx] × [0, Ly] × [0, top]`` of the grid.
+
+    Examples
+    --------
+    Two paths over the maps of a two-building block (the city of `missionplanner.city.load_city`'s
+    example), from a start to a goal on the ground 283 m apart:
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from missionplanner.maps import load_or_build_maps
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> osm = pathlib.Path(tmp.name) / "block.osm"
+    >>> _ = osm.write_text('''<osm version="0.6">
+    ... <bounds minlat="60.1700" minlon="24.9400" maxlat="60.1720" maxlon="24.9440"/>
+    ... <node id="1" lat="60.1706" lon="24.9405"/><node id="2" lat="60.1706" lon="24.9415"/>
+    ... <node id="3" lat="60.1712" lon="24.9415"/><node id="4" lat="60.1712" lon="24.9405"/>
+    ... <node id="5" lat="60.1706" lon="24.9425"/><node id="6" lat="60.1706" lon="24.9435"/>
+    ... <node id="7" lat="60.1712" lon="24.9435"/><node id="8" lat="60.1712" lon="24.9425"/>
+    ... <node id="9" lat="60.1703" lon="24.9400"/><node id="10" lat="60.1703" lon="24.9440"/>
+    ... <node id="11" lat="60.1716" lon="24.9420"><tag k="man_made" v="mast"/>
+    ...   <tag k="tower:type" v="communication"/></node>
+    ... <way id="20"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
+    ...   <tag k="building" v="apartments"/><tag k="height" v="30"/></way>
+    ... <way id="21"><nd ref="5"/><nd ref="6"/><nd ref="7"/><nd ref="8"/><nd ref="5"/>
+    ...   <tag k="building" v="school"/><tag k="building:levels" v="4"/></way>
+    ... <way id="22"><nd ref="9"/><nd ref="10"/><tag k="highway" v="residential"/></way>
+    ... </osm>''')
+    >>> maps = load_or_build_maps(osm, cache_dir=pathlib.Path(tmp.name))
+    >>> ev = PathEvaluator(maps, start=np.array([10.0, 10, 0]), goal=np.array([210.0, 210, 0]), n_control=5)
+    >>> ev.n_var, ev.free.tolist(), ev.locked.tolist()     # P1 and P3 locked above start and goal at 50 m
+    (3, [2], [1, 3])
+    >>> X = np.array([[110.0, 150, 100], [56, 100, 20]])   # the free point at 100 m, or at 20 m
+    >>> F, G = ev.evaluate(X)
+    >>> F.shape, G.tolist()                                 # the second path's point is 30 m too low (g1)
+    ((2, 4), [[0.0, 0.0, 0.0], [30.0, 0.0, 0.0]])
+    >>> ev.summary(X)["length_m"].round().tolist(), (F[:, 2] / 1000).round(1).tolist()   # m, kJ
+    ([382.0, 382.0], [14.4, 14.1])
+    >>> tmp.cleanup()
     """
 
     def __init__(self, maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.floating],
