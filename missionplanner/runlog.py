@@ -57,7 +57,6 @@ file under the final name.
 from __future__ import annotations
 
 import base64
-import dataclasses
 import io
 import json
 import math
@@ -69,15 +68,15 @@ import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from enum import Enum
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
 
 import numpy as np
+import orjson
 from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, DataEnd, Header, Message, Schema
-from mcap.stream_reader import breakup_chunk
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Schema, Statistics
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from missionplanner import __version__
@@ -96,6 +95,7 @@ FLIGHTS_DIR = Path("sim_logs") / "flights"
 # Small chunks: a damaged chunk loses only its own messages, the reader recovers the others.
 CHUNK_SIZE = 64 * 1024
 _MAGIC = b"\x89MCAP0\r\n"
+_FOOTER_SIZE = 29  # opcode 1, length 8, summary start 8, summary offset start 8, CRC 4
 
 # --------------------------------------------------------------------------------------------------
 # Schemas. Foxglove's are reproduced with Foxglove's field names and types (foxglove/schemas,
@@ -314,47 +314,95 @@ TOPICS: dict[str, str] = {
 """The schema every known topic carries; the reader rejects a known topic with another schema."""
 
 # --------------------------------------------------------------------------------------------------
-# Plain JSON values
+# JSON encoding. orjson writes numpy arrays natively (OPT_SERIALIZE_NUMPY): a Pareto set of 136 paths
+# of 1000 points is 400 000 numbers, and any per-number Python step costs seconds (issue 16). Floats are
+# written in their shortest round-trip form, as the standard library writes them, so a reader gets the same
+# numbers; NaN and infinities become null, as the schemas say (orjson does that itself).
+
+_JSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 
 
-def _plain(obj: Any) -> Any:
-    """JSON-ready copy: numpy → lists, tuples → lists, NaN/inf → null, enums → values."""
-    if obj is None or isinstance(obj, (bool, str)):
-        return obj
-    if isinstance(obj, Enum):
-        return _plain(obj.value)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.bool_):
-        return bool(obj)
+def _json_default(obj: Any) -> Any:
+    """What orjson does not write by itself, as a value it does write (it calls this again on the result).
+
+    Parameters
+    ----------
+    obj
+        A value orjson refused: a numpy array it cannot take as it is (0-d, strided, object or big-endian
+        dtype), a set, a non-dict mapping, a path, bytes, an object with ``as_dict``; anything else is
+        written as its ``str``.
+
+    Returns
+    -------
+    Any
+        A JSON-ready stand-in: a contiguous copy or list of an array, a list, a dict, a str.
+    """
     if isinstance(obj, np.ndarray):
-        if obj.dtype.kind == "f" and bool(np.isfinite(obj).all()):
-            return obj.tolist()  # fast path: no per-value walk for clean float arrays
-        return _plain(obj.tolist())
+        if obj.ndim == 0:
+            return obj.item()
+        flat = np.ascontiguousarray(obj)
+        # a contiguous array that came here has a dtype orjson does not take: give it Python values
+        return flat if flat is not obj else obj.tolist()
+    if isinstance(obj, np.floating):  # float128: orjson takes floats up to 64 bits
+        return float(obj)
+    if isinstance(obj, (set, frozenset)):
+        return list(obj)
     if isinstance(obj, Mapping):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, set, frozenset)):
-        return [_plain(v) for v in obj]
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                if not f.name.startswith("_")}
+        return dict(obj)
     if isinstance(obj, Path):
         return str(obj)
-    if isinstance(obj, (bytes, bytearray)):
+    if isinstance(obj, (bytes, bytearray, memoryview)):
         return base64.b64encode(bytes(obj)).decode("ascii")
     if hasattr(obj, "as_dict"):
-        return _plain(obj.as_dict())
+        return obj.as_dict()
     return str(obj)
 
 
-def _sig(values: Any, digits: int = 6) -> list[Any]:
-    """Values rounded to ``digits`` significant digits (compact JSON for per-generation logs)."""
+def _dumps(obj: Any) -> bytes:
+    """Compact JSON of a message: dicts, lists, tuples, numpy arrays and scalars, enums (their value),
+    dataclasses (fields not starting with ``_``); NaN and infinities become null.
+
+    Raises
+    ------
+    InputError
+        The value cannot be JSON: an integer beyond 64 bits, a key that is not a str, number, bool or
+        None, nesting deeper than 254 levels.
+    """
+    try:
+        return orjson.dumps(obj, default=_json_default, option=_JSON_OPTIONS)
+    except orjson.JSONEncodeError as exc:
+        raise InputError(f"a log message cannot be written as JSON: {exc}") from exc
+
+
+_POW10 = 10.0 ** np.arange(23)  # the powers of ten a float64 holds exactly
+
+
+def _sig(values: Any, digits: int = 6) -> np.ndarray:
+    """Values rounded to ``digits`` significant digits, the same numbers as ``float(f"{v:.{digits}g}")``
+    (compact JSON for per-generation logs); NaN and infinities stay (written as null).
+
+    Vectorised: ``v × 10^k`` (or ``v / 10^-k``) with an exact power of ten is one correctly rounded
+    operation, so its nearest integer is the decimal rounding unless it lies within a hair of a half;
+    those few values, and magnitudes beyond 10^±22, go through the string formatting instead.
+    """
     arr = np.atleast_1d(np.asarray(values, dtype=float))
-    flat = [float(f"{v:.{digits}g}") if math.isfinite(v) else None for v in arr.ravel().tolist()]
-    return np.array(flat, dtype=object).reshape(arr.shape).tolist()
+    flat = arr.ravel()
+    out = flat.copy()
+    todo = np.flatnonzero(np.isfinite(flat) & (flat != 0.0))
+    v = flat[todo]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        k = digits - 1 - np.floor(np.log10(np.abs(v))).astype(np.int64)
+        scale = _POW10[np.minimum(np.abs(k), len(_POW10) - 1)]
+        q = np.where(k >= 0, v * scale, v / scale)
+        n = np.rint(q)
+        rounded = np.where(k >= 0, n / scale, n * scale)
+    aq = np.abs(q)
+    exact = ((np.abs(k) < len(_POW10)) & (aq >= 10.0 ** (digits - 1)) & (aq < 10.0 ** digits)
+             & (np.abs(aq - np.floor(aq) - 0.5) > 1e-6))
+    for j in np.flatnonzero(~exact).tolist():
+        rounded[j] = float(f"{v[j]:.{digits}g}")
+    out[todo] = rounded
+    return out.reshape(arr.shape)
 
 
 def _stamp(t: float) -> dict[str, int]:
@@ -367,11 +415,11 @@ def _fix(lat: float, lon: float, alt: float, t: float, frame_id: str) -> dict[st
             "altitude": float(alt), "position_covariance": [0.0] * 9, "position_covariance_type": 0}
 
 
-def _points3(arr: Any, decimals: int = 3) -> list[list[float]]:
+def _points3(arr: Any, decimals: int = 3) -> np.ndarray:
     a = np.asarray(arr, dtype=float)
     if a.ndim != 2 or a.shape[1] != 3:
         raise InputError(f"expected an (N, 3) array of points, got shape {a.shape}")
-    return np.round(a, decimals).tolist()
+    return np.round(a, decimals)
 
 
 def _slug(text: str) -> str:
@@ -488,7 +536,7 @@ class _JsonMcapWriter:
             self.close()
 
     def write(self, topic: str, schema_name: str, obj: Any, t: float | None = None, *,
-              schema: Mapping[str, Any] | None = None, plain: bool = False) -> None:
+              schema: Mapping[str, Any] | None = None) -> None:
         """Log one JSON message.
 
         Parameters
@@ -498,15 +546,18 @@ class _JsonMcapWriter:
         schema_name
             A name in `SCHEMAS`, or a new name given with ``schema``.
         obj
-            Message: dicts, lists, numpy arrays and scalars, dataclasses (converted to plain JSON;
+            Message: dicts, lists, numpy arrays and scalars, dataclasses, enums (written as JSON;
             NaN becomes null).
         t
             Log time, seconds since the Unix epoch; default now.
         schema
             JSON schema for a ``schema_name`` not in `SCHEMAS`.
-        plain
-            ``obj`` is already plain JSON (dicts, lists, str, int, finite float): skip the conversion,
-            which dominates the cost of small messages such as 10 Hz position fixes.
+
+        Raises
+        ------
+        InputError
+            The topic carries another schema, the schema is unknown, or ``obj`` cannot be JSON (see
+            `_dumps`).
         """
         if self._closed:
             raise RuntimeError(f"{self.path}: log already closed")
@@ -529,7 +580,7 @@ class _JsonMcapWriter:
             channel_id = self._writer.register_channel(topic=topic, message_encoding="json",
                                                        schema_id=self._schema_ids[schema_name])
             self._channels[topic] = (channel_id, schema_name)
-        data = json.dumps(obj if plain else _plain(obj), separators=(",", ":"), allow_nan=False).encode()
+        data = _dumps(obj)
         ns = int(round(t * 1e9))
         seq = self._sequence.get(topic, 0)
         self._sequence[topic] = seq + 1
@@ -558,7 +609,7 @@ class _JsonMcapWriter:
             self.write("/mavlink", "missionplanner.MavlinkFrame",
                        {"timestamp": _stamp(t), "direction": direction,
                         "msg": name or _mavlink_name(msgid), "msgid": msgid, "sysid": sysid, "compid": compid,
-                        "data": base64.b64encode(frame).decode("ascii")}, t, plain=True)
+                        "data": base64.b64encode(frame).decode("ascii")}, t)
 
     def close(self, *, error: str | None = None) -> Path:
         """Finish the file (summary, indexes, statistics) and move it to its final name."""
@@ -642,12 +693,11 @@ def _entity(entity_id: str, lines: list[dict[str, Any]], t: float,
 
 
 def _feature(geometry: dict[str, Any], **properties: Any) -> dict[str, Any]:
-    return {"type": "Feature", "geometry": geometry, "properties": _plain(properties)}
+    return {"type": "Feature", "geometry": geometry, "properties": properties}
 
 
 def _geojson(features: list[dict[str, Any]]) -> dict[str, Any]:
-    return {"geojson": json.dumps({"type": "FeatureCollection", "features": features},
-                                  separators=(",", ":"), allow_nan=False)}
+    return {"geojson": _dumps({"type": "FeatureCollection", "features": features}).decode()}
 
 
 class RunLogWriter(_JsonMcapWriter):
@@ -684,11 +734,11 @@ class RunLogWriter(_JsonMcapWriter):
             "timestamp": _stamp(t), "parent_frame_id": "world", "child_frame_id": "local",
             "translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}, t)
 
-    def _geodetic(self, points: np.ndarray) -> list[list[float]] | None:
+    def _geodetic(self, points: np.ndarray) -> np.ndarray | None:
         if self.frame is None:
             return None
         lat, lon, _ = self.frame.to_geodetic(points[:, 0], points[:, 1], points[:, 2])
-        return np.column_stack([np.round(lon, 8), np.round(lat, 8), np.round(points[:, 2], 3)]).tolist()
+        return np.column_stack([np.round(lon, 8), np.round(lat, 8), np.round(points[:, 2], 3)])
 
     def log_settings(self, settings: Any, *, city: str, start: Sequence[float], goal: Sequence[float],
                      algorithm: str, seed: int | None, bbox: Sequence[float] | None = None,
@@ -722,7 +772,7 @@ class RunLogWriter(_JsonMcapWriter):
         s, g = point(start, "start"), point(goal, "goal")
         scenario = {"name": name or "", "city": str(city), "bbox": None if bbox is None else [float(v) for v in bbox],
                     "start": s, "goal": g, "algorithm": str(algorithm), "seed": None if seed is None else int(seed),
-                    **_plain(extra)}
+                    **extra}
         values = settings.as_dict() if hasattr(settings, "as_dict") else dict(settings)
         self.write("/run/settings", "missionplanner.RunSettings",
                    {"timestamp": _stamp(t), "version": __version__, "versions": _versions(), "settings": values,
@@ -942,24 +992,24 @@ class FlightLogWriter(_JsonMcapWriter):
     def log_home(self, lat: float, lon: float, alt: float, t: float | None = None) -> None:
         """Home position: degrees, altitude AMSL metres."""
         t = time.time() if t is None else t
-        self.write("/vehicle/home", "foxglove.LocationFix", _fix(lat, lon, alt, t, "home"), t, plain=True)
+        self.write("/vehicle/home", "foxglove.LocationFix", _fix(lat, lon, alt, t, "home"), t)
 
     def log_fix(self, lat: float, lon: float, alt: float, t: float | None = None) -> None:
         """One position of the vehicle: degrees, altitude AMSL metres (GLOBAL_POSITION_INT.alt)."""
         t = time.time() if t is None else t
-        self.write("/vehicle/location", "foxglove.LocationFix", _fix(lat, lon, alt, t, "wgs84"), t, plain=True)
+        self.write("/vehicle/location", "foxglove.LocationFix", _fix(lat, lon, alt, t, "wgs84"), t)
 
     def log_mission_current(self, seq: int, t: float | None = None) -> None:
         """The vehicle's current mission item changed (MISSION_CURRENT)."""
         t = time.time() if t is None else t
         self.write("/vehicle/mission", "missionplanner.MissionEvent",
-                   {"timestamp": _stamp(t), "event": "current", "seq": int(seq)}, t, plain=True)
+                   {"timestamp": _stamp(t), "event": "current", "seq": int(seq)}, t)
 
     def log_mission_reached(self, seq: int, t: float | None = None) -> None:
         """The vehicle reached a mission item (MISSION_ITEM_REACHED)."""
         t = time.time() if t is None else t
         self.write("/vehicle/mission", "missionplanner.MissionEvent",
-                   {"timestamp": _stamp(t), "event": "reached", "seq": int(seq)}, t, plain=True)
+                   {"timestamp": _stamp(t), "event": "reached", "seq": int(seq)}, t)
 
     def log_mission(self, plan: MissionPlan, t: float | None = None, *, topic: str = "/vehicle/mission_plan") -> None:
         """The mission the vehicle holds."""
@@ -1072,32 +1122,47 @@ def _decode(schema: Schema | None, channel: Channel, message: Message, out: _Dec
 
 
 def _read_clean(data: bytes) -> _Decoded:
-    """All messages through the library's seeking reader, after checking every CRC the file carries."""
-    if len(data) < 2 * len(_MAGIC) + 29 or not data.startswith(_MAGIC):
+    """All messages of an intact file, after checking every CRC it carries.
+
+    The library's stream reader checks the data-section CRC (in DataEnd) and each chunk's CRC; it reads
+    the footer but does not check the summary section's CRC (mcap 1.6, and its seeking reader checks
+    neither), so that one is ours. A file without DataEnd would skip the data-section check silently, so
+    its absence is damage too.
+    """
+    if len(data) < 2 * len(_MAGIC) + _FOOTER_SIZE or not data.startswith(_MAGIC):
         raise ValueError("not an MCAP file (bad magic at the start)")
     if not data.endswith(_MAGIC):
         raise ValueError("no MCAP magic at the end: the file is truncated (not finished)")
-    reader = make_reader(io.BytesIO(data), validate_crcs=True)
-    summary = reader.get_summary()
-    if summary is None:
-        raise ValueError("no summary section: the file is not seekable")
-    footer_at = len(data) - len(_MAGIC) - 29  # opcode 1 + length 8 + 8 + 8 + 4
-    summary_start, summary_offset_start, summary_crc = struct.unpack_from("<QQI", data, footer_at + 9)
-    if summary_crc and zlib.crc32(data[summary_start:footer_at + 9 + 16]) != summary_crc:
-        raise ValueError("summary section CRC mismatch")
-    data_end_at = summary_start - 13
-    if data[data_end_at] != 0x0F:
-        raise ValueError("no DataEnd record before the summary")
-    (data_crc,) = struct.unpack_from("<I", data, data_end_at + 9)
-    if data_crc and zlib.crc32(data[:data_end_at]) != data_crc:
-        raise ValueError("data section CRC mismatch")
     out: _Decoded = {}
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    statistics: Statistics | None = None
+    footer: Footer | None = None
+    data_end = False
     n = 0
-    for schema, channel, message in reader.iter_messages(log_time_order=False):
-        _decode(schema, channel, message, out)
-        n += 1
-    if summary.statistics is not None and summary.statistics.message_count != n:
-        raise ValueError(f"statistics say {summary.statistics.message_count} messages, read {n}")
+    for rec in StreamReader(io.BytesIO(data), validate_crcs=True).records:
+        if isinstance(rec, Message):
+            _decode(schemas.get(channels[rec.channel_id].schema_id), channels[rec.channel_id], rec, out)
+            n += 1
+        elif isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec
+        elif isinstance(rec, DataEnd):
+            data_end = True
+        elif isinstance(rec, Statistics):
+            statistics = rec
+        elif isinstance(rec, Footer):
+            footer = rec
+    if not data_end:
+        raise ValueError("no DataEnd record: the data section CRC cannot be checked")
+    if footer is None or footer.summary_start == 0:
+        raise ValueError("no summary section: the file is not seekable")
+    # the summary CRC covers the summary section and the footer up to (not including) the CRC itself
+    if footer.summary_crc and zlib.crc32(data[footer.summary_start:len(data) - len(_MAGIC) - 4]) != footer.summary_crc:
+        raise ValueError("summary section CRC mismatch")
+    if statistics is not None and statistics.message_count != n:
+        raise ValueError(f"statistics say {statistics.message_count} messages, read {n}")
     return out
 
 

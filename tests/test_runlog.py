@@ -412,3 +412,69 @@ def test_a_streaming_reader_validates_every_crc(full_log):
         n = sum(1 for _ in NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False))
     with open(path, "rb") as f:
         assert n == make_reader(f).get_summary().statistics.message_count
+
+
+def _footer(data: bytes) -> tuple[int, int]:
+    """(summary start, summary CRC) from the footer, as the MCAP spec lays it out."""
+    import struct
+
+    summary_start, _, crc = struct.unpack_from("<QQI", data, len(data) - 8 - 20)
+    return summary_start, crc
+
+
+def _read_damaged(tmp_path: Path, data: bytes, name: str) -> RunLogError:
+    bad = tmp_path / f"{name}.mcap"
+    bad.write_bytes(data)
+    with pytest.raises(RunLogError) as info:
+        read_run_log(bad)
+    return info.value
+
+
+def test_a_changed_byte_outside_any_chunk_fails_the_data_section_crc(full_log, tmp_path):
+    # the header's library string parses whatever it says: only the data-section CRC (the library's
+    # stream reader checks it) tells the file was changed
+    path, _, _ = full_log
+    data = bytearray(path.read_bytes())
+    at = data.index(b"missionplanner ")
+    data[at] ^= 0x20  # "Missionplanner": still a valid string
+    err = _read_damaged(tmp_path, bytes(data), "data_crc")
+    assert "crc validation failed in DataEnd" in str(err) and "data section CRC mismatch" in str(err)
+    assert sum(err.counts.values()) == sum(read_run_log(path).topics.values())  # nothing lost, all flagged
+
+
+def test_a_wrong_chunk_crc_is_caught(full_log, tmp_path):
+    path, _, _ = full_log
+    data = bytearray(path.read_bytes())
+    with open(path, "rb") as f:
+        first = min(ci.chunk_start_offset for ci in make_reader(f).get_summary().chunk_indexes)
+    # chunk record: opcode 1, length 8, start time 8, end time 8, uncompressed size 8, uncompressed CRC 4
+    data[first + 9 + 24] ^= 0x01
+    err = _read_damaged(tmp_path, bytes(data), "chunk_crc")
+    assert "crc validation failed in Chunk" in str(err)
+    assert "Lost:" in str(err)  # the salvage reader drops that chunk and says what it held
+
+
+def test_a_changed_summary_fails_the_summary_crc(full_log, tmp_path):
+    # the summary repeats the schemas; a changed letter in a description still parses, and neither of
+    # the library's readers checks the summary CRC: ours does
+    path, _, _ = full_log
+    data = bytearray(path.read_bytes())
+    summary_start, crc = _footer(bytes(data))
+    assert crc != 0
+    at = data.rindex(b"Latitude in degrees")
+    assert at > summary_start
+    data[at] ^= 0x20
+    err = _read_damaged(tmp_path, bytes(data), "summary_crc")
+    assert "summary section CRC mismatch" in str(err)
+
+
+def test_a_file_without_data_end_is_damaged(full_log, tmp_path):
+    # an unknown opcode is skipped by any reader, and with it the data-section CRC it would carry
+    path, _, _ = full_log
+    data = bytearray(path.read_bytes())
+    summary_start, _ = _footer(bytes(data))
+    data_end = summary_start - 13  # DataEnd: opcode 1, length 8, CRC 4
+    assert data[data_end] == 0x0F
+    data[data_end] = 0x7F
+    err = _read_damaged(tmp_path, bytes(data), "no_data_end")
+    assert "no DataEnd record" in str(err)

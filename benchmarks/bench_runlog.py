@@ -1,0 +1,320 @@
+"""Run-log speed (issue 16): logging a Pareto set, and what the log adds to ``missionplanner plan``.
+
+1. In process: a realistic Pareto set is built here (136 members, as the SF Financial District gives:
+   42 control points and 1019 sampled points per path, F, G, weights, seven summary figures, the four
+   Dijkstra seeds, 50 generations of 100 × 4 objective values) and logged with `RunLogWriter` the way
+   ``plan`` logs it (seeds, Pareto set with its GeoJSON and 3-D scene views, selection). The same set is
+   then logged through the old conversion, kept below as a reference and swapped in for the run: every
+   value through the recursive ``_plain`` copy and the standard library's ``json.dumps``. Both files
+   must hold the same messages with the same JSON content, or the benchmark stops.
+2. ``plan --json`` on the SF extract (``soma-to-embarcadero``, 5000 evaluations) in a child process,
+   with its run log and with ``--no-run-log``: wall and CPU seconds against the planner's own total
+   (``timings.total`` of the JSON), imports and map loading included (cached maps).
+
+    python benchmarks/bench_runlog.py [--repeat 5] [--members 136] [--no-plan]
+
+Targets: logging the 136-path set ≤ 0.3 s; ``plan`` wall ≤ the planner's total + 1 s. The machine is
+shared, so CPU seconds (``process_time``) and the new/old ratio within one process are the figures to
+trust; wall seconds are printed beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import dataclasses
+import json
+import math
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from missionplanner import runlog
+from missionplanner.curve import evaluate_curves, resample_equidistant
+from missionplanner.geo import LocalFrame
+from missionplanner.runlog import RunLogWriter, read_messages
+
+REPO = Path(__file__).resolve().parents[1]
+SF = REPO.parent / "shared" / "maps" / "sf_downtown" / "sf_downtown.osm"
+CACHE = REPO / "maps" / "cache"
+# the SF Financial District box of the extract, roughly: 1.85 × 2.0 km
+SF_BOX = {"west": -122.4105, "south": 37.7825, "east": -122.3895, "north": 37.8005, "top": 300.0}
+
+
+# --------------------------------------------------------------------------------------------------
+# The old conversion (runlog.py before issue 16), the reference only.
+
+
+def _old_plain(obj: Any) -> Any:
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, Enum):
+        return _old_plain(obj.value)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.ndarray):
+        if obj.dtype.kind == "f" and bool(np.isfinite(obj).all()):
+            return obj.tolist()
+        return _old_plain(obj.tolist())
+    if isinstance(obj, Mapping):
+        return {str(k): _old_plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [_old_plain(v) for v in obj]
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _old_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                if not f.name.startswith("_")}
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, (bytes, bytearray)):
+        return base64.b64encode(bytes(obj)).decode("ascii")
+    if hasattr(obj, "as_dict"):
+        return _old_plain(obj.as_dict())
+    return str(obj)
+
+
+def _old_dumps(obj: Any) -> bytes:
+    return json.dumps(_old_plain(obj), separators=(",", ":"), allow_nan=False).encode()
+
+
+def _old_sig(values: Any, digits: int = 6) -> list[Any]:
+    arr = np.atleast_1d(np.asarray(values, dtype=float))
+    flat = [float(f"{v:.{digits}g}") if math.isfinite(v) else None for v in arr.ravel().tolist()]
+    return np.array(flat, dtype=object).reshape(arr.shape).tolist()
+
+
+def _old_points3(arr: Any, decimals: int = 3) -> list[list[float]]:
+    return np.round(np.asarray(arr, dtype=float), decimals).tolist()
+
+
+def _old_geojson(features: list[dict[str, Any]]) -> dict[str, Any]:
+    features = [{**f, "properties": _old_plain(f["properties"])} for f in features]
+    return {"geojson": json.dumps({"type": "FeatureCollection", "features": features},
+                                  separators=(",", ":"), allow_nan=False)}
+
+
+def _old_geodetic(self: RunLogWriter, points: np.ndarray) -> list[list[float]] | None:
+    if self.frame is None:
+        return None
+    lat, lon, _ = self.frame.to_geodetic(points[:, 0], points[:, 1], points[:, 2])
+    return np.column_stack([np.round(lon, 8), np.round(lat, 8), np.round(points[:, 2], 3)]).tolist()
+
+
+@contextmanager
+def old_conversion() -> Iterator[None]:
+    """The writer as it converted before issue 16, for the duration of the block."""
+    swaps: list[tuple[Any, str, Any]] = [(runlog, "_dumps", _old_dumps), (runlog, "_sig", _old_sig),
+                                         (runlog, "_points3", _old_points3), (runlog, "_geojson", _old_geojson),
+                                         (RunLogWriter, "_geodetic", _old_geodetic)]
+    saved = [(owner, name, getattr(owner, name)) for owner, name, _ in swaps]
+    try:
+        for owner, name, value in swaps:
+            setattr(owner, name, value)
+        yield
+    finally:
+        for owner, name, value in saved:
+            setattr(owner, name, value)
+
+
+# --------------------------------------------------------------------------------------------------
+# A realistic Pareto set
+
+
+@dataclasses.dataclass
+class ParetoSet:
+    """What `RunLogWriter.log_plan_result` logs, as arrays."""
+
+    seeds: dict[str, np.ndarray]
+    control: np.ndarray
+    weights: np.ndarray
+    paths: np.ndarray
+    F: np.ndarray
+    G: np.ndarray
+    feasible: np.ndarray
+    summary: dict[str, np.ndarray]
+    generations: list[np.ndarray]
+
+
+def pareto_set(members: int, *, n_p: int = 42, samples: int = 1019, seed: int = 1) -> ParetoSet:
+    """Smooth NURBS paths from a start to a goal 1.5 km apart, climbing to 50–200 m, with the start and
+    goal control points locked above them (weight 100), as the planner returns them."""
+    rng = np.random.default_rng(seed)
+    start, goal = np.array([1503.0, 241.4, 0.0]), np.array([310.0, 1570.0, 0.0])
+    s = np.linspace(0.0, 1.0, n_p)
+    base = start + s[:, None] * (goal - start)
+    control = np.repeat(base[None], members, axis=0)
+    bend = np.sin(np.pi * s)[None, :, None] * rng.normal(0.0, 1.0, (members, 1, 3)) * [300.0, 300.0, 0.0]
+    wiggle = rng.normal(0.0, 25.0, (members, n_p, 3)) * [1.0, 1.0, 0.0]
+    height = 50.0 + 150.0 * rng.random((members, 1))
+    control = control + bend + wiggle * s[None, :, None] * (1 - s[None, :, None]) * 4
+    control[:, 1:-1, 2] = height + rng.normal(0.0, 10.0, (members, n_p - 2))
+    control[:, 0], control[:, -1] = start, goal
+    control[:, 1], control[:, -2] = start + [0, 0, 50.0], goal + [0, 0, 50.0]
+    weights = np.ones(n_p)
+    weights[[1, -2]] = 100.0
+    dense = evaluate_curves(control, weights, np.linspace(0.0, 1.0, 4 * samples))
+    paths = resample_equidistant(dense, samples)
+    length = np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(axis=1)
+    F = np.column_stack([8000 + 2000 * rng.random(members), 3000 + 800 * rng.random(members),
+                         30.0 * length, 7000 + 900 * rng.random(members)])
+    G = np.where(rng.random((members, 3)) < 0.05, rng.random((members, 3)), 0.0)
+    climb = np.clip(np.diff(paths[:, :, 2], axis=1), 0, None).sum(axis=1)
+    summary = {"length_m": length, "horizontal_m": length * 0.93, "climb_m": climb, "descent_m": climb,
+               "energy_j": F[:, 2], "energy_wh": F[:, 2] / 3600.0, "flight_time_s": length / 14.0 + 80.0}
+    seeds = {name: paths[k, ::7] for k, name in enumerate(("risk", "radio", "energy", "noise"))}
+    generations = [rng.random((100, 4)) * F.max(axis=0) for _ in range(50)]
+    return ParetoSet(seeds=seeds, control=control, weights=np.repeat(weights[None], members, axis=0),
+                     paths=paths, F=F, G=G, feasible=~(G > 0).any(axis=1), summary=summary,
+                     generations=generations)
+
+
+# --------------------------------------------------------------------------------------------------
+# Timing
+
+
+@dataclasses.dataclass
+class Timing:
+    cpu: float
+    wall: float
+
+
+def _timed(fn: Callable[[], None]) -> Timing:
+    c0, w0 = time.process_time(), time.perf_counter()
+    fn()
+    return Timing(time.process_time() - c0, time.perf_counter() - w0)
+
+
+def log_once(path: Path, ps: ParetoSet, frame: LocalFrame, t0: float = 1_800_000_000.0) -> dict[str, Timing]:
+    """Log the set as ``plan`` does; the CPU and wall seconds of the generations and of the Pareto
+    part (seeds, Pareto set and its views, selection, closing the file)."""
+    log = RunLogWriter(path, frame=frame)
+    out = {"generations": _timed(lambda: [log.log_generation(g, 100 * (g + 1), F, n_feasible=90, niched=g < 9,
+                                                             t=t0 + g) for g, F in enumerate(ps.generations)])}
+
+    def pareto() -> None:
+        log.log_seeds(ps.seeds, t=t0 + 60)
+        log.log_pareto(control_points=ps.control, paths=ps.paths, F=ps.F, G=ps.G, feasible=ps.feasible,
+                       n_p=ps.control.shape[1], weights=ps.weights, summary=ps.summary, t=t0 + 61)
+        log.log_selection(method="knee", index=int(np.argmin(ps.F[:, 0])), t=t0 + 62)
+        log.close()  # the status message, the summary and the indexes
+
+    out["pareto"] = _timed(pareto)
+    return out
+
+
+def same_messages(a: Path, b: Path) -> int:
+    """The number of messages, after checking that both files hold the same topics, log times and JSON
+    content (GeoJSON strings parsed too; the transform and the status carry the clock of their writing,
+    so their time is left out)."""
+    ma, mb = read_messages(a), read_messages(b)
+    if ma.keys() != mb.keys():
+        raise SystemExit(f"topics differ: {sorted(ma)} vs {sorted(mb)}")
+    n = 0
+    for topic in ma:
+        for (ta, xa), (tb, xb) in zip(ma[topic], mb[topic], strict=True):
+            if "geojson" in xa:
+                xa, xb = json.loads(xa["geojson"]), json.loads(xb["geojson"])
+            if topic in ("/tf", "/run/status"):
+                ta, tb = 0, 0
+                xa, xb = ({k: v for k, v in x.items() if k != "timestamp"} for x in (xa, xb))
+            if ta != tb or xa != xb:
+                raise SystemExit(f"{topic}: a message differs between the new and the old writer")
+            n += 1
+    return n
+
+
+def in_process(members: int, repeat: int) -> None:
+    frame = LocalFrame.from_bbox(**SF_BOX)
+    ps = pareto_set(members)
+    pts = ps.paths.shape[0] * ps.paths.shape[1]
+    print(f"Pareto set: {members} members, {ps.control.shape[1]} control points and {ps.paths.shape[1]} points "
+          f"per path ({pts} points), {len(ps.generations)} generations of 100 x 4")
+    rows: dict[str, list[dict[str, Timing]]] = {"new": [], "old": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = {"new": Path(tmp) / "new.mcap", "old": Path(tmp) / "old.mcap"}
+        for _ in range(repeat):  # interleaved, so that a burst of load elsewhere hits both
+            rows["new"].append(log_once(paths["new"], ps, frame))
+            with old_conversion():
+                rows["old"].append(log_once(paths["old"], ps, frame))
+        n = same_messages(paths["new"], paths["old"])
+        size = paths["new"].stat().st_size / 1e6
+        raw = sum(len(runlog._dumps(m)) for msgs in read_messages(paths["new"]).values() for _, m in msgs) / 1e6
+    print(f"both files: {n} messages with the same JSON content; {size:.1f} MB on disk, {raw:.1f} MB of JSON")
+    print(f"\nbest of {repeat} (CPU s, wall s in brackets)")
+    print(f"{'part':<34}{'new':>16}{'old _plain':>16}{'old / new':>11}")
+    best: dict[str, dict[str, Timing]] = {}
+    for part, label in (("pareto", "seeds + Pareto set + selection"), ("generations", "50 generations")):
+        best[part] = {k: min((r[part] for r in v), key=lambda x: x.cpu) for k, v in rows.items()}
+        new, old = best[part]["new"], best[part]["old"]
+        print(f"{label:<34}{new.cpu:>8.3f} ({new.wall:.3f}){old.cpu:>8.3f} ({old.wall:.3f})"
+              f"{old.cpu / max(new.cpu, 1e-9):>10.1f}x")
+    new = best["pareto"]["new"]
+    print(f"\ntarget: logging the {members}-path set <= 0.3 s: {new.cpu:.3f} s CPU "
+          f"{'OK' if new.cpu <= 0.3 else 'MISSED'} ({new.wall:.3f} s wall)")
+
+
+# --------------------------------------------------------------------------------------------------
+# plan --json on the SF extract
+
+
+def plan_run(run_log: Path | None) -> dict[str, float]:
+    """One ``missionplanner plan --json`` in a child process: wall, child CPU, the planner's total."""
+    cmd = [sys.executable, "-m", "missionplanner.cli", "plan", "--city", str(SF), "--json", "--quiet",
+           "--cache-dir", str(CACHE)]
+    cmd += ["--no-run-log"] if run_log is None else ["--run-log", str(run_log)]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    w0 = time.perf_counter()
+    done = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=REPO)
+    wall = time.perf_counter() - w0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    doc = json.loads(done.stdout)
+    return {"wall": wall, "cpu": cpu, "total": float(doc["timings"]["total"]), "pareto": len(doc["pareto"]),
+            "size": 0.0 if run_log is None else run_log.stat().st_size / 1e6}
+
+
+def plan_wall() -> None:
+    if not SF.exists():
+        print(f"\nplan: the SF extract {SF} is absent, skipped")
+        return
+    from missionplanner.maps import load_or_build_maps
+
+    load_or_build_maps(SF, cache_dir=CACHE)  # the cache is built outside the timed runs
+    print("\nmissionplanner plan --json, SF soma-to-embarcadero, 5000 evaluations (child process, cached maps)")
+    print(f"{'run':<16}{'wall':>8}{'CPU':>8}{'planner':>9}{'wall - planner':>16}{'Pareto':>8}{'log MB':>8}")
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = {"with run log": plan_run(Path(tmp) / "run.mcap"), "--no-run-log": plan_run(None)}
+    for name, r in runs.items():
+        print(f"{name:<16}{r['wall']:>8.2f}{r['cpu']:>8.2f}{r['total']:>9.2f}{r['wall'] - r['total']:>16.2f}"
+              f"{r['pareto']:>8}{r['size']:>8.1f}")
+    r = runs["with run log"]
+    print(f"target: plan wall <= planner total + 1 s: {r['wall']:.2f} <= {r['total'] + 1:.2f} "
+          f"{'OK' if r['wall'] <= r['total'] + 1 else 'MISSED'} (wall seconds on a shared machine)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--members", type=int, default=136)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--no-plan", action="store_true", help="skip the plan --json runs on the SF extract")
+    args = ap.parse_args()
+    in_process(args.members, args.repeat)
+    if not args.no_plan:
+        plan_wall()
+
+
+if __name__ == "__main__":
+    main()
