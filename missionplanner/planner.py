@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -383,6 +383,44 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
         Unknown algorithm, a budget below one evaluation, a population below two, points outside the box.
     PlanningError
         Start and goal cut off from each other (no seed path).
+
+    Examples
+    --------
+    A small run (8 paths, 40 evaluations; the paper's is 100 and 5000) on the maps of a two-building block
+    (the city of `missionplanner.city.load_city`'s example), between ground points near two corners of the
+    box, 283 m apart:
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from missionplanner.maps import load_or_build_maps
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> osm = pathlib.Path(tmp.name) / "block.osm"
+    >>> _ = osm.write_text('''<osm version="0.6">
+    ... <bounds minlat="60.1700" minlon="24.9400" maxlat="60.1720" maxlon="24.9440"/>
+    ... <node id="1" lat="60.1706" lon="24.9405"/><node id="2" lat="60.1706" lon="24.9415"/>
+    ... <node id="3" lat="60.1712" lon="24.9415"/><node id="4" lat="60.1712" lon="24.9405"/>
+    ... <node id="5" lat="60.1706" lon="24.9425"/><node id="6" lat="60.1706" lon="24.9435"/>
+    ... <node id="7" lat="60.1712" lon="24.9435"/><node id="8" lat="60.1712" lon="24.9425"/>
+    ... <node id="9" lat="60.1703" lon="24.9400"/><node id="10" lat="60.1703" lon="24.9440"/>
+    ... <node id="11" lat="60.1716" lon="24.9420"><tag k="man_made" v="mast"/>
+    ...   <tag k="tower:type" v="communication"/></node>
+    ... <way id="20"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
+    ...   <tag k="building" v="apartments"/><tag k="height" v="30"/></way>
+    ... <way id="21"><nd ref="5"/><nd ref="6"/><nd ref="7"/><nd ref="8"/><nd ref="5"/>
+    ...   <tag k="building" v="school"/><tag k="building:levels" v="4"/></way>
+    ... <way id="22"><nd ref="9"/><nd ref="10"/><tag k="highway" v="residential"/></way>
+    ... </osm>''')
+    >>> maps = load_or_build_maps(osm, cache_dir=pathlib.Path(tmp.name))
+    >>> from missionplanner.settings import DEFAULT
+    >>> settings = DEFAULT.replace(population=8, evaluations=40)
+    >>> result = plan_path(maps, start=np.array([10.0, 10, 0]), goal=np.array([210.0, 210, 0]), settings=settings)
+    >>> result.algorithm, result.evaluations, result.F.shape[1], bool(result.feasible.all())
+    ('nsga3', 40, 4, True)
+    >>> result.niching["niches"], result.niching["still_niched"]   # one niche per seed, merged once all feasible
+    (4, False)
+    >>> bool((result.summary["length_m"] > 283).all()), result.control.shape[1] == result.n_control
+    (True, True)
+    >>> tmp.cleanup()
     """
     from pymoo.core.population import Population
 
@@ -396,8 +434,8 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
         raise InputError(f"the evaluation budget must be at least 1, got {settings.evaluations}")
     if int(settings.population) < 2:
         raise InputError(f"the population must hold at least 2 paths, got {settings.population}")
-    start = np.asarray(start, dtype=float).reshape(3)
-    goal = np.asarray(goal, dtype=float).reshape(3)
+    start = np.asarray(start, dtype=np.float64).reshape(3)
+    goal = np.asarray(goal, dtype=np.float64).reshape(3)
     if np.linalg.norm(start - goal) < 1e-6:
         raise InputError(f"start and goal are the same point {start.tolist()}")
     extent = np.array(maps.spec.extent)
@@ -440,7 +478,8 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
     n_p = ancp.n_control
     evaluator = PathEvaluator(maps, start=start, goal=goal, n_control=n_p, settings=settings)
     problem = PathProblem(evaluator, soft_constraints=settings.soft_constraints)
-    seed_X = evaluator.decision_vector(np.stack([s.control for s in seeds]))
+    # ANCP (or the fixed-n_control branch above) has fitted every seed, so none is None here
+    seed_X = evaluator.decision_vector(np.stack([cast(NDArray[np.float64], s.control) for s in seeds]))
     timings["ancp"] = time.perf_counter() - t0
 
     # --- initial populations ---------------------------------------------------------------------

@@ -8,7 +8,7 @@ inequality constraints (G ≤ 0 feasible) and applies its own feasibility-first 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NotRequired, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,6 +19,18 @@ from missionplanner.objectives import CONSTRAINTS, OBJECTIVES
 # Violations below this count as satisfied: a sample exactly on the ground or a roof can come out of
 # the curve evaluation 1e-13 m too low.
 FEASIBILITY_TOLERANCE = 1e-9
+
+
+class PopulationValues(TypedDict):
+    """What `PathProblem.evaluate_population` returns, one row per individual."""
+
+    F: NDArray[np.float64]
+    """The objectives pymoo ranks by: penalised (eq. 8) in soft mode, raw otherwise."""
+    G: NotRequired[NDArray[np.float64]]
+    """The violations pymoo sees as constraints; raw mode only."""
+    raw_F: NDArray[np.float64]
+    raw_G: NDArray[np.float64]
+    feasible: NDArray[np.bool_]
 
 
 class PathProblem(Problem):
@@ -35,6 +47,44 @@ class PathProblem(Problem):
     -----
     Every evaluation also keeps the raw F and G, so `evaluate_population` gives the planner both the
     values pymoo ranks by and the ones reported to the user.
+
+    Examples
+    --------
+    The evaluator of `missionplanner.evaluation.PathEvaluator`'s example (a two-building block), one
+    feasible path and one whose free control point is 30 m below the minimum flight height:
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from missionplanner.maps import load_or_build_maps
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> osm = pathlib.Path(tmp.name) / "block.osm"
+    >>> _ = osm.write_text('''<osm version="0.6">
+    ... <bounds minlat="60.1700" minlon="24.9400" maxlat="60.1720" maxlon="24.9440"/>
+    ... <node id="1" lat="60.1706" lon="24.9405"/><node id="2" lat="60.1706" lon="24.9415"/>
+    ... <node id="3" lat="60.1712" lon="24.9415"/><node id="4" lat="60.1712" lon="24.9405"/>
+    ... <node id="5" lat="60.1706" lon="24.9425"/><node id="6" lat="60.1706" lon="24.9435"/>
+    ... <node id="7" lat="60.1712" lon="24.9435"/><node id="8" lat="60.1712" lon="24.9425"/>
+    ... <node id="9" lat="60.1703" lon="24.9400"/><node id="10" lat="60.1703" lon="24.9440"/>
+    ... <node id="11" lat="60.1716" lon="24.9420"><tag k="man_made" v="mast"/>
+    ...   <tag k="tower:type" v="communication"/></node>
+    ... <way id="20"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
+    ...   <tag k="building" v="apartments"/><tag k="height" v="30"/></way>
+    ... <way id="21"><nd ref="5"/><nd ref="6"/><nd ref="7"/><nd ref="8"/><nd ref="5"/>
+    ...   <tag k="building" v="school"/><tag k="building:levels" v="4"/></way>
+    ... <way id="22"><nd ref="9"/><nd ref="10"/><tag k="highway" v="residential"/></way>
+    ... </osm>''')
+    >>> maps = load_or_build_maps(osm, cache_dir=pathlib.Path(tmp.name))
+    >>> from missionplanner.evaluation import PathEvaluator
+    >>> ev = PathEvaluator(maps, start=np.array([10.0, 10, 0]), goal=np.array([210.0, 210, 0]), n_control=5)
+    >>> problem = PathProblem(ev)
+    >>> problem.n_var, problem.n_obj, problem.n_ieq_constr        # eq. 8: no pymoo constraints
+    (3, 4, 0)
+    >>> out = problem.evaluate_population(np.array([[110.0, 150, 100], [56, 100, 20]]))
+    >>> out["feasible"].tolist(), (out["F"] - out["raw_F"])[:, 0].tolist()   # ξ = 1e6 times g1 = 30 m
+    ([True, False], [0.0, 30000000.0])
+    >>> PathProblem(ev, soft_constraints=False).n_ieq_constr
+    3
+    >>> tmp.cleanup()
     """
 
     def __init__(self, evaluator: Any, *, soft_constraints: bool = True, max_groups: int = 3) -> None:
@@ -49,12 +99,12 @@ class PathProblem(Problem):
     def n_evaluations(self) -> int:
         return int(self.path_evaluator.n_evaluations)
 
-    def evaluate_population(self, X: NDArray[np.floating]) -> dict[str, NDArray[np.float64]]:
+    def evaluate_population(self, X: NDArray[np.floating]) -> PopulationValues:
         """Evaluate a population once.
 
         Returns
         -------
-        dict
+        PopulationValues
             ``F`` and (raw mode) ``G`` as pymoo should see them, plus ``raw_F``, ``raw_G`` and
             ``feasible`` (all violations zero).
         """
@@ -63,15 +113,13 @@ class PathProblem(Problem):
         G = np.empty((len(X), len(CONSTRAINTS)))
         for rows in self.length_groups(X):
             F[rows], G[rows] = self.path_evaluator.evaluate(X[rows])
-        out = {"raw_F": F, "raw_G": G, "feasible": is_feasible(G)}
-        if self.soft_constraints:
-            out["F"] = self.path_evaluator.penalised(F, G)
-        else:
-            out["F"] = F
+        out: PopulationValues = {"F": self.path_evaluator.penalised(F, G) if self.soft_constraints else F,
+                                 "raw_F": F, "raw_G": G, "feasible": is_feasible(G)}
+        if not self.soft_constraints:
             out["G"] = G
         return out
 
-    def length_groups(self, X: NDArray[np.float64]) -> list[NDArray[np.int64]]:
+    def length_groups(self, X: NDArray[np.floating]) -> list[NDArray[np.int64]]:
         """Split a population into at most ``max_groups`` groups of similar control-polygon length.
 
         The evaluator samples a whole batch with one K, set by its longest path; one long, wiggly
@@ -113,4 +161,4 @@ class PathProblem(Problem):
 
 def is_feasible(G: NDArray[np.floating]) -> NDArray[np.bool_]:
     """Rows of violations that are all (numerically) zero."""
-    return ~(np.asarray(G) > FEASIBILITY_TOLERANCE).any(axis=1)
+    return np.asarray(~(np.asarray(G) > FEASIBILITY_TOLERANCE).any(axis=1))

@@ -10,6 +10,7 @@ the defaults work without that folder.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -126,8 +127,19 @@ def check_point(maps: MapSet, point: tuple[float, float, float], *, what: str) -
     return np.array([x, y, z])
 
 
-def resolve_endpoints(maps: MapSet, *, start: str | tuple[float, float, float] | None,
-                      goal: str | tuple[float, float, float] | None,
+def _as_point(point: str | Sequence[float], *, what: str) -> tuple[float, float, float]:
+    """Text through `parse_point`; a (lat, lon) or (lat, lon, alt) sequence with ALT defaulting to 0."""
+    if isinstance(point, str):
+        return parse_point(point, what=what)
+    values = tuple(map(float, point))
+    if len(values) == 2:
+        return values[0], values[1], 0.0
+    lat, lon, alt = values
+    return lat, lon, alt
+
+
+def resolve_endpoints(maps: MapSet, *, start: str | Sequence[float] | None,
+                      goal: str | Sequence[float] | None,
                       city: str | Path | None = None) -> Endpoints:
     """Start and goal from text (or tuples), or the city's default pair when both are ``None``.
 
@@ -135,6 +147,41 @@ def resolve_endpoints(maps: MapSet, *, start: str | tuple[float, float, float] |
     ------
     InputError
         Only one of start/goal given, a malformed or misplaced point, or start equal to goal.
+
+    Examples
+    --------
+    On the maps of a two-building block (the city of `missionplanner.city.load_city`'s example): a start
+    on the ground and a goal on the 30 m roof of the apartment house; the same goal at 10 m is refused:
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from missionplanner.maps import load_or_build_maps
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> osm = pathlib.Path(tmp.name) / "block.osm"
+    >>> _ = osm.write_text('''<osm version="0.6">
+    ... <bounds minlat="60.1700" minlon="24.9400" maxlat="60.1720" maxlon="24.9440"/>
+    ... <node id="1" lat="60.1706" lon="24.9405"/><node id="2" lat="60.1706" lon="24.9415"/>
+    ... <node id="3" lat="60.1712" lon="24.9415"/><node id="4" lat="60.1712" lon="24.9405"/>
+    ... <node id="5" lat="60.1706" lon="24.9425"/><node id="6" lat="60.1706" lon="24.9435"/>
+    ... <node id="7" lat="60.1712" lon="24.9435"/><node id="8" lat="60.1712" lon="24.9425"/>
+    ... <node id="9" lat="60.1703" lon="24.9400"/><node id="10" lat="60.1703" lon="24.9440"/>
+    ... <node id="11" lat="60.1716" lon="24.9420"><tag k="man_made" v="mast"/>
+    ...   <tag k="tower:type" v="communication"/></node>
+    ... <way id="20"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
+    ...   <tag k="building" v="apartments"/><tag k="height" v="30"/></way>
+    ... <way id="21"><nd ref="5"/><nd ref="6"/><nd ref="7"/><nd ref="8"/><nd ref="5"/>
+    ...   <tag k="building" v="school"/><tag k="building:levels" v="4"/></way>
+    ... <way id="22"><nd ref="9"/><nd ref="10"/><tag k="highway" v="residential"/></way>
+    ... </osm>''')
+    >>> maps = load_or_build_maps(osm, cache_dir=pathlib.Path(tmp.name))
+    >>> ends = resolve_endpoints(maps, start="60.1701,24.9402", goal="60.1709,24.9410,30")  # on the roof
+    >>> ends.start.round().tolist(), ends.goal.round().tolist()                  # local x, y, z metres
+    ([10.0, 10.0, 0.0], [54.0, 99.0, 30.0])
+    >>> resolve_endpoints(maps, start="60.1701,24.9402", goal="60.1709,24.9410,10")
+    Traceback (most recent call last):
+        ...
+    missionplanner.errors.InputError: goal ... is inside a building footprint below its roof (30 m...
+    >>> tmp.cleanup()
     """
     name = None
     if start is None and goal is None:
@@ -144,15 +191,11 @@ def resolve_endpoints(maps: MapSet, *, start: str | tuple[float, float, float] |
     elif start is None or goal is None:
         raise InputError("give both --start and --goal, or neither for the city's default pair")
     else:
-        s = parse_point(start, what="start") if isinstance(start, str) else tuple(map(float, start))  # type: ignore[assignment]
-        g = parse_point(goal, what="goal") if isinstance(goal, str) else tuple(map(float, goal))  # type: ignore[assignment]
-        if len(s) == 2:
-            s = (*s, 0.0)  # type: ignore[assignment]
-        if len(g) == 2:
-            g = (*g, 0.0)  # type: ignore[assignment]
-    ls = check_point(maps, s, what="start")  # type: ignore[arg-type]
-    lg = check_point(maps, g, what="goal")  # type: ignore[arg-type]
+        s = _as_point(start, what="start")
+        g = _as_point(goal, what="goal")
+    ls = check_point(maps, s, what="start")
+    lg = check_point(maps, g, what="goal")
     if float(np.linalg.norm(ls - lg)) < MIN_SEPARATION_M:
         raise InputError(f"start and goal are the same point ({np.linalg.norm(ls - lg):.2f} m apart, "
                          f"need ≥ {MIN_SEPARATION_M:g} m)")
-    return Endpoints(start_geodetic=tuple(s), goal_geodetic=tuple(g), start=ls, goal=lg, name=name)  # type: ignore[arg-type]
+    return Endpoints(start_geodetic=s, goal_geodetic=g, start=ls, goal=lg, name=name)

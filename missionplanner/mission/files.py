@@ -35,13 +35,14 @@ Format facts kept here:
 
 from __future__ import annotations
 
+import builtins
 import json
 import math
 import os
 import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 from missionplanner.errors import DataError, InputError
 from missionplanner.fileio import write_atomic
@@ -189,13 +190,20 @@ class _Schema:
             return value
         return check
 
-    def params(self, value: Any, where: str, n: int = 7) -> tuple[float, ...]:
+    # builtins.int: the method `int` above shadows the type in this class's namespace
+    def params(self, value: Any, where: str, n: builtins.int = 7) -> tuple[float, ...]:
         values = self.list(value, where)
         if len(values) != n:
             raise self.fail(where, f"expected {n} params, got {len(values)}")
         return tuple(self.number_or_null(v, f"{where}[{i}]") for i, v in enumerate(values))
 
-    def point(self, value: Any, where: str, n: int) -> tuple[float, ...]:
+    @overload
+    def point(self, value: Any, where: str, n: Literal[2]) -> tuple[float, float]: ...
+
+    @overload
+    def point(self, value: Any, where: str, n: Literal[3]) -> tuple[float, float, float]: ...
+
+    def point(self, value: Any, where: str, n: builtins.int) -> tuple[float, ...]:
         values = self.list(value, where)
         if len(values) != n:
             raise self.fail(where, f"expected {n} numbers, got {len(values)}")
@@ -363,7 +371,7 @@ def plan_from_json(doc: Any, *, path: PathLike = "<plan>") -> MissionPlan:
             if len(pts) < 3:
                 raise s.fail(where, f"a polygon needs at least 3 points, got {len(pts)}")
             polygons.append((s.key(raw, "inclusion", where, s.bool),
-                             [s.point(p, f"{where}.polygon[{i}]", 2) for i, p in enumerate(pts)]))  # type: ignore[misc]
+                             [s.point(p, f"{where}.polygon[{i}]", 2) for i, p in enumerate(pts)]))
         for k, raw in enumerate(s.key(fence, "circles", "geoFence", s.list)):
             where = f"geoFence.circles[{k}]"
             raw = s.obj(raw, where)
@@ -375,7 +383,7 @@ def plan_from_json(doc: Any, *, path: PathLike = "<plan>") -> MissionPlan:
     if "rallyPoints" in doc:
         rp = s.obj(doc["rallyPoints"], "rallyPoints")
         s.key(rp, "version", "rallyPoints", s.equal(2))
-        rally = [s.point(p, f"rallyPoints.points[{i}]", 3)  # type: ignore[misc]
+        rally = [s.point(p, f"rallyPoints.points[{i}]", 3)
                  for i, p in enumerate(s.key(rp, "points", "rallyPoints", s.list))]
     return MissionPlan(mission=items, fence=fence_items(polygons, circles), rally=rally_items(rally),
                        home=_home_or_none(home), firmware="ardupilot" if firmware_type == 3 else "px4",
@@ -448,7 +456,8 @@ def waypoints_from_text(text: str, *, path: PathLike = "<waypoints>", firmware: 
                             f"param1–4, x, y, z, autocontinue), got {len(cols)}")
         try:
             ints = [_wpl_integer(cols[i]) for i in (0, 1, 2, 3, 11)]
-            params = tuple(float(c) for c in cols[4:11])
+            p1, p2, p3, p4, x, y, z = (float(c) for c in cols[4:11])
+            params = (p1, p2, p3, p4, x, y, z)
         except ValueError as e:
             raise DataError(f"{path}: line {lineno}: not a number ({e})") from None
         if any(not isinstance(v, int) and (not math.isfinite(v) or v != int(v)) for v in ints):
@@ -633,7 +642,37 @@ def read_mission_file(path: PathLike, *, firmware: str | None = None) -> Mission
 
 
 def write_mission_file(plan: MissionPlan, path: PathLike) -> Path:
-    """Write ``plan`` as ``.plan``, ``.waypoints``/``.txt`` or ``.geojson``, chosen by suffix."""
+    """Write ``plan`` as ``.plan``, ``.waypoints``/``.txt`` or ``.geojson``, chosen by suffix.
+
+    Examples
+    --------
+    A take-off, a waypoint and a landing, written in each format and read back unchanged (NaN params
+    included):
+
+    >>> import pathlib, tempfile
+    >>> from missionplanner.mission.items import MAV_CMD, MissionItem, MissionPlan
+    >>> nan = float("nan")
+    >>> plan = MissionPlan(mission=[
+    ...     MissionItem(seq=0, command=MAV_CMD.NAV_TAKEOFF, params=(0, 0, 0, nan, 60.1701, 24.9402, 60)),
+    ...     MissionItem(seq=1, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, nan, 60.1718, 24.9438, 60)),
+    ...     MissionItem(seq=2, command=MAV_CMD.NAV_LAND, params=(0, 0, 0, nan, 60.1718, 24.9438, 0))],
+    ...     home=(60.1701, 24.9402, 12.0))
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> for name in ("m.plan", "m.waypoints", "m.geojson"):
+    ...     back = read_mission_file(write_mission_file(plan, pathlib.Path(tmp.name) / name))
+    ...     print(name, back.mission == plan.mission, back.home)
+    m.plan True (60.1701, 24.9402, 12.0)
+    m.waypoints True (60.1701, 24.9402, 12.0)
+    m.geojson True (60.1701, 24.9402, 12.0)
+    >>> for line in (pathlib.Path(tmp.name) / "m.waypoints").read_text().splitlines():   # home is line 0
+    ...     print(*line.split())
+    QGC WPL 110
+    0 1 0 16 0.0 0.0 0.0 0.0 60.1701 24.9402 12.0 1
+    1 0 3 22 0.0 0.0 0.0 nan 60.1701 24.9402 60.0 1
+    2 0 3 16 0.0 0.0 0.0 nan 60.1718 24.9438 60.0 1
+    3 0 3 21 0.0 0.0 0.0 nan 60.1718 24.9438 0.0 1
+    >>> tmp.cleanup()
+    """
     return _WRITERS[_suffix(path)](plan, path)
 
 
