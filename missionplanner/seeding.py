@@ -88,7 +88,8 @@ class DijkstraGrid:
     def node(self, point: NDArray[np.floating]) -> tuple[int, int, int]:
         """The index of the node nearest to a local point, metres."""
         idx = np.rint(np.asarray(point, dtype=float) / np.array(self.spec.resolution)).astype(int)
-        return tuple(int(np.clip(i, 0, n - 1)) for i, n in zip(idx, self.spec.shape, strict=True))  # type: ignore[return-value]
+        ix, iy, iz = (int(np.clip(i, 0, n - 1)) for i, n in zip(idx, self.spec.shape, strict=True))
+        return ix, iy, iz
 
     def position(self, index: NDArray[np.integer]) -> NDArray[np.float64]:
         """Metres of node indices ``(..., 3)``."""
@@ -216,7 +217,7 @@ def layout_from_evaluator(evaluator: Any) -> ControlLayout:
 
 
 def control_layout(*, start: NDArray[np.floating], goal: NDArray[np.floating], n_control: int,
-                   size: Sequence[float], min_height: float, settings: Settings = DEFAULT
+                   size: Sequence[float] | NDArray[np.floating], min_height: float, settings: Settings = DEFAULT
                    ) -> ControlLayout:
     """The layout of III-D1 without maps: P0 = start, P(n-1) = goal; a start (goal) below the minimum
     flight height locks P1 (P(n-2)) straight above it at that height with weight ``locked_weight``.
@@ -341,10 +342,168 @@ def _free_node(grid: DijkstraGrid, point: NDArray[np.float64], what: str) -> tup
                         "it is enclosed by obstacles up to the top of the box")
 
 
-def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tuple[int, int, int], *,
-              sampling: Sequence[float], offsets: Sequence[tuple[int, int, int]] | None = None
+def _mcp_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tuple[int, int, int],
+              sampling: Sequence[float], offsets: Sequence[tuple[int, int, int]] | None
               ) -> tuple[NDArray[np.int64], float]:
-    """Cheapest node path between two nodes of a 3-D cost grid (``MCP_Geometric``, eq. 3 discrete).
+    """One ``MCP_Geometric`` search on ``costs`` that stops once the goal is settled."""
+    from skimage.graph import MCP_Geometric
+
+    if offsets is None:
+        mcp = MCP_Geometric(costs, fully_connected=True, sampling=tuple(sampling))
+    else:
+        mcp = MCP_Geometric(costs, offsets=np.asarray(offsets), sampling=tuple(sampling))
+    # With one end, scikit-image (0.26) already stops when it pops the goal, whatever find_all_ends
+    # says; it is passed to make the early stop explicit rather than a side effect of "all ends found".
+    cumulative, _ = mcp.find_costs([start], [goal], find_all_ends=False)
+    cost = float(cumulative[goal])
+    if not np.isfinite(cost):
+        return np.empty((0, 3), dtype=np.int64), float("inf")
+    return np.asarray(mcp.traceback(goal), dtype=np.int64), cost
+
+
+def path_cost(costs: NDArray[np.floating], nodes: NDArray[np.integer], sampling: Sequence[float]) -> float:
+    """Cost of a node path under ``MCP_Geometric``'s edge cost ``length × (c_a + c_b) / 2`` (eq. 3
+    discrete), summed from the start as the search sums it; ``inf`` if a node is impassable."""
+    idx = np.asarray(nodes, dtype=np.int64)
+    if len(idx) < 2:
+        return 0.0
+    c = np.asarray(costs, dtype=np.float64)[tuple(idx.T)]
+    if not (np.isfinite(c).all() and (c >= 0).all()):
+        return float("inf")
+    lengths = np.sqrt(((np.diff(idx, axis=0) * np.asarray(sampling, dtype=float)) ** 2).sum(axis=1))
+    return float(np.sum(lengths * 0.5 * (c[:-1] + c[1:])))
+
+
+def _band_box(shape: Sequence[int], start: tuple[int, int, int], goal: tuple[int, int, int],
+              sampling: Sequence[float], reach: float) -> tuple[slice, slice, slice] | None:
+    """The index box of the nodes n with ``|s − n| + |n − g| ≤ reach`` (metres, ``sampling``-scaled),
+    or ``None`` when it is empty.
+
+    x and y are bounded by the ellipse's horizontal projection (``|s − n| ≥ |s − n|_xy``), z by the
+    shortest path through height z, ``sqrt(|s − g|_xy² + (|z − z_s| + |z − z_g|)²)``, so the box holds
+    the whole 3-D ellipse.
+    """
+    h = np.asarray(sampling, dtype=float)
+    s, g = np.asarray(start, dtype=float) * h, np.asarray(goal, dtype=float) * h
+    x = np.arange(shape[0]) * h[0]
+    y = np.arange(shape[1]) * h[1]
+    z = np.arange(shape[2]) * h[2]
+    xy = (np.hypot(x[:, None] - s[0], y[None, :] - s[1]) + np.hypot(x[:, None] - g[0], y[None, :] - g[1])
+          <= reach)
+    d_xy = float(np.hypot(*(s[:2] - g[:2])))
+    zs = np.hypot(d_xy, np.abs(z - s[2]) + np.abs(z - g[2])) <= reach
+    if not xy.any() or not zs.any():
+        return None
+    ix, iy, iz = np.flatnonzero(xy.any(axis=1)), np.flatnonzero(xy.any(axis=0)), np.flatnonzero(zs)
+    return slice(ix[0], ix[-1] + 1), slice(iy[0], iy[-1] + 1), slice(iz[0], iz[-1] + 1)
+
+
+def _ellipse_mask(box: tuple[slice, slice, slice], start: tuple[int, int, int],
+                  goal: tuple[int, int, int], sampling: Sequence[float], reach: float) -> NDArray[np.bool_]:
+    """``True`` at the nodes of ``box`` outside the ellipse ``|s − n| + |n − g| ≤ reach``."""
+    h = np.asarray(sampling, dtype=float)
+    s, g = np.asarray(start, dtype=float) * h, np.asarray(goal, dtype=float) * h
+    axes = [np.arange(b.start, b.stop) * h[k] for k, b in enumerate(box)]
+    x, y, z = axes[0][:, None, None], axes[1][None, :, None], axes[2][None, None, :]
+    d = (np.sqrt((x - s[0]) ** 2 + (y - s[1]) ** 2 + (z - s[2]) ** 2)
+         + np.sqrt((x - g[0]) ** 2 + (y - g[1]) ** 2 + (z - g[2]) ** 2))
+    return np.asarray(d > reach)
+
+
+def min_passable_cost(costs: NDArray[np.floating]) -> float:
+    """The smallest cost per metre of a node ``MCP_Geometric`` can enter (finite and ≥ 0); ``inf`` when
+    there is none."""
+    c = np.asarray(costs)
+    ok = np.isfinite(c) & (c >= 0)
+    return float(c[ok].min()) if ok.any() else float("inf")
+
+
+def _column_distances(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tuple[int, int, int],
+                      sampling: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Lower bounds of the cost from start to every column and from every column to goal: exact
+    8-connected distances on the column minima (``inf`` where a column has no passable node).
+
+    A 26-neighbour (or energy) move from a to b costs ``|ab| (c_a + c_b) / 2``, at least its horizontal
+    length times the mean of the two columns' minima, which is the 2-D edge between the columns (or
+    nothing, for a vertical move). So the horizontal shadow of any 3-D path costs no more than the path.
+    """
+    from skimage.graph import MCP_Geometric
+
+    passable = np.isfinite(costs) & (costs >= 0)
+    column = np.where(passable, costs, np.inf).min(axis=2)
+    mcp = MCP_Geometric(column, fully_connected=True, sampling=tuple(float(v) for v in sampling[:2]))
+    # find_costs returns a view of a buffer the next call overwrites
+    from_start = np.array(mcp.find_costs([start[:2]])[0])
+    to_goal = np.array(mcp.find_costs([goal[:2]])[0])
+    return from_start, to_goal
+
+
+def _band_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tuple[int, int, int],
+               sampling: Sequence[float], offsets: Sequence[tuple[int, int, int]] | None,
+               columns: NDArray[np.bool_], reach: float | None) -> tuple[NDArray[np.int64], float]:
+    """The search restricted to the columns marked in ``columns`` and, when ``reach`` is given, to the
+    3-D ellipse ``|s − n| + |n − g| ≤ reach``; run on their bounding box, the rest impassable."""
+    none = np.empty((0, 3), dtype=np.int64), float("inf")
+    ix, iy = np.flatnonzero(columns.any(axis=1)), np.flatnonzero(columns.any(axis=0))
+    if not ix.size:
+        return none
+    box = (slice(ix[0], ix[-1] + 1), slice(iy[0], iy[-1] + 1), slice(0, costs.shape[2]))
+    if reach is not None:
+        ellipse = _band_box(costs.shape, start, goal, sampling, reach)
+        if ellipse is None:
+            return none
+        bx, by, bz = (slice(max(a.start, b.start), min(a.stop, b.stop)) for a, b in zip(box, ellipse, strict=True))
+        box = (bx, by, bz)
+    if any(b.stop <= b.start for b in box):
+        return none
+    sub = costs[box].copy()
+    sub[~columns[box[:2]]] = np.inf
+    if reach is not None:
+        sub[_ellipse_mask(box, start, goal, sampling, reach)] = np.inf
+    origin = np.array([b.start for b in box], dtype=np.int64)
+    for node in (start, goal):
+        if not all(b.start <= int(i) < b.stop for i, b in zip(node, box, strict=True)):
+            return none
+    idx, cost = _mcp_path(sub, _local(start, origin), _local(goal, origin), sampling, offsets)
+    return (idx + origin if len(idx) else idx), cost
+
+
+def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tuple[int, int, int], *,
+              sampling: Sequence[float], offsets: Sequence[tuple[int, int, int]] | None = None,
+              bound: float | None = None, c_min: float | None = None
+              ) -> tuple[NDArray[np.int64], float]:
+    """Cheapest node path between two nodes of a 3-D cost grid (``MCP_Geometric``, eq. 3 discrete),
+    searched only where a path that cheap can go.
+
+    Two lower bounds of the cost of any path through a node n: (1) ``c_min (|s − n| + |n − g|)``, as
+    every edge costs at least ``c_min`` per metre and no grid path is shorter than the straight line;
+    (2) the 8-connected distances from start to n's column plus from n's column to goal on the grid
+    of column minima (`_column_distances`), as a path's horizontal shadow is no dearer than the path.
+    A path no dearer than C (the cost of a path known to exist) passes only nodes where both bounds
+    are ≤ C; every optimal path does. The search runs on those nodes' bounding box with the others
+    impassable, and stops when the goal is settled: the same optimum as the search over the whole grid
+    (ties may pick another path of the same cost).
+
+    C is the cheapest of ``bound`` and a first search in a corridor of the columns whose bound (2)
+    is within 10 % of its minimum (widened until it finds a path or reaches C). When the corridor's
+    path costs no more than the corridor's own limit, it holds every path that cheap: that path is
+    the optimum, and the second search is skipped.
+
+    Parameters
+    ----------
+    costs
+        Node costs per metre; ``inf`` or negative is impassable (as in ``MCP_Geometric``).
+    start, goal
+        Node indices.
+    sampling
+        Node spacing per axis, metres.
+    offsets
+        Moves (default: the 26-neighbourhood); every move must go to a neighbour (components -1, 0, 1).
+    bound
+        Cost of a known start–goal path on ``costs`` with these moves (e.g. `path_cost` of another
+        seed); ``inf`` searches the whole grid (the method before the bounds, kept to compare with).
+    c_min
+        `min_passable_cost` of ``costs``, if known (it is a pass over the whole grid).
 
     Returns
     -------
@@ -352,18 +511,65 @@ def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tup
         ``(M, 3)`` node indices from ``start`` to ``goal``.
     cost
         Accumulated cost; ``inf`` when the goal cannot be reached.
-    """
-    from skimage.graph import MCP_Geometric
 
-    if offsets is None:
-        mcp = MCP_Geometric(costs, fully_connected=True, sampling=tuple(sampling))
-    else:
-        mcp = MCP_Geometric(costs, offsets=np.asarray(offsets), sampling=tuple(sampling))
-    cumulative, _ = mcp.find_costs([start], [goal])
-    cost = float(cumulative[goal])
-    if not np.isfinite(cost):
-        return np.empty((0, 3), dtype=np.int64), float("inf")
-    return np.asarray(mcp.traceback(goal), dtype=np.int64), cost
+    Raises
+    ------
+    ValueError
+        When ``costs`` is not 3-D, ``sampling`` does not have one positive spacing per axis, or start
+        or goal lies outside the grid.
+    """
+    costs = np.asarray(costs, dtype=np.float64)
+    h = np.asarray(sampling, dtype=float)
+    if costs.ndim != 3 or h.shape != (3,) or not (np.isfinite(h).all() and (h > 0).all()):
+        raise ValueError(f"need a 3-D cost grid and three positive spacings, got shape {costs.shape} "
+                         f"and sampling {list(np.atleast_1d(h))}")
+    for what, p in (("start", start), ("goal", goal)):
+        if len(p) != 3 or not all(0 <= int(i) < n for i, n in zip(p, costs.shape, strict=True)):
+            raise ValueError(f"{what} node {tuple(p)} lies outside the grid {costs.shape}")
+    start = (int(start[0]), int(start[1]), int(start[2]))
+    goal = (int(goal[0]), int(goal[1]), int(goal[2]))
+    if start == goal:
+        return np.array([start], dtype=np.int64), 0.0
+    if bound is not None and not np.isfinite(bound):
+        return _mcp_path(costs, start, goal, sampling, offsets)
+    if c_min is None:
+        c_min = min_passable_cost(costs)
+    from_start, to_goal = _column_distances(costs, start, goal, sampling)
+    lower = from_start + to_goal
+    least = float(lower[start[:2]])
+    if not np.isfinite(least):
+        return np.empty((0, 3), dtype=np.int64), float("inf")   # not even the shadows connect
+
+    # slack for summation order: the bounds and the search add the same edges in other orders
+    def slack(c: float) -> float:
+        return c * (1.0 + 1e-9) + 1e-9
+
+    known = float("inf") if bound is None else float(bound)
+    if least > 0:
+        widen = 0.1
+        while True:
+            limit = least * (1.0 + widen)
+            if limit >= known:
+                break
+            idx, cost = _band_path(costs, start, goal, sampling, offsets, lower <= slack(limit), None)
+            if cost <= limit:
+                # every path as cheap as this one lies in the corridor, so this one is optimal
+                return idx, cost
+            if np.isfinite(cost):
+                known = min(known, cost)
+                break
+            if not (lower > limit).any():
+                return np.empty((0, 3), dtype=np.int64), float("inf")   # the corridor was the whole grid
+            widen *= 2.0
+    if not np.isfinite(known):
+        return _mcp_path(costs, start, goal, sampling, offsets)
+    reach = slack(known) / c_min + 1e-6 * float(h.max()) if np.isfinite(c_min) and c_min > 0 else None
+    return _band_path(costs, start, goal, sampling, offsets, lower <= slack(known), reach)
+
+
+def _local(node: tuple[int, int, int], origin: NDArray[np.int64]) -> tuple[int, int, int]:
+    """A node's index inside a sub-box that starts at ``origin``."""
+    return int(node[0] - origin[0]), int(node[1] - origin[1]), int(node[2] - origin[2])
 
 
 def smooth_path(points: NDArray[np.floating], *, passes: int = 3) -> NDArray[np.float64]:
@@ -414,6 +620,43 @@ def seed_paths(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.fl
     ------
     PlanningError
         When start and goal are cut off from each other in the flight band, or an objective has no map.
+
+    Examples
+    --------
+    On the maps of a two-building block (the city of `missionplanner.city.load_city`'s example), between
+    ground points near two corners of the box, 283 m apart; each seed climbs to the minimum flight height
+    (50 m) in 10 m steps, and the energy seed is the shortest such path:
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from missionplanner.maps import load_or_build_maps
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> osm = pathlib.Path(tmp.name) / "block.osm"
+    >>> _ = osm.write_text('''<osm version="0.6">
+    ... <bounds minlat="60.1700" minlon="24.9400" maxlat="60.1720" maxlon="24.9440"/>
+    ... <node id="1" lat="60.1706" lon="24.9405"/><node id="2" lat="60.1706" lon="24.9415"/>
+    ... <node id="3" lat="60.1712" lon="24.9415"/><node id="4" lat="60.1712" lon="24.9405"/>
+    ... <node id="5" lat="60.1706" lon="24.9425"/><node id="6" lat="60.1706" lon="24.9435"/>
+    ... <node id="7" lat="60.1712" lon="24.9435"/><node id="8" lat="60.1712" lon="24.9425"/>
+    ... <node id="9" lat="60.1703" lon="24.9400"/><node id="10" lat="60.1703" lon="24.9440"/>
+    ... <node id="11" lat="60.1716" lon="24.9420"><tag k="man_made" v="mast"/>
+    ...   <tag k="tower:type" v="communication"/></node>
+    ... <way id="20"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
+    ...   <tag k="building" v="apartments"/><tag k="height" v="30"/></way>
+    ... <way id="21"><nd ref="5"/><nd ref="6"/><nd ref="7"/><nd ref="8"/><nd ref="5"/>
+    ...   <tag k="building" v="school"/><tag k="building:levels" v="4"/></way>
+    ... <way id="22"><nd ref="9"/><nd ref="10"/><tag k="highway" v="residential"/></way>
+    ... </osm>''')
+    >>> maps = load_or_build_maps(osm, cache_dir=pathlib.Path(tmp.name))
+    >>> seeds = seed_paths(maps, start=np.array([10.0, 10, 0]), goal=np.array([210.0, 210, 0]))
+    >>> [s.objective for s in seeds], all(s.body[:, 2].min() >= 50 for s in seeds)   # flight part above 50 m
+    (['risk', 'radio', 'energy', 'noise'], True)
+    >>> energy = seeds[2]
+    >>> energy.nodes[0].tolist(), energy.nodes[-1].tolist(), energy.head, energy.tail
+    ([10.0, 10.0, 0.0], [210.0, 210.0, 0.0], 5, 5)
+    >>> round(float(np.linalg.norm(np.diff(energy.nodes, axis=0), axis=1).sum()))  # 50 up, 283 across, 50 down
+    383
+    >>> tmp.cleanup()
     """
     start = np.asarray(start, dtype=np.float64).reshape(3)
     goal = np.asarray(goal, dtype=np.float64).reshape(3)
@@ -426,20 +669,34 @@ def seed_paths(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.fl
     ng = _free_node(grid, above_g, "goal")
     dz = grid.spec.resolution[2]
 
-    seeds: list[Seed] = []
-    for name in objectives:
+    found: dict[str, tuple[NDArray[np.int64], float]] = {}
+    # Energy first: its unit costs make its ellipse the tightest, and its path (horizontal and
+    # vertical moves, a subset of the 26-neighbourhood) bounds every grid objective's search.
+    for name in sorted(objectives, key=lambda o: o != "energy"):
+        if name in found:
+            continue
         if name == "energy":
             unit = np.where(grid.blocked, np.inf, 1.0)
             stretch = 0.5 * (settings.climb_factor + settings.descent_factor)
             sampling = (*grid.spec.resolution[:2], grid.spec.resolution[2] * stretch)
-            idx, cost = grid_path(unit, ns, ng, sampling=sampling, offsets=_ENERGY_OFFSETS)
+            found[name] = grid_path(unit, ns, ng, sampling=sampling, offsets=_ENERGY_OFFSETS, c_min=1.0)
         else:
             if name not in grid.costs:
                 if name not in maps.objectives:
                     raise PlanningError(f"no grid map for objective {name!r}: the maps hold "
                                         f"{sorted(maps.objectives)}")
                 grid.costs.update(dijkstra_grid(maps, objectives=[name], settings=settings).costs)
-            idx, cost = grid_path(grid.costs[name], ns, ng, sampling=grid.spec.resolution)
+            costs = grid.costs[name]
+            known = [path_cost(costs, p, grid.spec.resolution) for p, c in found.values() if np.isfinite(c)]
+            found[name] = grid_path(costs, ns, ng, sampling=grid.spec.resolution,
+                                    bound=min(known) if known else None)
+        if not np.isfinite(found[name][1]):
+            # one objective cut off means all are: they share the blocked nodes
+            break
+
+    seeds: list[Seed] = []
+    for name in objectives:
+        idx, cost = found.get(name, (np.empty((0, 3), dtype=np.int64), float("inf")))
         if not np.isfinite(cost):
             raise PlanningError(
                 f"start {np.round(start, 1).tolist()} and goal {np.round(goal, 1).tolist()} m are cut off "
@@ -614,7 +871,8 @@ def vias_error(seed: Seed, fit: CurveFit, weights: NDArray[np.floating], *,
     ab = cKDTree(ref).query(pts)[0]
     ba = cKDTree(pts).query(ref)[0]
     length = float(np.linalg.norm(np.diff(ref, axis=0), axis=1).sum())
-    return float(max(ab.sum(), ba.sum())) / max(length, 1e-9)
+    # np.sum: scipy's stubs type a query's distances as "float or array"
+    return float(max(np.sum(ab), np.sum(ba))) / max(length, 1e-9)
 
 
 def ancp_error(seed: Seed, fit: CurveFit, weights: NDArray[np.floating], *,

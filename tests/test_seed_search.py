@@ -1,0 +1,227 @@
+"""The bounded seed search (`seeding.grid_path`) finds the full-grid Dijkstra optimum.
+
+The full-grid search is ``grid_path(..., bound=inf)``: one ``MCP_Geometric`` pass over the whole grid
+that stops at the goal, which is what the seeds ran before the search was bounded.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from planner_city import GOAL, START, synthetic_maps
+
+from missionplanner import seeding
+from missionplanner.settings import DEFAULT
+
+RES = (10.0, 10.0, 10.0)
+ENERGY_SAMPLING = (10.0, 10.0, 10.0 * 0.5 * (DEFAULT.climb_factor + DEFAULT.descent_factor))
+
+
+def _city(seed: int, shape: tuple[int, int, int] = (36, 28, 12), *, smooth: bool = False
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """A small synthetic city as a Dijkstra grid: blocks of random height on a street grid, the two
+    lowest layers below the minimum flight height; node costs either rough (uniform 1–6, a distinct
+    optimum) or smooth (a distance-to-street gradient as the risk and noise maps have, many ties)."""
+    rng = np.random.default_rng(seed)
+    nx, ny, nz = shape
+    x, y = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    street = (x % 6 < 2) | (y % 6 < 2)
+    heights = rng.integers(2, nz + 1, size=(nx // 6 + 1, ny // 6 + 1))
+    heights[rng.random(heights.shape) < 0.15] = 0                     # empty lots
+    top = np.where(street, 0, heights[x // 6, y // 6])
+    z = np.arange(nz)[None, None, :]
+    blocked = (z < 2) | (z < top[..., None])
+    if smooth:
+        base = np.minimum(x % 6, y % 6).astype(float) + 1.0
+        costs = np.broadcast_to(base[..., None] * (1.0 + 0.1 * z), shape).copy()
+    else:
+        costs = rng.uniform(1.0, 6.0, size=shape)
+    costs[blocked] = np.inf
+    return costs, blocked
+
+
+def _free_pair(blocked: np.ndarray, rng: np.random.Generator) -> tuple[tuple[int, int, int], ...]:
+    free = np.argwhere(~blocked)
+    a, b = free[rng.choice(len(free), size=2, replace=False)]
+    return tuple(int(v) for v in a), tuple(int(v) for v in b)
+
+
+def _check_path(costs: np.ndarray, nodes: np.ndarray, start: tuple, goal: tuple,
+                offsets: list[tuple[int, int, int]] | None) -> None:
+    assert tuple(nodes[0]) == start and tuple(nodes[-1]) == goal
+    assert np.isfinite(costs[tuple(nodes.T)]).all()
+    steps = {tuple(int(v) for v in s) for s in np.diff(nodes, axis=0)}
+    allowed = ({(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)} - {(0, 0, 0)}
+               if offsets is None else set(offsets))
+    assert steps <= allowed
+
+
+@pytest.mark.parametrize("smooth", [False, True], ids=["rough", "ties"])
+@pytest.mark.parametrize("city", range(4))
+def test_bounded_search_equals_the_full_grid_search(city, smooth):
+    costs, blocked = _city(city, smooth=smooth)
+    rng = np.random.default_rng(100 + city)
+    for _ in range(5):
+        s, g = _free_pair(blocked, rng)
+        full_nodes, full = seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)
+        nodes, cost = seeding.grid_path(costs, s, g, sampling=RES)
+        assert np.isfinite(full)
+        assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
+        _check_path(costs, nodes, s, g, None)
+        # the path returned is worth what the search says it is, on the whole grid's costs
+        assert seeding.path_cost(costs, nodes, RES) == pytest.approx(full, rel=1e-9, abs=0.0)
+        if not smooth:
+            # rough costs have one optimum: the same path, node for node
+            np.testing.assert_array_equal(nodes, full_nodes)
+
+
+@pytest.mark.parametrize("city", range(3))
+def test_bounded_energy_search_equals_the_full_grid_search(city):
+    # the energy seed's move set (8 horizontal + up/down) and stretched z: unit costs, ties everywhere
+    costs, blocked = _city(city)
+    unit = np.where(blocked, np.inf, 1.0)
+    offsets = seeding._ENERGY_OFFSETS
+    rng = np.random.default_rng(200 + city)
+    for _ in range(5):
+        s, g = _free_pair(blocked, rng)
+        _, full = seeding.grid_path(unit, s, g, sampling=ENERGY_SAMPLING, offsets=offsets, bound=np.inf)
+        nodes, cost = seeding.grid_path(unit, s, g, sampling=ENERGY_SAMPLING, offsets=offsets, c_min=1.0)
+        assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
+        _check_path(unit, nodes, s, g, offsets)
+
+
+def test_a_known_path_bounds_the_search_to_the_same_optimum():
+    costs, blocked = _city(7)
+    rng = np.random.default_rng(7)
+    s, g = _free_pair(blocked, rng)
+    _, full = seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)
+    # any feasible path bounds the optimum; a poor one (the optimum of other costs) still gives it
+    other = np.where(np.isfinite(costs), rng.uniform(1.0, 6.0, size=costs.shape), np.inf)
+    detour, _ = seeding.grid_path(other, s, g, sampling=RES, bound=np.inf)
+    bound = seeding.path_cost(costs, detour, RES)
+    assert bound > full
+    _, cost = seeding.grid_path(costs, s, g, sampling=RES, bound=bound)
+    assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
+    # the optimum itself as the bound (the tightest band, every node of the optimum on its rim or inside)
+    _, cost = seeding.grid_path(costs, s, g, sampling=RES, bound=full)
+    assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
+
+
+def test_a_bound_below_the_optimum_loses_it():
+    # what the equality tests guard against: a band narrower than the proof allows misses the optimum
+    costs, blocked = _city(3)
+    s, g = _free_pair(blocked, np.random.default_rng(3))
+    _, full = seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)
+    _, cost = seeding.grid_path(costs, s, g, sampling=RES, bound=0.5 * full)
+    assert not cost <= full * (1 + 1e-9)
+
+
+def test_the_band_is_the_ellipse_box():
+    shape = (200, 150, 30)
+    s, g = (20, 20, 5), (40, 30, 5)
+    reach = 1.2 * 10.0 * np.hypot(20, 10)
+    box = seeding._band_box(shape, s, g, RES, reach)
+    assert box is not None
+    size = [b.stop - b.start for b in box]
+    assert size[0] < 60 and size[1] < 50 and size[2] < 30        # far smaller than the grid
+    # every node inside the ellipse lies in the box, and the box's nodes outside are masked
+    idx = np.indices(shape).reshape(3, -1).T * 10.0
+    d = (np.linalg.norm(idx - np.array(s) * 10.0, axis=1) + np.linalg.norm(idx - np.array(g) * 10.0, axis=1))
+    inside = np.argwhere((d <= reach).reshape(shape))
+    lo, hi = np.array([b.start for b in box]), np.array([b.stop for b in box])
+    assert (inside >= lo).all() and (inside < hi).all()
+    mask = seeding._ellipse_mask(box, s, g, RES, reach)
+    assert mask.sum() == np.prod(size) - len(inside)
+
+
+def test_cut_off_pair_is_inf_both_ways():
+    costs, _ = _city(1)
+    costs[15:17, :, :] = np.inf
+    s, g = (2, 2, 11), (30, 20, 11)
+    assert seeding.grid_path(costs, s, g, sampling=RES)[1] == np.inf
+    assert seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)[1] == np.inf
+
+
+def test_zero_cost_nodes_fall_back_to_the_full_grid():
+    costs, blocked = _city(2)
+    costs[np.isfinite(costs)] = 0.0
+    costs[5, 5, 5] = 1.0
+    s, g = _free_pair(blocked, np.random.default_rng(2))
+    nodes, cost = seeding.grid_path(costs, s, g, sampling=RES)
+    assert cost == 0.0 and tuple(nodes[-1]) == g
+
+
+@pytest.mark.parametrize("costs, start, goal, sampling, match", [
+    (np.ones((4, 4)), (0, 0, 0), (1, 1, 1), RES, "3-D cost grid"),
+    (np.ones((4, 4, 4)), (0, 0, 0), (1, 1, 1), (10.0, 10.0), "three positive spacings"),
+    (np.ones((4, 4, 4)), (0, 0, 0), (1, 1, 1), (10.0, 0.0, 10.0), "three positive spacings"),
+    (np.ones((4, 4, 4)), (0, 0, 0), (4, 1, 1), RES, "goal node .* outside the grid"),
+    (np.ones((4, 4, 4)), (-1, 0, 0), (1, 1, 1), RES, "start node .* outside the grid"),
+])
+def test_bad_input_is_a_clear_error(costs, start, goal, sampling, match):
+    with pytest.raises(ValueError, match=match):
+        seeding.grid_path(costs, start, goal, sampling=sampling)
+
+
+def test_seeds_equal_the_full_grid_seeds():
+    maps = synthetic_maps()
+    grid = seeding.dijkstra_grid(maps)
+    seeds = seeding.seed_paths(maps, start=START, goal=GOAL, grid=grid)
+    zmin = maps.min_flight_height
+    ns = seeding._free_node(grid, np.array([*START[:2], max(START[2], zmin)]), "start")
+    ng = seeding._free_node(grid, np.array([*GOAL[:2], max(GOAL[2], zmin)]), "goal")
+    for s in seeds:
+        if s.objective == "energy":
+            unit = np.where(grid.blocked, np.inf, 1.0)
+            _, full = seeding.grid_path(unit, ns, ng, sampling=ENERGY_SAMPLING,
+                                        offsets=seeding._ENERGY_OFFSETS, bound=np.inf)
+        else:
+            _, full = seeding.grid_path(grid.costs[s.objective], ns, ng, sampling=RES, bound=np.inf)
+        assert s.grid_cost == pytest.approx(full, rel=1e-9, abs=0.0), s.objective
+
+
+@pytest.mark.parametrize("city", range(3))
+def test_column_distances_bound_the_3d_costs_from_below(city):
+    from skimage.graph import MCP_Geometric
+
+    costs, blocked = _city(city)
+    s, g = _free_pair(blocked, np.random.default_rng(300 + city))
+    from_start, to_goal = seeding._column_distances(costs, s, g, RES)
+    exact = MCP_Geometric(costs, fully_connected=True, sampling=RES).find_costs([s])[0]
+    reached = np.isfinite(exact)
+    column = np.broadcast_to(from_start[..., None], costs.shape)
+    assert (column[reached] <= exact[reached] * (1 + 1e-12)).all()
+    # and it is a bound worth having: within a factor of two of the exact cost to the goal
+    assert exact[g] <= 2.0 * (from_start + to_goal)[s[:2]]
+
+
+@pytest.mark.parametrize("smooth", [False, True], ids=["rough", "ties"])
+def test_the_band_searched_last_holds_every_node_an_optimal_path_may_use(monkeypatch, smooth):
+    # the invariant behind the equality: the band the answer comes from keeps every column whose lower
+    # bound is ≤ the optimum, and an ellipse at least c_min × the optimum wide
+    calls = []
+    band_path = seeding._band_path
+
+    def spy(costs, start, goal, sampling, offsets, columns, reach):
+        calls.append((columns.copy(), reach))
+        return band_path(costs, start, goal, sampling, offsets, columns, reach)
+
+    monkeypatch.setattr(seeding, "_band_path", spy)
+    checked = 0
+    for city in range(4):
+        costs, blocked = _city(city, shape=(48, 40, 12), smooth=smooth)
+        rng = np.random.default_rng(400 + city)
+        for _ in range(4):
+            s, g = _free_pair(blocked, rng)
+            _, full = seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)
+            calls.clear()
+            _, cost = seeding.grid_path(costs, s, g, sampling=RES)
+            assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
+            columns, reach = calls[-1]
+            from_start, to_goal = seeding._column_distances(costs, s, g, RES)
+            need = (from_start + to_goal) <= full
+            assert columns[need].all()
+            if reach is not None:
+                assert reach >= full / seeding.min_passable_cost(costs)
+            checked += int((~need).any())
+    assert checked > 0          # some bands were narrower than the grid
