@@ -8,6 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from missionplanner.errors import InputError, PlanningError
 from missionplanner.geo import LocalFrame
@@ -382,3 +385,91 @@ def test_start_inside_a_building(maps: MapSet) -> None:
     inside = city_path(start=(220.0, 200.0))  # the 80 m tower, but start_alt 0
     with pytest.raises(PlanningError, match="start is inside a building"):
         build_mission(inside, maps=maps)
+
+
+# --- found by mutation testing (benchmarks/mutation.py) ---------------------------------------------
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(np.float64, (2, 3), elements=st.floats(-60, 60)), st.sampled_from([0.5, 2.0, 7.0]),
+       st.tuples(st.sampled_from([1.0, 4.0]), st.sampled_from([1.0, 5.0])))
+def test_leg_samples_are_dense_and_catch_every_grid_line(ends, spacing, resolution):
+    from missionplanner.mission.builder import leg_samples
+
+    a, b = ends
+    s = leg_samples(a, b, spacing=spacing, resolution=resolution)[0]
+    d = b - a
+    length = float(np.linalg.norm(d))
+    if length < 1e-6:                   # a point: every sample is that point
+        np.testing.assert_allclose(s, np.broadcast_to(a, s.shape), atol=1e-9)
+        return
+    # on the segment, both ends included
+    t = (s - a) @ d / length ** 2
+    np.testing.assert_allclose(a + t[:, None] * d, s, atol=1e-9)
+    assert t.min() == pytest.approx(0.0, abs=1e-12) and t.max() == pytest.approx(1.0, abs=1e-12)
+    # no gap longer than the spacing (midpoints halve it)
+    gaps = np.diff(np.sort(t)) * length
+    assert gaps.max(initial=0.0) <= spacing / 2 + 1e-9
+    # every grid line of the 2-D maps strictly between the ends is a sample (a roof edge is not missed)
+    for axis, res in zip((0, 1), resolution, strict=True):
+        lo, hi = sorted((a[axis], b[axis]))
+        for k in range(int(np.floor(lo / res)) + 1, int(np.ceil(hi / res))):
+            assert np.any(np.isclose(s[:, axis], k * res, atol=1e-9)), (axis, k * res)
+
+
+@pytest.mark.parametrize("margin", [0.0, 3.0])
+def test_exclusion_boxes_are_footprints_grown_by_the_margin(maps: MapSet, margin: float) -> None:
+    # a straight cruise over LOW with no waypoint above it: the leg between the waypoints crosses
+    # it, so it cannot be fenced off; TOWER and FAR can, each as its node-centred cells plus margin
+    y = 120.0
+    cruise = np.array([[60.0, y, 60.0], [380.0, y, 60.0]])
+    line = equidistant(np.vstack([[60.0, y, 0.0], cruise, [380.0, y, 0.0]]))
+    build = build_mission(line, maps=maps, settings=DEFAULT.replace(fence_exclusions=3,
+                                                                    fence_exclusion_margin=margin))
+    assert not any(LOW[0] <= w[0] <= LOW[1] and LOW[2] <= w[1] <= LOW[3] for w in build.waypoints)
+    exclusion = [it for it in build.plan.fence if it.command == MAV_CMD.NAV_FENCE_POLYGON_VERTEX_EXCLUSION]
+    x, yy, _ = maps.frame.to_local([it.lat for it in exclusion], [it.lon for it in exclusion])
+    boxes = sorted((round(float(x[k:k + 4].min()), 3), round(float(yy[k:k + 4].min()), 3),
+                    round(float(x[k:k + 4].max()), 3), round(float(yy[k:k + 4].max()), 3))
+                   for k in range(0, len(x), 4))
+    half = 2.0   # half a 4 m cell: the footprint's outer nodes cover their cells
+    want = sorted((x0 - half - margin, y0 - half - margin, x1 + half + margin, y1 + half + margin)
+                  for x0, x1, y0, y1, _ in (TOWER, FAR))
+    np.testing.assert_allclose(boxes, want, atol=1e-3)
+
+
+def test_rate_legs_chain_from_home_and_px4_applies_a_leading_speed_item() -> None:
+    lat, lon = 48.86, 2.29
+    dlat = 100.0 / 111_200.0
+    # a DO_CHANGE_SPEED before the first NAV item: PX4 runs it before that item, so every leg flies at 6
+    wp = [MissionItem(seq=0, command=MAV_CMD.DO_CHANGE_SPEED, frame=MAV_FRAME.MISSION, params=(1, 6, -1, 0, 0, 0, 0)),
+          MissionItem(seq=1, command=MAV_CMD.NAV_TAKEOFF, params=(0, 0, 0, NAN, lat, lon, 10)),
+          MissionItem(seq=2, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, lat + dlat, lon, 20)),
+          MissionItem(seq=3, command=MAV_CMD.NAV_LAND, params=(0, 0, 0, 0, lat + dlat, lon, 0))]
+    legs = check_rate_limits(MissionPlan(mission=wp, home=(lat, lon, 0.0), firmware="px4", cruise_speed=20.0),
+                             profile="paper")
+    # the first leg starts at home (seq −1); each next one where the last ended
+    assert [(leg.start_seq, leg.end_seq) for leg in legs] == [(-1, 1), (1, 2), (2, 3)]
+    assert legs[1].ground_speed == 6.0
+    assert legs[1].vertical_rate == pytest.approx(6.0 * 10 / legs[1].horizontal)
+
+
+def test_a_two_point_path_is_valid_input(maps: MapSet) -> None:
+    # K ≥ 2 points is the documented input: a two-point path may not be flyable, but it is not refused as input
+    two = np.array([[60.0, 60.0, 0.0], [60.0, 60.0, 60.0]])
+    try:
+        build_mission(two, maps=maps)
+    except PlanningError:
+        pass
+    with pytest.raises(InputError):
+        build_mission(two[:1], maps=maps)
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_a_path_leaving_the_box_on_either_axis_is_refused(maps: MapSet, axis: int) -> None:
+    p = city_path()
+    p[len(p) // 2, axis] = maps.frame.size[axis] + 5.0      # one point beyond the far edge
+    with pytest.raises(InputError):
+        build_mission(p, maps=maps)
+    p[len(p) // 2, axis] = -5.0
+    with pytest.raises(InputError):
+        build_mission(p, maps=maps)
