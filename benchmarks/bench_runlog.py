@@ -300,9 +300,11 @@ def plan_wall() -> None:
     for name, r in runs.items():
         print(f"{name:<16}{r['wall']:>8.2f}{r['cpu']:>8.2f}{r['total']:>9.2f}{r['wall'] - r['total']:>16.2f}"
               f"{r['pareto']:>8}{r['size']:>8.1f}")
-    r = runs["with run log"]
+    r, bare = runs["with run log"], runs["--no-run-log"]
+    print(f"the run log's cost: {r['cpu'] - bare['cpu']:.2f} s CPU (the same command with and without it)")
     print(f"target: plan wall <= planner total + 1 s: {r['wall']:.2f} <= {r['total'] + 1:.2f} "
-          f"{'OK' if r['wall'] <= r['total'] + 1 else 'MISSED'} (wall seconds on a shared machine)")
+          f"{'OK' if r['wall'] <= r['total'] + 1 else 'MISSED'} (wall seconds: on a loaded machine the "
+          "waiting for a core counts too, read the CPU columns)")
 
 
 def main() -> None:

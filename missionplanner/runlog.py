@@ -99,7 +99,10 @@ _FOOTER_SIZE = 29  # opcode 1, length 8, summary start 8, summary offset start 8
 
 # --------------------------------------------------------------------------------------------------
 # Schemas. Foxglove's are reproduced with Foxglove's field names and types (foxglove/schemas,
-# schemas/jsonschema); project schemas say what every field is.
+# schemas/jsonschema); project schemas say what every field is. Copied, not imported: no Python package
+# ships them as JSON schemas (foxglove-sdk 0.30's 48 schemas and foxglove-schemas-protobuf are protobuf,
+# foxglove-schemas-flatbuffer is flatbuffers); the JSON ones come only in the npm package @foxglove/schemas,
+# whose 2.1.0 has these four field for field (its LocationFix adds optional heading, velocity, metadata).
 
 
 def _obj(title: str, props: dict[str, Any], required: Sequence[str] = (), desc: str = "") -> dict[str, Any]:
@@ -630,7 +633,13 @@ class _JsonMcapWriter:
 
 def _split_frames(raw: bytes) -> list[bytes]:
     """MAVLink 1/2 frames of a buffer, by their length bytes; bytes that do not start a frame stay
-    together as one (logged as they came, never dropped)."""
+    together as one (logged as they came, never dropped).
+
+    Not pymavlink's parser, on purpose: it drops what is not a good frame (line noise, a frame with a bad
+    CRC or one it cannot unsign, a frame cut by a short read) and only hands back the messages it decoded.
+    This log is the raw traffic, kept to find out afterwards what went wrong on a link, so every byte
+    goes in as it came; the replay and the reader decode the frames with pymavlink.
+    """
     frames: list[bytes] = []
     pos = 0
     while pos < len(raw):

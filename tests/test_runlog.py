@@ -478,3 +478,46 @@ def test_a_file_without_data_end_is_damaged(full_log, tmp_path):
     data[data_end] = 0x7F
     err = _read_damaged(tmp_path, bytes(data), "no_data_end")
     assert "no DataEnd record" in str(err)
+
+
+def test_sig_rounds_exactly_as_the_string_formatting():
+    # the vectorised rounding must give the very numbers float(f"{v:.6g}") gives, halves and extremes included
+    rng = np.random.default_rng(5)
+    values = np.concatenate([
+        rng.random(20000) * 10.0 ** rng.integers(-30, 30, 20000) * rng.choice([-1, 1], 20000),
+        np.round(rng.random(20000) * 1e6) / 10 + 0.05,  # ties at the sixth digit, as written in decimal
+        np.nextafter(10.0 ** np.arange(-25, 25), 0), 10.0 ** np.arange(-25, 25),
+        [0.0, -0.0, 999999.5, 99999.95, 1234565.0, 5e-324, 1.7976931348623157e308, np.nan, np.inf, -np.inf]])
+    got = runlog._sig(values)
+    want = [float(f"{v:.6g}") if math.isfinite(v) else None for v in values.tolist()]
+    assert [None if not math.isfinite(v) else v for v in got.tolist()] == want
+    assert [math.copysign(1, v) for v in got[:4].tolist()] == [math.copysign(1, v) for v in want[:4]]
+    assert runlog._sig([[1.0, 2.0], [3.0, 4.0]]).shape == (2, 2)
+
+
+def test_messages_hold_what_the_standard_library_would_have_written():
+    from dataclasses import dataclass
+
+    @dataclass
+    class Item:
+        a: int
+        _cache: int = 0
+
+    class Named:
+        def as_dict(self) -> dict:
+            return {"n": np.int16(3)}
+
+    strided = np.arange(12.0).reshape(3, 4)[:, ::2]
+    msg = {"f64": np.array([1.5, np.nan, np.inf, 1e-5, 0.1 + 0.2]), "i": np.arange(3, dtype=np.int32),
+           "b": np.array([True, False]), "strided": strided, "zero_d": np.array(2.5), "big": np.longdouble(0.5),
+           "scalars": [np.float64(np.nan), np.int64(-7), np.bool_(True), float("inf")], "tuple": (1, 2),
+           "set": {4}, "path": Path("a/b"), "bytes": b"\x00\xff", "enum": MAV_CMD.NAV_WAYPOINT,
+           "dataclass": Item(1, 2), "named": Named(), 7: "int key", "text": "Töölö"}
+    got = json.loads(runlog._dumps(msg))
+    assert got == {"f64": [1.5, None, None, 1e-5, 0.30000000000000004], "i": [0, 1, 2], "b": [True, False],
+                   "strided": [[0.0, 2.0], [4.0, 6.0], [8.0, 10.0]], "zero_d": 2.5, "big": 0.5,
+                   "scalars": [None, -7, True, None], "tuple": [1, 2], "set": [4], "path": "a/b",
+                   "bytes": "AP8=", "enum": 16, "dataclass": {"a": 1}, "named": {"n": 3}, "7": "int key",
+                   "text": "Töölö"}
+    with pytest.raises(InputError, match="cannot be written as JSON"):
+        runlog._dumps({"seed": 2 ** 70})
