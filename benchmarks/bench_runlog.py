@@ -46,8 +46,11 @@ from missionplanner.runlog import RunLogWriter, read_messages
 REPO = Path(__file__).resolve().parents[1]
 SF = REPO.parent / "shared" / "maps" / "sf_downtown" / "sf_downtown.osm"
 CACHE = REPO / "maps" / "cache"
-# the SF Financial District box of the extract, roughly: 1.85 × 2.0 km
-SF_BOX = {"west": -122.4105, "south": 37.7825, "east": -122.3895, "north": 37.8005, "top": 300.0}
+
+
+def sf_frame() -> LocalFrame:
+    """The SF Financial District box of the extract, roughly: 1.85 × 2.0 km."""
+    return LocalFrame.from_bbox(west=-122.4105, south=37.7825, east=-122.3895, north=37.8005, top=300.0)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -177,7 +180,7 @@ def pareto_set(members: int, *, n_p: int = 42, samples: int = 1019, seed: int = 
     seeds = {name: paths[k, ::7] for k, name in enumerate(("risk", "radio", "energy", "noise"))}
     generations = [rng.random((100, 4)) * F.max(axis=0) for _ in range(50)]
     return ParetoSet(seeds=seeds, control=control, weights=np.repeat(weights[None], members, axis=0),
-                     paths=paths, F=F, G=G, feasible=~(G > 0).any(axis=1), summary=summary,
+                     paths=paths, F=F, G=G, feasible=np.asarray(~(G > 0).any(axis=1)), summary=summary,
                      generations=generations)
 
 
@@ -201,8 +204,12 @@ def log_once(path: Path, ps: ParetoSet, frame: LocalFrame, t0: float = 1_800_000
     """Log the set as ``plan`` does; the CPU and wall seconds of the generations and of the Pareto
     part (seeds, Pareto set and its views, selection, closing the file)."""
     log = RunLogWriter(path, frame=frame)
-    out = {"generations": _timed(lambda: [log.log_generation(g, 100 * (g + 1), F, n_feasible=90, niched=g < 9,
-                                                             t=t0 + g) for g, F in enumerate(ps.generations)])}
+
+    def generations() -> None:
+        for g, F in enumerate(ps.generations):
+            log.log_generation(g, 100 * (g + 1), F, n_feasible=90, niched=g < 9, t=t0 + g)
+
+    out = {"generations": _timed(generations)}
 
     def pareto() -> None:
         log.log_seeds(ps.seeds, t=t0 + 60)
@@ -237,7 +244,7 @@ def same_messages(a: Path, b: Path) -> int:
 
 
 def in_process(members: int, repeat: int) -> None:
-    frame = LocalFrame.from_bbox(**SF_BOX)
+    frame = sf_frame()
     ps = pareto_set(members)
     pts = ps.paths.shape[0] * ps.paths.shape[1]
     print(f"Pareto set: {members} members, {ps.control.shape[1]} control points and {ps.paths.shape[1]} points "
