@@ -62,6 +62,10 @@ from missionplanner.grids import GridSpec, MapSet
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.settings import DEFAULT, Settings
 
+# the first seed-search corridor: columns whose lower bound is within this fraction of its minimum
+# (doubled until a path is found); narrower proves the optimum at once when it lies that close
+_CORRIDOR_SLACK = 0.03
+
 # horizontal 8-neighbourhood plus straight up and down: the move set of the energy seed
 _ENERGY_OFFSETS = [(dx, dy, 0) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)] + [
     (0, 0, 1), (0, 0, -1)]
@@ -485,9 +489,9 @@ def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tup
     (ties may pick another path of the same cost).
 
     C is the cheapest of ``bound`` and a first search in a corridor of the columns whose bound (2)
-    is within 10 % of its minimum (widened until it finds a path or reaches C). When the corridor's
-    path costs no more than the corridor's own limit, it holds every path that cheap: that path is
-    the optimum, and the second search is skipped.
+    is within ``_CORRIDOR_SLACK`` (3 %) of its minimum (widened until it finds a path or reaches C).
+    When the corridor's path costs no more than the corridor's own limit, the corridor holds every
+    path that cheap: that path is the optimum, and the second search is skipped.
 
     Parameters
     ----------
@@ -546,7 +550,7 @@ def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tup
 
     known = float("inf") if bound is None else float(bound)
     if least > 0:
-        widen = 0.1
+        widen = _CORRIDOR_SLACK
         while True:
             limit = least * (1.0 + widen)
             if limit >= known:
