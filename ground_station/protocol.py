@@ -593,7 +593,7 @@ def compare_items(expected: Sequence[MissionItem], actual: Sequence[MissionItem]
 
 #: Commands whose x/y is a position that must be given (NaN, null or out of range is refused).
 POSITION_COMMANDS = frozenset({16, 17, 18, 19, 31, 82, 5001, 5002, 5003, 5004, 5100})
-#: Commands whose x/y may be left unset (NaN, sent as 0 = "where the vehicle is"), but not out of range.
+#: Commands whose x/y need not be in range when given; NaN only where the spec's param5/6 are unused.
 OPTIONAL_POSITION_COMMANDS = frozenset({21, 22, 84, 85, 201, 5000})
 
 
@@ -636,6 +636,12 @@ def item_problem(item: MissionItem) -> str | None:
             return f"{'x' if k == 4 else 'y'} {v!r} does not fit MISSION_ITEM_INT's int32 (× {scale:g})"
     if global_frame and c in POSITION_COMMANDS | OPTIONAL_POSITION_COMMANDS and not math.isfinite(p[6]):
         return f"altitude {p[6]!r} is not a number on command {c}"
+    # whatever the encoder would refuse mid-transfer (e.g. NaN x/y on a take-off: 0,0 is "here" only on
+    # ArduPilot, Null Island on PX4) is refused here, before MISSION_COUNT, by the same rule
+    try:
+        _wire_xy(item, 1, 1)
+    except InputError as e:
+        return str(e)
     return None
 
 

@@ -636,6 +636,8 @@ def _from(msg, mav):
     (MissionItem(seq=1, command=70000, params=(0, 0, 0, 0, 47.4, 8.5, 30)), "command"),
     (MissionItem(seq=1, command=16, frame=300, params=(0, 0, 0, 0, 47.4, 8.5, 30)), "frame"),
     (MissionItem(seq=1, command=178, frame=2, params=(1, 1e39, 0, 0, 0, 0, 0)), "float32"),
+    # the encoder refuses a NaN take-off position (0,0 is Null Island on PX4): refused before the count too
+    (MissionItem(seq=1, command=22, params=(0, 0, 0, 0, math.nan, math.nan, 30)), "NaN"),
 ])
 @pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
 def test_every_item_is_checked_before_mission_count(firmware, bad, match):
