@@ -326,8 +326,18 @@ def test_bad_vehicle_options():
 def test_the_vehicle_does_not_import_the_client_codec():
     import ground_station.vehicle as vehicle
 
+    import ast
+
     source = open(vehicle.__file__, encoding="utf-8").read()
-    assert "from ground_station.protocol" not in source and "import ground_station.protocol" not in source
+    # the code's own imports, anywhere in the module (docstring examples may use the client: they show
+    # the two sides talking)
+    imported = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            imported.add(node.module)
+        elif isinstance(node, ast.Import):
+            imported.update(a.name for a in node.names)
+    assert "ground_station.protocol" not in imported and "ground_station" not in imported
     assert "FIRMWARE_SOURCES" in source and all(v for v in vehicle.FIRMWARE_SOURCES.values())
 
 
