@@ -399,8 +399,8 @@ def test_leg_samples_are_dense_and_catch_every_grid_line(ends, spacing, resoluti
     s = leg_samples(a, b, spacing=spacing, resolution=resolution)[0]
     d = b - a
     length = float(np.linalg.norm(d))
-    if length < 1e-6:                   # a point: every sample is that point
-        np.testing.assert_allclose(s, np.broadcast_to(a, s.shape), atol=1e-9)
+    if length < 1e-6:                   # (nearly) a point: every sample is (nearly) that point
+        np.testing.assert_allclose(s, np.broadcast_to(a, s.shape), atol=2e-6)
         return
     # on the segment, both ends included
     t = (s - a) @ d / length ** 2
