@@ -45,13 +45,6 @@ waypoints give the item's altitude relative to home (plus home AMSL when home is
 
 Files are written under ``NAME.part`` and renamed when finished, so a crash never leaves a truncated
 file under the final name.
-
->>> import tempfile, pathlib
->>> p = pathlib.Path(tempfile.mkdtemp()) / "r.mcap"
->>> with RunLogWriter(p) as log:
-...     _ = log.log_selection(method="knee", index=2)
->>> read_run_log(p).selection["index"]
-2
 """
 
 from __future__ import annotations
@@ -466,6 +459,7 @@ def _item_dict(it: MissionItem) -> dict[str, Any]:
 
 def _item_from_dict(d: Mapping[str, Any]) -> MissionItem:
     return MissionItem(seq=int(d["seq"]), command=int(d["command"]), frame=int(d["frame"]),
+                       # a tuple of any length: MissionItem refuses all but seven params
                        params=tuple(math.nan if p is None else float(p) for p in d["params"]),  # type: ignore[arg-type]
                        current=int(d["current"]), autocontinue=int(d["autocontinue"]),
                        mission_type=int(d["mission_type"]))
@@ -484,6 +478,7 @@ def _plan_from_dict(d: Mapping[str, Any]) -> MissionPlan:
     return MissionPlan(mission=[_item_from_dict(i) for i in d["mission"]],
                        fence=[_item_from_dict(i) for i in d["fence"]],
                        rally=[_item_from_dict(i) for i in d["rally"]],
+                       # the three numbers _plan_dict wrote
                        home=None if home is None else tuple(float(v) for v in home),  # type: ignore[arg-type]
                        firmware=d["firmware"], vehicle=d["vehicle"],
                        cruise_speed=float(d.get("cruise_speed", 14.0)),
@@ -724,6 +719,17 @@ class RunLogWriter(_JsonMcapWriter):
     frame
         The run's `LocalFrame`, needed for the geodetic (GeoJSON) views of local paths; `log_maps`
         sets it too.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> p = pathlib.Path(tmp.name) / "r.mcap"
+    >>> with RunLogWriter(p) as log:
+    ...     _ = log.log_selection(method="knee", index=2)
+    >>> read_run_log(p).selection["index"]
+    2
+    >>> tmp.cleanup()
     """
 
     kind = "run"
