@@ -562,7 +562,7 @@ def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tup
             if np.isfinite(cost):
                 known = min(known, cost)
                 break
-            if not (lower > limit).any():
+            if not (np.isfinite(lower) & (lower > limit)).any():
                 return np.empty((0, 3), dtype=np.int64), float("inf")   # the corridor was the whole grid
             widen *= 2.0
     if not np.isfinite(known):

@@ -225,3 +225,20 @@ def test_the_band_searched_last_holds_every_node_an_optimal_path_may_use(monkeyp
                 assert reach >= full / seeding.min_passable_cost(costs)
             checked += int((~need).any())
     assert checked > 0          # some bands were narrower than the grid
+
+
+def test_an_impassable_start_node_is_unreachable_both_ways(monkeypatch):
+    # its column stays passable above it, and a walled-off pocket is unreachable: the corridor widens
+    # to every reachable column and stops, rather than doubling its limit until it overflows
+    calls = []
+    band_path = seeding._band_path
+    monkeypatch.setattr(seeding, "_band_path", lambda *a: calls.append(1) or band_path(*a))
+    costs, _ = _city(5)
+    costs[:, :, 11] = 2.0
+    costs[30:34, 20:24, :] = np.inf
+    costs[31:33, 21:23, 11] = 1.0                       # a pocket no column path reaches
+    s, g = (3, 3, 11), (25, 20, 11)
+    costs[s] = np.inf
+    assert seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)[1] == np.inf
+    assert seeding.grid_path(costs, s, g, sampling=RES)[1] == np.inf
+    assert len(calls) <= 12
