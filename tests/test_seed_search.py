@@ -242,3 +242,20 @@ def test_an_impassable_start_node_is_unreachable_both_ways(monkeypatch):
     assert seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)[1] == np.inf
     assert seeding.grid_path(costs, s, g, sampling=RES)[1] == np.inf
     assert len(calls) <= 12
+
+
+def test_the_installed_mcp_stops_at_the_goal_and_never_enters_inf_or_negative_nodes():
+    # what the band relies on, checked on the installed scikit-image rather than taken from its docs
+    from skimage.graph import MCP_Geometric
+
+    rng = np.random.default_rng(0)
+    costs = rng.uniform(1.0, 3.0, size=(60, 60, 6))
+    s, g = (5, 5, 2), (15, 15, 2)
+    cumulative, _ = MCP_Geometric(costs, sampling=RES).find_costs([s], [g], find_all_ends=False)
+    assert np.isfinite(cumulative[g])
+    assert np.isfinite(cumulative).mean() < 0.5             # stopped long before settling the grid
+    walled = costs.copy()
+    walled[:, 10, :] = np.inf
+    walled[30, 10, 3] = -1.0                                 # a negative "hole" in the wall
+    cumulative, _ = MCP_Geometric(walled, sampling=RES).find_costs([s], [g], find_all_ends=False)
+    assert cumulative[g] == np.inf
