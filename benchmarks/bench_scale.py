@@ -6,7 +6,7 @@ The city, drawn from a seeded generator and written as an OSM XML file into a te
 OpenCelliD-style CSV. The pair is diagonal, from the street crossing nearest 11 % of the side to the
 one nearest 89 % (11 km apart at 10 km, as in the issue).
 
-    python benchmarks/bench_scale.py [--sizes 2,5,10] [--evaluations 5000]
+    python benchmarks/bench_scale.py [--sizes 2,5,10] [--evaluations 5000] [--repeat 3]
 
 Each size runs in its own process (peak memory per size): maps built cold (cache in the temporary
 directory), the seed search of the old method (one ``MCP_Geometric`` pass over the whole grid per
@@ -200,7 +200,7 @@ def _full_grid_seed_costs(maps: Any, grid: Any, start: np.ndarray, goal: np.ndar
     return out
 
 
-def one_size(size_km: float, evaluations: int, out: Path) -> None:
+def one_size(size_km: float, evaluations: int, out: Path, repeat: int = 1) -> None:
     """Child process: one city size, every stage, results as JSON in ``out``."""
     from missionplanner import planner
     from missionplanner.maps import load_or_build_maps
@@ -220,8 +220,14 @@ def one_size(size_km: float, evaluations: int, out: Path) -> None:
     ends = resolve_endpoints(maps, start=start_text, goal=goal_text)
     grid = st.run("dijkstra_grid", dijkstra_grid, maps,
                   objectives=[o for o in OBJECTIVES if o != "energy"], settings=settings)
-    old = st.run("seeds_full_grid", _full_grid_seed_costs, maps, grid, ends.start, ends.goal, settings)
-    seeds = st.run("seeds", seed_paths, maps, start=ends.start, goal=ends.goal, grid=grid, settings=settings)
+    # alternated and the fastest of each kept: on a shared machine a neighbour's burst lands on one run
+    old_cpu, new_cpu = [], []
+    for _ in range(repeat):
+        old = st.run("seeds_full_grid", _full_grid_seed_costs, maps, grid, ends.start, ends.goal, settings)
+        old_cpu.append(st.cpu["seeds_full_grid"])
+        seeds = st.run("seeds", seed_paths, maps, start=ends.start, goal=ends.goal, grid=grid, settings=settings)
+        new_cpu.append(st.cpu["seeds"])
+    st.cpu["seeds_full_grid"], st.cpu["seeds"] = min(old_cpu), min(new_cpu)
     new = {s.objective: s.grid_cost for s in seeds}
     rel = max(abs(new[k] - old[k]) / max(abs(old[k]), 1e-300) for k in old)
     del grid, seeds
@@ -263,18 +269,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=_sizes, default=[2.0, 5.0, 10.0], help="km, comma-separated")
     ap.add_argument("--evaluations", type=int, default=5000)
-    ap.add_argument("--child", nargs=3, metavar=("KM", "EVALS", "OUT"), help=argparse.SUPPRESS)
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each seed search (fastest kept)")
+    ap.add_argument("--child", nargs=4, metavar=("KM", "EVALS", "OUT", "REPEAT"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        one_size(float(args.child[0]), int(args.child[1]), Path(args.child[2]))
+        one_size(float(args.child[0]), int(args.child[1]), Path(args.child[2]), int(args.child[3]))
         return
-    if args.evaluations < 1:
-        ap.error(f"--evaluations must be positive, got {args.evaluations}")
+    if args.evaluations < 1 or args.repeat < 1:
+        ap.error(f"--evaluations and --repeat must be positive, got {args.evaluations} and {args.repeat}")
     results = []
     with tempfile.TemporaryDirectory(prefix="bench_scale_out_") as tmp:
         for km in args.sizes:
             out = Path(tmp) / f"{km:g}.json"
-            proc = subprocess.run([sys.executable, __file__, "--child", str(km), str(args.evaluations), str(out)],
+            proc = subprocess.run([sys.executable, __file__, "--child", str(km), str(args.evaluations), str(out),
+                               str(args.repeat)],
                                   check=False)
             if proc.returncode != 0:
                 sys.exit(f"{km:g} km: the child process failed (exit {proc.returncode})")
@@ -292,7 +300,8 @@ def main() -> None:
             print("  plan_path stages (CPU s): " + ", ".join(
                 f"{k} {ps[k]:.2f}" for k in ("grid", "seeds", "ancp", "evolution", "total") if k in ps))
             ratio = r["cpu"]["seeds_full_grid"] / max(r["cpu"]["seeds"], 1e-9)
-            print(f"  seed search, full grid / bounded (same process, CPU): {ratio:.2f}×; seed costs differ "
+            print(f"  seed search, full grid / bounded (same process, CPU, fastest of {args.repeat}): "
+                  f"{ratio:.2f}×; seed costs differ "
                   f"by at most {r['seed_costs_rel_diff']:.1e} (relative)")
             print(f"  process peak RSS {r['ru_maxrss_mib'] / 1024:.2f} GB")
     if len(results) >= 2:
