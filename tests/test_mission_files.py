@@ -378,3 +378,14 @@ def test_geojson_has_no_path_for_a_single_point(tmp_path: Path) -> None:
                        cruise_speed=14.0, hover_speed=5.0)
     doc = json.loads(write_geojson_file(plan, tmp_path / "m.geojson").read_text())
     assert not [f for f in doc["features"] if f["properties"].get("role") == "path"]
+
+
+def test_geojson_path_keeps_points_on_the_equator_and_the_prime_meridian(tmp_path: Path) -> None:
+    # only lat = lon = 0 together means "no place"; either alone is a real place
+    mission = [MissionItem(seq=0, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, 0.0, 10.0, 40.0)),
+               MissionItem(seq=1, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, 10.0, 0.0, 40.0))]
+    plan = MissionPlan(mission=mission, fence=[], rally=[], home=None, firmware="px4", vehicle="copter",
+                       cruise_speed=14.0, hover_speed=5.0)
+    doc = json.loads(write_geojson_file(plan, tmp_path / "m.geojson").read_text())
+    paths = [f["geometry"]["coordinates"] for f in doc["features"] if f["properties"].get("role") == "path"]
+    assert paths == [[[10.0, 0.0, 40.0], [0.0, 10.0, 40.0]]]
