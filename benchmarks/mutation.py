@@ -396,8 +396,9 @@ def _env(copy: Path, extra: dict[str, str]) -> dict[str, str]:
 # Third-party modules a worker imports once before it forks a child per mutant: on a loaded 2-core
 # machine importing numpy, scipy and shapely costs more than most test files take to run. Nothing of
 # this repository is imported before the fork, so every child imports the (mutated) copy afresh.
+# Not pymavlink: it fixes the MAVLink version from MAVLINK20 at import, which tests/conftest.py sets.
 PRELOAD = ("numpy", "scipy.ndimage", "scipy.spatial", "shapely", "pyproj", "pandas", "geopandas", "pymoo",
-           "pymavlink.mavutil", "jsonschema", "hypothesis", "mcap", "pytest", "_pytest.doctest")
+           "jsonschema", "hypothesis", "mcap", "pytest", "_pytest.doctest")
 
 
 def serve(copy: str) -> None:

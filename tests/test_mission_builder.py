@@ -473,3 +473,17 @@ def test_a_path_leaving_the_box_on_either_axis_is_refused(maps: MapSet, axis: in
     p[len(p) // 2, axis] = -5.0
     with pytest.raises(InputError):
         build_mission(p, maps=maps)
+
+
+def test_a_leg_exactly_at_the_slowest_allowed_speed_is_flown_as_is(maps: MapSet) -> None:
+    # 5.075 m across and 9.99 m up: with the paper's 2 m/s climb the leg may be flown at 1.005 m/s,
+    # 1.00 at the wire's cm/s resolution, which is exactly the slowest leg speed allowed here: the leg
+    # stays one leg (slowed), where "too steep" would need a corner 4.5 m off the path and fail
+    x0, y0 = 60.0, 60.0
+    path = np.array([[x0, y0, 0.0], [x0, y0, 60.0], [x0 + 5.075, y0, 69.99], [x0 + 5.075, y0, 0.0]])
+    build = build_mission(path, maps=maps, settings=DEFAULT.replace(min_leg_speed=1.0))
+    assert build.report.split_legs == 0
+    cruise = [leg for leg in build.report.legs if leg.kind == "cruise"]
+    assert len(cruise) == 1 and cruise[0].ground_speed == pytest.approx(1.0) and cruise[0].ok
+    # the take-off column ends where the path leaves it, 60 m: its minimum climb counts from the ground
+    assert nav_items(build.plan)[0].alt == pytest.approx(60.0)
