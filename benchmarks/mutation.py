@@ -618,7 +618,8 @@ def write_report() -> None:
                        f"module's docstring examples; baseline {r['baseline_s']} s, mutant timeout "
                        f"{r['timeout_s']} s." + (f" {r['first_survivors']} survived the first run; {r['rerun']}." if r.get("rerun") else "") + "\n")
         details.append("Surviving mutants:\n" if live else "No surviving mutant.\n")
-        details += [f"- `{m['module']}:{m['line']}` [{m['operator']}] `{m['change']}`" for m in live]
+        details += [f"- `{m['module']}:{m['line']}` [{m['operator']}] `{m['change']}`"
+                    + (f" in `{m['line_text']}`" if len(m["change"]) < 40 else "") for m in live]
         if equiv:
             details.append("\nEquivalent (left out of the denominator):\n")
             details += [f"- `{m['module']}:{m['line']}` [{m['operator']}] `{m['change']}`: "
