@@ -182,7 +182,7 @@ class _Collector(ast.NodeVisitor):
             self.visit(d)
         self._body(node.body)
 
-    visit_FunctionDef = visit_AsyncFunctionDef = _visit_function  # type: ignore[assignment]
+    visit_FunctionDef = visit_AsyncFunctionDef = _visit_function
 
     def visit_ClassDef(self, node: ast.ClassDef) -> None:
         self._body(node.body)
