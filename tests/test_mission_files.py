@@ -389,3 +389,20 @@ def test_geojson_path_keeps_points_on_the_equator_and_the_prime_meridian(tmp_pat
     doc = json.loads(write_geojson_file(plan, tmp_path / "m.geojson").read_text())
     paths = [f["geometry"]["coordinates"] for f in doc["features"] if f["properties"].get("role") == "path"]
     assert paths == [[[10.0, 0.0, 40.0], [0.0, 10.0, 40.0]]]
+
+
+def test_geojson_geometries_are_valid_and_in_lon_lat_order(tmp_path: Path) -> None:
+    # RFC 7946: positions are [lon, lat, alt] and a polygon's ring is closed; a NaN altitude is drawn at 0
+    plan = sample_plan()
+    nan_alt = MissionItem(seq=len(plan.mission), command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, NAN, LAT, LON, NAN))
+    plan.mission.append(nan_alt)
+    doc = json.loads(write_geojson_file(plan, tmp_path / "m.geojson").read_text())
+    home = [f for f in doc["features"] if f["properties"].get("role") == "home"]
+    assert [f["geometry"]["coordinates"] for f in home] == [[LON, LAT, 35.987654321]]
+    rings = [f["geometry"]["coordinates"][0] for f in doc["features"] if f["properties"].get("role") == "fence"]
+    assert [len(r) for r in rings] == [5, 4]                  # 4 and 3 vertices, closed
+    assert all(r[0] == r[-1] for r in rings)
+    assert rings[0][0] == [LON, LAT]
+    last = [f for f in doc["features"] if f["properties"].get("role") == "item"
+            and f["properties"]["mission_type"] == 0][-1]
+    assert last["geometry"]["coordinates"] == [LON, LAT, 0.0]
