@@ -324,9 +324,9 @@ def test_bad_vehicle_options():
 
 
 def test_the_vehicle_does_not_import_the_client_codec():
-    import ground_station.vehicle as vehicle
-
     import ast
+
+    import ground_station.vehicle as vehicle
 
     source = open(vehicle.__file__, encoding="utf-8").read()
     # the code's own imports, anywhere in the module (docstring examples may use the client: they show
