@@ -415,13 +415,13 @@ def check_rate_limits(plan: MissionPlan, *, profile: str | VehicleProfile = "pap
     for k in nav:
         it = items[k]
         for do in groups[k]:
-            kind, value = int(do.params[0]), do.params[1]
+            speed_type, value = int(do.params[0]), do.params[1]
             if math.isnan(value) or value < 0:
                 continue  # -1 / NaN: no change
-            if kind in (0, SPEED_GROUND):
+            if speed_type in (0, SPEED_GROUND):
                 speed = value
-            elif kind in vlim and plan.firmware == "ardupilot":
-                vlim[kind] = value
+            elif speed_type in vlim and plan.firmware == "ardupilot":
+                vlim[speed_type] = value
         lat = prev[0] if math.isnan(it.lat) else it.lat
         lon = prev[1] if math.isnan(it.lon) else it.lon
         alt = amsl(it)
@@ -548,6 +548,52 @@ def build_mission(path: NDArray[np.floating], *, maps: MapSet, start_alt: float 
     PlanningError
         A start or goal inside a building, a path that breaks the minimum height outside the vertical
         legs, exceeds the ceiling, or cannot be made into valid legs even at full density (says where).
+
+    Examples
+    --------
+    A straight path at 60 m over the maps of a two-building block (the city of
+    `missionplanner.city.load_city`'s example): 60 m up, 283 m across, 60 m down. It needs one waypoint;
+    the speed items follow the take-off:
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from missionplanner.maps import load_or_build_maps
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> osm = pathlib.Path(tmp.name) / "block.osm"
+    >>> _ = osm.write_text('''<osm version="0.6">
+    ... <bounds minlat="60.1700" minlon="24.9400" maxlat="60.1720" maxlon="24.9440"/>
+    ... <node id="1" lat="60.1706" lon="24.9405"/><node id="2" lat="60.1706" lon="24.9415"/>
+    ... <node id="3" lat="60.1712" lon="24.9415"/><node id="4" lat="60.1712" lon="24.9405"/>
+    ... <node id="5" lat="60.1706" lon="24.9425"/><node id="6" lat="60.1706" lon="24.9435"/>
+    ... <node id="7" lat="60.1712" lon="24.9435"/><node id="8" lat="60.1712" lon="24.9425"/>
+    ... <node id="9" lat="60.1703" lon="24.9400"/><node id="10" lat="60.1703" lon="24.9440"/>
+    ... <node id="11" lat="60.1716" lon="24.9420"><tag k="man_made" v="mast"/>
+    ...   <tag k="tower:type" v="communication"/></node>
+    ... <way id="20"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
+    ...   <tag k="building" v="apartments"/><tag k="height" v="30"/></way>
+    ... <way id="21"><nd ref="5"/><nd ref="6"/><nd ref="7"/><nd ref="8"/><nd ref="5"/>
+    ...   <tag k="building" v="school"/><tag k="building:levels" v="4"/></way>
+    ... <way id="22"><nd ref="9"/><nd ref="10"/><tag k="highway" v="residential"/></way>
+    ... </osm>''')
+    >>> maps = load_or_build_maps(osm, cache_dir=pathlib.Path(tmp.name))
+    >>> up = np.linspace([10.0, 10, 0], [10, 10, 60], 61)
+    >>> cruise = np.linspace([10.0, 10, 60], [210, 210, 60], 284)
+    >>> down = np.linspace([210.0, 210, 60], [210, 210, 0], 61)
+    >>> path = np.vstack([up, cruise[1:], down[1:]])        # dense: about 1 m apart
+    >>> build = build_mission(path, maps=maps, firmware="ardupilot")
+    >>> for item in build.plan.mission:      # climb, descent, ground speed (m/s)
+    ...     print(item.seq, item.command.name, item.params[:2], round(item.alt))
+    0 NAV_TAKEOFF (0.0, 0.0) 60
+    1 DO_CHANGE_SPEED (2.0, 2.0) 0
+    2 DO_CHANGE_SPEED (3.0, 1.0) 0
+    3 DO_CHANGE_SPEED (1.0, 14.0) 0
+    4 NAV_WAYPOINT (0.0, 0.0) 60
+    5 NAV_LAND (0.0, 0.0) 0
+    >>> build.waypoints.round().tolist()           # start, take-off top, landing top, goal
+    [[10.0, 10.0, 0.0], [10.0, 10.0, 60.0], [210.0, 210.0, 60.0], [210.0, 210.0, 0.0]]
+    >>> len(build.plan.fence), len(build.plan.rally)   # the box's corners; over start and goal
+    (4, 2)
+    >>> tmp.cleanup()
     """
     prof = vehicle_profile(profile)
     if vehicle not in VEHICLES:
@@ -616,8 +662,8 @@ def build_mission(path: NDArray[np.floating], *, maps: MapSet, start_alt: float 
     # --- items -------------------------------------------------------------------------------------
     lat, lon, _ = frame.to_geodetic(flown[:, 0], flown[:, 1], flown[:, 2])
     rel = flown[:, 2] - start_alt
-    if altitude_frame == "amsl":
-        alt, mframe = rel + float(home_amsl), MAV_FRAME.GLOBAL  # type: ignore[arg-type]
+    if altitude_frame == "amsl" and home_amsl is not None:  # None was refused above
+        alt, mframe = rel + float(home_amsl), MAV_FRAME.GLOBAL
     else:
         alt, mframe = rel, MAV_FRAME.GLOBAL_RELATIVE_ALT
     m = len(flown)
