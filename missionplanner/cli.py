@@ -668,29 +668,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Examples
     --------
-    ``missionplanner maps --json`` on a two-building block written to a temporary file (the city of
-    `missionplanner.city.load_city`'s example), then a city file that does not exist (exit code 2,
+    ``missionplanner maps --json`` on a two-building block written to a temporary file
+    (`missionplanner.samples.block_osm`), then a city file that does not exist (exit code 2,
     `InputError`):
 
     >>> import pathlib, tempfile
     >>> import contextlib, io, json
     >>> tmp = tempfile.TemporaryDirectory()
-    >>> osm = pathlib.Path(tmp.name) / "block.osm"
-    >>> _ = osm.write_text('''<osm version="0.6">
-    ... <bounds minlat="60.1700" minlon="24.9400" maxlat="60.1720" maxlon="24.9440"/>
-    ... <node id="1" lat="60.1706" lon="24.9405"/><node id="2" lat="60.1706" lon="24.9415"/>
-    ... <node id="3" lat="60.1712" lon="24.9415"/><node id="4" lat="60.1712" lon="24.9405"/>
-    ... <node id="5" lat="60.1706" lon="24.9425"/><node id="6" lat="60.1706" lon="24.9435"/>
-    ... <node id="7" lat="60.1712" lon="24.9435"/><node id="8" lat="60.1712" lon="24.9425"/>
-    ... <node id="9" lat="60.1703" lon="24.9400"/><node id="10" lat="60.1703" lon="24.9440"/>
-    ... <node id="11" lat="60.1716" lon="24.9420"><tag k="man_made" v="mast"/>
-    ...   <tag k="tower:type" v="communication"/></node>
-    ... <way id="20"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
-    ...   <tag k="building" v="apartments"/><tag k="height" v="30"/></way>
-    ... <way id="21"><nd ref="5"/><nd ref="6"/><nd ref="7"/><nd ref="8"/><nd ref="5"/>
-    ...   <tag k="building" v="school"/><tag k="building:levels" v="4"/></way>
-    ... <way id="22"><nd ref="9"/><nd ref="10"/><tag k="highway" v="residential"/></way>
-    ... </osm>''')
+    >>> from missionplanner.samples import block_osm
+    >>> osm = block_osm(tmp.name)
     >>> cache = str(pathlib.Path(tmp.name) / "cache")
     >>> with contextlib.redirect_stdout(io.StringIO()) as out:
     ...     code = main(["maps", "--city", str(osm), "--cache-dir", cache, "--json", "--quiet"])

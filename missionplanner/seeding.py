@@ -627,31 +627,15 @@ def seed_paths(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.fl
 
     Examples
     --------
-    On the maps of a two-building block (the city of `missionplanner.city.load_city`'s example), between
+    On the maps of a two-building block (`missionplanner.samples.block_osm`), between
     ground points near two corners of the box, 283 m apart; each seed climbs to the minimum flight height
     (50 m) in 10 m steps, and the energy seed is the shortest such path:
 
-    >>> import pathlib, tempfile
+    >>> import tempfile
     >>> import numpy as np
-    >>> from missionplanner.maps import load_or_build_maps
+    >>> from missionplanner.samples import block_maps
     >>> tmp = tempfile.TemporaryDirectory()
-    >>> osm = pathlib.Path(tmp.name) / "block.osm"
-    >>> _ = osm.write_text('''<osm version="0.6">
-    ... <bounds minlat="60.1700" minlon="24.9400" maxlat="60.1720" maxlon="24.9440"/>
-    ... <node id="1" lat="60.1706" lon="24.9405"/><node id="2" lat="60.1706" lon="24.9415"/>
-    ... <node id="3" lat="60.1712" lon="24.9415"/><node id="4" lat="60.1712" lon="24.9405"/>
-    ... <node id="5" lat="60.1706" lon="24.9425"/><node id="6" lat="60.1706" lon="24.9435"/>
-    ... <node id="7" lat="60.1712" lon="24.9435"/><node id="8" lat="60.1712" lon="24.9425"/>
-    ... <node id="9" lat="60.1703" lon="24.9400"/><node id="10" lat="60.1703" lon="24.9440"/>
-    ... <node id="11" lat="60.1716" lon="24.9420"><tag k="man_made" v="mast"/>
-    ...   <tag k="tower:type" v="communication"/></node>
-    ... <way id="20"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
-    ...   <tag k="building" v="apartments"/><tag k="height" v="30"/></way>
-    ... <way id="21"><nd ref="5"/><nd ref="6"/><nd ref="7"/><nd ref="8"/><nd ref="5"/>
-    ...   <tag k="building" v="school"/><tag k="building:levels" v="4"/></way>
-    ... <way id="22"><nd ref="9"/><nd ref="10"/><tag k="highway" v="residential"/></way>
-    ... </osm>''')
-    >>> maps = load_or_build_maps(osm, cache_dir=pathlib.Path(tmp.name))
+    >>> maps = block_maps(tmp.name)
     >>> seeds = seed_paths(maps, start=np.array([10.0, 10, 0]), goal=np.array([210.0, 210, 0]))
     >>> [s.objective for s in seeds], all(s.body[:, 2].min() >= 50 for s in seeds)   # flight part above 50 m
     (['risk', 'radio', 'energy', 'noise'], True)
