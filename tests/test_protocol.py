@@ -884,3 +884,168 @@ def test_px4_download_without_a_home_answer_still_succeeds(answer):
 def test_real_links_use_the_wall_clock():
     gcs, _ = memory_pair()
     assert gcs.clock is REAL_CLOCK and MissionClient(gcs).clock is REAL_CLOCK
+
+
+# --- retry, sequence, ACK and deadline logic (mutants of the targeted set, issue 13) ------------------
+
+def test_the_deadline_grows_per_item_from_the_base_bound():
+    client, _ = scripted(lambda msg, link: None)
+    s = DEFAULT
+    assert client.deadline_for(0) == s.transfer_deadline  # an empty transfer gets the base bound only
+    assert client.deadline_for(-3) == s.transfer_deadline
+    assert client.deadline_for(10) == pytest.approx(s.transfer_deadline + 10 * s.transfer_seconds_per_item)
+
+
+def _serves_items_but_never_acks(held_count=0):
+    """A vehicle that requests every item, never ACKs the last one, and reports ``held_count`` items."""
+    def react(msg, link):
+        kind = msg.get_type()
+        if kind == "MISSION_COUNT":
+            react.count = msg.count
+            link.send(link.mav.mission_request_int_encode(255, 190, 0, msg.mission_type))
+        elif kind == "MISSION_ITEM_INT" and msg.seq + 1 < react.count:
+            link.send(link.mav.mission_request_int_encode(255, 190, msg.seq + 1, msg.mission_type))
+        elif kind == "MISSION_REQUEST_LIST":
+            link.send(link.mav.mission_count_encode(255, 190, held_count, msg.mission_type))
+    react.count = 0
+    return react
+
+
+def test_an_unknown_outcome_the_download_does_not_confirm_fails_on_the_last_attempt():
+    # every attempt sends all items, no ACK comes, and the read-back holds nothing: never a success
+    client, v = scripted(_serves_items_but_never_acks())
+    with pytest.raises(TransferTimeout):
+        client.upload(mission(4))
+    assert v.seen.count("MISSION_COUNT") == DEFAULT.transfer_attempts
+    assert v.seen.count("MISSION_REQUEST_LIST") == DEFAULT.transfer_attempts  # each outcome was read back
+    assert client.clock.monotonic() < client.deadline_for(4)  # ended by the attempts, not the deadline
+
+
+def test_the_error_names_the_attempt_only_when_the_retries_ran_out():
+    def nack(*codes):  # the NACK of each attempt in turn (the last one repeats)
+        def react(msg, link):
+            if msg.get_type() == "MISSION_COUNT":
+                react.attempt += 1
+                link.send(link.mav.mission_request_int_encode(255, 190, 0, msg.mission_type))
+            elif msg.get_type() == "MISSION_ITEM_INT":
+                code = codes[min(react.attempt, len(codes)) - 1]
+                link.send(link.mav.mission_ack_encode(255, 190, code, msg.mission_type))
+        react.attempt = 0
+        return react
+    n = DEFAULT.transfer_attempts
+    client, v = scripted(nack(mavlink.MAV_MISSION_ERROR))  # a stall every time: retried until the attempts run out
+    with pytest.raises(MissionRejected) as info:
+        client.upload(mission(4))
+    assert v.seen.count("MISSION_COUNT") == n and f"attempt {n} of {n}" in str(info.value)
+    # a final NACK on the retry is the vehicle's refusal, not retries running out: no attempt count
+    client, v = scripted(nack(mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_NO_SPACE))
+    with pytest.raises(MissionRejected) as info:
+        client.upload(mission(4))
+    assert info.value.result == mavlink.MAV_MISSION_NO_SPACE and v.seen.count("MISSION_COUNT") == 2
+    assert "attempt" not in str(info.value)
+
+
+def test_a_re_sent_mission_count_is_counted_as_a_resend():
+    def react(msg, link):
+        kind = msg.get_type()
+        if kind == "MISSION_COUNT":
+            react.counts += 1
+            if react.counts > 1:  # the first MISSION_COUNT is lost
+                link.send(link.mav.mission_request_int_encode(255, 190, 0, msg.mission_type))
+        elif kind == "MISSION_ITEM_INT":
+            nxt = msg.seq + 1
+            if nxt < 4:
+                link.send(link.mav.mission_request_int_encode(255, 190, nxt, msg.mission_type))
+            else:
+                link.send(link.mav.mission_ack_encode(255, 190, mavlink.MAV_MISSION_ACCEPTED, msg.mission_type))
+    react.counts = 0
+    client, v = scripted(react)
+    report = client.upload(mission(4))
+    assert v.seen.count("MISSION_COUNT") >= 2
+    assert report.resends == v.seen.count("MISSION_COUNT") - 1  # no item needed re-sending
+    assert v.seen.count("MISSION_ITEM_INT") == 4
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_a_stale_accepted_before_the_last_item_does_not_end_the_upload(firmware):
+    client, veh, _ = sim(firmware)
+    client.upload(wire(mission(6), firmware))
+    # a late or repeated ACCEPTED of that upload, arriving right after the next MISSION_COUNT
+    veh.link.send(veh.link.mav.mission_ack_encode(255, 190, mavlink.MAV_MISSION_ACCEPTED, 0))
+    items = wire(mission(9, lat=HOME[0] + 0.01), firmware)
+    report = client.upload(items)
+    assert report.stale_acks == 1
+    assert compare_items(items, veh.stored(0), skip_home=firmware == "ardupilot", firmware=firmware) == []
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_a_stale_error_while_waiting_for_the_count_does_not_restart_the_download(firmware):
+    client, veh, _ = sim(firmware)
+    items = wire(mission(6), firmware)
+    client.upload(items)
+    lists = sent(client.link, "MISSION_REQUEST_LIST")
+    veh.link.send(veh.link.mav.mission_ack_encode(255, 190, mavlink.MAV_MISSION_ERROR, 0))  # a late ACK
+    got = client.download()
+    assert compare_items(items, got, skip_home=firmware == "ardupilot", firmware=firmware) == []
+    assert client.last_download_restarts == 0 and len(lists) == 1
+
+
+def test_download_reports_progress_per_item():
+    client, veh, _ = sim("px4")
+    client.upload(mission(6))
+    calls = []
+    client.download(progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(k, 6) for k in range(7)]
+
+
+def test_a_reply_already_waiting_cannot_answer_the_next_clear():
+    def react(msg, link):
+        if msg.get_type() == "MISSION_CLEAR_ALL":
+            link.send(link.mav.mission_ack_encode(255, 190, mavlink.MAV_MISSION_DENIED, msg.mission_type))
+    client, v = scripted(react)
+    # a duplicated ACCEPTED of an earlier clear has arrived and waits in the input
+    v.link.send(v.link.mav.mission_ack_encode(255, 190, mavlink.MAV_MISSION_ACCEPTED, 0))
+    client.clock.sleep(0.5)
+    with pytest.raises(MissionRejected) as info:
+        client.clear()
+    assert info.value.result == mavlink.MAV_MISSION_DENIED
+
+
+def test_clear_is_sent_once_plus_max_retries_times():
+    n = DEFAULT.max_retries + 1
+
+    def react(msg, link):  # answers only the last re-send
+        if msg.get_type() == "MISSION_CLEAR_ALL" and v.seen.count("MISSION_CLEAR_ALL") == n:
+            link.send(link.mav.mission_ack_encode(255, 190, mavlink.MAV_MISSION_ACCEPTED, msg.mission_type))
+    client, v = scripted(react)
+    client.clear()
+    assert v.seen.count("MISSION_CLEAR_ALL") == n
+    client, v = scripted(lambda msg, link: None)  # a silent vehicle: given up after exactly max_retries re-sends
+    with pytest.raises(TransferTimeout):
+        client.clear()
+    assert v.seen.count("MISSION_CLEAR_ALL") == n
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_replies_already_waiting_cannot_answer_the_next_upload(firmware):
+    client, veh, clock = sim(firmware)
+    client.upload(wire(mission(6), firmware))
+    # a radio repeats the last request and the final ACK of that upload; both arrive before the next one
+    mav = veh.link.mav
+    veh.link.send(mav.mission_request_int_encode(255, 190, 6 if firmware == "ardupilot" else 5, 0))
+    veh.link.send(mav.mission_ack_encode(255, 190, mavlink.MAV_MISSION_ACCEPTED, 0))
+    clock.sleep(0.5)
+    items = wire(mission(6, lat=HOME[0] + 0.01), firmware)
+    client.upload(items)
+    assert compare_items(items, veh.stored(0), skip_home=firmware == "ardupilot", firmware=firmware) == []
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_a_count_already_waiting_cannot_answer_the_next_download(firmware):
+    client, veh, clock = sim(firmware)
+    items = wire(mission(9), firmware)
+    client.upload(items)
+    # a repeated MISSION_COUNT of an earlier, shorter download has arrived and waits in the input
+    veh.link.send(veh.link.mav.mission_count_encode(255, 190, 4, 0))
+    clock.sleep(0.5)
+    assert compare_items(items, client.download(), skip_home=firmware == "ardupilot", firmware=firmware) == []
