@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from osm_xml import OsmXml
 
 from missionplanner.city import building_height, load_city, parse_length, read_towers
 from missionplanner.errors import DataError, InputError
@@ -58,27 +59,8 @@ def below_ground(tags: dict[str, str]) -> bool:
 def write_city(path: Path, *, mast: bool = True, communication: bool = True, buildings: bool = True,
                clipped: bool = True, parts: bool = False) -> Path:
     """Write the synthetic city as OSM XML (with ``<bounds>``) and return its path."""
-    nodes: list[str] = []
-    ways: list[str] = []
-    nid = [0]
-
-    def node(x: float, y: float, tags: dict[str, str] | None = None) -> int:
-        nid[0] += 1
-        lat, lon, _ = FRAME.to_geodetic(x, y)
-        t = "".join(f'<tag k="{k}" v="{v}"/>' for k, v in (tags or {}).items())
-        nodes.append(f'<node id="{nid[0]}" version="1" lat="{float(lat):.8f}" lon="{float(lon):.8f}">{t}</node>')
-        return nid[0]
-
-    def way(wid: int, refs: list[int], tags: dict[str, str]) -> None:
-        nd = "".join(f'<nd ref="{r}"/>' for r in refs)
-        t = "".join(f'<tag k="{k}" v="{v}"/>' for k, v in tags.items())
-        ways.append(f'<way id="{wid}" version="1">{nd}{t}</way>')
-
-    def rect(wid: int, box: tuple[float, float, float, float], tags: dict[str, str]) -> None:
-        x0, y0, x1, y1 = box
-        ids = [node(x0, y0), node(x1, y0), node(x1, y1), node(x0, y1)]
-        way(wid, ids + ids[:1], tags)
-
+    osm = OsmXml(FRAME)
+    node, way, rect = osm.node, osm.way, osm.rect
     if buildings:
         for i, (box, tags) in enumerate(BUILDINGS.values()):
             rect(100 + i, box, tags)
@@ -100,20 +82,15 @@ def write_city(path: Path, *, mast: bool = True, communication: bool = True, bui
     way(200, [a, b], {"highway": "residential", "name": "Teststrasse"})
     rect(300, PARK, {"leisure": "park"})
     rect(301, WATER, {"natural": "water"})
-    rels = []
     if clipped:
         # what clipping leaves: a way with a missing node, a one-node way, a relation with a gone member
         c, d = node(10, 10), node(30, 10)
         way(400, [c, 999999, d], {"highway": "footway"})
         way(401, [c], {"highway": "footway"})
-        rels.append('<relation id="500" version="1"><member type="way" ref="401" role="outer"/>'
+        osm.relations.append('<relation id="500" version="1"><member type="way" ref="401" role="outer"/>'
                     '<member type="way" ref="77777" role="outer"/><tag k="type" v="multipolygon"/>'
                     '<tag k="landuse" v="residential"/></relation>')
-    w, s, e, n = BOUNDS
-    xml = ['<?xml version="1.0" encoding="UTF-8"?>', '<osm version="0.6" generator="test">',
-           f'<bounds minlat="{s}" minlon="{w}" maxlat="{n}" maxlon="{e}"/>', *nodes, *ways, *rels, "</osm>"]
-    path.write_text("\n".join(xml))
-    return path
+    return osm.write(path, BOUNDS)
 
 
 def local_centroids(city) -> dict[str, tuple[float, float]]:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from osm_xml import OsmXml
 from test_city import BOUNDS, FRAME
 
 from missionplanner.city import is_underground, load_city
@@ -30,26 +31,10 @@ OFFICE = (320.0, 40.0, 360.0, 80.0)
 
 
 def write_overlap_city(path: Path) -> Path:
-    nodes: list[str] = []
-    ways: list[str] = []
-    nid = [0]
-
-    def node(x: float, y: float, tags: dict[str, str] | None = None) -> int:
-        nid[0] += 1
-        lat, lon, _ = FRAME.to_geodetic(x, y)
-        t = "".join(f'<tag k="{k}" v="{v}"/>' for k, v in (tags or {}).items())
-        nodes.append(f'<node id="{nid[0]}" version="1" lat="{float(lat):.8f}" lon="{float(lon):.8f}">{t}</node>')
-        return nid[0]
-
-    def rect(wid: int, box: tuple[float, float, float, float], tags: dict[str, str]) -> None:
-        x0, y0, x1, y1 = box
-        ids = [node(x0, y0), node(x1, y0), node(x1, y1), node(x0, y1)]
-        nd = "".join(f'<nd ref="{r}"/>' for r in [*ids, ids[0]])
-        ways.append(f'<way id="{wid}" version="1">{nd}'
-                    + "".join(f'<tag k="{k}" v="{v}"/>' for k, v in tags.items()) + "</way>")
-
+    osm = OsmXml(FRAME)
+    node, rect = osm.node, osm.rect
     a, b = node(0, STREET_Y), node(400, STREET_Y)
-    ways.append(f'<way id="1" version="1"><nd ref="{a}"/><nd ref="{b}"/><tag k="highway" v="residential"/></way>')
+    osm.way(1, [a, b], {"highway": "residential"})
     rect(10, RESIDENTIAL, {"landuse": "residential"})
     rect(11, RIVER, {"natural": "water", "water": "river"})
     rect(12, PARK, {"leisure": "park"})
@@ -62,11 +47,7 @@ def write_overlap_city(path: Path) -> Path:
     rect(24, OFFICE, {"building": "office", "height": "20"})
     node(340.0, 60.0, {"railway": "station", "station": "subway", "location": "underground"})
     node(380.0, 20.0, {"man_made": "mast", "tower:type": "communication", "height": "40"})   # the radio map's
-    w, s, e, n = BOUNDS
-    xml = ['<?xml version="1.0" encoding="UTF-8"?>', '<osm version="0.6" generator="test">',
-           f'<bounds minlat="{s}" minlon="{w}" maxlat="{n}" maxlon="{e}"/>', *nodes, *ways, "</osm>"]
-    path.write_text("\n".join(xml))
-    return path
+    return osm.write(path, BOUNDS)
 
 
 @pytest.fixture(scope="module")
