@@ -22,5 +22,5 @@ fi
 echo "newest allowed versions that differ from requirements/test.lock:"
 "$venv/bin/pip" list --format=freeze 2>/dev/null | tr 'A-Z_' 'a-z-' | sort > "$venv/../now.txt"
 grep -E '^[a-z0-9]' requirements/test.lock | sed 's/ *;.*//' | tr 'A-Z_' 'a-z-' | sort > "$venv/../lock.txt"
-comm -23 "$venv/../now.txt" "$venv/../lock.txt" | grep -v '^missionplanner==' | sed 's/^/  /' || echo "  (none)"
+comm -23 "$venv/../now.txt" "$venv/../lock.txt" | grep -vE '^(missionplanner|pip|setuptools|wheel)==' | sed 's/^/  /' || echo "  (none)"
 "$venv/bin/python" -m pytest -q -n 2 -p no:cacheprovider "$@"

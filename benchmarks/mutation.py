@@ -586,8 +586,8 @@ def run_module(module: str, tests: list[str], *, workers: int, timeout_factor: f
 NOTES = {
     "ground_station/protocol.py": (
         "Targeted set: only mutants on the lines of the retry, sequence, ACK and deadline logic "
-        f"({', '.join(f'`{f}`' for f in PROTOCOL_FUNCTIONS)}), on the state of the file while issue 14 "
-        "rewrites it: **re-run this score after issue 14 lands** "
+        f"({', '.join(f'`{f}`' for f in PROTOCOL_FUNCTIONS)}), run with the firmware-true client of "
+        "issue 14; re-run it whenever that logic changes "
         "(`python benchmarks/mutation.py --protocol --sample 50`). "),
 }
 
