@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -45,3 +47,14 @@ def paris_csv(shared_maps: Path) -> Path:
 @pytest.fixture(scope="session")
 def scenarios(shared_maps: Path) -> dict:
     return json.loads(_need(shared_maps / "scenarios.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def rp():
+    """benchmarks/reproduce.py as a module (it is a script, not part of the packages)."""
+    spec = importlib.util.spec_from_file_location("reproduce", REPO / "benchmarks" / "reproduce.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["reproduce"] = mod
+    spec.loader.exec_module(mod)
+    return mod

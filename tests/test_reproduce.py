@@ -16,14 +16,6 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def rp():
-    spec = importlib.util.spec_from_file_location("reproduce", REPO / "benchmarks" / "reproduce.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["reproduce"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
 
 def _front(rng: np.random.Generator, n: int, shift: float, scale: float = 1.0) -> np.ndarray:
     """Points on a 4-D simplex-like front, shifted away from the ideal by ``shift``."""
