@@ -518,7 +518,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from missionplanner.cli import (
         UsageExit,
         error_object,
-        interrupted_code,
+        report_interrupt,
         sigterm_as_interrupt,
         stdout_gone,
     )
@@ -543,11 +543,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ground-station {args.command}: error: {exc}", file=sys.stderr)
         return code
     except KeyboardInterrupt as exc:
-        code = interrupted_code(exc)
-        if getattr(args, "json", False):
-            print(json.dumps(error_object(exc, code, args.command) | {"message": "interrupted"}))
-        print(f"ground-station {args.command}: {'terminated' if code == 143 else 'interrupted'}", file=sys.stderr)
-        return code
+        return report_interrupt(exc, prog="ground-station", command=args.command,
+                                as_json=getattr(args, "json", False))
     except BrokenPipeError:  # before Exception: stdout's reader left (| head), the run itself is fine
         return stdout_gone()
     except Exception as exc:  # a bug, not the user's fault: still one error and an exit code, no traceback

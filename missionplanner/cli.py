@@ -649,6 +649,16 @@ def interrupted_code(exc: KeyboardInterrupt) -> int:
     return 143 if isinstance(exc, Terminated) else 130
 
 
+def report_interrupt(exc: KeyboardInterrupt, *, prog: str, command: str, as_json: bool) -> int:
+    """Say on stderr (and as the ``--json`` object) that ``prog command`` was interrupted or terminated,
+    and return the shell's exit code for it (`interrupted_code`)."""
+    code = interrupted_code(exc)
+    if as_json:
+        print(json.dumps(error_object(exc, code, command) | {"message": "interrupted"}))
+    print(f"{prog} {command}: {'terminated' if code == 143 else 'interrupted'}", file=sys.stderr)
+    return code
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``missionplanner`` parser with one subparser per subcommand (``add_<name>_parser``)."""
     parser = Parser(prog="missionplanner",
@@ -711,11 +721,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"missionplanner {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt as exc:
-        code = interrupted_code(exc)
-        if getattr(args, "json", False):
-            print(json.dumps(error_object(exc, code, args.command) | {"message": "interrupted"}))
-        print(f"missionplanner {args.command}: {'terminated' if code == 143 else 'interrupted'}", file=sys.stderr)
-        return code
+        return report_interrupt(exc, prog="missionplanner", command=args.command,
+                                as_json=getattr(args, "json", False))
 
 
 if __name__ == "__main__":

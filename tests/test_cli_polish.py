@@ -520,3 +520,18 @@ def test_a_closed_stdout_is_exit_141_without_a_traceback(tool, argv, monkeypatch
     assert tool.main(argv) == 141
     assert "Traceback" not in capsys.readouterr().err
     assert 141 in cli.EXIT_CODES and 141 in gs_cli.EXIT_CODES
+
+
+@pytest.mark.parametrize("exc, code, said", [(KeyboardInterrupt(), 130, "interrupted"),
+                                             (cli.Terminated(), 143, "terminated")])
+def test_ground_station_reports_an_interrupt_like_missionplanner(monkeypatch, capsys, tmp_path, exc, code, said):
+    def stopped(args):
+        raise exc
+
+    monkeypatch.setattr(gs_cli, "cmd_download", stopped)
+    assert gs_cli.main(["download", "-o", str(tmp_path / "x.plan"), "--json"]) == code
+    out, err = capsys.readouterr()
+    doc = json.loads(out)
+    assert doc["exit_code"] == code and doc["command"] == "download" and doc["ok"] is False
+    assert f"ground-station download: {said}" in err
+    assert not (tmp_path / "x.plan").exists()
