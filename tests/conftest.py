@@ -58,3 +58,23 @@ def rp():
     sys.modules["reproduce"] = mod
     spec.loader.exec_module(mod)
     return mod
+
+
+@pytest.fixture
+def synthetic(monkeypatch, tmp_path):
+    """Replace the map loader by the synthetic city (the walled one for a source named ``walled…``);
+    the list it returns records every call (source and keyword arguments), so that tests can check
+    what a command passed on."""
+    from planner_city import cli_maps
+
+    import missionplanner.maps as maps_mod
+
+    monkeypatch.chdir(tmp_path)  # the default run log goes to ./sim_logs/runs
+    calls = []
+
+    def fake(source, **kw):
+        calls.append((source, kw))
+        return cli_maps(wall="walled" in str(source))
+
+    monkeypatch.setattr(maps_mod, "load_or_build_maps", fake)
+    return calls

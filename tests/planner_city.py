@@ -8,6 +8,7 @@ objectives disagree the way they do in a real city.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -123,3 +124,16 @@ def routes_as_seeds(routes: Sequence[tuple[Sequence[tuple[float, float]], float]
         return AncpResult(n_control=n_control, per_seed={}, reached=True)
 
     return ancp
+
+
+@functools.cache
+def cli_maps(*, wall: bool = False) -> MapSet:
+    """`synthetic_maps` (with or without the wall), built once per process for the CLI tests, which
+    only read it."""
+    return synthetic_maps(wall=wall)
+
+
+def geo(p: Sequence[float], maps: MapSet | None = None) -> str:
+    """A local point of the synthetic city as the CLI's ``LAT,LON,ALT``."""
+    lat, lon, alt = (maps or cli_maps()).frame.to_geodetic(*p)
+    return f"{float(lat):.8f},{float(lon):.8f},{float(alt):g}"

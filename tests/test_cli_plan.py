@@ -10,34 +10,12 @@ import json
 
 import numpy as np
 import pytest
-from planner_city import GOAL, START, synthetic_maps
+from planner_city import GOAL, START, cli_maps, geo
 
 from missionplanner import cli
 
-MAPS = synthetic_maps()
-WALLED = synthetic_maps(wall=True)
-
-
-def geo(p, maps=MAPS):
-    lat, lon, alt = maps.frame.to_geodetic(*p)
-    return f"{float(lat):.8f},{float(lon):.8f},{float(alt):g}"
-
-
-@pytest.fixture
-def synthetic(monkeypatch, tmp_path):
-    """Replace the map loader by the synthetic city; the list it returns records every call
-    (source and keyword arguments), so that tests can check what ``plan`` passed on."""
-    import missionplanner.maps as maps_mod
-
-    monkeypatch.chdir(tmp_path)  # the default run log goes to ./sim_logs/runs
-    calls = []
-
-    def fake(source, **kw):
-        calls.append((source, kw))
-        return WALLED if "walled" in str(source) else MAPS
-
-    monkeypatch.setattr(maps_mod, "load_or_build_maps", fake)
-    return calls
+MAPS = cli_maps()
+WALLED = cli_maps(wall=True)
 
 
 def run(capsys, *args):

@@ -15,7 +15,7 @@ import tomllib
 import numpy as np
 import pytest
 from conftest import REPO
-from planner_city import GOAL, START, synthetic_maps
+from planner_city import GOAL, START, cli_maps, geo
 
 import missionplanner
 from ground_station import cli as gs_cli
@@ -23,21 +23,8 @@ from missionplanner import cli
 from missionplanner.errors import InputError
 from missionplanner.settings import DEFAULT
 
-MAPS = synthetic_maps()
-WALLED = synthetic_maps(wall=True)
-
-
-def geo(p, maps=MAPS):
-    lat, lon, alt = maps.frame.to_geodetic(*p)
-    return f"{float(lat):.8f},{float(lon):.8f},{float(alt):g}"
-
-
-@pytest.fixture
-def synthetic(monkeypatch, tmp_path):
-    import missionplanner.maps as maps_mod
-
-    monkeypatch.chdir(tmp_path)  # the default run log goes to ./sim_logs/runs
-    monkeypatch.setattr(maps_mod, "load_or_build_maps", lambda source, **kw: MAPS)
+MAPS = cli_maps()
+WALLED = cli_maps(wall=True)
 
 
 @pytest.fixture
