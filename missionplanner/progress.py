@@ -3,14 +3,6 @@
 Every long step (reading a city, building maps, the evolution, an upload, a flight) shows its
 progress through :func:`progress_bar`, so they all write to stderr (stdout stays machine-readable
 for ``--json``) and all switch off the same way.
-
-Examples
---------
->>> from missionplanner.progress import progress_bar
->>> with progress_bar(total=3, desc="demo", enabled=False) as bar:  # --quiet: draws nothing
-...     _ = bar.update(3)
->>> bar.disable
-True
 """
 
 from __future__ import annotations
@@ -43,6 +35,13 @@ def progress_bar(*, total: int, desc: str, unit: str = "it", enabled: bool = Tru
     tqdm.tqdm
         Use ``update(n)``, or set ``n`` and call ``refresh()``; ``close()`` when done, or use it as
         a context manager.
+
+    Examples
+    --------
+    >>> with progress_bar(total=3, desc="demo", enabled=False) as bar:  # --quiet: draws nothing
+    ...     _ = bar.update(3)
+    >>> bar.disable
+    True
     """
     # Imported here: tqdm costs import time, and most library calls never show a bar.
     from tqdm.auto import tqdm
