@@ -4,7 +4,7 @@ Usage (from the repository root)::
 
     python benchmarks/mutation.py                         # the default modules, then the report
     python benchmarks/mutation.py missionplanner/selection.py --tests tests/test_selection.py
-    python benchmarks/mutation.py --protocol              # targeted set of ground_station/protocol.py
+    python benchmarks/mutation.py --protocol              # targeted set of ground_station/protocol/client.py
     python benchmarks/mutation.py --list missionplanner/grids.py   # print the mutants, run nothing
     python benchmarks/mutation.py --report-only           # rebuild MUTATION.md from stored results
 
@@ -60,11 +60,11 @@ TESTS: dict[str, list[str]] = {
     "missionplanner/selection.py": ["tests/test_selection.py"],
     "missionplanner/mission/files.py": ["tests/test_mission_files.py", "tests/test_properties_files.py"],
     "missionplanner/mission/builder.py": ["tests/test_mission_builder.py"],
-    "ground_station/protocol.py": ["tests/test_protocol.py"],
+    "ground_station/protocol/client.py": ["tests/test_protocol.py"],
 }
 DEFAULT_MODULES = [m for m in TESTS if not m.startswith("ground_station/")]
 
-# The targeted set of protocol.py: the retry, sequence, ACK and deadline logic (issue 13).
+# The targeted set of protocol/client.py: the retry, sequence, ACK and deadline logic (issue 13).
 # Timeouts cost no wall time there: tests/test_protocol.py runs the exchanges on a VirtualClock, and its
 # few real-transport tests use shortened timeouts (its UDP settings), so no extra fixture is needed.
 PROTOCOL_FUNCTIONS = [
@@ -95,10 +95,10 @@ SPOT_CHECK: list[tuple[str, str, str, int]] = [
     ("missionplanner/grids.py", "layers[..., k] = ndimage.maximum_filter(layers[..., k - 1], size=3, mode=\"nearest\")",
      "layers[..., k] = ndimage.maximum_filter(layers[..., 0], size=3, mode=\"nearest\")", 0),
     # upload retries ×10 (first occurrence: upload; the second is download's)
-    ("ground_station/protocol.py", "n_attempts = max(1, s.transfer_attempts)",
+    ("ground_station/protocol/client.py", "n_attempts = max(1, s.transfer_attempts)",
      "n_attempts = max(1, 10 * s.transfer_attempts)", 0),
     # a MISSION_ACK(ACCEPTED) before the last item has gone out is taken as success
-    ("ground_station/protocol.py", "if not sent_last:", "if False:", 0),
+    ("ground_station/protocol/client.py", "if not sent_last:", "if False:", 0),
 ]
 
 OPERATORS = ("spot-check", "compare", "arith", "unary", "boolean", "not", "number", "bool-const", "return",
@@ -584,7 +584,7 @@ def run_module(module: str, tests: list[str], *, workers: int, timeout_factor: f
 # --- report -------------------------------------------------------------------------------------
 
 NOTES = {
-    "ground_station/protocol.py": (
+    "ground_station/protocol/client.py": (
         "Targeted set: only mutants on the lines of the retry, sequence, ACK and deadline logic "
         f"({', '.join(f'`{f}`' for f in PROTOCOL_FUNCTIONS)}), run with the firmware-true client of "
         "issue 14; re-run it whenever that logic changes "
@@ -646,7 +646,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("modules", nargs="*", help=f"module paths (default: {' '.join(DEFAULT_MODULES)})")
     p.add_argument("--tests", nargs="+", help="test files to run instead of the mapping in TESTS")
     p.add_argument("--protocol", action="store_true",
-                   help="the targeted set of ground_station/protocol.py with short protocol timeouts")
+                   help="the targeted set of ground_station/protocol/client.py with short protocol timeouts")
     p.add_argument("--functions", nargs="+", help="mutate only these functions (Class.method)")
     p.add_argument("--operators", nargs="+", choices=OPERATORS, help="use only these operators")
     p.add_argument("--sample", type=int, help="run a seeded random sample of this many mutants per module")
@@ -665,7 +665,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.report_only:
         write_report()
         return 0
-    modules = a.modules or (["ground_station/protocol.py"] if a.protocol else DEFAULT_MODULES)
+    modules = a.modules or (["ground_station/protocol/client.py"] if a.protocol else DEFAULT_MODULES)
     functions = a.functions or (PROTOCOL_FUNCTIONS if a.protocol else None)
     ops = set(a.operators) if a.operators else None
     for module in modules:

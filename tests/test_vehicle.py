@@ -337,7 +337,8 @@ def test_the_vehicle_does_not_import_the_client_codec():
             imported.add(node.module)
         elif isinstance(node, ast.Import):
             imported.update(a.name for a in node.names)
-    assert "ground_station.protocol" not in imported and "ground_station" not in imported
+    assert not any(m == "ground_station.protocol" or m.startswith("ground_station.protocol.") for m in imported)
+    assert "ground_station" not in imported
     assert "FIRMWARE_SOURCES" in source and all(v for v in vehicle.FIRMWARE_SOURCES.values())
 
 
