@@ -46,7 +46,7 @@ from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -78,6 +78,7 @@ INNER_FRACTION = 0.8
 ALGORITHMS = (("nsga3", "NSGA-III"), ("rvea", "RVEA"), ("smsemoa", "SMS-EMOA"))
 SOLVERS = tuple(n for _, label in ALGORITHMS for n in (f"H-{label}", label))
 ANCP_OFFSETS = (-10, -5, 5, 10)
+FIG8_CHECKPOINTS = (1000, 2500, 5000)  # evaluations at which Fig. 8's runs are also compared
 NO_NICHE = "H-NSGA-III (no niching)"
 
 # --- the paper's numbers (Hohmann et al. 2023, section V) -------------------------------------------
@@ -98,9 +99,12 @@ PAPER_TABLE3 = {  # rows: best radio, risk, energy, noise solution, knee point; 
     "noise": (349, 920, 512, 0), "knee": (11, 103, 35, 17),
 }
 
-# planner sources whose change invalidates stored runs
+# planner sources whose change invalidates stored runs. A name that does not exist adds nothing to
+# the hash, so the package layouts that replace a module (planner/ for planner.py, seeding/, fit.py
+# and ancp.py split out of seeding.py) are listed after the originals: the hash of a tree without
+# them stays what it was, and the stored runs keep matching.
 CODE_FILES = ("planner.py", "seeding.py", "evaluation.py", "problem.py", "curve.py", "grids.py",
-              "settings.py", "objectives")
+              "settings.py", "objectives", "planner", "seeding", "fit.py", "ancp.py")
 
 
 class ScenarioError(InputError):
@@ -407,6 +411,52 @@ def evaluations_saved(on: NDArray[np.floating], off: NDArray[np.floating], grid:
     return -float(grid[-1] - reach(off, on[-1]))
 
 
+def _pair_hv(a: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[float, float]:
+    """HV of two fronts normalised by the ideal and nadir of those two alone (0 for an empty one)."""
+    m = scenario_metrics({"a": a, "b": b})
+    return float(m["runs"]["a"]["hv"]), float(m["runs"]["b"]["hv"])
+
+
+def fig8_readings(fig8_scen: dict[str, Any], strata: dict[str, list[str]]) -> dict[str, Any]:
+    """Fig. 8 under the readings that could explain its tension (issue 19, item 1), per offset d.
+
+    ``shared``: mean normalised HV (the figure as reported) and the scenarios where n_p + d scores
+    above n_p + 0; ``raw``: the same comparison on the shared ideal/nadir before the best/worst scaling
+    (median ratio HV_d / HV_0); ``pair``: HV_d against HV_0 normalised on those two fronts only, with
+    a paired two-sided Wilcoxon p; ``at``: checkpoint → scenarios where the population's HV at that
+    evaluation count is higher at n_p + d; ``by_stratum``: stratum → (mean normalised HV at d, at 0,
+    scenarios); ``evaluations``: mean evaluations spent.
+    """
+    from scipy.stats import wilcoxon
+
+    offsets = sorted({d for v in fig8_scen.values() for d in v["hv_norm"] if d != 0})
+    out: dict[str, Any] = {"offsets": offsets, "checkpoints": list(FIG8_CHECKPOINTS), "per_offset": {},
+                           "by_stratum": {}}
+    for d in offsets:
+        rows = [v for v in fig8_scen.values() if d in v["hv_norm"] and 0 in v["hv_norm"]]
+        row: dict[str, Any] = {"n": len(rows)}
+        row["shared_wins"] = sum(v["hv_norm"][d] > v["hv_norm"][0] for v in rows)
+        ratios = [v["hv_raw"][d] / v["hv_raw"][0] for v in rows if "hv_raw" in v and v["hv_raw"][0] > 0]
+        row["raw_ratio"] = float(np.median(ratios)) if ratios else math.nan
+        row["raw_wins"] = sum(v["hv_raw"][d] > v["hv_raw"][0] for v in rows if "hv_raw" in v)
+        pairs = [v["hv_pair"][d] for v in rows if d in v.get("hv_pair", {})]
+        x, y = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+        row["pair_wins"] = int((x > y).sum())
+        row["pair_ratio"] = float(np.median(x[y > 0] / y[y > 0])) if (y > 0).any() else math.nan
+        row["pair_p"] = float(wilcoxon(x, y).pvalue) if len(x) and np.any(x != y) else math.nan
+        row["at"] = {c: sum(v["hv_at"][d][i] > v["hv_at"][0][i] for v in rows if "hv_at" in v)
+                     for i, c in enumerate(FIG8_CHECKPOINTS)}
+        row["evaluations"] = mean_sd(float(v["evaluations"][d]) for v in rows if "evaluations" in v)
+        out["per_offset"][d] = row
+    out["evaluations_0"] = mean_sd(float(v["evaluations"][0]) for v in fig8_scen.values() if "evaluations" in v)
+    for name, members in strata.items():
+        vals = [fig8_scen[k] for k in members if k in fig8_scen]
+        out["by_stratum"][name] = {
+            "n": len(vals), "n_p": quartiles(v["n_p"] for v in vals),
+            **{d: mean_sd(v["hv_norm"][d] for v in vals if d in v["hv_norm"]) for d in [0, *offsets]}}
+    return out
+
+
 def ancp_counts(n_p: int, *, n_min: int, offsets: Sequence[int] = ANCP_OFFSETS) -> dict[int, int]:
     """offset → control-point count of Fig. 8's runs, without counts below the minimum ``n_min``."""
     return {d: n_p + d for d in offsets if n_p + d >= n_min}
@@ -430,23 +480,31 @@ def knee_deviations(F: NDArray[np.floating]) -> dict[str, NDArray[np.float64]]:
     return rows
 
 
-def mann_whitney(a: Sequence[float], b: Sequence[float], *, higher_is_better: bool) -> dict[str, float]:
-    """Two-sided Mann–Whitney U (`scipy.stats.mannwhitneyu`) of two samples.
+def mann_whitney(a: Sequence[float], b: Sequence[float], *, higher_is_better: bool,
+                 alternative: Literal["two-sided", "greater"] = "two-sided") -> dict[str, float]:
+    """Mann–Whitney U (`scipy.stats.mannwhitneyu`) of two samples, two-sided by default;
+    ``alternative="greater"``: one-sided, the first sample better (higher, or lower when not
+    ``higher_is_better``).
 
     NaN entries (runs without a feasible front) count as worse than every real value; the test is
     rank-based, so it runs on the joint ranks, where that ordering is exact.
     """
     from scipy.stats import mannwhitneyu, rankdata
 
-    worst = -np.inf if higher_is_better else np.inf
+    worst = -np.inf if higher_is_better else np.inf  # NaN: no feasible front, the worst value
     x = np.where(np.isnan(np.asarray(a, dtype=float)), worst, np.asarray(a, dtype=float))
     y = np.where(np.isnan(np.asarray(b, dtype=float)), worst, np.asarray(b, dtype=float))
     if len(x) == 0 or len(y) == 0:
         return {"U": math.nan, "p": math.nan, "n1": len(x), "n2": len(y)}
+    if alternative not in ("two-sided", "greater"):
+        raise ValueError(f"alternative must be 'two-sided' or 'greater', got {alternative!r}")
     r = rankdata(np.concatenate([x, y]))
     if np.all(r == r[0]):
         return {"U": len(x) * len(y) / 2, "p": 1.0, "n1": len(x), "n2": len(y)}
-    res = mannwhitneyu(r[:len(x)], r[len(x):], alternative="two-sided")
+    # better = lower ranks when lower is better; U stays the statistic of the raw ranks
+    side: Literal["two-sided", "greater", "less"] = (
+        "less" if alternative == "greater" and not higher_is_better else alternative)
+    res = mannwhitneyu(r[:len(x)], r[len(x):], alternative=side)
     return {"U": float(res.statistic), "p": float(res.pvalue), "n1": len(x), "n2": len(y)}
 
 
@@ -541,7 +599,9 @@ def run_task(task: RunTask, evaluations: int) -> dict[str, Any]:
                                              min_height=float(maps.min_flight_height))),
                 evaluations=int(r.evaluations), niching_info=dict(r.niching), timings=dict(r.timings),
                 history=history, seed_F=np.asarray(r.seed_F, dtype=float),
-                seed_G=np.asarray(r.seed_G, dtype=float), ancp_reached=bool(r.ancp.reached))
+                seed_G=np.asarray(r.seed_G, dtype=float), ancp_reached=bool(r.ancp.reached),
+                # highest sample of each Pareto path, m above ground (the legal-ceiling count)
+                top=np.asarray(r.points[..., 2].max(axis=1), dtype=float))
 
 
 def _pool_run(task: RunTask, evaluations: int) -> dict[str, Any]:
@@ -716,14 +776,27 @@ def map_spread(maps: Any, *, top: float = 150.0) -> dict[str, float]:
 def strata_of(scenarios: Sequence[Scenario], *, line_heights: dict[str, float],
               min_flight_height: float) -> dict[str, list[str]]:
     """Scenario names by stratum (issue 19, item 4): the straight line blocked or free at the minimum
-    flight height (something under it reaches z_f,min), and the shorter / longer half by distance."""
+    flight height (something under it reaches z_f,min), and the shortest, middle and longest third by
+    start–goal distance (terciles by rank, so ties cannot empty a third; each label gives its range)."""
     names = [s.name for s in scenarios]
-    dist = {s.name: s.distance for s in scenarios}
-    median = float(np.median(list(dist.values()))) if dist else math.nan
     out = {"line blocked at z_min": [n for n in names if line_heights.get(n, math.nan) >= min_flight_height],
-           "line free at z_min": [n for n in names if line_heights.get(n, math.nan) < min_flight_height],
-           f"distance ≤ {median:.0f} m": [n for n in names if dist[n] <= median],
-           f"distance > {median:.0f} m": [n for n in names if dist[n] > median]}
+           "line free at z_min": [n for n in names if line_heights.get(n, math.nan) < min_flight_height]}
+    out.update(length_terciles(scenarios))
+    return out
+
+
+def length_terciles(scenarios: Sequence[Scenario]) -> dict[str, list[str]]:
+    """Scenario names in the shortest, middle and longest third by distance (labels with the range,
+    m; scenario order kept inside each third; fewer than three scenarios give fewer thirds)."""
+    order = sorted(scenarios, key=lambda s: (s.distance, s.name))
+    out: dict[str, list[str]] = {}
+    for which, part in zip(("shortest", "middle", "longest"), np.array_split(np.arange(len(order)), 3),
+                           strict=True):
+        if not len(part):
+            continue
+        members = {order[i].name for i in part}
+        lo, hi = order[int(part[0])].distance, order[int(part[-1])].distance
+        out[f"{which} third ({lo:.0f}–{hi:.0f} m)"] = [s.name for s in scenarios if s.name in members]
     return out
 
 
@@ -736,9 +809,10 @@ def table2_by_stratum(per_scenario: dict[str, Any], strata: dict[str, list[str]]
         for n in SOLVERS:
             row[n] = mean_sd(per_scenario[k]["runs"][n]["hv_norm"] for k in use)
         for _, label in ALGORITHMS:
-            row[f"p {label}"] = mann_whitney([per_scenario[k]["runs"][f"H-{label}"]["hv_norm"] for k in use],
-                                             [per_scenario[k]["runs"][label]["hv_norm"] for k in use],
-                                             higher_is_better=True)["p"]
+            h = [per_scenario[k]["runs"][f"H-{label}"]["hv_norm"] for k in use]
+            st = [per_scenario[k]["runs"][label]["hv_norm"] for k in use]
+            row[f"p {label}"] = mann_whitney(h, st, higher_is_better=True)["p"]
+            row[f"p1 {label}"] = mann_whitney(h, st, higher_is_better=True, alternative="greater")["p"]
         out[name] = row
     return out
 
@@ -751,12 +825,14 @@ def quartiles(values: Iterable[float]) -> list[float]:
 
 def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *, evaluations: int,
             line_heights: dict[str, float] | None = None, min_flight_height: float = 50.0,
-            spread: float = math.nan, map_spread: dict[str, float] | None = None) -> dict[str, Any]:
+            spread: float = math.nan, map_spread: dict[str, float] | None = None,
+            legal_ceiling: float = 120.0) -> dict[str, Any]:
     """All tables of the report from the runs (``line_heights``: `line_max_height` per scenario;
     ``spread``: the standard runs' initial spread, m)."""
     by: dict[str, dict[str, dict[str, Any]]] = {s.name: {} for s in scenarios}
     for r in results:
         by[r["scenario"]][r["label"]] = r
+    strata = strata_of(scenarios, line_heights=dict(line_heights or {}), min_flight_height=min_flight_height)
     errors = [f"{r['scenario']} {r['label']}: {r['error']}" for r in results if r.get("error")]
 
     def ok(r: dict[str, Any] | None) -> bool:
@@ -794,6 +870,8 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
     for _, label in ALGORITHMS:
         h, st = table2[f"H-{label}"]["values"], table2[label]["values"]
         tests[label] = {"hv_norm": mann_whitney(h["hv_norm"], st["hv_norm"], higher_is_better=True),
+                        "hv_norm_1s": mann_whitney(h["hv_norm"], st["hv_norm"], higher_is_better=True,
+                                                   alternative="greater"),
                         "gd": mann_whitney(h["gd"], st["gd"], higher_is_better=False),
                         "igd": mann_whitney(h["igd"], st["igd"], higher_is_better=False)}
 
@@ -843,10 +921,19 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
         m = scenario_metrics({str(d): front(r) for d, r in group.items()})
         if m["best"] is None:
             continue
-        fig8_scen[s.name] = {"n_p": base["n_control"], "n_min": base["n_min"],
-                             "hv_norm": {d: m["runs"][str(d)]["hv_norm"] for d in group}}
-        tr = normalised_traces({d: hv_trace(r["history"], ideal=m["ideal"], nadir=m["nadir"])
-                                for d, r in group.items()})
+        raw_tr = {d: hv_trace(r["history"], ideal=m["ideal"], nadir=m["nadir"]) for d, r in group.items()}
+        fig8_scen[s.name] = {
+            "n_p": base["n_control"], "n_min": base["n_min"], "distance": s.distance,
+            "hv_norm": {d: m["runs"][str(d)]["hv_norm"] for d in group},
+            # the readings of issue 19 item 1: HV on the shared normalisation before the best/worst
+            # scaling, HV of each offset against n_p + 0 alone (the pair's own normalisation), the
+            # population's HV at equal evaluation counts, and the evaluations each run spent
+            "hv_raw": {d: m["runs"][str(d)]["hv"] for d in group},
+            "hv_pair": {d: _pair_hv(front(r), front(base)) for d, r in group.items() if d != 0},
+            "hv_at": {d: step_on_grid(e, v, np.asarray(FIG8_CHECKPOINTS, dtype=float)).tolist()
+                      for d, (e, v) in raw_tr.items()},
+            "evaluations": {d: int(r["evaluations"]) for d, r in group.items()}}
+        tr = normalised_traces(raw_tr)
         own = np.diag(base["seed_F"]) if base["seed_F"].shape[0] == len(OBJECTIVES) else None
         for d in group:
             fig8_rows[d].append(m["runs"][str(d)]["hv_norm"])
@@ -929,6 +1016,21 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
             t3[k].append(v)
     table3 = {k: {"median": np.median(np.array(v), axis=0).tolist(), "mean": np.mean(np.array(v), axis=0).tolist()}
               for k, v in t3.items() if v}
+    # Pareto paths of H-NSGA-III above the legal ceiling (runs stored before "top" was kept have none)
+    tops: list[tuple[NDArray[np.float64], float]] = []
+    for s in scenarios:
+        hn = by[s.name].get("H-NSGA-III")
+        if hn is None or not ok(hn) or "top" not in hn or not np.any(hn["feasible"]):
+            continue
+        feas = np.asarray(hn["feasible"], dtype=bool)
+        noise = np.where(feas, np.asarray(hn["F"])[:, OBJECTIVES.index("noise")], np.inf)
+        tops.append((np.asarray(hn["top"])[feas], float(hn["top"][int(np.argmin(noise))])))
+    ceiling = {"runs": len(tops), "limit": legal_ceiling,
+               "paths": int(sum(len(t) for t, _ in tops)),
+               "above": int(sum(int((t > legal_ceiling).sum()) for t, _ in tops)),
+               "runs_above": int(sum(bool((t > legal_ceiling).any()) for t, _ in tops)),
+               "noise_optimum_top": quartiles(float(n) for _, n in tops),
+               "highest": quartiles(float(t.max()) for t, _ in tops)}
 
     walls: dict[str, list[float]] = {}
     prep: dict[str, list[float]] = {}
@@ -966,8 +1068,9 @@ def analyse(scenarios: Sequence[Scenario], results: Sequence[dict[str, Any]], *,
                          for s in scenarios if ok(by[s.name].get("H-NSGA-III"))},
         "feasible_counts": {n: [int(np.sum(by[s.name][n]["feasible"])) if ok(by[s.name].get(n)) else None
                                 for s in scenarios] for n in (*SOLVERS, NO_NICHE)},
-        "strata": table2_by_stratum(per_scenario, strata_of(scenarios, line_heights=dict(line_heights or {}),
-                                                            min_flight_height=min_flight_height)),
+        "strata": table2_by_stratum(per_scenario, strata),
+        "fig8_readings": fig8_readings(fig8_scen, strata),
+        "ceiling": ceiling,
         "distance_quartiles": quartiles(s.distance for s in scenarios),
         "n_p_quartiles": quartiles(by[s.name]["H-NSGA-III"]["n_control"] for s in scenarios
                                    if ok(by[s.name].get("H-NSGA-III"))),
@@ -1093,6 +1196,10 @@ def checks(a: dict[str, Any]) -> list[tuple[str, bool | None, str]]:
         ok = None if math.isnan(p) else bool(h > s and p < 0.05)
         out.append((f"H-{label} beats {label} (normalised HV, Mann–Whitney p < 0.05)", ok,
                     f"{_f(h, 2)} vs {_f(s, 2)}, p = {_p(p)}"))
+    n_ok, n_all = sum(a.get("seeds_feasible", {}).values()), sum(a.get("n_seeds", {}).values())
+    if n_all:
+        out.append(("fitted seeds feasible before evolution (issue 19: expected ≥ 75 %)",
+                    bool(n_ok >= 0.75 * n_all), f"{n_ok}/{n_all} ({100 * n_ok / n_all:.0f} %)"))
     f8 = a["fig8"]
     for d in ANCP_OFFSETS:
         if f8[d][2]:
@@ -1320,8 +1427,13 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
              "reference point 1.1 in each objective (pymoo/moocore), scaled to the worst (0) and best (1) run "
              "of the scenario. GD/IGD: pymoo, on the same normalisation, reference set = the front with the "
              "highest HV (so that front scores 0).")
-    L.append("- Mann–Whitney U: `scipy.stats.mannwhitneyu`, two-sided, hybrid vs standard per algorithm over "
-             "scenarios.\n")
+    L.append("- Mann–Whitney U: `scipy.stats.mannwhitneyu`, two-sided (the p in the checks), hybrid vs "
+             "standard per algorithm over scenarios; the one-sided p (alternative: the hybrid is better) is "
+             "given beside it in the summary and the strata.")
+    if meta.get("requested_bbox") or meta.get("towers"):
+        L.append(f"- Box requested with `--bbox` W,S,E,N {meta.get('requested_bbox')}; radio towers from "
+                 f"`{meta.get('towers') or 'the map file'}`; minimum flight height {a['min_flight_height']:g} m.")
+    L.append("")
     L.append("### Scenarios\n")
     L.append("| name | start lat, lon | goal lat, lon | distance (m) | clearance (m) | ANCP n_p | "
              "tallest under the straight line (m) |")
@@ -1356,12 +1468,9 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
              "member per reference vector): " + ", ".join(
         f"{n} {_f(a['final_pop'][n][0], 0)}" for n in SOLVERS) + ".")
     if a.get("strata"):
-        L.append("\nBy stratum (normalised HV μ; p: hybrid vs standard, Mann–Whitney, two-sided):\n")
-        L.append("| stratum | n | " + " | ".join(SOLVERS) + " | " + " | ".join(f"p {lb}" for _, lb in ALGORITHMS) + " |")
-        L.append("|---|---:|" + "---:|" * (len(SOLVERS) + len(ALGORITHMS)))
-        for name, row in a["strata"].items():
-            L.append(f"| {name} | {row['n']} | " + " | ".join(_pct(row[n][0]) for n in SOLVERS) + " | "
-                     + " | ".join(_p(row[f'p {lb}']) for _, lb in ALGORITHMS) + " |")
+        L.append("\nBy stratum (normalised HV μ on each scenario's Table 2 normalisation; p: hybrid vs "
+                 "standard, Mann–Whitney, two-sided / one-sided hybrid better):\n")
+        L.extend(strata_table(a["strata"]))
     if a.get("distance_quartiles"):
         q = a["distance_quartiles"]
         L.append("\nScenario distances (min / quartiles / max): " + " / ".join(f"{v:.0f}" for v in q) + " m.")
@@ -1413,6 +1522,12 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
         e = a["fig8_evidence"][d]
         L.append(f"| {d:+d} | {_f(e['gen0'][0], 3)} | {_f(e['end'][0], 3)} | {_f(e['seed_ratio'][0], 3)} | "
                  f"{_f(e['n_var'][0], 0)} |")
+    L.append("\nThe tension at eq. 13 (fewer points scoring higher) read four ways (issue 19, item 1): on the "
+             "figure's shared per-scenario normalisation; on the same ideal/nadir without the best/worst "
+             "scaling; each offset against n_p + 0 alone, normalised on those two fronts; and the populations "
+             "compared at equal evaluation counts (HV of the feasible non-dominated members, shared "
+             "ideal/nadir). Counts: scenarios where the offset scores above n_p + 0.\n")
+    L.extend(fig8_readings_lines(a.get("fig8_readings", {})))
     L.append("\n![HV vs n_p](ancp_hv.png)\n")
 
     f9 = a["fig9"]
@@ -1460,6 +1575,8 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
         title = "knee point" if row == "knee" else f"best {row}"
         L.append(f"| {title} | " + " | ".join(f"{med[i]:.0f} % ({PAPER_TABLE3[row][c]} %)"
                                              for c, i in enumerate(idx)) + " |")
+    if a.get("ceiling") is not None:
+        L.append("\n" + ceiling_line(a["ceiling"]))
     if a["table3_example"]:
         name, dev, size = a["table3_example"]
         L.append(f"\nExample scenario {name} (front of {size}): knee point " + ", ".join(
@@ -1507,21 +1624,125 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
                  f"; last full run {last['wall'] / 60:.1f} min, {last['date']}" if last else "") + ")"
                  if meta["stored"] else "") + f". Full report: `{meta['report']}` (regenerate with "
              f"`{meta['command']}`).")
+    S.append(f"\nPlanner code: commit `{meta['commit']}`, planner-source hash `{meta.get('code', '?')}` (the "
+             "stored runs are keyed by it, so a report regenerated later reads exactly these runs)."
+             + (f" {meta['note']}" if meta.get("note") else "")
+             + (f" Settings: {', '.join(f'`{k}={v!r}`' for k, v in meta['overrides'].items())}."
+                if meta.get("overrides") else " Settings: the defaults.")
+             + (f" Box W,S,E,N {meta['requested_bbox']} (`--bbox`), towers `{meta['towers']}`."
+                if meta.get("requested_bbox") or meta.get("towers") else ""))
     if quick:
         S.append("\n**Too few scenarios for significance.**")
-    S.append("\n| optimizer | norm. HV (ours) | paper | GD (ours) | IGD (ours) | infeasible | MWU p (HV) |")
-    S.append("|---|---:|---:|---:|---:|---:|---:|")
+    S.append("\n| optimizer | norm. HV (ours) | paper | GD (ours) | IGD (ours) | infeasible | MWU p (HV), "
+             "two-sided | one-sided (hybrid better) |")
+    S.append("|---|---:|---:|---:|---:|---:|---:|---:|")
     for n in SOLVERS:
         t = a["table2"][n]
         p = a["tests"][n]["hv_norm"]["p"] if n in a["tests"] else None
+        p1 = a["tests"][n].get("hv_norm_1s", {}).get("p", math.nan) if n in a["tests"] else None
         S.append(f"| {n} | {_pct(t['hv_norm'][0])} ± {_f(t['hv_norm'][1], 2)} | {PAPER_TABLE2[n][0]:.0%} | "
                  f"{_f(t['gd'][0])} | {_f(t['igd'][0])} | {t['infeasible']}/{n_use} | "
-                 f"{'' if p is None else _p(p)} |")
+                 f"{'' if p is None else _p(p)} | {'' if p1 is None else _p(p1)} |")
     S.append("\n| check | result | evidence |")
     S.append("|---|---|---|")
     for what, ok, ev in checks(a):
         S.append(f"| {what} | {'n/a' if ok is None else ('PASS' if ok else 'FAIL')} | {ev} |")
+    S.extend(summary_details(a))
     return text, "\n".join(S) + "\n"
+
+
+def summary_details(a: dict[str, Any]) -> list[str]:
+    """SUMMARY.md's sections after the checks: strata, distributions, Fig. 8 readings, Fig. 9,
+    Table 3 (issue 19's acceptance, every number from the stored runs)."""
+    S: list[str] = []
+    if a.get("strata"):
+        S.append("\n### Table 2 by stratum\n")
+        S.append("Normalised HV μ per solver; p: hybrid vs standard, Mann–Whitney two-sided / one-sided.\n")
+        S.extend(strata_table(a["strata"]))
+    dq, nq = a.get("distance_quartiles"), a.get("n_p_quartiles")
+    if dq:
+        S.append("\nStart–goal distance min / quartiles / max: " + " / ".join(f"{v:.0f}" for v in dq) + " m.")
+    if nq:
+        S.append("ANCP n_p min / quartiles / max: " + " / ".join(f"{v:g}" for v in nq)
+                 + f"; Spearman ρ(n_p, distance) = {_f(a.get('np_distance_corr', math.nan), 2)}.")
+    f8 = a["fig8"]
+    S.append("\n### Fig. 8\n")
+    S.append("Mean normalised HV by offset: " + ", ".join(
+        f"{d:+d}: {_f(f8[d][0], 2)} (n = {f8[d][2]})" for d in sorted(f8)) + ".\n")
+    S.extend(fig8_readings_lines(a.get("fig8_readings", {})))
+    f9 = a["fig9"]
+    S.append("\n### Fig. 9\n")
+    S.append(f"Final normalised HV with / without niching {_f(f9['final_on'][0], 2)} / {_f(f9['final_off'][0], 2)} "
+             f"(p = {_p(f9.get('test', {}).get('p', math.nan))}, two-sided, {len(a.get('fig9_scenarios', {}))} "
+             f"scenarios); niches merged after {_f(f9['merged'][0], 0)} evaluations on average "
+             f"({f9['merged'][2]} runs); H-NSGA-III runs still niched at the end: {f9['still_niched']}"
+             + (f" (+{f9['forced']} force-merged)" if f9.get("forced") else "") + "; all hybrids still niched "
+             "at the end: " + ", ".join(f"{n} {k}" for n, k in a.get("ended_niched", {}).items()) + ".")
+    t3 = a.get("table3", {})
+    if t3:
+        idx = [OBJECTIVES.index(o) for o in TABLE3_ORDER]
+        S.append(f"\n### Table 3 (H-NSGA-III fronts, median of {a['table3_n']} scenarios; paper in brackets)\n")
+        S.append("| solution | " + " | ".join(TABLE3_ORDER) + " |")
+        S.append("|---|" + "---:|" * len(TABLE3_ORDER))
+        for row in (*TABLE3_ORDER, "knee"):
+            if row in t3:
+                med = t3[row]["median"]
+                S.append(f"| {'knee point' if row == 'knee' else 'best ' + row} | " + " | ".join(
+                    f"{med[i]:.0f} % ({PAPER_TABLE3[row][c]} %)" for c, i in enumerate(idx)) + " |")
+        if a.get("ceiling") is not None:
+            S.append("\n" + ceiling_line(a["ceiling"]))
+    return S
+
+
+def strata_table(strata: dict[str, Any]) -> list[str]:
+    """Markdown rows of Table 2 by stratum (`table2_by_stratum`)."""
+    L = ["| stratum | n | " + " | ".join(SOLVERS) + " | " + " | ".join(f"p {lb}" for _, lb in ALGORITHMS) + " |",
+         "|---|---:|" + "---:|" * (len(SOLVERS) + len(ALGORITHMS))]
+    for name, row in strata.items():
+        L.append(f"| {name} | {row['n']} | " + " | ".join(_pct(row[n][0]) for n in SOLVERS) + " | "
+                 + " | ".join(f"{_p(row[f'p {lb}'])} / {_p(row.get(f'p1 {lb}', math.nan))}"
+                              for _, lb in ALGORITHMS) + " |")
+    return L
+
+
+def fig8_readings_lines(r: dict[str, Any]) -> list[str]:
+    """Markdown of `fig8_readings`: the comparison of each offset with n_p + 0 under each reading."""
+    if not r.get("offsets"):
+        return ["No Fig. 8 runs to compare."]
+    cps = r["checkpoints"]
+    L = ["| n_p − n_p(ANCP) | scenarios | above n_p+0: shared norm. (the figure) | shared, unscaled HV | "
+         "pair-normalised HV (median ratio HV_d/HV_0; Wilcoxon p) | "
+         + " | ".join(f"population HV at {c} evaluations" for c in cps) + " | evaluations spent |",
+         "|---:|---:|---:|---:|---:|" + "---:|" * len(cps) + "---:|"]
+    for d in r["offsets"]:
+        row = r["per_offset"][d]
+        n = row["n"]
+        L.append(f"| {d:+d} | {n} | {row['shared_wins']}/{n} | {row['raw_wins']}/{n} (ratio "
+                 f"{_f(row['raw_ratio'], 3)}) | {row['pair_wins']}/{n} ({_f(row['pair_ratio'], 3)}; "
+                 f"p = {_p(row['pair_p'])}) | " + " | ".join(f"{row['at'][c]}/{n}" for c in cps)
+                 + f" | {_f(row['evaluations'][0], 0)} |")
+    L.append(f"\nn_p + 0 spent {_f(r['evaluations_0'][0], 0)} evaluations on average.")
+    if r.get("by_stratum"):
+        offs = [0, *r["offsets"]]
+        L.append("\nFig. 8 by stratum (mean normalised HV per offset, shared normalisation; n_p quartiles):\n")
+        L.append("| stratum | scenarios | n_p min / median / max | " + " | ".join(f"{d:+d}" for d in offs) + " |")
+        L.append("|---|---:|---|" + "---:|" * len(offs))
+        for name, row in r["by_stratum"].items():
+            q = row["n_p"]
+            L.append(f"| {name} | {row['n']} | " + (f"{q[0]:g} / {q[2]:g} / {q[4]:g}" if q else "n/a") + " | "
+                     + " | ".join(_f(row[d][0], 2) for d in offs) + " |")
+    return L
+
+
+def ceiling_line(c: dict[str, Any]) -> str:
+    """One sentence: Pareto paths above the legal ceiling (issue 19, item 3)."""
+    if not c.get("runs"):
+        return "Pareto paths above the legal ceiling: not recorded in these runs (stored before the heights were kept)."
+    q, hq = c["noise_optimum_top"], c["highest"]
+    return (f"Pareto paths above the {c['limit']:g} m legal ceiling (H-NSGA-III): {c['above']} of {c['paths']} "
+            f"({_pct(c['above'] / c['paths']) if c['paths'] else 'n/a'}), in {c['runs_above']} of {c['runs']} runs; "
+            f"highest point of the noise-optimal path min / median / max {q[0]:.0f} / {q[2]:.0f} / {q[4]:.0f} m; "
+            f"highest point of each front {hq[0]:.0f} / {hq[2]:.0f} / {hq[4]:.0f} m.")
 
 
 def _jsonable(o: Any) -> Any:
@@ -1590,6 +1811,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
                     help="a planner setting for every run, e.g. ancp_normalisation=none (repeatable; "
                          "the report names it, stored runs are kept apart)")
+    ap.add_argument("--note", default="", help="a sentence for SUMMARY.md beside the planner commit, e.g. what "
+                    "later commits changed")
     ap.add_argument("--report-only", action="store_true",
                     help="run nothing: report the stored runs (a partial benchmark is labelled PARTIAL)")
     args = ap.parse_args(argv)
@@ -1692,7 +1915,7 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
                 line_heights={s.name: line_max_height(maps, s) for s in scenarios},
                 min_flight_height=float(maps.min_flight_height),
                 spread=float(DEFAULT.seed_mutation_sigma * DEFAULT.dijkstra_resolution[0]),
-                map_spread=map_spread(maps))
+                map_spread=map_spread(maps), legal_ceiling=float(DEFAULT.legal_ceiling))
     expected = len(scenarios) * (len(SOLVERS) + 1) + sum(
         len(ancp_counts(v["n_p"], n_min=v["n_min"])) for v in a["fig8_scenarios"].values())
     finished = sum(1 for r in results if not r.get("error"))
@@ -1707,7 +1930,9 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
             "command": " ".join(["python benchmarks/reproduce.py",
                                  *(argv if argv is not None else sys.argv[1:])]),
             "scenario_origin": origin, "finished": finished, "expected": expected,
-            "overrides": dict(args.overrides),
+            "overrides": dict(args.overrides), "code": runner.code, "note": args.note,
+            "requested_bbox": None if args.bbox is None else ",".join(f"{v:.6f}" for v in args.bbox),
+            "towers": None if args.towers is None else _display(args.towers),
             "report": _display(out / "REPORT.md"),
             "stored": sum(1 for r in results if r.get("cached")),
             "complete": finished == expected and not a["errors"]}

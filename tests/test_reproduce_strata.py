@@ -22,7 +22,78 @@ def test_strata_split_by_the_straight_line_and_the_median_distance(rp):
     st = rp.strata_of(sc, line_heights={"a": 12.0, "b": 80.0, "c": 50.0, "d": 200.0}, min_flight_height=50.0)
     assert st["line blocked at z_min"] == ["b", "c", "d"]
     assert st["line free at z_min"] == ["a"]
-    assert st["distance ≤ 1050 m"] == ["a", "b"] and st["distance > 1050 m"] == ["c", "d"]
+    # four scenarios in thirds by rank: 2 + 1 + 1, each label with its distance range
+    assert st["shortest third (400–900 m)"] == ["a", "b"]
+    assert st["middle third (1200–1200 m)"] == ["c"] and st["longest third (1500–1500 m)"] == ["d"]
+
+
+def test_length_terciles_keep_every_scenario_once_even_with_ties(rp):
+    sc = [_scenario(rp, f"s{k}", 1000.0 + 10 * (k % 3)) for k in range(10)]
+    thirds = rp.length_terciles(sc)
+    members = [n for v in thirds.values() for n in v]
+    assert sorted(members) == sorted(s.name for s in sc) and [len(v) for v in thirds.values()] == [4, 3, 3]
+    assert len(rp.length_terciles(sc[:2])) == 2       # fewer scenarios than thirds: no empty third
+
+
+def test_one_sided_mann_whitney_follows_the_better_direction(rp):
+    hi, lo = [0.9, 0.8, 0.95, 0.85, 0.99], [0.1, 0.2, 0.15, 0.05, 0.3]
+    two = rp.mann_whitney(hi, lo, higher_is_better=True)["p"]
+    one = rp.mann_whitney(hi, lo, higher_is_better=True, alternative="greater")["p"]
+    assert one == pytest.approx(two / 2)
+    assert rp.mann_whitney(lo, hi, higher_is_better=True, alternative="greater")["p"] > 0.95
+    # for a lower-is-better metric (GD) the smaller sample is the better one
+    assert rp.mann_whitney(lo, hi, higher_is_better=False, alternative="greater")["p"] == pytest.approx(one)
+    with pytest.raises(ValueError, match="alternative"):
+        rp.mann_whitney(hi, lo, higher_is_better=True, alternative="less")
+
+
+def _fig8_entry(hv: dict[int, float], distance: float, n_p: int) -> dict:
+    # the raw and pair-normalised HVs ordered like the normalised ones; the population at 1000
+    # evaluations ahead at n_p - 10 only
+    return {"n_p": n_p, "n_min": 5, "distance": distance, "hv_norm": hv, "hv_raw": {d: 0.5 + v for d, v in hv.items()},
+            "hv_pair": {d: (0.5 + v, 0.5 + hv[0]) for d, v in hv.items() if d != 0},
+            "hv_at": {d: [1.0 if d == -10 else 0.5, 0.5 + v, 0.5 + v] for d, v in hv.items()},
+            "evaluations": {d: 5000 for d in hv}}
+
+
+def test_fig8_readings_count_each_offset_against_the_ancp_count(rp):
+    scen = {"a": _fig8_entry({0: 0.2, -10: 1.0, 10: 0.0}, 1000.0, 30),
+            "b": _fig8_entry({0: 1.0, -10: 0.0, 10: 0.5}, 1500.0, 50),
+            "c": _fig8_entry({0: 0.0, -10: 1.0}, 1200.0, 40)}
+    r = rp.fig8_readings(scen, {"short": ["a"], "all": ["a", "b", "c"]})
+    assert r["offsets"] == [-10, 10]
+    m10, p10 = r["per_offset"][-10], r["per_offset"][10]
+    assert m10["n"] == 3 and m10["shared_wins"] == 2 and m10["raw_wins"] == 2 and m10["pair_wins"] == 2
+    assert p10["n"] == 2 and p10["shared_wins"] == 0
+    assert m10["at"] == {1000: 3, 2500: 2, 5000: 2} and p10["at"][1000] == 0
+    assert m10["raw_ratio"] == pytest.approx(1.5 / 0.7)           # median of 1.5/0.7, 0.5/1.5, 1.5/0.5
+    assert r["by_stratum"]["short"]["n"] == 1 and r["by_stratum"]["short"][-10][0] == 1.0
+    assert r["by_stratum"]["all"][0][0] == pytest.approx(0.4) and r["by_stratum"]["all"]["n_p"][2] == 40
+    lines = rp.fig8_readings_lines(r)
+    assert any(line.startswith("| -10 | 3 | 2/3 |") for line in lines)
+
+
+def test_code_version_ignores_absent_layouts_and_follows_new_ones(rp, tmp_path, monkeypatch):
+    pkg = tmp_path / "missionplanner"
+    (pkg / "objectives").mkdir(parents=True)
+    (pkg / "planner.py").write_text("a = 1\n")
+    (pkg / "objectives" / "noise.py").write_text("b = 2\n")
+    monkeypatch.setattr(rp, "REPO", tmp_path)
+    before = rp.code_version()
+    # what the old list hashed, computed by hand: absent names add nothing
+    import hashlib
+    h = hashlib.sha256()
+    for f in (pkg / "planner.py", pkg / "objectives" / "noise.py"):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    assert before == h.hexdigest()[:16]
+    (pkg / "planner").mkdir()
+    (pkg / "planner" / "core.py").write_text("c = 3\n")
+    after_pkg = rp.code_version()
+    (pkg / "fit.py").write_text("d = 4\n")
+    assert len({before, after_pkg, rp.code_version()}) == 3
+    (pkg / "objectives" / "batch.py").write_text("e = 5\n")      # PathBatch's new home counts too
+    assert rp.code_version() not in {before, after_pkg}
 
 
 def test_table2_by_stratum_compares_hybrid_and_standard_inside_each(rp):
