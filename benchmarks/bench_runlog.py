@@ -38,10 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from missionplanner import runlog
 from missionplanner.curve import evaluate_curves, resample_equidistant
 from missionplanner.geo import LocalFrame
-from missionplanner.runlog import RunLogWriter, read_messages
+from missionplanner.runlog import RunLogWriter, encoding, read_messages, writer
 
 REPO = Path(__file__).resolve().parents[1]
 SF = REPO.parent / "shared" / "maps" / "sf_downtown" / "sf_downtown.osm"
@@ -54,7 +53,7 @@ def sf_frame() -> LocalFrame:
 
 
 # --------------------------------------------------------------------------------------------------
-# The old conversion (runlog.py before issue 16), the reference only.
+# The old conversion (runlog.py before the orjson writer of issue 16), the reference only.
 
 
 def _old_plain(obj: Any) -> Any:
@@ -119,8 +118,9 @@ def _old_geodetic(self: RunLogWriter, points: np.ndarray) -> list[list[float]] |
 @contextmanager
 def old_conversion() -> Iterator[None]:
     """The writer as it converted before issue 16, for the duration of the block."""
-    swaps: list[tuple[Any, str, Any]] = [(runlog, "_dumps", _old_dumps), (runlog, "_sig", _old_sig),
-                                         (runlog, "_points3", _old_points3), (runlog, "_geojson", _old_geojson),
+    # the names as the writer module holds them (it imports them from encoding and foxglove)
+    swaps: list[tuple[Any, str, Any]] = [(writer, "_dumps", _old_dumps), (writer, "_sig", _old_sig),
+                                         (writer, "_points3", _old_points3), (writer, "_geojson", _old_geojson),
                                          (RunLogWriter, "_geodetic", _old_geodetic)]
     saved = [(owner, name, getattr(owner, name)) for owner, name, _ in swaps]
     try:
@@ -258,7 +258,7 @@ def in_process(members: int, repeat: int) -> None:
                 rows["old"].append(log_once(paths["old"], ps, frame))
         n = same_messages(paths["new"], paths["old"])
         size = paths["new"].stat().st_size / 1e6
-        raw = sum(len(runlog._dumps(m)) for msgs in read_messages(paths["new"]).values() for _, m in msgs) / 1e6
+        raw = sum(len(encoding._dumps(m)) for msgs in read_messages(paths["new"]).values() for _, m in msgs) / 1e6
     print(f"both files: {n} messages with the same JSON content; {size:.1f} MB on disk, {raw:.1f} MB of JSON")
     print(f"\nbest of {repeat} (CPU s, wall s in brackets)")
     print(f"{'part':<34}{'new':>16}{'old _plain':>16}{'old / new':>11}")

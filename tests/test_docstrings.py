@@ -30,6 +30,7 @@ NO_EXAMPLE = {
     "ground_station": "package marker: the docstring only",
     "ground_station.protocol": "re-exports errors, codec and client, whose docstrings hold the examples",
     "missionplanner.mission": "re-exports the mission submodules, whose docstrings hold the examples",
+    "missionplanner.runlog": "re-exports the run-log submodules, whose docstrings hold the examples",
     "missionplanner.city": "re-exports the city submodules, whose docstrings hold the examples",
     "missionplanner.objectives": "two name tuples; each objective module has its own example",
 }

@@ -24,6 +24,7 @@ from missionplanner.runlog import (
     FlightLogWriter,
     RunLogError,
     RunLogWriter,
+    encoding,
     mission_plan_from_log,
     read_flight_log,
     read_run_log,
@@ -488,11 +489,11 @@ def test_sig_rounds_exactly_as_the_string_formatting():
         np.round(rng.random(20000) * 1e6) / 10 + 0.05,  # ties at the sixth digit, as written in decimal
         np.nextafter(10.0 ** np.arange(-25, 25), 0), 10.0 ** np.arange(-25, 25),
         [0.0, -0.0, 999999.5, 99999.95, 1234565.0, 5e-324, 1.7976931348623157e308, np.nan, np.inf, -np.inf]])
-    got = runlog._sig(values)
+    got = encoding._sig(values)
     want = [float(f"{v:.6g}") if math.isfinite(v) else None for v in values.tolist()]
     assert [None if not math.isfinite(v) else v for v in got.tolist()] == want
     assert [math.copysign(1, v) for v in got[:4].tolist()] == [math.copysign(1, v) for v in want[:4]]
-    assert runlog._sig([[1.0, 2.0], [3.0, 4.0]]).shape == (2, 2)
+    assert encoding._sig([[1.0, 2.0], [3.0, 4.0]]).shape == (2, 2)
 
 
 def test_messages_hold_what_the_standard_library_would_have_written():
@@ -513,11 +514,11 @@ def test_messages_hold_what_the_standard_library_would_have_written():
            "scalars": [np.float64(np.nan), np.int64(-7), np.bool_(True), float("inf")], "tuple": (1, 2),
            "set": {4}, "path": Path("a/b"), "bytes": b"\x00\xff", "enum": MAV_CMD.NAV_WAYPOINT,
            "dataclass": Item(1, 2), "named": Named(), 7: "int key", "text": "Töölö"}
-    got = json.loads(runlog._dumps(msg))
+    got = json.loads(encoding._dumps(msg))
     assert got == {"f64": [1.5, None, None, 1e-5, 0.30000000000000004], "i": [0, 1, 2], "b": [True, False],
                    "strided": [[0.0, 2.0], [4.0, 6.0], [8.0, 10.0]], "zero_d": 2.5, "big": 0.5,
                    "scalars": [None, -7, True, None], "tuple": [1, 2], "set": [4], "path": "a/b",
                    "bytes": "AP8=", "enum": 16, "dataclass": {"a": 1}, "named": {"n": 3}, "7": "int key",
                    "text": "Töölö"}
     with pytest.raises(InputError, match="cannot be written as JSON"):
-        runlog._dumps({"seed": 2 ** 70})
+        encoding._dumps({"seed": 2 ** 70})
