@@ -1,0 +1,535 @@
+"""Plan many start/goal pairs over one city on a Dask cluster: `plan_batch`.
+
+The maps are built or loaded once, by the caller, and **scattered** to the workers once per worker
+(``Client.scatter(..., broadcast=True)``); each task names the scattered maps, so a worker holds one
+copy whatever its number of tasks, and a worker that joins later copies them from a peer. Scatter was
+chosen over memory-mapping the map cache because it works the same on a multi-machine cluster whose
+workers share no disk with the client, and because today's cache is a compressed ``.npz`` that cannot
+be memory-mapped; a worker's maps cost one copy of their in-memory size (`map_bytes`).
+
+Each pair is planned by `missionplanner.planner.plan_path` on a worker, which writes the pair's run
+log with the same `missionplanner.runlog.RunLogWriter` calls as ``missionplanner plan`` (settings,
+maps, generations, Pareto set, selection, status) into its own temporary folder and sends the finished
+file back. The client alone writes ``OUT/runs/NAME.mcap``, atomically (`missionplanner.fileio`), as
+each result arrives: no shared disk is needed, two writers never race for one name, and a pair that
+was interrupted leaves no file under its name.
+
+Resume: every log carries the pair's key in an MCAP metadata record ``batch`` (pair, settings, map
+hash, planner code version, selection rule). A pair whose log exists with the same key is not planned
+again; its row is read back from that record.
+
+Faults: a pair whose planning fails (no seed path, a bug, …) is a row with its error and a log that
+says so; the other pairs go on. A worker that dies mid-pair is noticed by the scheduler, which runs the
+pair again on another worker (Dask's ``allowed-failures``); only after that many deaths is the pair
+a row with status ``error``. Results are collected once per task, so none is lost or duplicated.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import resource
+import socket
+import sys
+import tempfile
+import time
+import uuid
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from missionplanner.batch.pairs import Pair
+from missionplanner.errors import InputError, MissionPlannerError
+from missionplanner.settings import DEFAULT, Settings
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+    from missionplanner.grids import MapSet
+
+__all__ = ["BatchTask", "BatchRun", "plan_batch", "connect", "map_hash", "map_bytes", "planner_code_version",
+           "task_key", "read_log_record", "STATUSES"]
+
+# ok: planned, a feasible path selected; infeasible: planned, no Pareto path feasible (the row holds the
+# least bad one); failed: the planner refused (MissionPlannerError); error: a bug or a worker that kept
+# dying. A log with ok, infeasible or failed is final; an error is tried again by the next run.
+STATUSES = ("ok", "infeasible", "failed", "error")
+FINAL = ("ok", "infeasible", "failed")
+
+# Planner sources whose change makes a stored log stale (with the selection, which picks the row's
+# path). The package layouts that replace a module are listed too; a name that does not exist adds
+# nothing, so the version stays what it was until a file really changes.
+CODE_FILES = ("planner.py", "planner", "seeding.py", "seeding", "fit.py", "ancp.py", "evaluation.py",
+              "problem.py", "curve.py", "grids.py", "settings.py", "objectives", "selection.py")
+
+
+@dataclass(frozen=True)
+class BatchTask:
+    """One pair to plan, with its own settings overrides.
+
+    Parameters
+    ----------
+    pair
+        Name and geodetic start/goal; the name is the log's file name.
+    start, goal
+        The pair's local points (`missionplanner.batch.pairs.check_pairs`), metres.
+    overrides
+        Settings changed for this task only (``niching=False``, ``random_seed=7``, …); the map settings
+        belong to the maps and cannot change per task.
+    standard
+        The paper's baseline (no seeds, straight-line initial paths).
+    n_control
+        A fixed n_p instead of ANCP's.
+    select
+        Selection rule (``knee``, ``weights:risk=1,…``, ``index:K``).
+    """
+
+    pair: Pair
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    standard: bool = False
+    n_control: int | None = None
+    select: str = "knee"
+
+    @property
+    def name(self) -> str:
+        return self.pair.name
+
+    def settings(self, base: Settings) -> Settings:
+        """``base`` with this task's overrides.
+
+        Raises
+        ------
+        InputError
+            An unknown setting, or a map setting (they belong to the maps).
+        """
+        from missionplanner.maps import MAP_SETTINGS
+
+        bad = sorted(k for k in self.overrides if k in MAP_SETTINGS)
+        if bad:
+            raise InputError(f"pair {self.name}: {', '.join(bad)} are map settings; they apply to the whole "
+                             "batch (--set), not to one task")
+        try:
+            return base.replace(**dict(self.overrides))
+        except TypeError as exc:
+            raise InputError(f"pair {self.name}: unknown setting in {sorted(self.overrides)} ({exc})") from None
+
+
+@dataclass
+class BatchRun:
+    """What `plan_batch` did: one row per task (in task order) and how the cluster was used.
+
+    ``rows`` are dicts with ``name``, ``status`` (`STATUSES`), ``error``, ``length_m``, ``n_p``,
+    ``pareto_size``, ``n_feasible``, ``selected``, the selected path's objective values by name,
+    ``energy_wh``, ``flight_time_s``, ``evaluations``, ``wall_s``, ``worker``, ``worker_peak_mb``,
+    ``resumed`` (read back from an existing log) and ``log`` (its path, None when none was written).
+    ``paths`` holds each planned pair's selected path, (K, 3) local metres, by name.
+    ``timings``: ``connect`` (cluster start-up or connection), ``scatter`` (maps to every worker),
+    ``plan`` (first submit to last result), seconds. ``cluster``: ``address``, ``dashboard``,
+    ``workers``, ``map_bytes``. ``files``: what `missionplanner.batch.run_batch` wrote beside the logs.
+    """
+
+    rows: list[dict[str, Any]]
+    paths: dict[str, NDArray[np.float64]]
+    timings: dict[str, float]
+    cluster: dict[str, Any]
+    files: dict[str, str] = field(default_factory=dict)
+
+    def counts(self) -> dict[str, int]:
+        """How many rows have each status, and how many were resumed."""
+        out = {s: sum(r["status"] == s for r in self.rows) for s in STATUSES}
+        out["resumed"] = sum(bool(r.get("resumed")) for r in self.rows)
+        return out
+
+
+def map_hash(maps: MapSet) -> str:
+    """A digest of the maps' content (frame, grid, every array): two map sets with the same hash plan
+    the same. Hashing the arrays, not the cache file's name, also covers maps built without a cache.
+
+    Examples
+    --------
+    >>> from missionplanner.samples import block_maps
+    >>> import tempfile
+    >>> maps = block_maps(tempfile.mkdtemp())
+    >>> len(map_hash(maps)), map_hash(maps) == map_hash(maps)
+    (20, True)
+    """
+    h = hashlib.sha256()
+    h.update(json.dumps({"frame": maps.frame.as_dict(), "spec": maps.spec.as_dict(),
+                         "min_flight_height": float(maps.min_flight_height)}, sort_keys=True).encode())
+    grids = [*(maps.objectives[k].data for k in sorted(maps.objectives)), maps.height.data, maps.obstacle.data,
+             maps.buildings]
+    for a in grids:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()[:20]
+
+
+def map_bytes(maps: MapSet) -> int:
+    """Bytes of the maps' arrays: what scattering them costs per worker, and what each worker holds."""
+    grids = [*(m.data for m in maps.objectives.values()), maps.height.data, maps.obstacle.data, maps.buildings]
+    return int(sum(np.asarray(a).nbytes for a in grids))
+
+
+def planner_code_version() -> str:
+    """A digest of the planner's sources (`CODE_FILES`): a change to them makes stored logs stale."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for name in CODE_FILES:
+        p = root / name
+        for f in sorted(p.rglob("*.py")) if p.is_dir() else [p]:
+            if f.is_file():
+                h.update(str(f.relative_to(root)).encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def task_key(task: BatchTask, *, settings: Settings, maps_id: str, code: str) -> str:
+    """The resume key of a task: its pair, the settings it runs with, the maps and the planner code."""
+    payload = {"pair": task.pair.as_dict(), "settings": settings.as_dict(), "standard": task.standard,
+               "n_control": task.n_control, "select": str(task.select), "maps": maps_id, "code": code}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:24]
+
+
+def read_log_record(path: Path) -> dict[str, Any] | None:
+    """The ``batch`` metadata record of a finished log (``key`` and ``row``), or None when the file is
+    missing, unreadable or not a batch log."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            for record in make_reader(f).iter_metadata():
+                if record.name == "batch":
+                    return {"key": record.metadata.get("key"), "row": json.loads(record.metadata.get("row", "{}"))}
+    except Exception:  # a damaged or foreign file is planned again, never trusted
+        return None
+    return None
+
+
+# --- on a worker ----------------------------------------------------------------------------------------
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except ValueError:  # not inside a Dask worker (the sequential baseline of the benchmark)
+        return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _peak_mb() -> float:
+    # ru_maxrss is KiB on Linux, bytes on macOS
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return round(peak / (2**20 if sys.platform == "darwin" else 2**10), 1)
+
+
+def _result_row(result: Any, chosen: int) -> dict[str, Any]:
+    from missionplanner.objectives import OBJECTIVES
+
+    feasible = bool(result.feasible[chosen])
+    row: dict[str, Any] = {
+        "status": "ok" if feasible else "infeasible",
+        "error": None if feasible else (f"no feasible path: all {len(result.F)} Pareto paths break a "
+                                        "constraint; the row is the least violating one"),
+        "length_m": float(result.summary["length_m"][chosen]), "n_p": int(result.n_control),
+        "pareto_size": len(result.F), "n_feasible": int(np.count_nonzero(result.feasible)),
+        "selected": int(chosen), "energy_wh": float(result.summary["energy_wh"][chosen]),
+        "flight_time_s": float(result.summary["flight_time_s"][chosen]), "evaluations": int(result.evaluations)}
+    row.update({name: float(result.F[chosen, k]) for k, name in enumerate(OBJECTIVES)})
+    return row
+
+
+def plan_one(maps: MapSet, task: BatchTask, settings: Settings, *, resume_key: str, city: str,
+             log_dir: str | Path | None = None) -> dict[str, Any]:
+    """Plan one task and write its run log; the dict holds ``row``, ``path`` (the selected path's
+    points, or None) and ``log`` (the finished log's bytes). Runs on a worker; errors become rows.
+
+    ``log_dir`` is where the log is written first (default a temporary folder, removed after reading
+    it back).
+    """
+    from missionplanner.planner import plan_path
+    from missionplanner.runlog import RunLogWriter
+    from missionplanner.selection import parse_selection, select
+
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"name": task.name, "status": "error", "error": None}
+    path_points = None
+    with tempfile.TemporaryDirectory(dir=log_dir) as tmp:
+        log_path = Path(tmp) / f"{task.name}.mcap"
+        try:
+            with RunLogWriter(log_path, frame=maps.frame) as log:
+                try:
+                    rule = parse_selection(task.select)
+                    log.log_settings(settings, city=city, start=task.pair.start, goal=task.pair.goal,
+                                     algorithm=settings.algorithm, seed=settings.random_seed, name=task.name,
+                                     select=str(rule), standard=bool(task.standard), batch_key=resume_key)
+                    log.log_maps(maps)
+                    result = plan_path(maps, start=np.array(task.start), goal=np.array(task.goal),
+                                       settings=settings, algorithm=settings.algorithm, standard=task.standard,
+                                       n_control=task.n_control, callback=log.log_history)
+                    chosen = select(result.F, rule, feasible=result.feasible)
+                    log.log_plan_result(result)
+                    log.log_selection(method=rule.kind, index=chosen, weights=rule.named_weights)
+                    row.update(_result_row(result, chosen))
+                    path_points = np.asarray(result.points[chosen], dtype=float)
+                except MissionPlannerError as exc:
+                    row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+                    raise
+                except Exception as exc:  # a planner bug in one pair is its row, not the batch's end
+                    import traceback
+
+                    where = traceback.extract_tb(exc.__traceback__)[-1]
+                    row.update(status="error", error=f"{type(exc).__name__} (bug?) at "
+                               f"{Path(where.filename).name}:{where.lineno}: {exc}")
+                    raise
+                finally:
+                    row.update(wall_s=round(time.perf_counter() - t0, 3), worker=_worker_name(),
+                               worker_peak_mb=_peak_mb())
+                    log.metadata("batch", {"key": resume_key, "row": json.dumps(row, default=float)})
+        except Exception:  # the row says what happened; the log is finished with status "failed"
+            pass
+        data = log_path.read_bytes() if log_path.is_file() else None
+    return {"row": row, "path": path_points, "log": data}
+
+
+# --- on the client --------------------------------------------------------------------------------------
+
+@contextlib.contextmanager
+def connect(*, workers: int | None = None, scheduler: str | None = None,
+            client: Client | None = None) -> Iterator[Client]:
+    """A Dask client: the one given, one connected to ``scheduler`` (``tcp://HOST:8786``), or a new
+    local cluster of ``workers`` single-threaded worker processes (default: one per core) listening on
+    loopback only. A cluster started here is closed on exit.
+
+    Raises
+    ------
+    InputError
+        Both ``workers`` and ``scheduler``, ``workers`` < 1, or a scheduler that cannot be reached.
+    """
+    if client is not None:
+        yield client
+        return
+    from distributed import Client, LocalCluster
+
+    if workers is not None and scheduler is not None:
+        raise InputError("give --workers (a local cluster) or --scheduler (an existing one), not both")
+    if scheduler is not None:
+        try:
+            c = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({exc})") from None
+        with c:
+            yield c
+        return
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    if n < 1:
+        raise InputError(f"--workers {n}: need at least one worker")
+    import logging
+
+    # loopback only: a batch's workers are nobody else's business; the dashboard too (port chosen free)
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
+            Client(cluster) as c:
+        yield c
+
+
+def dashboard_address(client: Client) -> str | None:
+    """The dashboard's URL when the scheduler serves one (it needs bokeh), else None."""
+    try:
+        services = client.scheduler_info().get("services", {})
+    except Exception:
+        return None
+    if "dashboard" not in services:
+        return None
+    return str(client.dashboard_link)
+
+
+def _stale_temporaries(runs: Path) -> None:
+    # `write_atomic` leaves ".NAME.mcap.*" only when the client itself was killed mid-write
+    for f in runs.glob(".*.mcap"):
+        f.unlink(missing_ok=True)
+
+
+def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, settings: Settings = DEFAULT,
+               city: str = "", workers: int | None = None, scheduler: str | None = None,
+               client: Client | None = None, resume: bool = True, progress: bool = False,
+               on_start: Callable[[dict[str, Any]], None] | None = None,
+               on_result: Callable[[dict[str, Any]], None] | None = None) -> BatchRun:
+    """Plan every task on a Dask cluster, one run log per task in ``OUT/runs/NAME.mcap``.
+
+    Parameters
+    ----------
+    tasks
+        The pairs with their overrides; names must be unique.
+    maps
+        The city's maps, loaded once; scattered to every worker once.
+    out
+        Output folder; the logs go to ``out/runs``.
+    settings
+        The batch's settings; each task's overrides apply on top.
+    city
+        The city source, recorded in each log.
+    workers, scheduler, client
+        A local cluster of ``workers`` processes (default: one per core), an existing cluster's
+        scheduler address, or a connected `distributed.Client` (see `connect`).
+    resume
+        Skip the tasks whose log exists with the same key (pair, settings, maps, planner code).
+    progress
+        A bar over the pairs on stderr.
+    on_start
+        Called once the cluster is ready and the maps are on the workers, with ``BatchRun.cluster`` (the
+        CLI prints the dashboard address from it).
+    on_result
+        Called with each new row as it is written (not for resumed rows).
+
+    Returns
+    -------
+    BatchRun
+
+    Raises
+    ------
+    InputError
+        Repeated task names, bad overrides, an unreachable scheduler.
+    KeyboardInterrupt
+        Passed on after the cluster's work is cancelled; every log written so far is complete, so the
+        same call again resumes.
+
+    Examples
+    --------
+    Two pairs on the maps of a two-building block, 300 evaluations each, on an in-process cluster of
+    one worker (a real run would use ``workers=N``); the second call finds both logs and plans nothing:
+
+    >>> import pathlib, tempfile
+    >>> from distributed import Client
+    >>> from missionplanner.samples import block_maps
+    >>> from missionplanner.batch.pairs import Pair, check_pairs
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> maps = block_maps(tmp)
+    >>> pairs = [Pair("a", (60.1701, 24.9402, 0), (60.1716, 24.9437, 0)),
+    ...          Pair("b", (60.1718, 24.9402, 0), (60.1701, 24.9437, 0))]
+    >>> tasks = [BatchTask(p, tuple(s), tuple(g)) for p, (s, g) in zip(pairs, check_pairs(maps, pairs))]
+    >>> settings = DEFAULT.replace(evaluations=300)
+    >>> with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
+    ...     run = plan_batch(tasks, maps=maps, out=tmp / "out", settings=settings, client=client)
+    ...     again = plan_batch(tasks, maps=maps, out=tmp / "out", settings=settings, client=client)
+    >>> [(r["name"], r["status"], r["n_p"] > 0) for r in run.rows]
+    [('a', 'ok', True), ('b', 'ok', True)]
+    >>> sorted(p.name for p in (tmp / "out" / "runs").iterdir())
+    ['a.mcap', 'b.mcap']
+    >>> again.counts()["resumed"], again.rows[0]["length_m"] == run.rows[0]["length_m"]
+    (2, True)
+    """
+    from missionplanner.fileio import write_atomic
+
+    names = [t.name for t in tasks]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise InputError(f"pair names repeat: {', '.join(repeated)} (each pair has its own log)")
+    runs = Path(out) / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    _stale_temporaries(runs)
+    per_task = [t.settings(settings) for t in tasks]
+    maps_id, code = map_hash(maps), planner_code_version()
+    keys = [task_key(t, settings=s, maps_id=maps_id, code=code) for t, s in zip(tasks, per_task, strict=True)]
+    rows: list[dict[str, Any] | None] = [None] * len(tasks)
+    paths: dict[str, NDArray[np.float64]] = {}
+    todo = []
+    for i, (t, k) in enumerate(zip(tasks, keys, strict=True)):
+        log = runs / f"{t.name}.mcap"
+        record = read_log_record(log) if resume and log.is_file() else None
+        if record is not None and record["key"] == k and record["row"].get("status") in FINAL:
+            rows[i] = dict(record["row"], resumed=True, log=str(log))
+        else:
+            todo.append(i)
+    timings = {"connect": 0.0, "scatter": 0.0, "plan": 0.0}
+    cluster: dict[str, Any] = {"address": None, "dashboard": None, "workers": 0, "map_bytes": map_bytes(maps)}
+    if todo:
+        from distributed import as_completed
+        from distributed.client import FutureCancelledError
+
+        from missionplanner.progress import progress_bar
+
+        t0 = time.perf_counter()
+        with connect(workers=workers, scheduler=scheduler, client=client) as c:
+            timings["connect"] = time.perf_counter() - t0
+            info = c.scheduler_info()
+            cluster.update(address=str(info.get("address")), dashboard=dashboard_address(c),
+                           workers=len(info.get("workers", {})))
+            t1 = time.perf_counter()
+            [maps_future] = c.scatter([maps], broadcast=True, hash=False)
+            timings["scatter"] = time.perf_counter() - t1
+            if on_start is not None:
+                on_start(dict(cluster))
+            run_id = uuid.uuid4().hex[:8]  # keys unique on a shared scheduler, across runs
+            t2 = time.perf_counter()
+            futures = {c.submit(plan_one, maps_future, tasks[i], per_task[i], resume_key=keys[i], city=city,
+                                pure=False, key=f"batch-{run_id}-{i}-{tasks[i].name}"): i for i in todo}
+            done: set[int] = set()
+            try:
+                with progress_bar(total=len(todo), desc="pairs", unit="pair", enabled=progress) as bar:
+                    for fut in as_completed(futures):
+                        i = futures[fut]
+                        if i in done:  # as_completed yields each future once; this guards the bookkeeping
+                            continue
+                        done.add(i)
+                        try:
+                            res = fut.result()
+                        except FutureCancelledError:
+                            raise
+                        except Exception as exc:  # KilledWorker: the pair's workers kept dying
+                            res = {"row": {"name": tasks[i].name, "status": "error",
+                                           "error": f"{type(exc).__name__}: {exc}"}, "path": None, "log": None}
+                        row = dict(res["row"], resumed=False, log=None)
+                        if res["log"] is not None:
+                            log_path = runs / f"{tasks[i].name}.mcap"
+                            write_atomic(log_path, res["log"])
+                            row["log"] = str(log_path)
+                        if res["path"] is not None:
+                            paths[tasks[i].name] = res["path"]
+                        rows[i] = row
+                        bar.update(1)
+                        if on_result is not None:
+                            on_result(dict(row))
+            finally:
+                timings["plan"] = time.perf_counter() - t2
+                pending = [f for f in futures if not f.done()]
+                if pending:
+                    c.cancel(pending)
+                c.cancel([maps_future])
+    for i, t in enumerate(tasks):
+        done_row = rows[i]
+        if done_row is not None and done_row.get("resumed") and done_row.get("status") in ("ok", "infeasible"):
+            from missionplanner.runlog import read_run_log
+
+            with contextlib.suppress(MissionPlannerError):
+                chosen = read_run_log(Path(done_row["log"])).chosen_path
+                if chosen is not None:
+                    paths[t.name] = chosen
+    return BatchRun(rows=[r for r in rows if r is not None], paths=paths, timings=timings, cluster=cluster)
+
+
+def tasks_for(pairs: Sequence[Pair], ends: Sequence[tuple[Any, Any]], *, select: str = "knee",
+              overrides: Mapping[str, Any] | None = None, standard: bool = False) -> list[BatchTask]:
+    """One `BatchTask` per checked pair (``ends`` from `missionplanner.batch.pairs.check_pairs`).
+
+    Examples
+    --------
+    >>> p = Pair("a", (60.17, 24.94, 0.0), (60.171, 24.941, 0.0))
+    >>> tasks_for([p], [((1.0, 2.0, 0.0), (50.0, 60.0, 0.0))], select="knee")[0].goal
+    (50.0, 60.0, 0.0)
+    """
+    def point(v: Any) -> tuple[float, float, float]:
+        x, y, z = (float(c) for c in v)
+        return x, y, z
+
+    return [BatchTask(p, point(s), point(g), overrides=dict(overrides or {}), standard=standard, select=select)
+            for p, (s, g) in zip(pairs, ends, strict=True)]
+
