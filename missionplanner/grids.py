@@ -3,10 +3,19 @@ layer-wise maximum filter of III-C1), plus vectorised trilinear sampling.
 
 Convention: node k of an axis sits at ``k * resolution`` (edges included), arrays are indexed
 ``[x, y, z]`` (or ``[x, y]`` for 2-D maps), data are float32, sampling clamps to the box.
+
+The 3-D map steps run tile by tile: slabs of `TILE` x indices (`tile_slices`), in a pool of threads
+(`for_each_tile`; numpy's element-wise loops and scipy's filters release the GIL), each slab writing
+into the float32 result, so no step holds a whole-grid float64 temporary. Every tiled step is
+element-wise per node (or, for the maximum filter, exact per layer), so its values do not depend on
+the tiling: the same bits as one whole-grid pass.
 """
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -136,22 +145,103 @@ def distance_map(mask: NDArray[np.bool_]) -> NDArray[np.float32]:
     return ndimage.distance_transform_edt(~mask).astype(np.float32)
 
 
-def positive_shift(values: NDArray[np.floating]) -> NDArray[np.float32]:
+#: x indices per tile of the tiled map steps: a 10 km box (2501 × 2501 × 31 nodes at 4 × 4 × 10 m)
+#: then has 40 slabs of ~80 MB float32 each, small enough for two threads and a float64 slab copy
+TILE = 64
+
+
+def tile_slices(n: int, *, width: int | None = None) -> list[slice]:
+    """Consecutive slices of ``width`` (default `TILE`) indices covering ``range(n)``.
+
+    >>> tile_slices(5, width=2)
+    [slice(0, 2, None), slice(2, 4, None), slice(4, 5, None)]
+    """
+    w = TILE if width is None else int(width)
+    if w < 1:
+        raise ValueError(f"tile width must be positive, got {w}")
+    return [slice(i, min(i + w, n)) for i in range(0, n, w)]
+
+
+#: threads of the tiled map steps; ``None``: `map_workers` decides
+WORKERS: int | None = None
+
+
+def map_workers() -> int:
+    """Threads for the tiled map steps: `WORKERS` if set, else the CPUs this process may use, at most 2
+    (the target machine)."""
+    if WORKERS is not None:
+        return max(1, int(WORKERS))
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(2, cpus))
+
+
+def for_each_tile(fn: Callable[[slice], Any], n: int, *, width: int | None = None,
+                  workers: int | None = None) -> None:
+    """Call ``fn(tile)`` for every slice of `tile_slices` ``(n, width)``, on ``workers`` threads (default
+    `map_workers`); the first exception a tile raises is raised here."""
+    tiles = tile_slices(n, width=width)
+    w = map_workers() if workers is None else int(workers)
+    if w <= 1 or len(tiles) <= 1:
+        for t in tiles:
+            fn(t)
+        return
+    with ThreadPoolExecutor(max_workers=w) as pool:
+        for _ in pool.map(fn, tiles):
+            pass
+
+
+def positive_shift(values: NDArray[np.floating], *, out: NDArray[np.float32] | None = None,
+                   workers: int | None = None) -> NDArray[np.float32]:
     """F̃ = F + |min(0, min(F) − 1)| of III-C: leaves maps whose minimum is ≥ 1 as they are and lifts
-    any other so that its minimum becomes 1."""
-    v = np.asarray(values, dtype=np.float64)
-    return (v + abs(min(0.0, float(v.min()) - 1.0))).astype(np.float32)
+    any other so that its minimum becomes 1.
+
+    The sum is taken in float64 and rounded to float32, slab by slab along the first axis; ``out``
+    (float32, the shape of ``values``, may be ``values`` itself) receives it.
+
+    >>> positive_shift(np.array([-2.0, 0.5, 3.0])).tolist()
+    [1.0, 3.5, 6.0]
+    """
+    v = np.asarray(values)
+    shift = abs(min(0.0, float(v.min()) - 1.0))
+    res = np.empty(v.shape, dtype=np.float32) if out is None else out
+    if res.shape != v.shape or res.dtype != np.float32:
+        raise ValueError(f"positive_shift: out must be float32 of shape {v.shape}, got {res.dtype} {res.shape}")
+    if v.ndim == 0:
+        res[...] = np.float64(v) + shift
+        return res
+
+    def tile(t: slice) -> None:
+        res[t] = v[t].astype(np.float64) + shift
+
+    for_each_tile(tile, v.shape[0], workers=workers)
+    return res
 
 
-def layer_max_filter(base: NDArray[np.floating], n_layers: int) -> NDArray[np.float32]:
+def layer_max_filter(base: NDArray[np.floating], n_layers: int, *, workers: int | None = None
+                     ) -> NDArray[np.float32]:
     """Stack ``n_layers`` layers: layer 0 is ``base``, layer k is the 3×3 maximum filter of layer k−1
-    (III-C1: risk grows with altitude)."""
+    (III-C1: risk grows with altitude).
+
+    k passes of the 3×3 filter (edges repeated) equal one (2k+1)×(2k+1) filter: the maximum over a
+    window clipped to the grid, of windows clipped to the grid, is the maximum over the larger clipped
+    window. So each layer is computed on its own, the layers shared among threads.
+    """
     if n_layers < 1:
         raise ValueError(f"need at least one layer, got {n_layers}")
-    layers = np.empty(base.shape + (n_layers,), dtype=np.float32)
-    layers[..., 0] = base
-    for k in range(1, n_layers):
-        layers[..., k] = ndimage.maximum_filter(layers[..., k - 1], size=3, mode="nearest")
+    b = np.asarray(base, dtype=np.float32)
+    layers = np.empty(b.shape + (n_layers,), dtype=np.float32)
+
+    def layer(ks: slice) -> None:
+        for k in range(ks.start, ks.stop):
+            if k == 0:
+                layers[..., 0] = b
+            else:
+                ndimage.maximum_filter(b, size=2 * k + 1, mode="nearest", output=layers[..., k])
+
+    for_each_tile(layer, n_layers, width=1, workers=workers)
     return layers
 
 

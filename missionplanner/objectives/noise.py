@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from missionplanner.errors import DataError
-from missionplanner.grids import GridMap, GridSpec, distance_map, positive_shift
+from missionplanner.grids import GridMap, GridSpec, distance_map, for_each_tile, positive_shift
 from missionplanner.settings import DEFAULT, Settings
 
 
@@ -82,8 +82,16 @@ def noise_map(layer: NDArray[np.floating], spec: GridSpec, *, min_flight_height:
     [4.0, 4.0, 1.025]
     """
     f = noise_decay(spec.axis(2), min_flight_height=min_flight_height, settings=settings).astype(np.float32)
-    raw = np.asarray(layer, dtype=np.float32)[:, :, None] * f[None, None, :]
-    shift = abs(min(0.0, float(raw.min()) - 1.0))
-    return GridMap(name="noise", spec=spec, data=positive_shift(raw),
+    base = np.asarray(layer, dtype=np.float32)
+    raw = np.empty(base.shape + f.shape, dtype=np.float32)
+
+    def tile(s: slice) -> None:
+        # a product per node: slabs of x give the bits of the whole-grid product
+        np.multiply(base[s, :, None], f[None, None, :], out=raw[s])
+
+    for_each_tile(tile, base.shape[0])
+    lo, hi = float(raw.min()), float(raw.max())
+    shift = abs(min(0.0, lo - 1.0))
+    return GridMap(name="noise", spec=spec, data=positive_shift(raw, out=raw),
                    metadata={"unit": "cells (shifted)", "source": "paper III-C3, eq. 6", "shift": shift,
-                             "raw_min": float(raw.min()), "raw_max": float(raw.max())})
+                             "raw_min": lo, "raw_max": hi})

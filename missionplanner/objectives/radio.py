@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from missionplanner.errors import DataError
-from missionplanner.grids import GridMap, GridSpec, positive_shift
+from missionplanner.grids import GridMap, GridSpec, for_each_tile, positive_shift
 from missionplanner.settings import DEFAULT, Settings
 
 
@@ -21,18 +21,23 @@ def disturbance(r: NDArray[np.floating], *, settings: Settings = DEFAULT) -> NDA
 
 
 def radio_raw(towers: NDArray[np.floating], spec: GridSpec, *, settings: Settings = DEFAULT,
-              chunk: int = 64) -> NDArray[np.float32]:
+              chunk: int = 64, workers: int | None = None) -> NDArray[np.float32]:
     """Min over towers of eq. 7 at every node, before the shift.
 
     D is monotone in r, so the minimum over towers is D at the nearest tower (farthest when D0 > 0):
-    the running minimum of the squared horizontal distance is taken over chunks of towers (one 2-D
-    array per chunk), then each layer adds its vertical offset. Towers with different heights are
-    grouped by height.
+    the running minimum of the squared horizontal distance is taken over chunks of towers, then each
+    layer adds its vertical offset. Towers with different heights are grouped by height. The work runs
+    in slabs of x (`missionplanner.grids.for_each_tile`), all in float32: every value is computed
+    node by node, so the slabs give the same bits as one whole-grid pass.
 
     Parameters
     ----------
     towers
         (n, 3) local x, y, z of the antennas, metres.
+    chunk
+        Towers per step of the running minimum (bounds the ``(chunk, slab, ny)`` temporary).
+    workers
+        Threads (default `missionplanner.grids.map_workers`).
     """
     t = np.asarray(towers, dtype=np.float64).reshape(-1, 3)
     if len(t) == 0:
@@ -41,21 +46,26 @@ def radio_raw(towers: NDArray[np.floating], spec: GridSpec, *, settings: Setting
     x = spec.axis(0).astype(np.float32)
     y = spec.axis(1).astype(np.float32)
     z = spec.axis(2)
-    best = None
-    for height in np.unique(t[:, 2]):
-        group = t[t[:, 2] == height]
-        acc = np.full((len(x), len(y)), np.inf if nearest else -np.inf, dtype=np.float32)
-        for k in range(0, len(group), chunk):
-            g = group[k:k + chunk].astype(np.float32)
-            dx2 = (x[None, :] - g[:, 0:1]) ** 2                      # (c, nx)
-            dy2 = (y[None, :] - g[:, 1:2]) ** 2                      # (c, ny)
-            d2 = dx2[:, :, None] + dy2[:, None, :]                   # (c, nx, ny)
-            acc = np.minimum(acc, d2.min(axis=0)) if nearest else np.maximum(acc, d2.max(axis=0))
-        dz2 = ((z - height) ** 2).astype(np.float32)
-        r = np.sqrt(acc[:, :, None] + dz2[None, None, :])
-        d = (settings.radio_d0 / (settings.radio_mu * r + 1.0) ** 2).astype(np.float32)
-        best = d if best is None else np.minimum(best, d)
-    assert best is not None
+    heights = np.unique(t[:, 2])
+    groups = [t[t[:, 2] == h].astype(np.float32) for h in heights]
+    dz2s = [((z - h) ** 2).astype(np.float32) for h in heights]
+    best = np.empty(spec.shape, dtype=np.float32)
+
+    def tile(s: slice) -> None:
+        xs = x[s]
+        for n, (group, dz2) in enumerate(zip(groups, dz2s, strict=True)):
+            acc = np.full((len(xs), len(y)), np.inf if nearest else -np.inf, dtype=np.float32)
+            for k in range(0, len(group), chunk):
+                g = group[k:k + chunk]
+                dx2 = (xs[None, :] - g[:, 0:1]) ** 2                     # (c, slab)
+                dy2 = (y[None, :] - g[:, 1:2]) ** 2                      # (c, ny)
+                d2 = dx2[:, :, None] + dy2[:, None, :]                   # (c, slab, ny)
+                acc = np.minimum(acc, d2.min(axis=0)) if nearest else np.maximum(acc, d2.max(axis=0))
+            r = np.sqrt(acc[:, :, None] + dz2[None, None, :])
+            d = (settings.radio_d0 / (settings.radio_mu * r + 1.0) ** 2).astype(np.float32)
+            best[s] = d if n == 0 else np.minimum(best[s], d)
+
+    for_each_tile(tile, spec.shape[0], workers=workers)
     return best
 
 
@@ -78,7 +88,9 @@ def radio_map(towers: NDArray[np.floating], spec: GridSpec, *, settings: Setting
     (1.0, 98.8)
     """
     raw = radio_raw(towers, spec, settings=settings)
-    shift = abs(min(0.0, float(raw.min()) - 1.0))
-    return GridMap(name="radio", spec=spec, data=positive_shift(raw),
+    lo, hi = float(raw.min()), float(raw.max())
+    shift = abs(min(0.0, lo - 1.0))
+    # shifted in place: the raw values are not kept, and a second whole-grid array is not needed
+    return GridMap(name="radio", spec=spec, data=positive_shift(raw, out=raw),
                    metadata={"unit": "disturbance (shifted)", "source": "paper III-C4, eq. 7", "shift": shift,
-                             "raw_min": float(raw.min()), "raw_max": float(raw.max()), "towers": int(len(towers))})
+                             "raw_min": lo, "raw_max": hi, "towers": int(len(towers))})

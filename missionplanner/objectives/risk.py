@@ -60,7 +60,8 @@ def risk_map(layer: NDArray[np.floating], spec: GridSpec) -> GridMap:
     [[1.0, 3.0, 3.0, 3.0, 2.0, 1.0], [3.0, 3.0, 3.0, 3.0, 3.0, 2.0]]
     """
     raw = layer_max_filter(layer, spec.shape[2])
-    shift = abs(min(0.0, float(raw.min()) - 1.0))
-    return GridMap(name="risk", spec=spec, data=positive_shift(raw),
+    lo, hi = float(raw.min()), float(raw.max())
+    shift = abs(min(0.0, lo - 1.0))
+    return GridMap(name="risk", spec=spec, data=positive_shift(raw, out=raw),
                    metadata={"unit": "cells (shifted)", "source": "paper III-C1", "shift": shift,
-                             "raw_min": float(raw.min()), "raw_max": float(raw.max())})
+                             "raw_min": lo, "raw_max": hi})
