@@ -1,4 +1,4 @@
-"""From a `CityModel` to the `MapSet` the planner reads, with a cache of compressed ``.npz`` files.
+"""From a `CityModel` to the `MapSet` the planner reads, with a cache of memory-mappable map folders.
 
 ``load_or_build_maps("helsinki")`` builds (or reads from the cache) the maps of the embedded city; the
 example of `load_or_build_maps` builds those of a two-building block written to a temporary file.
@@ -6,6 +6,20 @@ example of `load_or_build_maps` builds those of a two-building block written to 
 The box is ``bbox`` (W, S, E, N degrees) or, without it, the data's declared bounds (``<bounds>`` of
 an XML file, the PBF header box), else the buildings' extent; it is trimmed to a multiple of the
 resolution and is ``settings.top`` metres high.
+
+The cache (``cache_dir``, default ``maps/cache``) holds one folder per input file(s), box and map
+settings, ``<file stem>-<cache_key>/``:
+
+- ``meta.json``: ``format`` (`CACHE_FORMAT`), ``frame`` (`LocalFrame.as_dict`), ``spec``
+  (``resolution`` and ``shape`` of the node lattice), ``min_flight_height``, ``metadata`` (the
+  `MapSet` metadata: counts, settings, timings, towers, underlay) and ``map_metadata`` per map;
+- ``risk.npy``, ``radio.npy``, ``noise.npy``: float32 ``[x, y, z]`` of shape ``spec.shape``, C order;
+- ``height.npy``, ``obstacle.npy``: float32 ``[x, y]``; ``buildings.npy``: bool ``[x, y]``.
+
+The ``.npy`` files are uncompressed, so ``np.load(f, mmap_mode="r")`` maps them without reading them
+(`load_maps` does; several processes on one machine then share the pages). A folder appears whole or
+not at all (written under a temporary name, then renamed) and is never changed after. Cache files of
+the earlier format (one compressed ``<stem>-<key>.npz``) are still read.
 """
 
 from __future__ import annotations
@@ -13,6 +27,9 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
+import shutil
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -44,6 +61,8 @@ MAP_SETTINGS = ("resolution", "top", "min_flight_height", "level_height", "defau
                 "noise_low_value", "noise_high_value", "noise_street_classes", "street_widths",
                 "default_street_width", "noise_decay_length", "radio_d0", "radio_mu", "radio_tower_height")
 ARRAYS = ("risk", "radio", "noise", "height", "obstacle", "buildings")
+#: the cache folder's layout (module docstring); ``meta.json`` names it, so a reader can tell
+CACHE_FORMAT = "missionplanner-maps-npy-1"
 
 
 def map_settings(settings: Settings) -> dict[str, Any]:
@@ -275,50 +294,95 @@ def _bar(enabled: bool, *, total: int, desc: str) -> Any:
 
 # --- files and cache ----------------------------------------------------------------------------------
 
-def save_maps(maps: MapSet, path: str | Path) -> Path:
-    """Write a map set as one compressed ``.npz`` (arrays plus a JSON metadata record), atomically:
-    a temporary file in the same folder, renamed when complete."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    meta = {"frame": maps.frame.as_dict(), "spec": maps.spec.as_dict(),
+def _meta_record(maps: MapSet) -> dict[str, Any]:
+    return {"frame": maps.frame.as_dict(), "spec": maps.spec.as_dict(),
             "min_flight_height": maps.min_flight_height, "metadata": _jsonable(maps.metadata),
             "map_metadata": {k: _jsonable(m.metadata) for k, m in
                              [*maps.objectives.items(), ("height", maps.height), ("obstacle", maps.obstacle)]}}
+
+
+def _arrays(maps: MapSet) -> dict[str, NDArray[Any]]:
     arrays: dict[str, NDArray[Any]] = {k: m.data for k, m in maps.objectives.items()}
     arrays.update(height=maps.height.data, obstacle=maps.obstacle.data, buildings=maps.buildings)
-    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        # numpy's stub cannot tell that no key of `arrays` is allow_pickle
-        np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
+    return arrays
+
+
+def save_maps(maps: MapSet, path: str | Path) -> Path:
+    """Write a map set, atomically (complete or not there at all).
+
+    A path ending in ``.npz`` gets one compressed ``.npz`` file (arrays plus a JSON metadata record,
+    the format before issue 20): small, but read only by decompressing every array. Any other path
+    becomes a cache folder (see the module docstring): ``meta.json`` and one uncompressed ``.npy``
+    per array, which `load_maps` memory-maps. The folder is written under a temporary name beside
+    ``path`` and renamed when complete; when another process renamed its own copy there first, that
+    copy (of the same maps) is kept.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = _meta_record(maps)
+    arrays = _arrays(maps)
+    if path.suffix == ".npz":
+        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            # numpy's stub cannot tell that no key of `arrays` is allow_pickle
+            np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
+        return path
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}."))
+    try:
+        for name, a in arrays.items():
+            with open(tmp / f"{name}.npy", "wb") as f:
+                np.save(f, np.ascontiguousarray(a), allow_pickle=False)
+        # meta.json last: a folder with it holds every array (the rename makes the folder appear whole)
+        (tmp / "meta.json").write_text(json.dumps({**meta, "format": CACHE_FORMAT}))
+        try:
+            os.rename(tmp, path)
+        except OSError:
+            if not (path / "meta.json").is_file():
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     return path
 
 
-def load_maps(path: str | Path) -> MapSet:
-    """Read a map set written by `save_maps`.
+def load_maps(path: str | Path, *, mmap: bool = True) -> MapSet:
+    """Read a map set written by `save_maps`: a cache folder (its arrays memory-mapped read-only when
+    ``mmap``, so only the pages a search touches are read) or an ``.npz`` file (decompressed).
 
     Raises
     ------
     DataError
-        Missing, truncated or foreign file.
+        Missing, truncated or foreign file or folder.
     """
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(bytes(z["meta"]).decode())
-            arrays = {k: z[k] for k in ARRAYS}
+        if path.is_dir():
+            meta = json.loads((path / "meta.json").read_text())
+            if meta.get("format") != CACHE_FORMAT:
+                raise ValueError(f"cache format {meta.get('format')!r}, expected {CACHE_FORMAT!r}")
+            arrays = {k: np.load(path / f"{k}.npy", mmap_mode="r" if mmap else None, allow_pickle=False)
+                      for k in ARRAYS}
+        else:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(bytes(z["meta"]).decode())
+                arrays = {k: z[k] for k in ARRAYS}
     except FileNotFoundError as exc:
-        raise DataError(f"map file {path} does not exist") from exc
-    except (OSError, KeyError, ValueError, EOFError) as exc:
+        if not path.exists():
+            raise DataError(f"map file {path} does not exist") from exc
+        raise DataError(f"map folder {path} is incomplete ({exc})") from exc
+    except (OSError, KeyError, ValueError, EOFError, TypeError) as exc:
         raise DataError(f"map file {path} is not a map set written by save_maps ({exc})") from exc
     spec = GridSpec(resolution=tuple(meta["spec"]["resolution"]), shape=tuple(meta["spec"]["shape"]))
     mm = meta["map_metadata"]
-    objectives = {k: GridMap(name=k, spec=spec, data=arrays[k], metadata=mm.get(k, {}))
-                  for k in ("risk", "radio", "noise")}
+    try:
+        objectives = {k: GridMap(name=k, spec=spec, data=arrays[k], metadata=mm.get(k, {}))
+                      for k in ("risk", "radio", "noise")}
+        height = GridMap(name="height", spec=spec, data=arrays["height"], metadata=mm.get("height", {}))
+        obstacle = GridMap(name="obstacle", spec=spec, data=arrays["obstacle"], metadata=mm.get("obstacle", {}))
+    except ValueError as exc:
+        raise DataError(f"map file {path} is not a map set written by save_maps ({exc})") from exc
     return MapSet(frame=LocalFrame.from_dict(meta["frame"]), spec=spec, objectives=objectives,
-                  height=GridMap(name="height", spec=spec, data=arrays["height"], metadata=mm.get("height", {})),
-                  obstacle=GridMap(name="obstacle", spec=spec, data=arrays["obstacle"],
-                                   metadata=mm.get("obstacle", {})),
-                  buildings=arrays["buildings"].astype(bool), min_flight_height=float(meta["min_flight_height"]),
+                  height=height, obstacle=obstacle,
+                  buildings=np.asarray(arrays["buildings"], dtype=bool), min_flight_height=float(meta["min_flight_height"]),
                   metadata=meta["metadata"])
 
 
@@ -379,14 +443,20 @@ def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | N
         digest = hashlib.sha256((digest + file_hash(Path(towers))).encode()).hexdigest()
     key = cache_key(source_hash=digest, bbox=bbox, settings=settings)
     stem = path.name.split(".")[0]
-    cache_file = Path(cache_dir) / f"{stem}-{key}.npz"
-    if cache_file.is_file():
-        try:
-            maps = load_maps(cache_file)
-            maps.metadata["cache"] = f"hit {cache_file}"
-            return maps
-        except DataError:
-            cache_file.unlink(missing_ok=True)  # a damaged cache entry is rebuilt, not trusted
+    cache_file = Path(cache_dir) / f"{stem}-{key}"
+    # the compressed file of the same key (before issue 20) holds the same maps: still read
+    for entry in (cache_file, cache_file.with_name(cache_file.name + ".npz")):
+        if entry.exists():
+            try:
+                maps = load_maps(entry)
+                maps.metadata["cache"] = f"hit {entry}"
+                return maps
+            except DataError:
+                # a damaged cache entry is rebuilt, not trusted
+                if entry.is_dir():
+                    shutil.rmtree(entry, ignore_errors=True)
+                else:
+                    entry.unlink(missing_ok=True)
     t0 = time.perf_counter()
     city = load_city(source, bbox=bbox, towers=towers, settings=settings, progress=progress)
     t_parse = time.perf_counter() - t0

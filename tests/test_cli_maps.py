@@ -36,7 +36,7 @@ def test_maps_with_plot_and_cache(city_file, tmp_path, capsys):
     assert "3 buildings" in out and "risk" in out and "radio" in out and "noise" in out
     assert "nodes" in out and "miss" in out
     assert png.read_bytes()[:4] == b"\x89PNG"
-    assert len(list(cache.glob("*.npz"))) == 1
+    assert len([p for p in cache.iterdir() if (p / "meta.json").is_file()]) == 1
     rc, out, _ = run(argv, capsys)
     assert rc == 0 and "hit" in out
     assert not list(tmp_path.rglob("*.tmp"))

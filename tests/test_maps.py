@@ -3,6 +3,9 @@ form, the cache, bad boxes, and the real extracts (the 326 m tower in SF, the 32
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
 from test_city import BUILDINGS, MAST, PARK, STREET_Y, WATER, write_city
@@ -165,9 +168,10 @@ def test_bad_bbox(city, bbox):
         build_maps(city, bbox=bbox, settings=SETTINGS)
 
 
-def test_save_and_load_round_trip(maps, tmp_path):
-    path = save_maps(maps, tmp_path / "m.npz")
-    assert not list(tmp_path.glob("*.tmp"))
+@pytest.mark.parametrize("name", ["m.npz", "m"])
+def test_save_and_load_round_trip(maps, tmp_path, name):
+    path = save_maps(maps, tmp_path / name)
+    assert [p.name for p in tmp_path.iterdir()] == [name]  # no temporary left beside it
     again = load_maps(path)
     assert again.frame == maps.frame and again.spec == maps.spec
     for k in ("risk", "radio", "noise"):
@@ -180,6 +184,47 @@ def test_save_and_load_round_trip(maps, tmp_path):
     assert again.metadata["settings"]["radio_mu"] == 0.01
 
 
+def test_cache_folder_is_memory_mapped_and_read_only(maps, tmp_path):
+    path = save_maps(maps, tmp_path / "m")
+    assert sorted(p.name for p in path.iterdir()) == sorted(
+        ["meta.json", "risk.npy", "radio.npy", "noise.npy", "height.npy", "obstacle.npy", "buildings.npy"])
+    again = load_maps(path)
+    data = again.objectives["radio"].data
+    assert isinstance(data.base, np.memmap) or isinstance(data, np.memmap)
+    assert not data.flags.writeable  # a worker cannot change the shared cache by accident
+    # the layout the module docstring documents: plain .npy arrays any reader can map
+    risk = np.load(path / "risk.npy", mmap_mode="r")
+    assert risk.dtype == np.float32 and risk.shape == maps.spec.shape and risk.flags.c_contiguous
+    np.testing.assert_array_equal(risk, maps.objectives["risk"].data)
+    assert load_maps(path, mmap=False).objectives["radio"].data.flags.writeable
+
+
+def test_old_compressed_cache_file_is_still_read(tmp_path):
+    src = write_city(tmp_path / "c.osm")
+    cache = tmp_path / "cache"
+    first = load_or_build_maps(src, settings=SETTINGS, cache_dir=cache)
+    folder = Path(first.metadata["cache_file"])
+    # the same key as a compressed file of the earlier format, and no folder
+    old = save_maps(load_maps(folder, mmap=False), folder.with_name(folder.name + ".npz"))
+    shutil.rmtree(folder)
+    again = load_or_build_maps(src, settings=SETTINGS, cache_dir=cache)
+    assert again.metadata["cache"] == f"hit {old}"
+    np.testing.assert_array_equal(again.objectives["noise"].data, first.objectives["noise"].data)
+
+
+def test_incomplete_cache_folder_is_rebuilt(tmp_path):
+    src = write_city(tmp_path / "c.osm")
+    cache = tmp_path / "cache"
+    first = load_or_build_maps(src, settings=SETTINGS, cache_dir=cache)
+    folder = Path(first.metadata["cache_file"])
+    (folder / "noise.npy").unlink()
+    with pytest.raises(DataError, match="incomplete"):
+        load_maps(folder)
+    again = load_or_build_maps(src, settings=SETTINGS, cache_dir=cache)
+    assert again.metadata["cache"].startswith("miss")
+    assert (folder / "noise.npy").is_file()
+
+
 def test_load_maps_rejects_garbage(tmp_path):
     p = tmp_path / "bad.npz"
     p.write_bytes(b"not a zip")
@@ -187,6 +232,10 @@ def test_load_maps_rejects_garbage(tmp_path):
         load_maps(p)
     with pytest.raises(DataError, match="does not exist"):
         load_maps(tmp_path / "missing.npz")
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "folder" / "meta.json").write_text('{"format": "something else"}')
+    with pytest.raises(DataError, match="not a map set"):
+        load_maps(tmp_path / "folder")
 
 
 def test_cache_hit_miss_and_key(tmp_path):
@@ -194,20 +243,20 @@ def test_cache_hit_miss_and_key(tmp_path):
     cache = tmp_path / "cache"
     first = load_or_build_maps(src, settings=SETTINGS, cache_dir=cache)
     assert first.metadata["cache"].startswith("miss")
-    files = list(cache.glob("*.npz"))
-    assert len(files) == 1
+    files = [p for p in cache.iterdir() if not p.name.startswith(".")]
+    assert len(files) == 1 and files[0].is_dir()
     second = load_or_build_maps(src, settings=SETTINGS, cache_dir=cache)
     assert second.metadata["cache"].startswith("hit")
     np.testing.assert_array_equal(second.objectives["risk"].data, first.objectives["risk"].data)
     # another setting or another box is another entry
     load_or_build_maps(src, settings=SETTINGS.replace(radio_mu=0.02), cache_dir=cache)
-    assert len(list(cache.glob("*.npz"))) == 2
+    assert len([p for p in cache.iterdir() if not p.name.startswith(".")]) == 2
     k1 = cache_key(source_hash="x", bbox=None, settings=SETTINGS)
     assert k1 != cache_key(source_hash="y", bbox=None, settings=SETTINGS)
     assert k1 != cache_key(source_hash="x", bbox=(8.5, 47.37, 8.503, 47.372), settings=SETTINGS)
     assert k1 == cache_key(source_hash="x", bbox=None, settings=SETTINGS.replace(population=7))
     # a damaged cache entry is rebuilt, not trusted
-    files[0].write_bytes(b"broken")
+    (files[0] / "risk.npy").write_bytes(b"broken")
     third = load_or_build_maps(src, settings=SETTINGS, cache_dir=cache)
     assert third.metadata["cache"].startswith("miss")
     # the input file changed: its hash is in the key
