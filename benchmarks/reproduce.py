@@ -69,9 +69,12 @@ from missionplanner.problem import is_feasible  # noqa: E402
 from missionplanner.settings import parse_overrides  # noqa: E402
 
 SHARED_MAPS = Path(os.environ.get("MISSIONPLANNER_SHARED_MAPS", REPO.parent / "shared" / "maps"))
-MAP_ALIASES = {"sf": "sf_downtown", "sf_downtown": "sf_downtown", "helsinki": "helsinki"}
-#: start–goal distance of generated scenarios per map key (issue 8), metres
-MIN_DISTANCE = {"sf_downtown": 1000.0, "helsinki": 500.0}
+MAP_ALIASES = {"sf": "sf_downtown", "sf_downtown": "sf_downtown", "helsinki": "helsinki", "paris": "paris"}
+#: start–goal distance of generated scenarios per map key (issue 8; Paris: issue 19, its box is 500 m)
+MIN_DISTANCE = {"sf_downtown": 1000.0, "helsinki": 500.0, "paris": 200.0}
+#: the authors' Paris extract (NikHoh/VIAS test scenario) and its scenario description
+PARIS_DIR = SHARED_MAPS / "paris_vias"
+PARIS_OSM = "paris_test_oLon_2_291_oLat_48_860_x_500_y_500.osm"
 MIN_CLEARANCE = 12.0
 INNER_FRACTION = 0.8
 
@@ -1603,6 +1606,12 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
     if meta["map"] == "sf_downtown":
         L.append("- The SF extract has no landuse/park/water polygons and no OpenCelliD cells (6 OSM communication "
                  "masts south of the box instead), so the noise and radio maps differ from the paper's Figs. 4–5.")
+    elif meta["map"] == "paris":
+        L.append(f"- Paris is not the paper's city but the authors' released test scenario (VIAS, "
+                 f"`{_display(PARIS_DIR)}`): box {meta['box']}, computed from its `scenario_info.json` (NW origin, "
+                 "500 × 500 m) by `box_from_nw_origin`. Their own square lies in a transverse Mercator on the 0° "
+                 "meridian, turned about 1.7° against north, so its corners lie up to 15 m from this "
+                 "north-aligned box's. Their grid is 5 × 5 × 10 m; the runs here keep Table 1's resolution.")
     else:
         L.append(f"- {meta['map']} is not the paper's city; its box is {meta['box']}.")
     L.append("- The paper does not say how it treats fronts without feasible members; here they score HV 0.")
@@ -1776,10 +1785,43 @@ def resolve_map(name: str) -> tuple[str, str]:
         return key, str(SHARED_MAPS / "sf_downtown" / "sf_downtown.osm")
     if key == "helsinki":
         return key, "helsinki"
+    if key == "paris":
+        return key, str(PARIS_DIR / PARIS_OSM)
     p = Path(name)
     if p.is_file():
         return p.name.split(".")[0].lower(), str(p)
-    raise InputError(f"--map {name!r}: use sf, helsinki or the path of an OSM/PBF file")
+    raise InputError(f"--map {name!r}: use sf, helsinki, paris or the path of an OSM/PBF file")
+
+
+def box_from_nw_origin(*, lon: float, lat: float, x_length: float, y_length: float, decimals: int = 6
+                       ) -> tuple[float, float, float, float]:
+    """W, S, E, N (degrees) of the box whose north-west corner is (``lon``, ``lat``) and whose local
+    frame (`LocalFrame.from_bbox`: width along the centre parallel, depth along the centre meridian)
+    measures ``x_length`` × ``y_length`` metres; E and S are rounded outwards to ``decimals``, so the
+    frame is never smaller (the map grid then trims it to whole cells).
+
+    The authors' scenario files give the box this way (``map_NW_origin_lon/lat``, ``x_length``,
+    ``y_length``); their own square lies in a transverse Mercator on the 0° meridian, so it is turned
+    by that projection's meridian convergence (about 1.7° in Paris) against this north-aligned one.
+
+    Examples
+    --------
+    >>> box_from_nw_origin(lon=2.291197, lat=48.860349, x_length=500, y_length=500)
+    (2.291197, 48.855852, 2.298011, 48.860349)
+    """
+    from missionplanner.geo import LocalFrame
+
+    if x_length <= 0 or y_length <= 0:
+        raise InputError(f"the box must have a positive size, got {x_length} x {y_length} m")
+    east, south = lon + x_length / (111320.0 * math.cos(math.radians(lat))), lat - y_length / 111200.0
+    for _ in range(50):  # Newton-like steps on the frame's own measure; converges to < 1e-6 m
+        lx, ly, _ = LocalFrame.from_bbox(west=lon, south=south, east=east, north=lat).size
+        east += (x_length - lx) / (111320.0 * math.cos(math.radians(0.5 * (south + lat))))
+        south -= (y_length - ly) / 111200.0
+        if abs(lx - x_length) < 1e-6 and abs(ly - y_length) < 1e-6:
+            break
+    k = 10.0 ** decimals
+    return (lon, math.floor(south * k) / k, math.ceil(east * k) / k, lat)
 
 
 RESULTS = REPO / "benchmarks" / "results"  # the committed SUMMARY.md lives here; smoke runs go to quick/

@@ -130,3 +130,24 @@ def test_map_options_take_only_map_settings_from_the_overrides(rp):
     assert opts["bbox"] == (1.0, 2.0, 3.0, 4.0) and opts["towers"] == Path("x.csv")
     assert opts["settings"].min_flight_height == 60.0
     assert opts["settings"].ancp_tau == 7.0                # a planner setting does not change the maps
+
+
+def test_box_from_nw_origin_gives_the_authors_paris_box(rp):
+    from missionplanner.geo import LocalFrame
+
+    info = {"map_NW_origin_lon": 2.291197, "map_NW_origin_lat": 48.860349, "x_length": 500, "y_length": 500}
+    w, s, e, n = rp.box_from_nw_origin(lon=info["map_NW_origin_lon"], lat=info["map_NW_origin_lat"],
+                                       x_length=info["x_length"], y_length=info["y_length"])
+    assert (w, n) == (2.291197, 48.860349)
+    lx, ly, _ = LocalFrame.from_bbox(west=w, south=s, east=e, north=n).size
+    # rounded outwards by less than a micro-degree (≈ 0.1 m): never smaller, so whole 4 m cells fill it
+    assert 500.0 <= lx < 500.1 and 500.0 <= ly < 500.2
+    assert LocalFrame.from_bbox(west=w, south=s, east=e, north=n, multiple_of=(4.0, 4.0)).size[:2] == (500.0, 500.0)
+    with pytest.raises(rp.InputError):
+        rp.box_from_nw_origin(lon=2.29, lat=48.86, x_length=0, y_length=500)
+
+
+def test_paris_alias_reads_the_authors_extract_at_200_m(rp):
+    key, source = rp.resolve_map("paris")
+    assert key == "paris" and source.endswith("paris_vias/" + rp.PARIS_OSM)
+    assert rp.MIN_DISTANCE["paris"] == 200.0
