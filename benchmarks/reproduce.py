@@ -654,6 +654,7 @@ class Runner:
     overrides: dict[str, Any] = field(default_factory=dict)
     bbox: tuple[float, float, float, float] | None = None
     towers: str | None = None
+    only: tuple[str, ...] | None = None  # run only these labels (no Fig. 8 offsets), e.g. Table 3's
 
     def __post_init__(self) -> None:
         if self.overrides:  # runs with other settings are other runs
@@ -683,7 +684,9 @@ class Runner:
             queue.extend(table2_tasks(s))
         for s in scenarios:
             queue.append(RunTask(s, NO_NICHE, "nsga3", niching=False))
-        total = len(queue) + len(scenarios) * len(ANCP_OFFSETS)
+        if self.only is not None:
+            queue = [t for t in queue if t.label in self.only]
+        total = len(queue) + (len(scenarios) * len(ANCP_OFFSETS) if self.only is None else 0)
         t0 = time.perf_counter()
 
         def done(task: RunTask, res: dict[str, Any]) -> list[RunTask]:
@@ -696,7 +699,7 @@ class Runner:
                      f"{len(res['feasible'])}, first feasible at {first_feasible(res['history']):.0f}")
             self.log(f"[{len(results):3d}/{total:3d} {time.perf_counter() - t0:7.0f} s] {task.scenario.name} "
                      f"{task.label:<24} {tag}  {state}")
-            if task.label == "H-NSGA-III" and not res["error"]:
+            if task.label == "H-NSGA-III" and not res["error"] and self.only is None:
                 return fig8_tasks(task.scenario, n_p=res["n_control"], n_min=res["n_min"])
             return []
 
