@@ -151,3 +151,57 @@ def test_paris_alias_reads_the_authors_extract_at_200_m(rp):
     key, source = rp.resolve_map("paris")
     assert key == "paris" and source.endswith("paris_vias/" + rp.PARIS_OSM)
     assert rp.MIN_DISTANCE["paris"] == 200.0
+
+
+def _cs():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("compare_settings", REPO / "benchmarks" / "compare_settings.py")
+    cs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cs)
+    return cs
+
+
+def test_compare_settings_lines_up_scenarios_by_their_pairs_not_their_names(tmp_path):
+    import json
+
+    cs = _cs()
+    a, b = tmp_path / "a", tmp_path / "b"
+    for f, goal in ((a, [9.0, 9.0, 0.0]), (b, [9.0, 8.0, 0.0])):
+        f.mkdir()
+        f.joinpath("scenarios_sf_downtown.json").write_text(json.dumps(
+            [{"name": "s00", "start": [0, 0, 0], "goal": [5, 5, 0]}, {"name": "s01", "start": [1, 1, 0], "goal": goal}]))
+    assert cs.same_pairs(a, b, "sf_downtown") == {"s00"}
+    assert cs.same_pairs(a, tmp_path / "none", "sf_downtown") is None
+    front = {("s00", "H-X"): [[0.0, 1.0]], ("s01", "H-X"): [[1.0, 0.0]]}
+    import numpy as np
+
+    fr = {k: np.asarray(v) for k, v in front.items()}
+    assert cs.compare(fr, fr, {"s00"})["H-X"]["n"] == 1
+
+
+def test_compare_settings_within_and_overview_read_the_analysis(tmp_path):
+    import json
+
+    cs = _cs()
+    runs = {"H-NSGA-III": 1.0, "NSGA-III": 0.0}
+    analysis = {
+        "per_scenario": {f"s{i}": {"best": "H-NSGA-III", "runs": {k: {"hv_norm": v} for k, v in runs.items()}}
+                         for i in range(4)} | {"s9": {"best": None, "runs": {}}},
+        "fig8_scenarios": {"s0": {"hv_norm": {"0": 0.2, "-10": 1.0}}, "s1": {"hv_norm": {"0": 1.0, "-10": 0.0}}}}
+    w = cs.within(analysis, ["s0", "s1", "s2", "s9"])
+    assert w["n"] == 3 and w["table2"] == {"H-NSGA-III": 1.0, "NSGA-III": 0.0} and w["p"]["NSGA-III"] < 0.1
+    assert w["fig8"][-10] == (0.5, 1, 2) and w["fig8"][0][0] == 0.6
+    assert "| -10 | 0.50 (1/2) | 0.50 (1/2) |" in cs.within_table(w, w)
+    folder = tmp_path / "sf"
+    folder.mkdir()
+    full = dict(analysis, usable=["s0"], table2={"H-NSGA-III": {"hv_norm": [0.9, 0.1, 4]}},
+                tests={"NSGA-III": {"hv_norm": {"p": 0.01}, "hv_norm_1s": {"p": 0.005}}},
+                fig8={"0": [0.4, 0.1, 4]}, seeds_feasible={"s0": 3}, n_seeds={"s0": 4})
+    folder.joinpath("results.json").write_text(json.dumps({"meta": {"map": "sf_downtown", "commit": "abc",
+                                                                    "complete": True}, "analysis": full}))
+    text = cs.overview([folder])
+    assert "| H-NSGA-III | 90 % |" in text and "| p H-NSGA-III vs NSGA-III | 0.01 (0.005) |" in text
+    assert "| fitted seeds feasible | 3/4 |" in text and "| Fig. 8 n_p+0 | 0.40 |" in text
+    with pytest.raises(SystemExit, match="no results.json"):
+        cs.overview([tmp_path / "missing"])
