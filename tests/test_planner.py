@@ -92,8 +92,9 @@ class NicheFeasibility:
             self.algorithms.append(alg)  # the niches are made first, in order; the merged population last
             return alg
 
-        monkeypatch.setattr(planner, "make_algorithm", recording)
-        monkeypatch.setattr(planner, "_has_feasible", self.has_feasible)
+        # patched where the niching loop looks them up
+        monkeypatch.setattr(planner.niching, "make_algorithm", recording)
+        monkeypatch.setattr(planner.niching, "_has_feasible", self.has_feasible)
 
     def callback(self, entry: dict[str, Any]) -> None:
         """Pass as ``plan_path(callback=...)``: the planner records a generation before it checks it."""
