@@ -342,6 +342,28 @@ def summarize_maps(maps: MapSet) -> str:
 
 # --- plan ---------------------------------------------------------------------------------------------
 
+def pair_box_options(city: Any, start: str | None, goal: str | None, margin: float | None) -> dict[str, Any]:
+    """The ``pair`` and ``pair_margin`` arguments of `missionplanner.maps.load_or_build_maps` for
+    ``--pair-margin`` (none without it): the points of ``--start``/``--goal``, else the city's pair.
+
+    Raises
+    ------
+    InputError
+        Only one of start and goal, a malformed point, no default pair, or a bad margin.
+    """
+    if margin is None:
+        return {}
+    from missionplanner.scenario import default_pair, parse_point
+
+    if start is None and goal is None:
+        _, s, g = default_pair(city)
+    elif start is None or goal is None:
+        raise InputError("give both --start and --goal, or neither for the city's default pair")
+    else:
+        s, g = parse_point(start, what="start"), parse_point(goal, what="goal")
+    return {"pair": (s, g), "pair_margin": margin}
+
+
 def add_plan_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Declare ``missionplanner plan``."""
     p = sub.add_parser("plan", help="plan a Pareto set of 3-D paths between two points and pick one",
@@ -357,6 +379,11 @@ def add_plan_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--resolution", metavar="X,Y,Z", help=f"map cell size in metres (default {_RESOLUTION})")
     p.add_argument("--towers", type=Path, metavar="CSV", help="OpenCelliD CSV of radio towers")
     p.add_argument("--cache-dir", type=Path, default=Path("maps/cache"), help="map cache folder")
+    p.add_argument("--pair-margin", type=float, metavar="M",
+                   help="build the maps only for the box around start and goal, grown by M metres (inside "
+                        "--bbox or the file's bounds): faster on a big city, but it gives up every path that "
+                        "would leave that box, and its risk, noise and obstacle maps near the edge see only "
+                        "what is inside; the paper's method assumes the whole box (the default)")
     p.add_argument("--start", metavar="LAT,LON[,ALT]", help="start, ALT metres above ground (default 0)")
     p.add_argument("--goal", metavar="LAT,LON[,ALT]", help="goal (default: the city's public pair)")
     p.add_argument("--algorithm", metavar="nsga3|rvea|smsemoa",
@@ -493,7 +520,8 @@ def run_plan(args: argparse.Namespace) -> int:
             "the run evaluates only part of its initial paths and does not evolve them")
     t0 = time.perf_counter()
     maps = load_or_build_maps(args.city, bbox=bbox, towers=args.towers, settings=settings,
-                              cache_dir=args.cache_dir, progress=progress)
+                              cache_dir=args.cache_dir, progress=progress,
+                              **pair_box_options(args.city, args.start, args.goal, args.pair_margin))
     t_maps = time.perf_counter() - t0
     ends = resolve_endpoints(maps, start=args.start, goal=args.goal, city=args.city)
     title = f"{Path(str(args.city)).stem}: {ends.name or 'custom pair'}"

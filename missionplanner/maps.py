@@ -39,7 +39,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from missionplanner.city import CityModel, file_hash, load_city, resolve_source
+from missionplanner.city import CityModel, declared_bounds, file_hash, load_city, resolve_source
 from missionplanner.errors import DataError, InputError
 from missionplanner.fileio import atomic_path, save_figure
 from missionplanner.geo import LocalFrame
@@ -98,6 +98,68 @@ def check_bbox(bbox: Any) -> tuple[float, float, float, float]:
     return w, s, e, n
 
 
+#: metres per degree of latitude, the smallest value on the ellipsoid (at the equator), so a margin
+#: in degrees from it is at least the margin in metres
+_M_PER_DEG_LAT_MIN = 110_574.0
+
+
+def pair_bbox(start: Any, goal: Any, *, margin: float, outer: Any = None) -> tuple[float, float, float, float]:
+    """The (W, S, E, N) box around a start–goal pair: the pair's own box grown by at least ``margin``
+    metres on every side, cut to ``outer`` (W, S, E, N) when given.
+
+    Maps of this box are cheaper than the whole city's, but they give up paths that would leave it, and
+    their distance maps (risk, noise, obstacle) see only what is inside: near the box's edge they differ
+    from the whole box's maps. The paper's method assumes the whole box.
+
+    Parameters
+    ----------
+    start, goal
+        (lat, lon) or (lat, lon, alt), degrees.
+    margin
+        Metres around the pair, ≥ 0.
+    outer
+        The box to stay inside (the city's box, or ``--bbox``).
+
+    Raises
+    ------
+    InputError
+        A negative or non-finite margin, a point that is not a lat/lon, or a point outside ``outer``.
+
+    Examples
+    --------
+    >>> [round(v, 4) for v in pair_bbox((60.17, 24.94), (60.18, 24.95), margin=500.0)]
+    [24.931, 60.1655, 24.959, 60.1845]
+    """
+    try:
+        m = float(margin)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"pair margin must be a number of metres, got {margin!r}") from exc
+    if not np.isfinite(m) or m < 0:
+        raise InputError(f"pair margin must be a finite number of metres ≥ 0, got {margin!r}")
+    pts = []
+    for what, p in (("start", start), ("goal", goal)):
+        try:
+            lat, lon = (float(v) for v in tuple(p)[:2])
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{what} {p!r} is not a lat,lon point") from exc
+        if not (np.isfinite([lat, lon]).all() and -90 < lat < 90 and -180 <= lon <= 180):
+            raise InputError(f"{what} {lat},{lon} is outside the lat/lon range")
+        pts.append((lat, lon))
+    lats, lons = [p[0] for p in pts], [p[1] for p in pts]
+    dlat = m / _M_PER_DEG_LAT_MIN
+    # a degree of longitude is shortest at the pole-ward edge of the box: the margin is at least m there
+    edge = min(89.9, max(abs(v) for v in lats) + dlat)
+    dlon = m / (_M_PER_DEG_LAT_MIN * float(np.cos(np.radians(edge))))
+    w, s, e, n = min(lons) - dlon, min(lats) - dlat, max(lons) + dlon, max(lats) + dlat
+    if outer is not None:
+        ow, os_, oe, on = check_bbox(outer)
+        for what, (lat, lon) in zip(("start", "goal"), pts, strict=True):
+            if not (ow <= lon <= oe and os_ <= lat <= on):
+                raise InputError(f"{what} {lat},{lon} lies outside the box W,S,E,N = {ow},{os_},{oe},{on}")
+        w, s, e, n = max(w, ow), max(s, os_), min(e, oe), min(n, on)
+    return check_bbox((w, s, e, n))
+
+
 def frame_for(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAULT) -> LocalFrame:
     """The local frame of the planning box (see the module docstring for how the box is chosen)."""
     check_settings(settings)
@@ -152,8 +214,24 @@ def street_width(highway: str, settings: Settings) -> float:
     return float(widths.get(highway.removesuffix("_link"), settings.default_street_width))
 
 
+def _edge_pad(settings: Settings) -> float:
+    """Metres added to a pair margin: the box is trimmed to whole cells on its east and north sides
+    (up to one cell), and the local frame bends a degree box by millimetres."""
+    return float(max(settings.resolution[:2])) + 1.0
+
+
+def _check_pair(pair: Any, pair_margin: Any) -> None:
+    if (pair is None) != (pair_margin is None):
+        raise InputError("maps around a pair need both the pair (start, goal) and a margin in metres")
+    if pair is not None and (isinstance(pair, str) or len(pair) != 2):
+        raise InputError(f"pair must be (start, goal), two lat,lon points, got {pair!r}")
+    if pair_margin is not None and not (isinstance(pair_margin, int | float) and np.isfinite(pair_margin)
+                                        and pair_margin >= 0):
+        raise InputError(f"pair margin must be a finite number of metres ≥ 0, got {pair_margin!r}")
+
+
 def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAULT,
-               progress: bool = False) -> MapSet:
+               progress: bool = False, pair: Any = None, pair_margin: float | None = None) -> MapSet:
     """All objective and constraint maps of one box.
 
     Parameters
@@ -162,6 +240,9 @@ def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAUL
         The loaded city.
     bbox
         (W, S, E, N) degrees; default: the city's declared bounds, else its buildings' extent.
+    pair, pair_margin
+        (start, goal) as (lat, lon[, alt]) and metres: the maps of `pair_bbox` only, the pair's box
+        grown by the margin, inside ``bbox`` (or the default box). What that gives up: see `pair_bbox`.
     settings
         Resolution, box height and the map constants.
     progress
@@ -174,6 +255,11 @@ def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAUL
     DataError
         A box that does not overlap the data, or with no buildings or streets in it.
     """
+    _check_pair(pair, pair_margin)
+    if pair is not None:
+        assert pair_margin is not None
+        outer = bbox if bbox is not None else (city.bounds if city.bounds is not None else city.extent())
+        bbox = pair_bbox(pair[0], pair[1], margin=pair_margin + _edge_pad(settings), outer=outer)
     timings: dict[str, float] = {}
     bar = _bar(progress, total=7, desc="maps")
 
@@ -258,6 +344,7 @@ def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAUL
               "max_height": float(height.data.max())}
     metadata = {"maps_version": MAPS_VERSION, "city": city.name, "source_hash": city.source_hash,
                 "bbox": list(frame.bbox), "requested_bbox": None if bbox is None else list(check_bbox(bbox)),
+                "pair_margin": None if pair_margin is None else float(pair_margin),
                 "counts": counts, "city_report": _jsonable(city.report), "settings": map_settings(settings),
                 "timings": timings, "towers_local": txyz.tolist(),
                 "underlay": {"streets": pack_mask(street_mask), "water": pack_mask(kind_masks["water"]),
@@ -397,7 +484,8 @@ def cache_key(*, source_hash: str, bbox: Any, settings: Settings) -> str:
 def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | None = None,
                        settings: Settings = DEFAULT, cache_dir: Path = Path("maps/cache"),
                        progress: bool = False,
-                       on_city: Callable[[CityModel], None] | None = None) -> MapSet:
+                       on_city: Callable[[CityModel], None] | None = None,
+                       pair: Any = None, pair_margin: float | None = None) -> MapSet:
     """The maps of a city, from the cache when the same input file(s), box and settings were built
     before, else built and cached (online sources are not cached).
 
@@ -405,6 +493,9 @@ def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | N
     ----------
     on_city
         Called with the city model when it had to be loaded (the CLI prints its summary).
+    pair, pair_margin
+        (start, goal) as (lat, lon[, alt]) and metres: only the box around the pair (`pair_bbox`),
+        inside ``bbox`` or the file's declared bounds; cached as that box. Default: the whole box.
 
     Examples
     --------
@@ -425,9 +516,15 @@ def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | N
     >>> tmp.cleanup()
     """
     check_settings(settings)
+    _check_pair(pair, pair_margin)
     if bbox is not None:
         bbox = check_bbox(bbox)
     kind, path = resolve_source(source)
+    if pair is not None:
+        assert pair_margin is not None
+        outer = bbox if bbox is not None or path is None else declared_bounds(path)
+        # the pair's box replaces the box: its own cache entry, and the city loaded as for that box
+        bbox = pair_bbox(pair[0], pair[1], margin=pair_margin + _edge_pad(settings), outer=outer)
     if towers is not None and not Path(towers).is_file():
         raise InputError(f"towers file {towers} does not exist")
     if kind == "online":
@@ -435,6 +532,8 @@ def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | N
         if on_city:
             on_city(city)
         maps = build_maps(city, bbox=bbox, settings=settings, progress=progress)
+        if pair_margin is not None:
+            maps.metadata["pair_margin"] = float(pair_margin)
         maps.metadata["cache"] = "none (online)"
         return maps
     assert path is not None
@@ -463,6 +562,8 @@ def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | N
     if on_city:
         on_city(city)
     maps = build_maps(city, bbox=bbox, settings=settings, progress=progress)
+    if pair_margin is not None:
+        maps.metadata["pair_margin"] = float(pair_margin)
     maps.metadata["timings"]["parse"] = round(t_parse, 4)
     maps.metadata["cache_file"] = str(cache_file)
     save_maps(maps, cache_file)
