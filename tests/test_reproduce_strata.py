@@ -205,3 +205,23 @@ def test_compare_settings_within_and_overview_read_the_analysis(tmp_path):
     assert "| fitted seeds feasible | 3/4 |" in text and "| Fig. 8 n_p+0 | 0.40 |" in text
     with pytest.raises(SystemExit, match="no results.json"):
         cs.overview([tmp_path / "missing"])
+
+
+def test_ceiling_line_and_the_table3_summary_of_both_readings(rp):
+    import importlib.util
+
+    c = {"runs": 2, "limit": 120.0, "paths": 40, "above": 10, "runs_above": 1,
+         "noise_optimum_top": [90.0, 95, 100, 105, 110], "highest": [118.0, 120, 125, 130, 135]}
+    line = rp.ceiling_line(c)
+    assert "10 of 40 (25 %), in 1 of 2 runs" in line and "90 / 100 / 110 m" in line
+    assert "not recorded" in rp.ceiling_line({"runs": 0})
+    spec = importlib.util.spec_from_file_location("noise_readings", REPO / "benchmarks" / "noise_readings.py")
+    nr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(nr)
+    rows = {k: {"median": [float(i), 1.0, 2.0, 3.0]} for i, k in enumerate(("energy", "risk", "radio", "noise", "knee"))}
+    a = {"table3": rows, "table3_n": 2, "ceiling": c}
+    meta = {"scenarios": 2, "evaluations": 5000, "seed": 1, "code": "h", "commit": "c", "date": "d", "command": "x"}
+    text = nr.summary([(1.0, a), (10.0, {"table3": {}})], meta=meta)
+    assert "## Δz in metres" in text and "## Δz in units of 10 m (noise_decay_length 10)" in text
+    assert "No finished run." in text and "10 of 40" in text
+    assert text.count("| best ") == 4 and "| knee point |" in text
