@@ -75,13 +75,14 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         load_or_build_maps(args.city, settings=settings, cache_dir=cache)
         t_first = time.perf_counter() - t0
-        size = sum(p.stat().st_size for p in cache.glob("*.npz"))
+        # a cache entry is a folder of .npy files (issue 20; before, one compressed .npz)
+        size = sum(p.stat().st_size for p in cache.rglob("*") if p.is_file())
         t0 = time.perf_counter()
         again = load_or_build_maps(args.city, settings=settings, cache_dir=cache)
         t_cached = time.perf_counter() - t0
         assert again.metadata["cache"].startswith("hit")
     ok = "ok" if t_cached <= 1.0 else "OVER TARGET"
-    print(f"first run (parse + build + save)     {t_first:8.2f} s   cache file {size / 1e6:.1f} MB")
+    print(f"first run (parse + build + save)     {t_first:8.2f} s   cache entry {size / 1e6:.1f} MB")
     print(f"cached reload                        {t_cached:8.2f} s   [target ≤ 1 s: {ok}]")
     print(f"cache speed-up                       {t_first / t_cached:8.1f} ×")
 
