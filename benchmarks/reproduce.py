@@ -27,6 +27,9 @@ Usage::
     python benchmarks/reproduce.py --quick                     # 2 scenarios, smoke run (to results/quick/)
     python benchmarks/reproduce.py --map sf --scenarios 10     # the default full run
     python benchmarks/reproduce.py --map helsinki --scenario-file ../shared/maps/scenarios.json
+    python benchmarks/reproduce.py --map paris --bbox 2.291197,48.855852,2.298011,48.860349 \
+        --towers ../shared/maps/paris_vias/paris_test_oLon_2_291_oLat_48_860_x_500_y_500.csv \
+        --set min_flight_height=60 --scenarios 30 --out benchmarks/results/paris30   # the authors' scenario
 """
 
 from __future__ import annotations
