@@ -635,6 +635,123 @@ def summarize_plan(result: PlanResult, chosen: int, *, rule: str, name: str | No
     return "\n".join(lines)
 
 
+# --- batch --------------------------------------------------------------------------------------------
+
+# --min-distance default per city, as the reproduction draws its scenarios
+BATCH_MIN_DISTANCE = {"helsinki": 500.0, "sf_downtown": 1000.0}
+
+
+def add_batch_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Declare ``missionplanner batch``."""
+    p = sub.add_parser("batch", help="plan many start/goal pairs over one city on a Dask cluster",
+                       description="Plan every pair of PAIRS (or --generate N random ones) over one city's maps, "
+                                   "on a local Dask cluster (--workers N) or an existing one (--scheduler "
+                                   "tcp://HOST:8786). Writes OUT/runs/NAME.mcap (the run log `plan` writes), "
+                                   "OUT/summary.csv and OUT/corridors.png. Running it again plans only the pairs "
+                                   "without a matching log. Exit 0 when every pair was tried (failed pairs are "
+                                   "rows of the summary), 2 for bad pairs (all listed, nothing planned).",
+                       epilog=exit_codes_epilog(EXIT_CODES), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("pairs", nargs="?", type=Path, metavar="PAIRS",
+                   help="JSON list of {name, start: [lat, lon(, alt)], goal}, a scenarios.json, or a CSV "
+                        "name,start_lat,start_lon[,start_alt],goal_lat,goal_lon[,goal_alt]")
+    p.add_argument("--city", required=True, metavar="helsinki|FILE|place:NAME",
+                   help="'helsinki' (embedded sample), an .osm/.xml/.pbf file, or place:NAME (online)")
+    p.add_argument("--pairs-key", metavar="MAP", help="the scenarios.json entry to take (default: the city's)")
+    p.add_argument("--generate", type=int, metavar="N", help="draw N random street-level pairs instead of PAIRS")
+    p.add_argument("--min-distance", type=float, metavar="M",
+                   help="--generate: metres between start and goal (default 500; sf_downtown 1000)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="--generate: the generator's seed (default 0; the planner's is --set random_seed=N)")
+    p.add_argument("--bbox", metavar="W,S,E,N", help="planning box in degrees (default: the file's bounds)")
+    p.add_argument("--top", type=float, metavar="M", help=f"box height in metres (default {DEFAULT.top:g})")
+    p.add_argument("--resolution", metavar="X,Y,Z", help=f"map cell size in metres (default {_RESOLUTION})")
+    p.add_argument("--towers", type=Path, metavar="CSV", help="OpenCelliD CSV of radio towers")
+    p.add_argument("--cache-dir", type=Path, default=Path("maps/cache"), help="map cache folder")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="a local cluster of N worker processes on loopback (default: one per core)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:8786", help="an existing Dask cluster's scheduler")
+    p.add_argument("--out", type=Path, default=Path("batch"), metavar="DIR", help="output folder (default %(default)s)")
+    p.add_argument("--evaluations", type=int, metavar="N", help=f"evaluations per pair (default {DEFAULT.evaluations})")
+    p.add_argument("--algorithm", metavar="nsga3|rvea|smsemoa",
+                   help=f"many-objective algorithm (default {DEFAULT.algorithm})")
+    p.add_argument("--standard", action="store_true", help="the paper's baseline: no seeds, straight lines")
+    p.add_argument("--select", default="knee", metavar="knee|weights:NAME=W,...|index:K",
+                   help="which Pareto path each pair's row and picture take (default knee)")
+    add_set_option(p)
+    p.add_argument("--no-resume", action="store_true", help="plan every pair again, even those with a matching log")
+    add_json_option(p)
+    add_quiet_option(p)
+    p.set_defaults(run=run_batch)
+    return p
+
+
+def run_batch(args: argparse.Namespace) -> int:
+    """``missionplanner batch``: pairs → maps (once) → every pair checked → cluster → logs, summary, picture."""
+    from missionplanner.batch import generate_pairs, read_pairs
+    from missionplanner.batch import run_batch as plan_all
+    from missionplanner.maps import load_or_build_maps
+    from missionplanner.planner import ALGORITHMS
+    from missionplanner.scenario import city_key
+    from missionplanner.selection import parse_selection
+
+    # cheap checks first: nothing is loaded, started or planned for a typo
+    algorithm = None if args.algorithm is None else str(args.algorithm).lower().replace("-", "").replace("_", "")
+    settings = resolved_settings(args, top=args.top, resolution=args.resolution, evaluations=args.evaluations,
+                                 algorithm=algorithm)
+    if settings.algorithm not in ALGORITHMS:
+        raise InputError(f"--algorithm {settings.algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
+    if settings.evaluations < 1:
+        raise InputError(f"--evaluations {settings.evaluations}: the budget must be at least 1 evaluation")
+    check_flight_height(settings)
+    check_selection_index(parse_selection(args.select), settings)
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers {args.workers}: need at least one worker")
+    if (args.pairs is None) == (args.generate is None):
+        raise InputError("give a PAIRS file or --generate N (one of them)")
+    if args.generate is None and args.min_distance is not None:
+        raise InputError("--min-distance goes with --generate")
+    pairs = read_pairs(args.pairs, city=args.city, pairs_key=args.pairs_key) if args.pairs is not None else None
+    bbox = parse_bbox(args.bbox) if args.bbox else None
+    progress = not args.quiet
+    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    t0 = time.perf_counter()
+    maps = load_or_build_maps(args.city, bbox=bbox, towers=args.towers, settings=settings,
+                              cache_dir=args.cache_dir, progress=progress)
+    t_maps = time.perf_counter() - t0
+    if pairs is None:
+        dmin = args.min_distance if args.min_distance is not None \
+            else BATCH_MIN_DISTANCE.get(city_key(args.city), 500.0)
+        pairs = generate_pairs(maps, n=args.generate, min_distance=dmin, seed=args.seed)
+
+    def started(cluster: dict[str, Any]) -> None:
+        # stderr: the dashboard is for the person watching, stdout stays the result
+        print(f"cluster: {cluster['address']}, {cluster['workers']} workers; maps "
+              f"{cluster['map_bytes'] / 1e6:.1f} MB on each"
+              + (f"; dashboard {cluster['dashboard']}" if cluster.get("dashboard") else ""), file=sys.stderr)
+
+    run = plan_all(pairs, maps=maps, out=args.out, settings=settings, select=args.select, standard=args.standard,
+                   city=str(args.city), workers=args.workers, scheduler=args.scheduler, resume=not args.no_resume,
+                   progress=progress, on_start=started)
+    counts = run.counts()
+    if args.json:
+        print(json.dumps({"ok": True, "command": "batch", "out": str(args.out), "pairs": len(run.rows),
+                          "counts": counts, "rows": run.rows, "files": run.files, "cluster": run.cluster,
+                          "timings": dict(run.timings, maps=t_maps)}, allow_nan=False, default=float))
+        return 0
+    t = run.timings
+    say(f"batch of {len(run.rows)} pairs on {args.city}: ok {counts['ok']}, infeasible {counts['infeasible']}, "
+        f"failed {counts['failed']}, error {counts['error']}; {counts['resumed']} from existing logs")
+    say(f"  maps {t_maps:.1f} s, cluster {t['connect']:.1f} s, maps to workers {t['scatter']:.2f} s "
+        f"({run.cluster['map_bytes'] / 1e6:.1f} MB each), planning {t['plan']:.1f} s")
+    for r in run.rows:
+        what = (f"{r['length_m']:.0f} m, n_p {r['n_p']}, {r['pareto_size']} Pareto paths, {r['wall_s']:.1f} s"
+                if r.get("length_m") is not None else str(r.get("error")))
+        say(f"  {r['name']:<20} {r['status']:<10} {what}{' (resumed)' if r.get('resumed') else ''}")
+    say(f"  logs: {Path(args.out) / 'runs'}\n  summary: {run.files['summary']}\n  corridors: {run.files['corridors']}")
+    return 0
+
+
 # --- the command --------------------------------------------------------------------------------------
 
 class Terminated(KeyboardInterrupt):
@@ -698,6 +815,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     add_maps_parser(sub)
     add_plan_parser(sub)
+    add_batch_parser(sub)
     return parser
 
 

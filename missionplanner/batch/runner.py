@@ -54,12 +54,16 @@ if TYPE_CHECKING:
     from missionplanner.grids import MapSet
 
 __all__ = ["BatchTask", "BatchRun", "plan_batch", "connect", "map_hash", "map_bytes", "planner_code_version",
-           "task_key", "read_log_record", "STATUSES"]
+           "task_key", "read_log_record", "STATUSES", "ROW_FIELDS"]
 
 # ok: planned, a feasible path selected; infeasible: planned, no Pareto path feasible (the row holds the
 # least bad one); failed: the planner refused (MissionPlannerError); error: a bug or a worker that kept
 # dying. A log with ok, infeasible or failed is final; an error is tried again by the next run.
 STATUSES = ("ok", "infeasible", "failed", "error")
+# every row has these keys (None where a failed pair has no value); summary.csv's columns
+ROW_FIELDS = ("name", "status", "length_m", "n_p", "pareto_size", "n_feasible", "selected", "risk", "radio",
+              "energy", "noise", "energy_wh", "flight_time_s", "evaluations", "wall_s", "worker",
+              "worker_peak_mb", "resumed", "log", "error")
 FINAL = ("ok", "infeasible", "failed")
 
 # Planner sources whose change makes a stored log stale (with the selection, which picks the row's
@@ -131,7 +135,8 @@ class BatchRun:
     ``energy_wh``, ``flight_time_s``, ``evaluations``, ``wall_s``, ``worker``, ``worker_peak_mb``,
     ``resumed`` (read back from an existing log) and ``log`` (its path, None when none was written).
     ``paths`` holds each planned pair's selected path, (K, 3) local metres, by name.
-    ``timings``: ``connect`` (cluster start-up or connection), ``scatter`` (maps to every worker),
+    ``timings``: ``connect`` (cluster start-up or connection), ``warmup`` (the planner imported on
+    every worker), ``scatter`` (maps to every worker),
     ``plan`` (first submit to last result), seconds. ``cluster``: ``address``, ``dashboard``,
     ``workers``, ``map_bytes``. ``files``: what `missionplanner.batch.run_batch` wrote beside the logs.
     """
@@ -231,6 +236,11 @@ def _peak_mb() -> float:
     return round(peak / (2**20 if sys.platform == "darwin" else 2**10), 1)
 
 
+def _row(name: str, values: Mapping[str, Any] | None = None, **more: Any) -> dict[str, Any]:
+    """A row with every `ROW_FIELDS` key: ``values``, then ``more``, None for the rest."""
+    return {**dict.fromkeys(ROW_FIELDS), **(values or {}), **more, "name": name}
+
+
 def _result_row(result: Any, chosen: int) -> dict[str, Any]:
     from missionplanner.objectives import OBJECTIVES
 
@@ -260,7 +270,7 @@ def plan_one(maps: MapSet, task: BatchTask, settings: Settings, *, resume_key: s
     from missionplanner.selection import parse_selection, select
 
     t0 = time.perf_counter()
-    row: dict[str, Any] = {"name": task.name, "status": "error", "error": None}
+    row = _row(task.name, status="error")
     path_points = None
     with tempfile.TemporaryDirectory(dir=log_dir) as tmp:
         log_path = Path(tmp) / f"{task.name}.mcap"
@@ -298,6 +308,15 @@ def plan_one(maps: MapSet, task: BatchTask, settings: Settings, *, resume_key: s
             pass
         data = log_path.read_bytes() if log_path.is_file() else None
     return {"row": row, "path": path_points, "log": data}
+
+
+def _warm_up() -> str:
+    """Import the planner on a worker before the maps arrive, so that the scatter's time is the
+    transfer's alone and the first pair does not pay for the imports."""
+    import missionplanner.planner
+    import missionplanner.runlog  # noqa: F401
+
+    return missionplanner.planner.__name__
 
 
 # --- on the client --------------------------------------------------------------------------------------
@@ -446,10 +465,10 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
         log = runs / f"{t.name}.mcap"
         record = read_log_record(log) if resume and log.is_file() else None
         if record is not None and record["key"] == k and record["row"].get("status") in FINAL:
-            rows[i] = dict(record["row"], resumed=True, log=str(log))
+            rows[i] = _row(t.name, record["row"], resumed=True, log=str(log))
         else:
             todo.append(i)
-    timings = {"connect": 0.0, "scatter": 0.0, "plan": 0.0}
+    timings = {"connect": 0.0, "warmup": 0.0, "scatter": 0.0, "plan": 0.0}
     cluster: dict[str, Any] = {"address": None, "dashboard": None, "workers": 0, "map_bytes": map_bytes(maps)}
     if todo:
         from distributed import as_completed
@@ -463,6 +482,9 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
             info = c.scheduler_info()
             cluster.update(address=str(info.get("address")), dashboard=dashboard_address(c),
                            workers=len(info.get("workers", {})))
+            t1 = time.perf_counter()
+            c.run(_warm_up)
+            timings["warmup"] = time.perf_counter() - t1
             t1 = time.perf_counter()
             [maps_future] = c.scatter([maps], broadcast=True, hash=False)
             timings["scatter"] = time.perf_counter() - t1
@@ -485,8 +507,8 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
                         except FutureCancelledError:
                             raise
                         except Exception as exc:  # KilledWorker: the pair's workers kept dying
-                            res = {"row": {"name": tasks[i].name, "status": "error",
-                                           "error": f"{type(exc).__name__}: {exc}"}, "path": None, "log": None}
+                            res = {"row": _row(tasks[i].name, status="error", error=f"{type(exc).__name__}: {exc}"),
+                                   "path": None, "log": None}
                         row = dict(res["row"], resumed=False, log=None)
                         if res["log"] is not None:
                             log_path = runs / f"{tasks[i].name}.mcap"

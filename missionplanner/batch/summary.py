@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from missionplanner.batch.runner import ROW_FIELDS
 from missionplanner.fileio import save_figure, write_atomic
 
 if TYPE_CHECKING:
@@ -19,9 +20,7 @@ if TYPE_CHECKING:
 
 __all__ = ["SUMMARY_COLUMNS", "write_summary", "corridor_density", "plot_corridors"]
 
-SUMMARY_COLUMNS = ("name", "status", "length_m", "n_p", "pareto_size", "n_feasible", "selected", "risk", "radio",
-                   "energy", "noise", "energy_wh", "flight_time_s", "evaluations", "wall_s", "worker",
-                   "worker_peak_mb", "resumed", "log", "error")
+SUMMARY_COLUMNS = ROW_FIELDS
 
 
 def write_summary(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
