@@ -1335,6 +1335,24 @@ def discussion(a: dict[str, Any]) -> list[str]:
             + f"), i.e. {_f(e0['n_var'][0], 0)} decision variables against {_f(em['n_var'][0], 0)}; within 5000 evaluations "
             f"the smaller vector converges further (final-generation HV {_f(em['end'][0], 3)} against "
             f"{_f(e0['end'][0], 3)}). The paper's other side holds: more points than ANCP's count lose HV.")
+        fr = a.get("fig8_readings", {})
+        row = fr.get("per_offset", {}).get(min(worse_low))
+        if row and row["n"]:
+            n = row["n"]
+            cps = fr["checkpoints"]
+            thirds = {k: v for k, v in fr.get("by_stratum", {}).items() if "third" in k and v["n"]}
+            L.append(
+                f"- **Fig. 8, is it the normalisation, the lengths or the budget?** n_p{min(worse_low):+d} scores above "
+                f"ANCP's count in {row['shared_wins']} of {n} scenarios on the figure's shared normalisation, in "
+                f"{row['raw_wins']} of {n} on the same ideal/nadir without the best/worst scaling (median HV ratio "
+                f"{_f(row['raw_ratio'], 3)}) and in {row['pair_wins']} of {n} when only those two fronts set the "
+                f"normalisation (median ratio {_f(row['pair_ratio'], 3)}, Wilcoxon p = {_p(row['pair_p'])}); "
+                "at equal evaluations its population is ahead in "
+                + ", ".join(f"{row['at'][c]} of {n} at {c}" for c in cps)
+                + f" (both spend {_f(row['evaluations'][0], 0)} evaluations)."
+                + (" By length: " + "; ".join(
+                    f"{k} (n_p median {v['n_p'][2]:g}) {_f(v[min(worse_low)][0], 2)} against {_f(v[0][0], 2)}"
+                    for k, v in thirds.items() if v["n_p"]) + "." if thirds else ""))
     f9 = a["fig9"]
     if f9["final_on"][2]:
         merged = f9["merged"]
