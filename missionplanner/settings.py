@@ -4,6 +4,13 @@ A run uses a `Settings` value; change one with ``DEFAULT.replace(min_flight_heig
 command-line ``NAME=VALUE`` strings with `parse_overrides` (the CLIs' ``--set``). ``settings_table()``
 renders the table that the README shows, so the documentation cannot drift from the code.
 
+The settings come in areas, one frozen dataclass each (`AREAS`): `MapSettings` (what the maps and
+their cache depend on), `EnergySettings` (eq. 5 and the vehicle's speeds), `PlannerSettings`,
+`MissionSettings`, `LinkSettings` (the ground station's MAVLink timings) and `VehicleSettings` (the
+simulated vehicle). `Settings` inherits all of them, so its names stay flat (``settings.top``,
+``Settings(top=200)``, ``--set top=200``) and a function that needs one area can ask for it by type: a
+`Settings` is a `MapSettings`.
+
 Sources: "paper" is Hohmann et al., IEEE OJ-ITS 2023 (equation or table); "ours" marks a choice the
 paper leaves open, documented here and settable.
 """
@@ -14,7 +21,7 @@ import dataclasses
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Self
 
 from missionplanner.errors import InputError
 
@@ -27,15 +34,34 @@ def _s(default: Any, unit: str, source: str, doc: str) -> Any:
 
 
 @dataclass(frozen=True)
-class Settings:
-    """All tunable numbers of map building, planning, mission building and the ground station."""
+class _Area:
+    """What every area, and `Settings`, can do: check its choices, copy itself with changes, give
+    plain values."""
+
+    def __post_init__(self) -> None:
+        names = {f.name for f in dataclasses.fields(self)}
+        for name, allowed in _CHOICES.items():
+            if name in names and getattr(self, name) not in allowed:
+                raise InputError(f"setting {name}={getattr(self, name)!r}: choose one of {', '.join(allowed)}")
+
+    def replace(self, **changes: Any) -> Self:
+        """A copy with some values changed; unknown names raise ``TypeError``."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain values, for logs and JSON."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class MapSettings(_Area):
+    """Grids, city model, risk, noise and radio maps: everything the maps, and so their cache key
+    (`missionplanner.maps.map_settings`), depend on."""
 
     # --- space and grids -------------------------------------------------------------------
     resolution: tuple[float, float, float] = _s(
         (4.0, 4.0, 10.0), "m", "paper Table 1", "cell size x, y, z of the evolutionary maps")
     top: float = _s(300.0, "m", "paper Table 1", "height of the planning box above ground")
-    dijkstra_resolution: tuple[float, float, float] = _s(
-        (10.0, 10.0, 10.0), "m", "paper Table 1", "cell size x, y, z of the seed Dijkstra grid")
     min_flight_height: float = _s(50.0, "m", "paper Table 1", "z_f,min: lowest cruise height")
 
     # --- city model ------------------------------------------------------------------------
@@ -95,7 +121,12 @@ class Settings:
     radio_mu: float = _s(0.01, "1/m", "paper Table 1", "mu: distance scaling of eq. 7")
     radio_tower_height: float = _s(80.0, "m", "paper Table 1", "z_R: antenna height of every tower")
 
-    # --- energy (eq. 5) ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class EnergySettings(_Area):
+    """The energy objective (eq. 5) and the speeds it assumes, which the mission and the simulated
+    flight use too."""
+
     mass: float = _s(1.2, "kg", "paper Table 1", "m: vehicle mass")
     energy_per_metre: float = _s(9.12, "J/m", "paper Table 1", "c_E: energy per metre of level flight")
     cruise_speed: float = _s(14.0, "m/s", "paper III-C2", "v_xy: horizontal cruise speed")
@@ -103,6 +134,14 @@ class Settings:
     descent_speed: float = _s(1.0, "m/s", "paper III-C2", "v_z,down: descent speed")
     climb_factor: float = _s(10.0, "-", "paper eq. 5", "weight of climbed metres")
     descent_factor: float = _s(15.0, "-", "paper eq. 5", "weight of descended metres")
+
+
+@dataclass(frozen=True)
+class PlannerSettings(_Area):
+    """Seeds, constraints, path sampling and the evolution (III-D, IV, V-A)."""
+
+    dijkstra_resolution: tuple[float, float, float] = _s(
+        (10.0, 10.0, 10.0), "m", "paper Table 1", "cell size x, y, z of the seed Dijkstra grid")
 
     # --- constraints (eq. 8) ----------------------------------------------------------------
     penalty_xi: float = _s(1e6, "-", "paper eq. 8 (value ours)", "xi: soft-constraint penalty weight")
@@ -156,7 +195,11 @@ class Settings:
         "std of the perturbation that fills a niche around its seed (and the standard run's lines)")
     random_seed: int = _s(1, "-", "ours", "seed of every random choice of a run")
 
-    # --- mission (issue 5) ------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class MissionSettings(_Area):
+    """From a path to a mission: waypoint reduction, ceilings, speeds, the fence (issue 5)."""
+
     waypoint_tolerance: float = _s(2.0, "m", "ours", "largest 3-D deviation of a mission leg from the path")
     legal_ceiling: float = _s(120.0, "m", "EU/US drone rules", "warn above this height above ground")
     mission_ceiling: float | None = _s(
@@ -172,13 +215,31 @@ class Settings:
     fence_exclusion_margin: float = _s(
         2.0, "m", "ours", "margin around an exclusion building's footprint box; the path must clear it")
 
-    # --- ground station (MAVLink mission protocol) ------------------------------------------
+
+
+@dataclass(frozen=True)
+class LinkSettings(_Area):
+    """The ground station's side of the MAVLink mission protocol: timeouts, retries, deadlines."""
+
     item_timeout: float = _s(0.25, "s", "MAVLink mission protocol", "wait for one item/request")
     transfer_timeout: float = _s(1.5, "s", "MAVLink mission protocol", "silence that ends a transfer")
     max_retries: int = _s(5, "-", "MAVLink mission protocol", "re-sends of one message")
     heartbeat_timeout: float = _s(5.0, "s", "ours", "wait for the vehicle's first heartbeat")
     transfer_deadline: float = _s(
         60.0, "s", "ours", "overall bound of one upload/download (vehicles may drop a transfer without ACK)")
+    transfer_seconds_per_item: float = _s(
+        0.5, "s/item", "ours", "the overall deadline grows by this per item (a stall costs retry periods)")
+    link_latency: float = _s(
+        0.03, "s", "ours (a telemetry radio)", "one-way delay of the virtual-clock links of tests and benchmarks")
+    transfer_attempts: int = _s(
+        3, "-", "ours", "whole upload/download restarts after a stalled transfer (vehicle keeps its old one)")
+
+
+@dataclass(frozen=True)
+class VehicleSettings(_Area):
+    """The simulated autopilots (ArduPilot-like, PX4-like); the client reads their request periods
+    as its silence floor."""
+
     vehicle_upload_timeout: float = _s(
         8.0, "s", "ArduPilot upload_timeout_ms", "simulated ArduPilot cancels a stalled upload after this")
     vehicle_capacity: int = _s(700, "items", "ours", "items per mission_type the simulated vehicle stores")
@@ -191,25 +252,29 @@ class Settings:
     px4_protocol_timeout: float = _s(
         5.0, "s", "PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT",
         "PX4 drops a transfer silently after this long without a message from the ground station")
-    transfer_seconds_per_item: float = _s(
-        0.5, "s/item", "ours", "the overall deadline grows by this per item (a stall costs retry periods)")
-    link_latency: float = _s(
-        0.03, "s", "ours (a telemetry radio)", "one-way delay of the virtual-clock links of tests and benchmarks")
-    transfer_attempts: int = _s(
-        3, "-", "ours", "whole upload/download restarts after a stalled transfer (vehicle keeps its old one)")
 
-    def __post_init__(self) -> None:
-        for name, allowed in _CHOICES.items():
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"setting {name}={getattr(self, name)!r}: choose one of {', '.join(allowed)}")
 
-    def replace(self, **changes: Any) -> Settings:
-        """A copy with some values changed; unknown names raise ``TypeError``."""
-        return dataclasses.replace(self, **changes)
+# The first base's fields come last: listed so, the flat order is maps, energy, planner, mission, link,
+# vehicle (as the table shows them).
+@dataclass(frozen=True)
+class Settings(VehicleSettings, LinkSettings, MissionSettings, PlannerSettings, EnergySettings, MapSettings):
+    """All tunable numbers of map building, planning, mission building and the ground station: every
+    area's fields under their flat names.
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain values, for logs and JSON."""
-        return dataclasses.asdict(self)
+    Examples
+    --------
+    >>> s = Settings(top=200.0, population=60)
+    >>> s.top, s.population, s.item_timeout
+    (200.0, 60, 0.25)
+    >>> isinstance(s, MapSettings), s == DEFAULT.replace(top=200.0, population=60)
+    (True, True)
+    >>> area_of("population"), [f.name for f in dataclasses.fields(EnergySettings)][:2]
+    ('planner', ['mass', 'energy_per_metre'])
+    >>> Settings(mutation="gauss")
+    Traceback (most recent call last):
+    ...
+    missionplanner.errors.InputError: setting mutation='gauss': choose one of pm, grid_gaussian
+    """
 
 
 _CHOICES: dict[str, tuple[str, ...]] = {
@@ -221,13 +286,23 @@ _CHOICES: dict[str, tuple[str, ...]] = {
 
 DEFAULT = Settings()
 
+#: the areas by name, in the order of `Settings`' fields
+AREAS: dict[str, type[_Area]] = {"maps": MapSettings, "energy": EnergySettings, "planner": PlannerSettings,
+                                 "mission": MissionSettings, "link": LinkSettings, "vehicle": VehicleSettings}
+_AREA_OF = {f.name: area for area, cls in AREAS.items() for f in dataclasses.fields(cls)}
+
+
+def area_of(name: str) -> str:
+    """The area a setting belongs to (a key of `AREAS`); ``KeyError`` for an unknown name."""
+    return _AREA_OF[name]
+
 
 def settings_table() -> str:
-    """The settings as a Markdown table: name, default, unit, source, meaning."""
-    rows = ["| setting | default | unit | source | meaning |", "|---|---|---|---|---|"]
+    """The settings as a Markdown table: name, area, default, unit, source, meaning."""
+    rows = ["| setting | area | default | unit | source | meaning |", "|---|---|---|---|---|---|"]
     for f in dataclasses.fields(Settings):
         m = f.metadata
-        rows.append(f"| `{f.name}` | {f.default!r} | {m['unit']} | {m['source']} | {m['doc']} |")
+        rows.append(f"| `{f.name}` | {area_of(f.name)} | {f.default!r} | {m['unit']} | {m['source']} | {m['doc']} |")
     return "\n".join(rows)
 
 
