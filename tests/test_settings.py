@@ -70,7 +70,8 @@ def test_choice_settings_are_validated():
 # --- settings composed per area ------------------------------------------------------------------
 
 def test_the_map_cache_key_did_not_change_with_the_areas():
-    """Keys computed before the settings were split into areas: unchanged settings reuse old caches."""
+    """Keys computed before the settings were split into areas: unchanged settings reuse old caches.
+    (A new MAPS_VERSION changes them on purpose; then pin the new values.)"""
     assert cache_key(source_hash="0" * 64, bbox=None, settings=DEFAULT) == "cfe8465a36fa293f9718"
     assert cache_key(source_hash="ab" * 32, bbox=(24.94, 60.17, 24.95, 60.18),
                      settings=DEFAULT.replace(top=200.0)) == "df3ef3f1ee7f1d1af134"
