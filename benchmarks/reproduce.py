@@ -1238,6 +1238,8 @@ def discussion(a: dict[str, Any]) -> list[str]:
     """Evidence-backed notes on every result that departs from the paper (generated from the numbers,
     so a re-run states what it measured, not what an earlier run found)."""
     L: list[str] = []
+    if not a["usable"]:  # a --report-only before any scenario finished: nothing to explain yet
+        return ["- No scenario has all its Table 2 runs yet."]
     t2 = a["table2"]
     for _, label in ALGORITHMS:
         h, st = t2[f"H-{label}"], t2[label]
