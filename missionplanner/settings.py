@@ -39,7 +39,7 @@ class _Area:
     plain values."""
 
     def __post_init__(self) -> None:
-        names = {f.name for f in dataclasses.fields(self)}
+        names = self.__dataclass_fields__  # a dict: no list of fields built per copy
         for name, allowed in _CHOICES.items():
             if name in names and getattr(self, name) not in allowed:
                 raise InputError(f"setting {name}={getattr(self, name)!r}: choose one of {', '.join(allowed)}")
