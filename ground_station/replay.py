@@ -16,11 +16,8 @@ on it).
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TypedDict
 
@@ -34,15 +31,13 @@ from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, Missio
 from missionplanner.runlog import (
     FlightTrack,
     RunLog,
-    RunLogError,
     mission_plan_from_log,
     read_flight_log,
     read_run_log,
 )
 
-__all__ = ["FlightComparison", "planned_polyline", "compare_flight", "summarize_run", "format_summary",
-           "plot_comparison", "planned_curve", "export_mission", "mission_plan_from_log", "add_parser", "configure_parser",
-           "cmd_replay", "main"]
+__all__ = ["FlightComparison", "Replay", "planned_polyline", "compare_flight", "summarize_run", "format_summary",
+           "plot_comparison", "planned_curve", "export_mission", "mission_plan_from_log", "replay_run"]
 
 _TAKEOFF = {MAV_CMD.NAV_TAKEOFF, MAV_CMD.NAV_VTOL_TAKEOFF}
 _LAND = {MAV_CMD.NAV_LAND, MAV_CMD.NAV_VTOL_LAND}
@@ -465,77 +460,100 @@ def export_mission(log_path: str | Path, out: str | Path) -> Path:
     return write_mission_file(mission_plan_from_log(log_path), out)
 
 
-# --- CLI -----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Replay:
+    """What `replay_run` found and wrote.
+
+    Attributes
+    ----------
+    summary
+        `summarize_run` of the run log.
+    comparison
+        Planned vs flown (`compare_flight`), when a flight log was given.
+    files
+        ``export`` and ``plot``: the files written, by what they are.
+    """
+
+    summary: dict[str, Any]
+    comparison: FlightComparison | None = None
+    files: dict[str, str] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The summary's keys, ``flight`` (the comparison's figures, or None) and ``files``."""
+        return {**self.summary, "flight": None if self.comparison is None else asdict(self.comparison),
+                "files": dict(self.files)}
 
 
-def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add the ``replay`` options to a (sub)parser."""
-    parser.add_argument("run", metavar="RUN.mcap", help="run log written by ground-station run or missionplanner plan")
-    parser.add_argument("--export", metavar="FILE", help="re-export the chosen mission: .plan, .waypoints or .geojson")
-    parser.add_argument("--flight", metavar="FLIGHT.mcap", help="flight log to compare planned vs flown")
-    parser.add_argument("--plot", metavar="FILE.png", help="with --flight: top view and altitude plot")
-    from missionplanner.cli import add_json_option, add_quiet_option
+def replay_run(run: str | Path, *, export: str | Path | None = None, flight: str | Path | None = None,
+               plot: str | Path | None = None) -> Replay:
+    """Read a run log: its summary, and on request its chosen mission re-exported and a flown track
+    compared with it (``ground-station replay``).
 
-    add_json_option(parser)
-    add_quiet_option(parser, "no progress output on stderr (replay has none; accepted like on every command)")
-    parser.set_defaults(func=cmd_replay)
-    return parser
+    Parameters
+    ----------
+    run
+        The run log (``.mcap``) of ``ground-station run`` or ``missionplanner plan``.
+    export
+        Write the chosen mission to this ``.plan``, ``.waypoints`` or ``.geojson`` file.
+    flight
+        A flight log (``.mcap``) to compare with the chosen mission (`compare_flight`).
+    plot
+        With ``flight``: draw planned vs flown into this ``.png`` (`plot_comparison`).
 
+    Returns
+    -------
+    Replay
+        The summary, the comparison and the files written.
 
-def add_parser(sub: Any) -> argparse.ArgumentParser:
-    """Register ``replay`` on the ``ground-station`` subcommands."""
-    from ground_station.cli import _epilog
-    from missionplanner.cli import plain_help
+    Raises
+    ------
+    InputError
+        ``plot`` without ``flight``, an unknown file type.
+    DataError
+        The log holds no mission to export or compare; a damaged flight log.
+    RunLogError
+        A damaged run log; what could be read is on its ``recovered``.
 
-    return configure_parser(sub.add_parser(
-        "replay", help="summarise a run log, re-export its mission, compare planned vs flown",
-        description=plain_help((__doc__ or "").split("\n\n")[0] + " Re-upload a logged mission with "
-                               "`ground-station upload RUN.mcap --connect URL`."), epilog=_epilog(),
-        formatter_class=argparse.RawDescriptionHelpFormatter))
+    Examples
+    --------
+    A run log of a planning run whose mission was built for PX4, then its summary and the mission
+    written again as a ``.waypoints`` file:
 
-
-def cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
-    """Run ``replay`` with parsed arguments: prints the text summary (unless ``--json``) and returns the
-    JSON-ready result; errors propagate as `MissionPlannerError`."""
-    if args.plot and not args.flight:
+    >>> import tempfile, pathlib
+    >>> from missionplanner.runlog import RunLogWriter
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> tmp = pathlib.Path(folder.name)
+    >>> plan = MissionPlan(mission=[MissionItem(seq=0, command=22, params=(0, 0, 0, 0, 60.1701, 24.9402, 60)),
+    ...                             MissionItem(seq=1, command=16, params=(0, 0, 0, 0, 60.1718, 24.9438, 60)),
+    ...                             MissionItem(seq=2, command=21, params=(0, 0, 0, 0, 60.1718, 24.9438, 0))],
+    ...                    home=(60.1701, 24.9402, 12.0), firmware="px4")
+    >>> with RunLogWriter(tmp / "run.mcap") as log:
+    ...     log.log_mission(plan)
+    >>> result = replay_run(tmp / "run.mcap", export=tmp / "again.waypoints")
+    >>> result.summary["waypoints"], result.summary["firmware"], sorted(result.files)
+    (3, 'px4', ['export'])
+    >>> replay_run(tmp / "run.mcap", plot=tmp / "cmp.png")
+    Traceback (most recent call last):
+        ...
+    missionplanner.errors.InputError: --plot needs --flight FLIGHT.mcap (it draws planned vs flown)
+    >>> folder.cleanup()
+    """
+    if plot and not flight:
         raise InputError("--plot needs --flight FLIGHT.mcap (it draws planned vs flown)")
-    try:
-        log = read_run_log(args.run)
-    except RunLogError as err:
-        # what survived is still worth seeing (which run, which choice, how far it got); the error
-        # and its exit code follow
-        if err.recovered is not None and not args.json:
-            print("PARTIAL — the log is damaged; what could be read:")
-            print(format_summary(summarize_run(err.recovered)))
-        raise
+    log = read_run_log(run)
     summary = summarize_run(log)
     comparison = None
     files: dict[str, str] = {}
-    if args.export:
+    if export:
         if log.mission is None:
-            raise DataError(f"{args.run}: the log holds no mission to export")
-        files["export"] = str(export_mission(args.run, args.export))
-    if args.flight:
+            raise DataError(f"{run}: the log holds no mission to export")
+        files["export"] = str(export_mission(run, export))
+    if flight:
         if log.mission is None:
-            raise DataError(f"{args.run}: the log holds no mission to compare the flight with")
-        track = read_flight_log(args.flight)
+            raise DataError(f"{run}: the log holds no mission to compare the flight with")
+        track = read_flight_log(flight)
         comparison, series = compare_flight(log.mission, track, **planned_curve(log))
-        if args.plot:
-            files["plot"] = str(plot_comparison(series, args.plot, title=comparison_title(summary, args.run),
+        if plot:
+            files["plot"] = str(plot_comparison(series, plot, title=comparison_title(summary, run),
                                                 background=map_underlay(log, log.mission)))
-    if not args.json:
-        print(format_summary(summary, comparison))
-        for what, f in files.items():
-            print(f"{what:<12} {f}")
-    return {**summary, "flight": None if comparison is None else asdict(comparison), "files": files}
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m ground_station.replay RUN.mcap ...`` = ``ground-station replay RUN.mcap ...``"""
-    from ground_station.cli import main as cli_main
-
-    return cli_main(["replay", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return Replay(summary=summary, comparison=comparison, files=files)

@@ -213,7 +213,7 @@ def test_no_feasible_path_exits_4_with_the_reason_and_keeps_the_log(synthetic, m
 
 def test_run_job_refuses_an_infeasible_set_too(monkeypatch, tmp_path):
     import missionplanner.maps as maps_mod
-    from ground_station.run import run_job
+    from ground_station.job import run_job
     from missionplanner.errors import PlanningError
 
     monkeypatch.setattr(maps_mod, "load_or_build_maps", lambda source, **kw: MAPS)
@@ -497,7 +497,7 @@ def test_simulated_vehicle_says_where_each_flight_log_goes(tmp_path, capsys):
                                         (gs_cli, ["replay", "r.mcap", "--json"])])
 def test_a_closed_stdout_is_exit_141_without_a_traceback(tool, argv, monkeypatch, capsys):
     import missionplanner.cli as mp_cli
-    from ground_station import replay
+    from ground_station.cli import replay
 
     def closed(args):
         raise BrokenPipeError(32, "Broken pipe")  # what print() raises once `| head` has exited
@@ -515,7 +515,7 @@ def test_ground_station_reports_an_interrupt_like_missionplanner(monkeypatch, ca
     def stopped(args):
         raise exc
 
-    monkeypatch.setattr(gs_cli, "cmd_download", stopped)
+    monkeypatch.setattr(gs_cli.mission, "cmd_download", stopped)
     assert gs_cli.main(["download", "-o", str(tmp_path / "x.plan"), "--json"]) == code
     out, err = capsys.readouterr()
     doc = json.loads(out)

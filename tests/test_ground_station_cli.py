@@ -213,7 +213,7 @@ def test_signed_vehicle_takes_only_the_right_key(tmp_path, capsys, monkeypatch):
 
 
 def test_set_tunes_the_client_and_the_vehicle(capsys):
-    from ground_station.cli import _settings
+    from ground_station.cli import settings_from_args as _settings
 
     args = build_parser().parse_args(["upload", "m.plan", "--set", "transfer_attempts=1", "--set",
                                       "item_timeout=0.9", "--item-timeout", "0.1"])
@@ -254,7 +254,7 @@ def test_a_stray_exception_is_reported_with_an_exit_code(monkeypatch, capsys, tm
     def broken(args):
         raise RuntimeError("boom")
     f = write_plan_file(the_plan(), tmp_path / "m.plan")
-    monkeypatch.setattr(cli, "cmd_upload", broken)
+    monkeypatch.setattr(cli.mission, "cmd_upload", broken)
     code, out = run_json(capsys, ["upload", str(f)])
     assert code == 1 and out["error"] == "RuntimeError" and "boom" in out["message"]
     assert "Traceback" not in LAST_ERR["text"]

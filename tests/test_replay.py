@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from ground_station import replay
+from ground_station import cli, replay
 from ground_station.replay import compare_flight, planned_polyline
 from missionplanner.errors import DataError
 from missionplanner.mission.files import read_mission_file
@@ -145,7 +145,7 @@ def logs(tmp_path):
 def test_replay_cli_summary_export_compare_plot(logs, tmp_path, capsys):
     run, flight, plan = logs
     out_plan, png = tmp_path / "again.plan", tmp_path / "cmp.png"
-    code = replay.main([str(run), "--export", str(out_plan), "--flight", str(flight), "--plot", str(png)])
+    code = cli.main(["replay", str(run), "--export", str(out_plan), "--flight", str(flight), "--plot", str(png)])
     text = capsys.readouterr().out
     assert code == 0
     assert "square on synthetic" in text and "nsga3" in text and "2 paths, 1 feasible" in text
@@ -153,7 +153,7 @@ def test_replay_cli_summary_export_compare_plot(logs, tmp_path, capsys):
     assert "max cross-track 3.00 m" in text and "max altitude 2.00 m" in text and "4 of 4 reached" in text
     assert read_mission_file(out_plan) == plan
     assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
-    assert replay.main([str(run), "--json"]) == 0
+    assert cli.main(["replay", str(run), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["pareto_size"] == 2 and doc["waypoints"] == 4 and doc["chosen_objectives"]["noise"] == 1
     assert doc["flight"] is None and read_flight_log(flight).home == HOME
@@ -161,19 +161,19 @@ def test_replay_cli_summary_export_compare_plot(logs, tmp_path, capsys):
 
 def test_replay_cli_errors(logs, tmp_path, capsys):
     run, flight, _ = logs
-    assert replay.main([str(run), "--plot", str(tmp_path / "x.png")]) == 2
+    assert cli.main(["replay", str(run), "--plot", str(tmp_path / "x.png")]) == 2
     assert "--plot needs --flight" in capsys.readouterr().err
-    assert replay.main([str(tmp_path / "absent.mcap")]) == 2
+    assert cli.main(["replay", str(tmp_path / "absent.mcap")]) == 2
     bad = tmp_path / "cut.mcap"
     bad.write_bytes(run.read_bytes()[: run.stat().st_size // 2])
-    assert replay.main([str(bad)]) == 3
+    assert cli.main(["replay", str(bad)]) == 3
     out, err = capsys.readouterr()
     assert "truncated or corrupt" in err and "Recovered" in err
     # the part that survived is summarised before the error
     assert out.startswith("PARTIAL") and "scenario" in out and "run log" in out
-    assert replay.main([str(run), "--flight", str(run)]) == 3
+    assert cli.main(["replay", str(run), "--flight", str(run)]) == 3
     assert "not a flight log" in capsys.readouterr().err
-    assert replay.main([str(run), "--export", str(tmp_path / "x.kml")]) == 2
+    assert cli.main(["replay", str(run), "--export", str(tmp_path / "x.kml")]) == 2
     assert "unknown mission file type" in capsys.readouterr().err and not (tmp_path / "x.kml").exists()
 
 

@@ -12,9 +12,9 @@ import pytest
 from schema_check import iter_schema_violations
 
 from ground_station import cli
+from ground_station.job import run_job
 from ground_station.link import open_link
 from ground_station.protocol import HeartbeatTimeout
-from ground_station.run import run_job
 from ground_station.vehicle import SimVehicle
 from missionplanner.errors import InputError
 from missionplanner.mission.files import read_mission_file

@@ -1,19 +1,18 @@
 """The main job, end to end: plan → select → mission → upload with verify → fly → logs.
 
-``ground-station run`` plans on ``--city`` (default: the embedded Helsinki extract) between the given
-or default start and goal, selects a Pareto member (``--select``, default knee), builds the mission,
-uploads it with verify to ``--connect URL`` — or, without a URL, to a simulated vehicle it starts on
-UDP loopback, which then flies it — and writes the run log (``sim_logs/runs/``), the flight log
-(``sim_logs/flights/``) and a picture of the chosen path. ``--dry-run`` stops before the upload.
+`run_job` plans on a city (default: the embedded Helsinki extract) between the given or default start
+and goal, selects a Pareto member (default: the knee), builds the mission, uploads it with verify to
+``connect`` — or, without one, to a simulated vehicle it starts on UDP loopback, which then flies it —
+and writes the run log (``sim_logs/runs/``), the flight log (``sim_logs/flights/``) and a picture of
+the chosen path. ``dry_run`` stops before the upload. ``ground-station run`` (`ground_station.cli.run`)
+is this function on the command line.
 
-A real vehicle (``--connect``) only receives and verifies the mission: the job never arms or starts
+A real vehicle (``connect``) only receives and verifies the mission: the job never arms or starts
 a real aircraft. Every MAVLink frame of the ground-station end is logged in the run log (``/mavlink``).
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -23,6 +22,15 @@ from typing import Any
 
 import numpy as np
 
+from ground_station.flight import FlightProfile
+from ground_station.link import open_link
+from ground_station.protocol import MissionClient
+from ground_station.replay import compare_flight
+from ground_station.vehicle import SimVehicle
+
+# Checks of the planning input that still live in the missionplanner command's module; the job needs
+# them, not the command line (argparse, options, output) around them.
+from missionplanner.cli import check_flight_height, check_selection_index, infeasible_reason
 from missionplanner.errors import InputError, MissionPlannerError, PlanningError
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.runlog import (
@@ -34,7 +42,7 @@ from missionplanner.runlog import (
 )
 from missionplanner.settings import DEFAULT, Settings
 
-__all__ = ["JobResult", "run_job", "format_job", "add_parser", "configure_parser", "cmd_run", "main"]
+__all__ = ["DEFAULT_TIME_SCALE", "JobResult", "format_job", "run_job"]
 
 # Simulated seconds per real second of the simulated flight: a 5-minute city flight takes 3 s.
 DEFAULT_TIME_SCALE = 100.0
@@ -98,11 +106,6 @@ def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settin
                     signing: bytes | None = None) -> tuple[dict[str, Any], Path | None]:
     """Upload with verify (and fly, on the simulated vehicle). Returns the transfer reports and the
     flight log path (None for a real vehicle). With ``signing`` the simulated vehicle signs too."""
-    from ground_station.flight import FlightProfile
-    from ground_station.link import open_link
-    from ground_station.protocol import MissionClient
-    from ground_station.vehicle import SimVehicle
-
     vehicle = None
     vehicle_link = None
     done = threading.Event()
@@ -161,6 +164,17 @@ def _upload_and_fly(plan: Any, *, log: RunLogWriter, connect: str | None, settin
             vehicle_link.close()
 
 
+def _chain(first: Callable[[dict[str, Any]], None], then: Callable[[dict[str, Any]], None] | None
+           ) -> Callable[[dict[str, Any]], None]:
+    if then is None:
+        return first
+
+    def both(entry: dict[str, Any]) -> None:
+        first(entry)
+        then(entry)
+    return both
+
+
 def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | None = None,
             goal: str | Sequence[float] | None = None, bbox: Sequence[float] | None = None,
             towers: Path | None = None, select: str = "knee", algorithm: str | None = None,
@@ -172,7 +186,8 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
             picture: str | Path | None = None, runs_dir: str | Path = RUNS_DIR,
             flights_dir: str | Path = FLIGHTS_DIR, cache_dir: str | Path = Path("maps/cache"),
             settings: Settings = DEFAULT, progress: bool = False,
-            say: Callable[[str], None] = lambda _msg: None) -> JobResult:
+            say: Callable[[str], None] = lambda _msg: None,
+            on_generation: Callable[[dict[str, Any]], None] | None = None) -> JobResult:
     """Plan, select, build, upload (with verify), fly on the simulated vehicle, log; see the module doc.
 
     Parameters
@@ -202,6 +217,9 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
         Output files; defaults under ``runs_dir`` / ``flights_dir`` named by UTC time and scenario.
     say
         Called with one line per stage (the CLI prints them).
+    on_generation
+        Called with each generation's history entry (evaluations so far, …) after the run log has it;
+        the CLI warns there when the whole budget would take over an hour.
 
     Raises
     ------
@@ -225,8 +243,8 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
         ...
     missionplanner.errors.InputError: --time-scale 0: must be a positive number
     """
-    from ground_station.replay import compare_flight
-    from missionplanner.cli import EtaWarning, check_flight_height, check_selection_index, infeasible_reason
+    # imported when a job runs: the planner's stack costs a second of import time, which the other
+    # ground-station commands (and `import ground_station`) should not pay
     from missionplanner.maps import load_or_build_maps, settings_with
     from missionplanner.mission.builder import build_mission
     from missionplanner.planner import ALGORITHMS, plan_path, plot_plan
@@ -287,7 +305,7 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
         log.log_maps(maps)
         t1 = time.perf_counter()
         result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, standard=standard,
-                           progress=progress, callback=EtaWarning(settings.evaluations, log.log_history))
+                           progress=progress, callback=_chain(log.log_history, on_generation))
         timings["plan"] = time.perf_counter() - t1
         log.log_plan_result(result)
         index = choose(result.F, rule, feasible=result.feasible)
@@ -336,97 +354,6 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
     return job
 
 
-# --- CLI -----------------------------------------------------------------------------------------
-
-
-def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add the ``run`` options to a (sub)parser."""
-    from ground_station.cli import add_signing_option
-    from missionplanner.cli import (
-        FIRMWARES,
-        PROFILES,
-        VEHICLES,
-        add_json_option,
-        add_quiet_option,
-        add_set_option,
-    )
-
-    p.add_argument("--city", default="helsinki", metavar="helsinki|FILE|place:NAME",
-                   help="city: 'helsinki' (embedded sample, default), an .osm/.pbf file, or place:NAME (online)")
-    p.add_argument("--start", metavar="LAT,LON[,ALT]", help="take-off point, ALT m above ground (default: the "
-                                                           "city's default pair)")
-    p.add_argument("--goal", metavar="LAT,LON[,ALT]", help="landing point")
-    p.add_argument("--bbox", metavar="W,S,E,N", help="planning box in degrees (default: the data's extent)")
-    p.add_argument("--top", type=float, metavar="M", help=f"box height in metres (default {DEFAULT.top:g})")
-    p.add_argument("--resolution", metavar="X,Y,Z",
-                   help="map cell size in metres (default " + ",".join(f"{r:g}" for r in DEFAULT.resolution) + ")")
-    p.add_argument("--towers", type=Path, metavar="CSV", help="OpenCelliD CSV of radio towers")
-    p.add_argument("--cache-dir", type=Path, default=Path("maps/cache"), help="map cache (default %(default)s)")
-    p.add_argument("--select", default="knee", metavar="knee|weights:NAME=W,...|index:K",
-                   help="which Pareto path to fly (default knee)")
-    p.add_argument("--algorithm", metavar="nsga3|rvea|smsemoa", help=f"default {DEFAULT.algorithm}")
-    p.add_argument("--evaluations", type=int, metavar="N", help=f"evaluation budget (default {DEFAULT.evaluations})")
-    p.add_argument("--population", type=int, metavar="N", help=f"population (default {DEFAULT.population})")
-    p.add_argument("--seed", type=int, metavar="N", help=f"random seed (default {DEFAULT.random_seed})")
-    add_set_option(p)
-    p.add_argument("--standard", action="store_true", help="the paper's baseline: no seeds, straight initial paths")
-    p.add_argument("--vehicle", choices=VEHICLES, default="copter", help="mission vehicle type (default %(default)s)")
-    p.add_argument("--firmware", choices=FIRMWARES, default="ardupilot",
-                   help="mission dialect and simulated firmware (default %(default)s)")
-    p.add_argument("--profile", default="paper", choices=PROFILES,
-                   help="speed/climb/descent preset: paper 14/2/1 m/s, arducopter 10/2.5/1.5, px4 5/3/1.5 "
-                        "(default %(default)s)")
-    p.add_argument("--connect", metavar="URL",
-                   help="a real vehicle (udpin:/udpout:/tcp:/serial): upload and verify only, never started; "
-                        "default: a simulated vehicle on UDP loopback that also flies the mission")
-    p.add_argument("--baud", type=int, default=57600, help="serial baud rate of --connect (default 57600)")
-    add_signing_option(p)
-    p.add_argument("--dry-run", action="store_true", help="stop before the upload (plan, mission, run log, picture)")
-    p.add_argument("--time-scale", type=float, default=DEFAULT_TIME_SCALE, metavar="X",
-                   help="simulated flight speed-up (default %(default)g)")
-    p.add_argument("--run-log", type=Path, metavar="FILE.mcap", help="default sim_logs/runs/<UTC>_<scenario>.mcap")
-    p.add_argument("--flight-log", type=Path, metavar="FILE.mcap", help="default sim_logs/flights/<same name>")
-    p.add_argument("--plot", type=Path, metavar="FILE.png", help="picture of the run (default: beside the run log)")
-    add_json_option(p)
-    add_quiet_option(p, "no progress bar or stage lines on stderr")
-    p.set_defaults(func=cmd_run)
-    return p
-
-
-def add_parser(sub: Any) -> argparse.ArgumentParser:
-    """Register ``run`` on the ``ground-station`` subcommands."""
-    from ground_station.cli import _epilog
-    from missionplanner.cli import plain_help
-
-    return configure_parser(sub.add_parser(
-        "run", help="the main job: plan, select, build the mission, upload with verify, fly, log",
-        description=plain_help(__doc__ or ""), epilog=_epilog(),
-        formatter_class=argparse.RawDescriptionHelpFormatter))
-
-
-def cmd_run(args: argparse.Namespace) -> dict[str, Any]:
-    """Run ``ground-station run`` with parsed arguments: prints the summary (unless ``--json``) and
-    returns the JSON-ready result; errors propagate as `MissionPlannerError`."""
-    from ground_station.cli import signing_from_args
-    from missionplanner.cli import parse_bbox, parse_resolution, set_settings
-
-    bbox = parse_bbox(args.bbox) if args.bbox else None
-    resolution = parse_resolution(args.resolution) if args.resolution else None
-    quiet = args.quiet or args.json
-    say = (lambda _m: None) if quiet else (lambda m: print(m, file=sys.stderr))
-    job = run_job(city=args.city, start=args.start, goal=args.goal, bbox=bbox, towers=args.towers,
-                  select=args.select, algorithm=args.algorithm, evaluations=args.evaluations,
-                  population=args.population, seed=args.seed, top=args.top, resolution=resolution,
-                  standard=args.standard, vehicle=args.vehicle, firmware=args.firmware, profile=args.profile,
-                  connect=args.connect, baud=args.baud, signing=signing_from_args(args), dry_run=args.dry_run,
-                  time_scale=args.time_scale, run_log=args.run_log,
-                  flight_log=args.flight_log, picture=args.plot, cache_dir=args.cache_dir, progress=not quiet,
-                  settings=set_settings(args), say=say)
-    if not args.json:
-        print(format_job(job))
-    return job.as_dict()
-
-
 def format_job(job: JobResult) -> str:
     """The job's summary: chosen path's objectives, waypoint count, upload, flight, files written.
 
@@ -461,14 +388,3 @@ def format_job(job: JobResult) -> str:
                      f"{f['waypoints_planned']} waypoints reached")
     lines += [f"{key:<10} {value}" for key, value in job.files.items() if value]
     return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m ground_station.run ...`` = ``ground-station run ...``"""
-    from ground_station.cli import main as cli_main
-
-    return cli_main(["run", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

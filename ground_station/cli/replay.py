@@ -1,0 +1,61 @@
+"""``ground-station replay RUN.mcap``: a run log's summary, its mission re-exported, planned vs flown
+(`ground_station.replay.replay_run`)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import ground_station.replay as replay_library
+from ground_station.cli.options import epilog, finish
+from ground_station.replay import format_summary, replay_run, summarize_run
+from missionplanner.cli import add_json_option, add_quiet_option, plain_help
+from missionplanner.runlog import RunLogError
+
+__all__ = ["add_parser", "cmd_replay", "configure_parser"]
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the ``replay`` options to a (sub)parser.
+
+    Examples
+    --------
+    >>> args = configure_parser(argparse.ArgumentParser()).parse_args(["r.mcap", "--export", "m.plan"])
+    >>> args.run, args.export, args.flight, args.func.__name__
+    ('r.mcap', 'm.plan', None, 'cmd_replay')
+    """
+    parser.add_argument("run", metavar="RUN.mcap", help="run log written by ground-station run or missionplanner plan")
+    parser.add_argument("--export", metavar="FILE", help="re-export the chosen mission: .plan, .waypoints or .geojson")
+    parser.add_argument("--flight", metavar="FLIGHT.mcap", help="flight log to compare planned vs flown")
+    parser.add_argument("--plot", metavar="FILE.png", help="with --flight: top view and altitude plot")
+    add_json_option(parser)
+    add_quiet_option(parser, "no progress output on stderr (replay has none; accepted like on every command)")
+    parser.set_defaults(func=cmd_replay)
+    return parser
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Register ``replay`` on the ``ground-station`` subcommands."""
+    return configure_parser(sub.add_parser(
+        "replay", help="summarise a run log, re-export its mission, compare planned vs flown",
+        description=plain_help((replay_library.__doc__ or "").split("\n\n")[0] + " Re-upload a logged mission "
+                               "with `ground-station upload RUN.mcap --connect URL`."), epilog=epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter))
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``ground-station replay``: the text summary on stdout (or the ``--json`` object)."""
+    try:
+        result = replay_run(args.run, export=args.export, flight=args.flight, plot=args.plot)
+    except RunLogError as err:
+        # what survived is still worth seeing (which run, which choice, how far it got); the error
+        # and its exit code follow
+        if err.recovered is not None and not args.json:
+            print("PARTIAL — the log is damaged; what could be read:")
+            print(format_summary(summarize_run(err.recovered)))
+        raise
+    if not args.json:
+        print(format_summary(result.summary, result.comparison))
+        for what, f in result.files.items():
+            print(f"{what:<12} {f}")
+    return finish(args, result.as_dict())
