@@ -60,6 +60,10 @@ TESTS: dict[str, list[str]] = {
     "missionplanner/selection.py": ["tests/test_selection.py"],
     "missionplanner/mission/files.py": ["tests/test_mission_files.py", "tests/test_properties_files.py"],
     "missionplanner/mission/builder.py": ["tests/test_mission_builder.py"],
+    "missionplanner/mission/reduce.py": ["tests/test_mission_builder.py"],
+    "missionplanner/mission/rates.py": ["tests/test_mission_builder.py"],
+    "missionplanner/mission/firmware.py": ["tests/test_mission_builder.py"],
+    "missionplanner/mission/fence.py": ["tests/test_mission_builder.py"],
     "ground_station/protocol/client.py": ["tests/test_protocol.py"],
 }
 DEFAULT_MODULES = [m for m in TESTS if not m.startswith("ground_station/")]
