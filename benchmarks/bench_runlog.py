@@ -108,6 +108,16 @@ def _old_geojson(features: list[dict[str, Any]]) -> dict[str, Any]:
                                   separators=(",", ":"), allow_nan=False)}
 
 
+def _old_line(points: Any, color: tuple[float, float, float], *, thickness: float = 2.0, alpha: float = 1.0,
+              line_type: int = 0) -> dict[str, Any]:
+    pts = np.round(np.asarray(points, dtype=float), 3)
+    return {"type": line_type, "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                                        "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+            "thickness": thickness, "scale_invariant": True,
+            "points": [{"x": p[0], "y": p[1], "z": p[2]} for p in pts.tolist()],
+            "color": {"r": color[0], "g": color[1], "b": color[2], "a": alpha}, "colors": [], "indices": []}
+
+
 def _old_geodetic(self: RunLogWriter, points: np.ndarray) -> list[list[float]] | None:
     if self.frame is None:
         return None
@@ -121,7 +131,7 @@ def old_conversion() -> Iterator[None]:
     # the names as the writer module holds them (it imports them from encoding and foxglove)
     swaps: list[tuple[Any, str, Any]] = [(writer, "_dumps", _old_dumps), (writer, "_sig", _old_sig),
                                          (writer, "_points3", _old_points3), (writer, "_geojson", _old_geojson),
-                                         (RunLogWriter, "_geodetic", _old_geodetic)]
+                                         (writer, "_line", _old_line), (RunLogWriter, "_geodetic", _old_geodetic)]
     saved = [(owner, name, getattr(owner, name)) for owner, name, _ in swaps]
     try:
         for owner, name, value in swaps:
@@ -273,6 +283,45 @@ def in_process(members: int, repeat: int) -> None:
           f"{'OK' if new.cpu <= 0.3 else 'MISSED'} ({new.wall:.3f} s wall)")
 
 
+def compressions(members: int, repeat: int) -> None:
+    """The chunk compressions the mcap writer offers, on the same set: CPU of the Pareto part, file size,
+    and a check that the mcap library's own seeking reader opens each file and reads every message."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType
+
+    frame, ps = sf_frame(), pareto_set(members)
+    kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+    rows: dict[str, list[Timing]] = {k: [] for k in kinds}
+    sizes: dict[str, float] = {}
+    saved = writer.COMPRESSION
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            for _ in range(repeat):  # interleaved, as above
+                for name, kind in kinds.items():
+                    writer.COMPRESSION = kind
+                    path = Path(tmp) / f"{name}.mcap"
+                    rows[name].append(log_once(path, ps, frame)["pareto"])
+                    sizes[name] = path.stat().st_size / 1e6
+        finally:
+            writer.COMPRESSION = saved
+        counts = {}
+        for name in kinds:
+            with open(Path(tmp) / f"{name}.mcap", "rb") as fh:
+                counts[name] = sum(1 for _ in make_reader(fh).iter_messages())
+        read: dict[str, Timing] = {}
+        for name in kinds:
+            c0, w0 = time.process_time(), time.perf_counter()
+            read_messages(Path(tmp) / f"{name}.mcap")
+            read[name] = Timing(time.process_time() - c0, time.perf_counter() - w0)
+    print(f"\nchunk compression, the same {members}-path set, best of {repeat} (CPU s, wall s in brackets)")
+    print(f"{'compression':<14}{'seeds + Pareto + selection':>28}{'file MB':>9}{'read back':>18}{'messages':>10}")
+    for name in kinds:
+        best = min(rows[name], key=lambda x: x.cpu)
+        print(f"{name:<14}{best.cpu:>18.3f} ({best.wall:.3f}){sizes[name]:>9.2f}"
+              f"{read[name].cpu:>10.3f} ({read[name].wall:.3f}){counts[name]:>10}")
+    print(f"in use: {saved.name.lower()} (missionplanner.runlog.writer.COMPRESSION)")
+
+
 # --------------------------------------------------------------------------------------------------
 # plan --json on the SF extract
 
@@ -321,6 +370,7 @@ def main() -> None:
     ap.add_argument("--no-plan", action="store_true", help="skip the plan --json runs on the SF extract")
     args = ap.parse_args()
     in_process(args.members, args.repeat)
+    compressions(args.members, args.repeat)
     if not args.no_plan:
         plan_wall()
 

@@ -25,6 +25,7 @@ from missionplanner.runlog import (
     RunLogError,
     RunLogWriter,
     encoding,
+    foxglove,
     mission_plan_from_log,
     read_flight_log,
     read_run_log,
@@ -155,6 +156,18 @@ def test_summary_and_indexes_let_any_reader_seek(full_log):
         assert [json.loads(m.data)["generation"] for _, _, m in gens] == list(range(10, 40))
         meta = list(reader.iter_metadata())
         assert meta[0].name == "missionplanner" and meta[0].metadata["kind"] == "run"
+
+
+def test_chunks_are_lz4_compressed_and_the_library_reads_them(full_log):
+    # LZ4 is the choice for speed (the package docstring): the chunks say so, and mcap's own seeking
+    # reader decompresses every one of them
+    path, _, _ = full_log
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert {ci.compression for ci in summary.chunk_indexes} == {"lz4"}
+        assert all(ci.compressed_size < ci.uncompressed_size for ci in summary.chunk_indexes)
+        assert sum(1 for _ in reader.iter_messages()) == summary.statistics.message_count
 
 
 def test_foxglove_messages_have_foxglove_fields(full_log):
@@ -522,3 +535,19 @@ def test_messages_hold_what_the_standard_library_would_have_written():
                    "text": "Töölö"}
     with pytest.raises(InputError, match="cannot be written as JSON"):
         encoding._dumps({"seed": 2 ** 70})
+
+
+@pytest.mark.parametrize("points", [np.zeros((0, 3)), np.array([[1.0, -2.5, 3e-4]]),
+                                    np.array([[0.1 + 0.2, np.nan, -0.0], [1e16, 123456.789, np.inf]])])
+def test_scene_points_are_the_json_of_one_object_per_point(points):
+    # the scene's points are written without a Python dict per point: the same JSON as the dicts give
+    line = foxglove._line(points, (1.0, 0.0, 0.0))
+    expected = [{"x": x, "y": y, "z": z} for x, y, z in np.round(points, 3).tolist()]
+    assert json.loads(encoding._dumps({"points": line["points"]}))["points"] == json.loads(
+        json.dumps(expected).replace("NaN", "null").replace("Infinity", "null"))
+
+
+def test_scene_points_must_be_three_dimensional():
+    for bad in (np.zeros((4, 2)), np.zeros(3), np.zeros((2, 3, 1))):
+        with pytest.raises(InputError, match=r"\(N, 3\) array of points"):
+            foxglove._line(bad, (1.0, 0.0, 0.0))

@@ -1,9 +1,9 @@
 """MCAP logs of planning runs and simulated flights: JSON messages with JSON schemas, Foxglove-compatible.
 
 One file per planning run (default ``sim_logs/runs/<UTC>_<scenario>.mcap``) and one per simulated
-flight (``sim_logs/flights/<UTC>_<name>.mcap``). Files are chunked (zstd), carry message and chunk
+flight (``sim_logs/flights/<UTC>_<name>.mcap``). Files are chunked (LZ4), carry message and chunk
 indexes, statistics and the summary section, so any MCAP reader can seek; the data-section CRC is
-written too, so a reader can tell a damaged file from a good one.
+written too, so a reader can tell a damaged file from a good one. Read one back with `read_run_log`.
 
 Topics of a run log (schema name in brackets; ``missionplanner.*`` schemas are this project's):
 
@@ -45,6 +45,18 @@ waypoints give the item's altitude relative to home (plus home AMSL when home is
 
 Files are written under ``NAME.part`` and renamed when finished, so a crash never leaves a truncated
 file under the final name.
+
+Chunks are LZ4-compressed, for speed: a 136-path Pareto set is 14.4 MB of JSON, and compressing it
+takes 0.05 s of CPU with LZ4 against 0.20 s with zstd, for a file of 8.3 MB instead of 5.2 MB
+(uncompressed 14.4 MB; ``benchmarks/bench_runlog.py``, same process). zstd at level 1 would be as fast
+and smaller, but the mcap writer (1.6) always compresses zstd at level 3. The mcap library, its CLI and
+Foxglove read LZ4 and zstd chunks alike.
+
+Modules: `schemas` (the JSON schemas and the schema of each topic), `encoding` (JSON of messages
+without a per-number Python step), `foxglove` (Foxglove message builders), `framing` (MAVLink frames
+of the raw traffic), `writer` (`RunLogWriter`, `FlightLogWriter`), `model` (`RunLog`, `FlightTrack`),
+`reader` (`read_run_log` and the CRC-checked read of an intact file) and `salvage` (what a damaged
+file still holds).
 """
 
 from missionplanner.runlog.model import FlightTrack, MavlinkFrame, RunLog, RunLogError

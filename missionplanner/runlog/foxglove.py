@@ -9,7 +9,9 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import orjson
 
+from missionplanner.errors import InputError
 from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
 from missionplanner.runlog.encoding import _dumps, _stamp
 
@@ -38,18 +40,49 @@ def _item_has_position(it: MissionItem) -> bool:
             and not (it.lat == 0.0 and it.lon == 0.0))
 
 
-
 _PALETTE = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
             (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5)]
+
+
+def _point3_array(points: np.ndarray) -> orjson.Fragment:
+    """``[{"x": .., "y": .., "z": ..}, ...]`` of (N, 3) points, as a ready piece of JSON.
+
+    Foxglove's Point3 is an object per point, and a Pareto set's scene has 140 000 of them: a Python dict
+    per point, and orjson walking those dicts, cost most of the time of logging the set. Here orjson
+    writes all the numbers of the array in one call (the same shortest round-trip text it gives a Python
+    float, null for NaN) and list slicing puts the keys between them, without a per-number Python step.
+
+    Examples
+    --------
+    >>> orjson.dumps({"points": _point3_array(np.array([[1.0, 2.5, -0.0], [3.0, np.nan, 1e-05]]))})
+    b'{"points":[{"x":1.0,"y":2.5,"z":-0.0},{"x":3.0,"y":null,"z":0.00001}]}'
+    """
+    n = len(points)
+    if n == 0:
+        return orjson.Fragment(b"[]")
+    numbers = orjson.dumps(np.ascontiguousarray(points, dtype=float).ravel(),
+                           option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
+    parts = [b""] * (6 * n)
+    parts[0::6] = [b'},{"x":'] * n
+    parts[0] = b'[{"x":'
+    parts[1::6] = numbers[0::3]
+    parts[2::6] = [b',"y":'] * n
+    parts[3::6] = numbers[1::3]
+    parts[4::6] = [b',"z":'] * n
+    parts[5::6] = numbers[2::3]
+    parts.append(b"}]")
+    return orjson.Fragment(b"".join(parts))
 
 
 def _line(points: Any, color: tuple[float, float, float], *, thickness: float = 2.0, alpha: float = 1.0,
           line_type: int = 0) -> dict[str, Any]:
     pts = np.round(np.asarray(points, dtype=float), 3)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise InputError(f"expected an (N, 3) array of points, got shape {pts.shape}")
     return {"type": line_type, "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
                                         "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
             "thickness": thickness, "scale_invariant": True,
-            "points": [{"x": p[0], "y": p[1], "z": p[2]} for p in pts.tolist()],
+            "points": _point3_array(pts),
             "color": {"r": color[0], "g": color[1], "b": color[2], "a": alpha}, "colors": [], "indices": []}
 
 

@@ -42,6 +42,8 @@ RUNS_DIR = Path("sim_logs") / "runs"
 FLIGHTS_DIR = Path("sim_logs") / "flights"
 # Small chunks: a damaged chunk loses only its own messages, the reader recovers the others.
 CHUNK_SIZE = 64 * 1024
+# Chunk compression: LZ4, for speed; benchmarks/bench_runlog.py measures it, the package docstring says why.
+COMPRESSION = CompressionType.LZ4
 
 
 def _slug(text: str) -> str:
@@ -90,7 +92,7 @@ class _JsonMcapWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._part = self.path.with_name(self.path.name + ".part")
         self._file = open(self._part, "wb")  # noqa: SIM115 - closed in close()
-        self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD,
+        self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=COMPRESSION,
                               enable_data_crcs=True)
         self._writer.start(profile="", library=f"missionplanner {__version__}")
         self._writer.add_metadata("missionplanner", {"kind": self.kind, "version": __version__,
