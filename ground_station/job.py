@@ -29,7 +29,7 @@ from ground_station.replay import compare_flight
 from ground_station.vehicle import SimVehicle
 
 # Checks of the planning input that still live in the missionplanner command's module; the job needs
-# them, not the command line (argparse, options, output) around them.
+# them, not the command line around them (to move into the library with the rest of issue 16).
 from missionplanner.cli import check_flight_height, check_selection_index, infeasible_reason
 from missionplanner.errors import InputError, MissionPlannerError, PlanningError
 from missionplanner.objectives import OBJECTIVES
