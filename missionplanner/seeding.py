@@ -58,7 +58,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from missionplanner.errors import PlanningError
-from missionplanner.grids import GridSpec, MapSet
+from missionplanner.grids import GridSpec, MapSet, for_each_tile
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.settings import DEFAULT, Settings
 
@@ -294,21 +294,43 @@ def dijkstra_grid(maps: MapSet, *, objectives: Sequence[str] | None = None,
     costs: dict[str, NDArray[np.float64]] = {}
     for name in names:
         grid = maps.objectives[name]
-        c = _resample(grid.data, grid.spec.resolution, axes)
-        c[blocked] = np.inf
+        c = np.empty(spec.shape, dtype=np.float64)
+        n_in = grid.data.shape[0]
+        rx = grid.spec.resolution[0]
+
+        def tile(t: slice, data: NDArray[np.float32] = grid.data, c: NDArray[np.float64] = c,
+                 n_in: int = n_in, rx: float = rx, res: Sequence[float] = grid.spec.resolution) -> None:
+            # the input rows this slab interpolates between, found as _resample finds them, so the
+            # slab's values are the whole grid's (no float64 copy of the whole 3-D map)
+            if n_in == 1:
+                lo, hi = 0, 1
+            else:
+                u = np.clip(axes[0][t] / rx, 0.0, n_in - 1.0)
+                i0 = np.minimum(np.floor(u).astype(np.int64), n_in - 2)
+                lo, hi = int(i0.min()), int(i0.max()) + 2
+            c[t] = _resample(data[lo:hi], res, [axes[0][t], *axes[1:]], offset=lo, rows=n_in)
+            c[t][blocked[t]] = np.inf
+
+        for_each_tile(tile, spec.shape[0])
         costs[name] = c
     return DijkstraGrid(spec=spec, blocked=blocked, costs=costs)
 
 
 def _resample(data: NDArray[np.floating], resolution: Sequence[float],
-              axes: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
+              axes: Sequence[NDArray[np.float64]], *, offset: int = 0, rows: int | None = None
+              ) -> NDArray[np.float64]:
     """Separable linear interpolation of a node grid at new node coordinates (exactly trilinear
-    sampling, one array pass per axis instead of eight gathers per point)."""
-    out = np.asarray(data, dtype=np.float64)
+    sampling, one array pass per axis instead of eight gathers per point).
+
+    ``data`` may be the rows ``offset, offset + 1, …`` of a grid of ``rows`` rows on axis 0 (default:
+    the whole grid): the weights are the whole grid's, so a slab gives the whole grid's values.
+    """
+    out = np.asarray(data)
     for ax, coords in enumerate(axes):
-        n = out.shape[ax]
+        n = (out.shape[0] if rows is None else int(rows)) if ax == 0 else out.shape[ax]
+        lo = offset if ax == 0 else 0
         if n == 1:
-            out = np.repeat(out, len(coords), axis=ax) if len(coords) != 1 else out
+            out = np.repeat(out.astype(np.float64), len(coords), axis=ax) if len(coords) != 1 else out
             continue
         u = np.clip(coords / resolution[ax], 0.0, n - 1.0)
         i0 = np.minimum(np.floor(u).astype(np.int64), n - 2)
@@ -316,8 +338,11 @@ def _resample(data: NDArray[np.floating], resolution: Sequence[float],
         shape = [1] * out.ndim
         shape[ax] = len(coords)
         t = t.reshape(shape)
-        out = np.take(out, i0, axis=ax) * (1.0 - t) + np.take(out, i0 + 1, axis=ax) * t
-    return out
+        # float64 of the gathered rows only: the same values as converting the whole grid first
+        a = np.take(out, i0 - lo, axis=ax).astype(np.float64, copy=False)
+        b = np.take(out, i0 + 1 - lo, axis=ax).astype(np.float64, copy=False)
+        out = a * (1.0 - t) + b * t
+    return np.asarray(out, dtype=np.float64)
 
 
 def _free_node(grid: DijkstraGrid, point: NDArray[np.float64], what: str) -> tuple[int, int, int]:

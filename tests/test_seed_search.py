@@ -259,3 +259,37 @@ def test_the_installed_mcp_stops_at_the_goal_and_never_enters_inf_or_negative_no
     walled[30, 10, 3] = -1.0                                 # a negative "hole" in the wall
     cumulative, _ = MCP_Geometric(walled, sampling=RES).find_costs([s], [g], find_all_ends=False)
     assert cumulative[g] == np.inf
+
+
+def _whole_grid_resample(data, resolution, axes):
+    """`seeding._resample` before issue 20: the whole grid converted to float64 first."""
+    out = np.asarray(data, dtype=np.float64)
+    for ax, coords in enumerate(axes):
+        n = out.shape[ax]
+        if n == 1:
+            out = np.repeat(out, len(coords), axis=ax) if len(coords) != 1 else out
+            continue
+        u = np.clip(coords / resolution[ax], 0.0, n - 1.0)
+        i0 = np.minimum(np.floor(u).astype(np.int64), n - 2)
+        t = u - i0
+        shape = [1] * out.ndim
+        shape[ax] = len(coords)
+        t = t.reshape(shape)
+        out = np.take(out, i0, axis=ax) * (1.0 - t) + np.take(out, i0 + 1, axis=ax) * t
+    return out
+
+
+@pytest.mark.parametrize("dijkstra_resolution", [(10.0, 10.0, 10.0), (6.0, 14.0, 10.0), (3.0, 3.0, 10.0)])
+def test_the_dijkstra_grid_in_slabs_equals_the_whole_grid_resampling(monkeypatch, dijkstra_resolution):
+    from missionplanner import grids
+
+    monkeypatch.setattr(grids, "TILE", 3)
+    monkeypatch.setattr(grids, "WORKERS", 2)
+    maps = synthetic_maps()
+    settings = DEFAULT.replace(dijkstra_resolution=dijkstra_resolution)
+    grid = seeding.dijkstra_grid(maps, settings=settings)
+    axes = [grid.spec.axis(i) for i in range(3)]
+    for name, m in maps.objectives.items():
+        want = _whole_grid_resample(m.data, m.spec.resolution, axes)
+        want[grid.blocked] = np.inf
+        assert grid.costs[name].dtype == np.float64 and np.array_equal(grid.costs[name], want), name
