@@ -11,9 +11,10 @@ one nearest 89 % (11 km apart at 10 km, as in the issue).
 Each size runs in its own process (peak memory per size): maps built cold (cache in the temporary
 directory), the seed search of the old method (one ``MCP_Geometric`` pass over the whole grid per
 objective, stopping at the goal) and of `missionplanner.seeding.seed_paths` on the same Dijkstra grid,
-then ``plan_path`` (seeds, ANCP, evolution). Times are CPU seconds of the process (all threads): the
-machine is shared, and CPU time is what stays comparable under load; the old/new seed ratio is measured
-in one process. Per stage it prints the peak RSS reached during that stage (``VmHWM`` after resetting
+then ``plan_path`` (seeds, ANCP, evolution). Each stage gets CPU seconds of the process (all threads)
+and wall seconds: the map steps run on two threads (issue 20), so their wall time is what they save, and
+CPU time is what stays comparable on a shared machine; the old/new seed ratio is measured in one
+process; ``plan_path``'s own stage table is wall seconds. Per stage it prints the peak RSS reached during that stage (``VmHWM`` after resetting
 it through ``/proc/self/clear_refs``; where that is refused, the process's peak so far) and, over the
 sizes, the growth exponent of the stage's time against the area (least-squares slope in log-log).
 
@@ -31,7 +32,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import types
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -141,10 +141,11 @@ def diagonal_pair(size_km: float) -> tuple[str, str]:
 
 
 class _Stages:
-    """CPU seconds and peak RSS per stage of one process."""
+    """CPU and wall seconds and peak RSS per stage of one process."""
 
     def __init__(self) -> None:
         self.cpu: dict[str, float] = {}
+        self.wall: dict[str, float] = {}
         self.peak_mib: dict[str, float] = {}
         self.per_stage_peak = self._reset_peak()
 
@@ -169,9 +170,10 @@ class _Stages:
 
     def run(self, name: str, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
         self._reset_peak()
-        t0 = time.process_time()
+        t0, w0 = time.process_time(), time.perf_counter()
         out = fn(*args, **kwargs)
         self.cpu[name] = time.process_time() - t0
+        self.wall[name] = time.perf_counter() - w0
         self.peak_mib[name] = self._hwm_mib()
         return out
 
@@ -200,7 +202,7 @@ def _full_grid_seed_costs(maps: Any, grid: Any, start: np.ndarray, goal: np.ndar
     return out
 
 
-def one_size(size_km: float, evaluations: int, out: Path, repeat: int = 1) -> None:
+def one_size(size_km: float, evaluations: int, out: Path, repeat: int = 1, full_grid: bool = True) -> None:
     """Child process: one city size, every stage, results as JSON in ``out``."""
     from missionplanner import planner
     from missionplanner.maps import load_or_build_maps
@@ -221,26 +223,30 @@ def one_size(size_km: float, evaluations: int, out: Path, repeat: int = 1) -> No
     grid = st.run("dijkstra_grid", dijkstra_grid, maps,
                   objectives=[o for o in OBJECTIVES if o != "energy"], settings=settings)
     # alternated and the fastest of each kept: on a shared machine a neighbour's burst lands on one run
-    old_cpu, new_cpu = [], []
+    old_cpu, new_cpu, old_wall, new_wall = [], [], [], []
     for _ in range(repeat):
-        old = st.run("seeds_full_grid", _full_grid_seed_costs, maps, grid, ends.start, ends.goal, settings)
-        old_cpu.append(st.cpu["seeds_full_grid"])
+        if full_grid:
+            old = st.run("seeds_full_grid", _full_grid_seed_costs, maps, grid, ends.start, ends.goal, settings)
+            old_cpu.append(st.cpu["seeds_full_grid"])
+            old_wall.append(st.wall["seeds_full_grid"])
         seeds = st.run("seeds", seed_paths, maps, start=ends.start, goal=ends.goal, grid=grid, settings=settings)
         new_cpu.append(st.cpu["seeds"])
-    st.cpu["seeds_full_grid"], st.cpu["seeds"] = min(old_cpu), min(new_cpu)
-    new = {s.objective: s.grid_cost for s in seeds}
-    rel = max(abs(new[k] - old[k]) / max(abs(old[k]), 1e-300) for k in old)
+        new_wall.append(st.wall["seeds"])
+    st.cpu["seeds"], st.wall["seeds"] = min(new_cpu), min(new_wall)
+    rel = float("nan")
+    if full_grid:
+        st.cpu["seeds_full_grid"], st.wall["seeds_full_grid"] = min(old_cpu), min(old_wall)
+        new = {s.objective: s.grid_cost for s in seeds}
+        rel = max(abs(new[k] - old[k]) / max(abs(old[k]), 1e-300) for k in old)
     del grid, seeds
 
-    # plan_path times its stages with time.perf_counter; in this child its clock is the CPU clock, so
-    # its stage table is CPU seconds like the rest
-    planner.time = types.SimpleNamespace(perf_counter=time.process_time)  # type: ignore[assignment]
+    # plan_path's own stage table is wall seconds (perf_counter), the stages' wall time with the threads
     result = st.run("plan", lambda: planner.plan_path(maps, start=ends.start, goal=ends.goal,
                                                       settings=settings))
     out.write_text(json.dumps({
         "size_km": size_km, "area_km2": size_km ** 2, "counts": counts, "grid_shape": list(maps.spec.shape),
         "distance_m": float(np.linalg.norm(ends.goal[:2] - ends.start[:2])),
-        "cpu": st.cpu, "peak_mib": st.peak_mib, "per_stage_peak": st.per_stage_peak,
+        "cpu": st.cpu, "wall": st.wall, "peak_mib": st.peak_mib, "per_stage_peak": st.per_stage_peak,
         "plan_stages": {k: float(v) for k, v in result.timings.items()},
         "seed_costs_rel_diff": rel, "ru_maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "evaluations": int(result.evaluations), "n_p": int(result.n_control)}))
@@ -270,10 +276,14 @@ def main() -> None:
     ap.add_argument("--sizes", type=_sizes, default=[2.0, 5.0, 10.0], help="km, comma-separated")
     ap.add_argument("--evaluations", type=int, default=5000)
     ap.add_argument("--repeat", type=int, default=3, help="runs of each seed search (fastest kept)")
-    ap.add_argument("--child", nargs=4, metavar=("KM", "EVALS", "OUT", "REPEAT"), help=argparse.SUPPRESS)
+    ap.add_argument("--out", type=Path, help="also write every size's results as one JSON file")
+    ap.add_argument("--full-grid-max", type=float, default=float("inf"), metavar="KM",
+                    help="skip the old full-grid seed search above this size (it takes minutes at 10 km)")
+    ap.add_argument("--child", nargs=5, metavar=("KM", "EVALS", "OUT", "REPEAT", "FULL"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        one_size(float(args.child[0]), int(args.child[1]), Path(args.child[2]), int(args.child[3]))
+        one_size(float(args.child[0]), int(args.child[1]), Path(args.child[2]), int(args.child[3]),
+                 args.child[4] == "1")
         return
     if args.evaluations < 1 or args.repeat < 1:
         ap.error(f"--evaluations and --repeat must be positive, got {args.evaluations} and {args.repeat}")
@@ -282,7 +292,7 @@ def main() -> None:
         for km in args.sizes:
             out = Path(tmp) / f"{km:g}.json"
             proc = subprocess.run([sys.executable, __file__, "--child", str(km), str(args.evaluations), str(out),
-                               str(args.repeat)],
+                               str(args.repeat), "1" if km <= args.full_grid_max else "0"],
                                   check=False)
             if proc.returncode != 0:
                 sys.exit(f"{km:g} km: the child process failed (exit {proc.returncode})")
@@ -293,22 +303,26 @@ def main() -> None:
                   f"{c['towers']} towers; EA grid {r['grid_shape']}; pair {r['distance_m'] / 1000:.2f} km apart; "
                   f"n_p {r['n_p']}, {r['evaluations']} evaluations")
             peak_note = "peak RSS in the stage" if r["per_stage_peak"] else "peak RSS so far (no per-stage reset)"
-            print(f"  {'stage':<22}{'CPU s':>9}{peak_note:>40}")
+            print(f"  {'stage':<22}{'CPU s':>9}{'wall s':>9}{peak_note:>40}")
             for name, t in r["cpu"].items():
-                print(f"  {name:<22}{t:9.2f}{r['peak_mib'][name] / 1024:37.2f} GB")
+                print(f"  {name:<22}{t:9.2f}{r['wall'][name]:9.2f}{r['peak_mib'][name] / 1024:37.2f} GB")
             ps = r["plan_stages"]
-            print("  plan_path stages (CPU s): " + ", ".join(
+            print("  plan_path stages (wall s): " + ", ".join(
                 f"{k} {ps[k]:.2f}" for k in ("grid", "seeds", "ancp", "evolution", "total") if k in ps))
-            ratio = r["cpu"]["seeds_full_grid"] / max(r["cpu"]["seeds"], 1e-9)
-            print(f"  seed search, full grid / bounded (same process, CPU, fastest of {args.repeat}): "
-                  f"{ratio:.2f}×; seed costs differ "
-                  f"by at most {r['seed_costs_rel_diff']:.1e} (relative)")
+            if "seeds_full_grid" in r["cpu"]:
+                ratio = r["cpu"]["seeds_full_grid"] / max(r["cpu"]["seeds"], 1e-9)
+                print(f"  seed search, full grid / bounded (same process, CPU, fastest of {args.repeat}): "
+                      f"{ratio:.2f}×; seed costs differ "
+                      f"by at most {r['seed_costs_rel_diff']:.1e} (relative)")
             print(f"  process peak RSS {r['ru_maxrss_mib'] / 1024:.2f} GB")
+    if args.out is not None:
+        args.out.write_text(json.dumps(results, indent=1))
     if len(results) >= 2:
         areas = [r["area_km2"] for r in results]
-        print("\ngrowth exponent of CPU time against area (log-log slope; 1 = linear in area):")
-        stages = {**{k: [r["cpu"][k] for r in results] for k in ("maps", "dijkstra_grid", "seeds_full_grid",
-                                                                   "seeds")},
+        print("\ngrowth exponent of time against area (log-log slope; 1 = linear in area; CPU time, "
+              "plan:* wall time):")
+        stages = {**{k: [r["cpu"].get(k, 0.0) for r in results] for k in ("maps", "dijkstra_grid",
+                                                                            "seeds_full_grid", "seeds")},
                   **{f"plan:{k}": [r["plan_stages"].get(k, 0.0) for r in results]
                      for k in ("ancp", "evolution", "total")}}
         for name, times in stages.items():
