@@ -1,3 +1,59 @@
-"""Urban many-objective 3-D path planning (Hohmann et al., IEEE OJ-ITS 2023) to MAVLink missions."""
+"""Urban many-objective 3-D path planning (Hohmann et al., IEEE OJ-ITS 2023) to MAVLink missions.
+
+The public API: `plan` (maps and two points → the Pareto set), `select` (one path of it) and
+`mission_from_path` (that path → a MAVLink mission). Each is imported on first use, so that
+``import missionplanner`` (and every CLI start) stays quick.
+
+Examples
+--------
+On the maps of a two-building block (`missionplanner.samples.block_osm`), a small run (40
+evaluations), its knee point and that path as an ArduPilot mission:
+
+>>> import tempfile
+>>> import missionplanner as mp
+>>> from missionplanner.samples import block_maps
+>>> from missionplanner.settings import DEFAULT
+>>> tmp = tempfile.TemporaryDirectory()
+>>> maps = block_maps(tmp.name)
+>>> result = mp.plan(maps, start="60.1701,24.9402", goal="60.1719,24.9438",
+...                  settings=DEFAULT.replace(population=8, evaluations=40))
+>>> chosen = mp.select(result, rule="knee")
+>>> build = mp.mission_from_path(result.points[chosen], maps=maps, firmware="ardupilot")
+>>> build.plan.mission[0].command.name, build.plan.mission[-1].command.name
+('NAV_TAKEOFF', 'NAV_LAND')
+>>> tmp.cleanup()
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+# Public name → the module that defines it, imported on first access (PEP 562): the planner alone
+# pulls in scipy, pymoo and the map code, which `missionplanner --version` does not need.
+_API = {
+    "mission_from_path": "missionplanner.mission.builder",
+    "plan": "missionplanner.planner",
+    "select": "missionplanner.selection",
+}
+
+__all__ = ["__version__", "mission_from_path", "plan", "select"]  # the names of _API
+
+if TYPE_CHECKING:
+    from missionplanner.mission.builder import mission_from_path
+    from missionplanner.planner import plan
+    from missionplanner.selection import select
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _API:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_API[name]), name)
+    globals()[name] = value  # once imported, a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_API})
