@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -112,19 +113,29 @@ def weighted_choice(F: NDArray[np.floating], weights: Sequence[float]) -> int:
     return int(np.argmin(normalise_front(F) @ w))
 
 
-def select(F: NDArray[np.floating], rule: str | Selection, *,
+class ParetoFront(Protocol):
+    """What `select` needs of a planning result (`missionplanner.planner.PlanResult` has both)."""
+
+    F: NDArray[np.float64]
+    feasible: NDArray[np.bool_]
+
+
+def select(front: NDArray[np.floating] | ParetoFront, rule: str | Selection = "knee", *,
            feasible: NDArray[np.bool_] | None = None) -> int:
-    """Apply a selection rule to a Pareto set's objective values ``F`` (members × objectives).
+    """Pick one member of a Pareto set by a selection rule: the public way to choose a path.
 
     Parameters
     ----------
-    F
-        Objective values of the Pareto set.
+    front
+        A planning result (`missionplanner.plan`'s), or the objective values of a Pareto set
+        (members × objectives).
     rule
-        A `Selection` or its text form (see `parse_selection`).
+        ``"knee"`` (default), ``"weights:risk=2,noise=1"``, ``"index:K"``, or a parsed `Selection`
+        (see `parse_selection`).
     feasible
-        When given and some members are feasible, knee and weights choose among those only (the
-        normalisation too); ``index`` always refers to the whole set.
+        When given (for a result: its ``feasible`` flags by default) and some members are feasible,
+        knee and weights choose among those only (the normalisation too); ``index`` always refers to
+        the whole set.
 
     Returns
     -------
@@ -139,9 +150,22 @@ def select(F: NDArray[np.floating], rule: str | Selection, *,
     >>> F = np.array([[0.0, 10.0, 1, 1], [5.0, 5.0, 1, 1], [10.0, 0.0, 1, 1]])
     >>> select(F, "knee"), select(F, "weights:risk=1"), select(F, "index:2")
     (1, 0, 2)
+
+    A result's infeasible members are left out of knee and weights (the first path here):
+
+    >>> from types import SimpleNamespace
+    >>> result = SimpleNamespace(F=F, feasible=np.array([False, True, True]))
+    >>> select(result, rule="weights:risk=1"), select(result)
+    (1, 1)
+    >>> result.F[select(result, rule="weights:radio=1")].tolist()
+    [10.0, 0.0, 1.0, 1.0]
     """
     sel = parse_selection(rule) if isinstance(rule, str) else rule
-    F = np.asarray(F, dtype=float)
+    if not isinstance(front, np.ndarray) and hasattr(front, "F"):
+        if feasible is None:
+            feasible = getattr(front, "feasible", None)
+        front = front.F
+    F = np.asarray(front, dtype=float)
     if F.ndim != 2 or len(F) == 0:
         raise InputError("cannot select from an empty Pareto set")
     if sel.kind == "index":

@@ -80,6 +80,7 @@ __all__ = [
     "check_rate_limits",
     "export_mission",
     "leg_samples",
+    "mission_from_path",
     "px4_feasibility",
 ]
 
@@ -312,3 +313,62 @@ def _warnings(flown: NDArray[np.float64], *, frame: Any, settings: Settings, hom
     if deviation > tol + 1e-6:
         warnings.append(f"max deviation {deviation:.2f} m exceeds the tolerance {tol:g} m")
     return warnings
+
+
+def mission_from_path(path: NDArray[np.floating], *, maps: MapSet, start_alt: float | None = None,
+                      vehicle: str = "copter", firmware: str = "ardupilot",
+                      profile: str | VehicleProfile = "paper", home_amsl: float | None = None,
+                      altitude_frame: str = "relative", settings: Settings = DEFAULT) -> MissionBuild:
+    """Turn one planned path into a flyable mission: the public entry point of `build_mission`.
+
+    Parameters
+    ----------
+    path
+        ``(K, 3)`` dense local points of the chosen path, e.g. ``result.points[i]`` of a
+        `missionplanner.plan` result and a `missionplanner.select` index.
+    maps
+        The maps the path was planned on.
+    start_alt
+        z of the start, where altitudes are relative to (default: the path's first point, 0 on the
+        ground, the roof height on a roof).
+    vehicle, firmware, profile, home_amsl, altitude_frame, settings
+        As for `build_mission`.
+
+    Returns
+    -------
+    MissionBuild
+        ``plan`` (write it with `missionplanner.mission.files.write_mission_file`), ``report``
+        (warnings, PX4 flags, leg rates) and the flown ``waypoints``.
+
+    Raises
+    ------
+    InputError, PlanningError
+        As `build_mission`.
+
+    Examples
+    --------
+    A path over the maps of a two-building block (`missionplanner.samples.block_osm`), up, across at
+    60 m and down, as a PX4 mission:
+
+    >>> import tempfile
+    >>> import numpy as np
+    >>> from missionplanner.samples import block_maps
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> maps = block_maps(tmp.name)
+    >>> path = np.vstack([np.linspace([10.0, 10, 0], [10, 10, 60], 61),
+    ...                   np.linspace([10.0, 10, 60], [210, 210, 60], 284)[1:],
+    ...                   np.linspace([210.0, 210, 60], [210, 210, 0], 61)[1:]])
+    >>> build = mission_from_path(path, maps=maps, firmware="px4")
+    >>> [item.command.name for item in build.plan.mission]
+    ['NAV_TAKEOFF', 'DO_CHANGE_SPEED', 'NAV_WAYPOINT', 'NAV_LAND']
+    >>> build.report.waypoint_count, len(build.report.px4_flags) > 0   # PX4 flies its vertical legs at MPC_*
+    (3, True)
+    >>> tmp.cleanup()
+    """
+    if start_alt is None:
+        try:
+            start_alt = float(np.asarray(path, dtype=np.float64)[0, 2])
+        except (TypeError, ValueError, IndexError):
+            start_alt = 0.0  # not a (K, 3) path: build_mission says what is wrong with it
+    return build_mission(path, maps=maps, start_alt=start_alt, vehicle=vehicle, firmware=firmware, profile=profile,
+                         home_amsl=home_amsl, altitude_frame=altitude_frame, settings=settings)

@@ -26,7 +26,7 @@ Every random choice derives from ``settings.random_seed``: the same seed gives t
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -212,6 +212,74 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
         weights=evaluator.weights.copy(), seeds=seeds, seed_F=evo.seed_F, seed_G=evo.seed_G, ancp=ancp,
         evaluations=budget.used, timings=timings, settings=settings,
         random_seed=int(settings.random_seed), niching=evo.niching, history=evo.history, frame=maps.frame)
+
+
+def plan(maps: MapSet, *, start: str | Sequence[float], goal: str | Sequence[float],
+         settings: Settings = DEFAULT, algorithm: str | None = None, standard: bool = False,
+         progress: bool = False, callback: Callable[[dict[str, Any]], None] | None = None) -> PlanResult:
+    """Plan a Pareto set of 3-D paths between two geodetic points: the public entry point.
+
+    The points are checked as the CLI checks ``--start`` and ``--goal`` (inside the box, not inside a
+    building below its roof, apart), then `plan_path` runs the pipeline in the maps' local frame.
+
+    Parameters
+    ----------
+    maps
+        Objective and constraint maps of the box (`missionplanner.maps.load_or_build_maps`).
+    start, goal
+        ``"LAT,LON"`` or ``"LAT,LON,ALT"`` text, or a (lat, lon) or (lat, lon, alt) sequence: degrees,
+        and metres above ground (0 by default; a roof's height to start or land on a roof).
+    settings
+        Population, evaluation budget, operators, niching, ANCP, random seed, ... (`Settings`).
+    algorithm
+        ``"nsga3"``, ``"rvea"`` or ``"smsemoa"`` (default ``settings.algorithm``).
+    standard
+        The paper's baseline: no seeds, straight-line initial paths, the same n_p.
+    progress
+        Show a progress bar on stderr.
+    callback
+        Called after every generation with that generation's history entry.
+
+    Returns
+    -------
+    PlanResult
+        The Pareto set; pick one path with `missionplanner.select`.
+
+    Raises
+    ------
+    InputError
+        A malformed or misplaced point, an unknown algorithm, a budget below one evaluation.
+    PlanningError
+        Start and goal cut off from each other.
+
+    See Also
+    --------
+    plan_path : the same between local points (x, y, z metres), with a fixed n_p option.
+
+    Examples
+    --------
+    40 evaluations (the paper's run has 5000) on the maps of a two-building block
+    (`missionplanner.samples.block_osm`), across the block between two ground points given as
+    text and as a tuple:
+
+    >>> import tempfile
+    >>> from missionplanner.samples import block_maps
+    >>> from missionplanner.settings import DEFAULT
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> maps = block_maps(tmp.name)
+    >>> result = plan(maps, start="60.1701,24.9402", goal=(60.1719, 24.9438),
+    ...               settings=DEFAULT.replace(population=8, evaluations=40))
+    >>> result.evaluations, result.start.round().tolist(), result.goal.round().tolist()
+    (40, [10.0, 10.0, 0.0], [210.0, 210.0, 0.0])
+    >>> bool(result.feasible.all()), result.F.shape[1]
+    (True, 4)
+    >>> tmp.cleanup()
+    """
+    from missionplanner.scenario import resolve_endpoints
+
+    ends = resolve_endpoints(maps, start=start, goal=goal)
+    return plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, algorithm=algorithm,
+                     standard=standard, progress=progress, callback=callback)
 
 
 def _check_endpoints(maps: MapSet, start: NDArray[np.floating], goal: NDArray[np.floating]
