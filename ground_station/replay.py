@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from missionplanner.errors import DataError, InputError
 from missionplanner.fileio import save_figure
 from missionplanner.geo import LocalFrame
+from missionplanner.mission.files import write_mission_file
 from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
 from missionplanner.runlog import (
     FlightTrack,
@@ -292,6 +293,7 @@ def map_underlay(log: RunLog, plan: MissionPlan) -> dict[str, Any] | None:
     """The buildings, streets and water of a run log's maps, placed in `compare_flight`'s home-centred
     frame: ``image`` (for ``imshow(origin="lower")``), ``extent``, the maps' ``frame`` and the home's
     position in it (``dx``, ``dy``). None when the log has no maps or no underlay (older logs)."""
+    # imported for a picture only: the map builder's stack (osmnx, geopandas) costs seconds to import
     from missionplanner.maps import underlay, underlay_image
 
     m = log.maps or {}
@@ -312,7 +314,7 @@ def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *,
                     background: dict[str, Any] | None = None) -> Path:
     """Top view (planned vs flown over the map's buildings, streets and water when ``background`` is
     given, `map_underlay`) and height above home over flown distance, as PNG."""
-    import matplotlib
+    import matplotlib  # for a picture only, as the maps above
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -455,8 +457,6 @@ def planned_curve(log: RunLog) -> CurveArguments:
 
 def export_mission(log_path: str | Path, out: str | Path) -> Path:
     """Write the chosen mission of a run log as ``.plan``, ``.waypoints`` or ``.geojson``."""
-    from missionplanner.mission.files import write_mission_file
-
     return write_mission_file(mission_plan_from_log(log_path), out)
 
 
