@@ -224,6 +224,15 @@ def test_set_tunes_the_client_and_the_vehicle(capsys):
     assert code == 2 and "whole number" in out["message"]
 
 
+def test_a_handler_returns_its_exit_code_and_writes_its_own_output(vehicle, capsys):
+    # one convention with missionplanner: the handler prints (JSON here), main only maps errors to codes
+    args = build_parser().parse_args(["clear", "--connect", vehicle.url, *TIMING, "--json"])
+    assert args.func(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["ok"] and doc["command"] == "clear" and doc["cleared"] == "mission"
+    assert doc["vehicle"]["firmware"] == vehicle.firmware
+
+
 def test_upload_sends_everything_in_the_file_and_prints_one_summary_line(vehicle, tmp_path, capsys):
     plan_file = write_plan_file(the_plan(), tmp_path / "m.plan")  # mission and rally, as QGroundControl
     assert main(["upload", str(plan_file), "--connect", vehicle.url, *TIMING]) == 0
