@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import math
 import weakref
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,107 +37,15 @@ from .errors import DataError, InputError
 from .grids import MapSet
 from .objectives import energy as energy_mod
 from .objectives import registry
-from .objectives.line_integral import GridStack, line_integral, segment_lengths
+from .objectives.batch import GridStack, PathBatch, segment_lengths
 from .settings import DEFAULT, Settings
+
+# PathBatch lives in objectives.batch; the name stays importable from here for one release.
+__all__ = ["PathBatch", "PathEvaluator", "path_summary"]
 
 # The dense polyline is a little shorter than the arc and the stations are placed by interpolation:
 # K is chosen for this much more length than measured.
 _LENGTH_MARGIN = 5e-3
-
-
-@dataclass
-class PathBatch:
-    """A population of sampled paths and what the terms read from it (computed once, on demand).
-
-    Parameters
-    ----------
-    control
-        ``(P, n, 3)`` control points, metres.
-    free
-        Indices of the free inner control points (the decision variables).
-    points
-        ``(P, K, 3)`` samples equidistant in arc length, metres.
-    maps
-        The map set.
-    settings
-        The run's settings.
-    grid_stack, surface_stack
-        Samplers of the grid-objective maps and of (height, obstacle).
-    """
-
-    control: NDArray[np.float64]
-    free: NDArray[np.int64]
-    points: NDArray[np.float64]
-    maps: MapSet
-    settings: Settings
-    grid_stack: GridStack | None
-    surface_stack: GridStack
-    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
-
-    @property
-    def min_flight_height(self) -> float:
-        return float(self.maps.min_flight_height)
-
-    @property
-    def segments(self) -> NDArray[np.float64]:
-        """``(P, K − 1)`` segment lengths |π_i − π_{i−1}|, metres."""
-        if "seg" not in self._cache:
-            self._cache["seg"] = segment_lengths(self.points)
-        return self._cache["seg"]
-
-    @property
-    def components(self) -> dict[str, NDArray[np.float64]]:
-        """Path length, horizontal length, summed climb and descent, metres, each ``(P,)``."""
-        if "components" not in self._cache:
-            self._cache["components"] = energy_mod.path_components(self.points)
-        return self._cache["components"]
-
-    def grid_integral(self, name: str) -> NDArray[np.float64]:
-        """Eq. 3 of the 3-D map ``name`` along each path, ``(P,)`` (all maps integrated at once)."""
-        if "grid" not in self._cache:
-            if self.grid_stack is None:
-                raise DataError("no grid-objective maps were stacked for this evaluator")
-            values = self.grid_stack.sample_located(*self._located).reshape(
-                self.points.shape[:2] + (len(self.grid_stack.names),))
-            self._cache["grid"] = line_integral(values, self.segments)   # (P, C) float64
-        stack = self.grid_stack
-        if stack is None or name not in stack.names:
-            raise DataError(f"map {name!r} is not among the evaluator's grid maps")
-        return self._cache["grid"][:, stack.names.index(name)]
-
-    @property
-    def _located(self) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
-        """Cells and fractions of the samples on the 3-D grid, shared by both samplers."""
-        if "located" not in self._cache:
-            if self.grid_stack is None:
-                raise DataError("no grid-objective maps were stacked for this evaluator")
-            self._cache["located"] = self.grid_stack.locate(self.points)
-        return self._cache["located"]
-
-    @property
-    def surface(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """Height map (m) and obstacle map (cells) at every sample, each ``(P, K)``.
-
-        The height map is read at the nearest node (``settings.height_sampling="nearest"``): its
-        nodes hold the tallest roof touching their cell, so a sample inside a footprint is tested
-        against that roof's full height, and a sample in the street only against a roof that
-        touches its own cell (bilinear reading lowers a roof within one cell of its wall and
-        raises the street beside it). The obstacle map, which only steers unsafe samples sideways,
-        stays bilinear.
-        """
-        if "surface" not in self._cache:
-            if self.grid_stack is not None and self.surface_stack.shares_axes(self.grid_stack):
-                i0, t = self._located                                         # same x, y cells
-            else:
-                i0, t = self.surface_stack.locate(self.points)
-            v = self.surface_stack.sample_located(i0, t).reshape(self.points.shape[:2] + (2,))
-            height = v[..., 0]
-            if self.settings.height_sampling == "nearest":
-                data = self.maps.height.data
-                near = i0[:, :2] + (t[:, :2] >= 0.5)
-                height = data[near[:, 0], near[:, 1]].reshape(self.points.shape[:2])
-            self._cache["surface"] = (height, v[..., 1])
-        return self._cache["surface"]
 
 
 class PathEvaluator:
@@ -443,7 +349,12 @@ def _stacks(maps: MapSet, names: tuple[str, ...]) -> tuple[GridStack | None, Gri
             raise DataError(f"objective map {n!r} must be 3-D, got {maps.objectives[n].ndim}-D")
     if maps.height.ndim != 2 or maps.obstacle.ndim != 2:
         raise DataError("height and obstacle maps must be 2-D")
-    grid = GridStack([maps.objectives[n] for n in names]) if names else None
+    grid_maps = [maps.objectives[n] for n in names]
+    # The obstacle map rides in the grid stack's padding channel when there is one (three grid
+    # maps pad to four): its bilinear reading then costs no lookup of its own.
+    fits = len(names) == 3 and maps.obstacle.data.shape == maps.objectives[names[0]].data.shape[:2]
+    planar = [maps.obstacle] if fits else []
+    grid = GridStack(grid_maps, planar=planar) if names else None
     surface = GridStack([maps.height, maps.obstacle])
     _STACKS[key] = (weakref.ref(maps), grid, surface)
     weakref.finalize(maps, _STACKS.pop, key, None)   # free the copies with the map set

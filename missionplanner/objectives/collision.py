@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
-    from ..evaluation import PathBatch
+    from .batch import PathBatch
 
 
 def depth_below(z: NDArray[np.floating], height: NDArray[np.floating]) -> NDArray[np.float64]:

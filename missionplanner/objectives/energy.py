@@ -7,36 +7,15 @@ The kinetic term ½ m v_xy² is the same for every path; it is kept so the value
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from numpy.typing import NDArray
 
 from ..settings import DEFAULT, Settings
+from .batch import PathBatch, path_components
 
-if TYPE_CHECKING:
-    from ..evaluation import PathBatch
+__all__ = ["energy", "energy_from_components", "flight_time", "joules_to_wh", "path_components", "path_energy"]
 
 JOULES_PER_WH = 3600.0
-
-
-def path_components(points: NDArray[np.floating]) -> dict[str, NDArray[np.float64]]:
-    """Lengths of a population of sampled paths ``(P, K, 3)``, metres, each ``(P,)``.
-
-    Returns
-    -------
-    dict
-        ``length`` (3-D), ``horizontal`` (|Π_xy|), ``climb`` (|Π_z↑|), ``descent`` (|Π_z↓|).
-    """
-    d = np.diff(np.asarray(points, dtype=np.float64), axis=1)
-    horizontal = np.hypot(d[..., 0], d[..., 1])
-    dz = d[..., 2]
-    return {
-        "length": np.sqrt(np.square(horizontal) + np.square(dz)).sum(axis=1),
-        "horizontal": horizontal.sum(axis=1),
-        "climb": np.clip(dz, 0.0, None).sum(axis=1),
-        "descent": np.clip(-dz, 0.0, None).sum(axis=1),
-    }
 
 
 def energy_from_components(horizontal: NDArray[np.floating], climb: NDArray[np.floating],

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
-    from ..evaluation import PathBatch
+    from .batch import PathBatch
 
 
 def shortfall(z: NDArray[np.floating], min_height: float) -> NDArray[np.float64]:

@@ -1,6 +1,6 @@
 """The one table of objectives and constraints.
 
-Each row names a term, the function that evaluates it for a `missionplanner.evaluation.PathBatch`
+Each row names a term, the function that evaluates it for a `missionplanner.objectives.batch.PathBatch`
 (a population of sampled paths) and returns one value per path, its unit and its source. A grid
 objective also names the 3-D map of `MapSet.objectives` it integrates; the evaluator samples all
 those maps in one pass. Adding an objective or a constraint is one new module plus one row here
@@ -24,7 +24,7 @@ from . import CONSTRAINTS, OBJECTIVES, collision, energy, min_height
 from .line_integral import grid_objective
 
 if TYPE_CHECKING:
-    from ..evaluation import PathBatch
+    from .batch import PathBatch
 
 
 @dataclass(frozen=True)
