@@ -215,14 +215,23 @@ def evaluate_curves_at(control: NDArray[np.floating], weights: NDArray[np.floati
     spans = n - DEGREE
     x = uu * spans
     j = np.minimum(x.astype(np.int64), spans - 1)                           # u ≥ 0: truncation is floor
-    t = (x - j)[..., None]
+    t = (x - j).reshape(-1)
     j += (np.arange(p_count, dtype=np.int64) * spans)[:, None]
-    c = np.take(coef.reshape(-1, DEGREE + 1, 4), j, axis=0)                # (P, K, p+1, 4)
-    acc = c[..., DEGREE, :].copy()
-    for k in range(DEGREE - 1, -1, -1):
-        acc *= t
-        acc += c[..., k, :]
-    return acc[..., :3] / acc[..., 3:]
+    j = j.reshape(-1)
+    # One coefficient plane per (power, component), gathered and Horner-stepped as flat arrays:
+    # (P K,) loops instead of loops over a trailing axis of 4.
+    planes = np.ascontiguousarray(coef.reshape(-1, (DEGREE + 1) * 4).T)   # (4 (p+1), P S)
+    acc = []
+    for c in range(4):
+        a = np.take(planes[4 * DEGREE + c], j)
+        for k in range(DEGREE - 1, -1, -1):
+            a *= t
+            a += np.take(planes[4 * k + c], j)
+        acc.append(a)
+    out = np.empty((t.size, 3))
+    for c in range(3):
+        np.divide(acc[c], acc[3], out=out[:, c])
+    return out.reshape(uu.shape + (3,))
 
 
 def arc_length_positions(cumulative: NDArray[np.floating], n_samples: int
@@ -242,37 +251,57 @@ def arc_length_positions(cumulative: NDArray[np.floating], n_samples: int
         ``(P, K)``: station k of polyline p lies ``fraction`` of the way along segment
         ``segment`` (from vertex ``segment`` to ``segment + 1``).
     """
+    g, frac = _arc_length_stations(cumulative, n_samples)
+    m = np.shape(cumulative)[1]
+    g -= (np.arange(g.shape[0], dtype=np.int64) * m)[:, None]
+    return g, frac
+
+
+def _arc_length_stations(cumulative: NDArray[np.floating], n_samples: int
+                         ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """`arc_length_positions` with the segment as a flat index into ``cumulative.reshape(-1)``."""
     cum = np.asarray(cumulative, dtype=np.float64)
+    if cum.ndim != 2:
+        raise InputError(f"arc_length_positions: cumulative lengths must be (P, M), got shape {cum.shape}")
     p_count, m = cum.shape
     if m < 2:
         raise InputError(f"arc_length_positions: need at least 2 vertices per polyline, got {m}")
     if n_samples < 2:
         raise InputError(f"arc_length_positions: need at least 2 samples, got {n_samples}")
-    cum = cum - cum[:, :1]
+    if (cum[:, 0] != 0.0).any():
+        cum = cum - cum[:, :1]
     total = cum[:, -1:]
-    if not np.isfinite(total).all() or (np.diff(cum, axis=1) < 0).any():
+    if not np.isfinite(total).all() or (cum[:, 1:] < cum[:, :-1]).any():
         raise InputError("arc_length_positions: cumulative lengths must be finite and non-decreasing")
     # A zero-length polyline has no arc length to follow; spread its stations over the vertices.
     degenerate = total[:, 0] <= 0.0
-    norm = np.divide(cum, total, out=np.zeros_like(cum), where=total > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        norm = cum / total
     if degenerate.any():
         norm[degenerate] = np.linspace(0.0, 1.0, m)
     # Station k sits at t_k = k / (K − 1) of the normalised length. ceil(norm_j (K − 1)) counts the
     # stations before vertex j, so each segment's station count is a difference and one np.repeat
     # assigns all stations of the population (no search, no per-path loop). The last station
     # (t = 1) closes the last segment.
-    before = np.ceil(norm * (n_samples - 1)).astype(np.int64)
-    per_segment = np.diff(before, axis=1)
+    before = norm * (n_samples - 1)
+    np.ceil(before, out=before)
+    counts = before.astype(np.int64)
+    per_segment = counts[:, 1:] - counts[:, :-1]
     per_segment[:, -1] += 1
-    local = np.repeat(np.tile(np.arange(m - 1, dtype=np.int64), p_count),
-                      per_segment.reshape(-1)).reshape(p_count, n_samples)
+    vertex = np.arange(p_count * m, dtype=np.int64).reshape(p_count, m)[:, :-1]
+    g = np.repeat(vertex.reshape(-1), per_segment.reshape(-1)).reshape(p_count, n_samples)
     flat = norm.reshape(-1)
-    g = local + (np.arange(p_count, dtype=np.int64) * m)[:, None]
-    lo, hi = flat[g], flat[g + 1]
-    span = hi - lo
-    targets = np.broadcast_to(np.linspace(0.0, 1.0, n_samples), lo.shape)
-    frac = np.divide(targets - lo, span, out=np.zeros_like(lo), where=span > 0)
-    return local, np.clip(frac, 0.0, 1.0)
+    lo = np.take(flat, g)
+    span = np.take(flat[1:], g)                        # flat[1:][g] is the segment's far vertex
+    span -= lo
+    frac = np.linspace(0.0, 1.0, n_samples) - lo
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac /= span
+    flat_zero = span <= 0                               # a zero-length segment: the station sits at its start
+    if flat_zero.any():
+        frac[flat_zero] = 0.0
+    np.clip(frac, 0.0, 1.0, out=frac)
+    return g, frac
 
 
 def polyline_cumulative_length(points: NDArray[np.floating]) -> NDArray[np.float64]:
@@ -333,31 +362,56 @@ def resample_parameters(u_dense: NDArray[np.floating], cumulative: NDArray[np.fl
     """
     ud = np.asarray(u_dense, dtype=np.float64)
     cum = np.asarray(cumulative, dtype=np.float64)
-    seg, frac = arc_length_positions(cum, n_samples)
+    # Flat indices: one gather per quantity; x[1:][g] is x[g + 1] without an index temporary.
+    g, frac = _arc_length_stations(cum, n_samples)
     p_count, m = cum.shape
-    # Flat indices: one gather per quantity instead of take_along_axis's index tuples.
-    g = seg + (np.arange(p_count, dtype=np.int64) * m)[:, None]
     if ud.ndim == 1:
-        lo, hi = ud[seg], ud[seg + 1]
+        seg = g - (np.arange(p_count, dtype=np.int64) * m)[:, None]
+        lo, h_u = np.take(ud, seg), np.take(ud[1:], seg)
+        rising = bool((ud[1:] > ud[:-1]).all())
     else:
         flat_u = np.ascontiguousarray(ud).reshape(-1)
-        lo, hi = flat_u[g], flat_u[g + 1]
-    h_u = hi - lo
+        lo, h_u = np.take(flat_u, g), np.take(flat_u[1:], g)
+        rising = False
+    h_u -= lo
     if speed is None:
-        return lo + frac * h_u
+        frac *= h_u
+        frac += lo
+        return frac
     flat_c = cum.reshape(-1)
-    flat_v = np.asarray(speed, dtype=np.float64).reshape(-1)
-    h_s = flat_c[g + 1] - flat_c[g]
-    mean = np.divide(h_s, h_u, out=np.zeros_like(h_s), where=h_u > 0)      # chord speed of the interval
-    v0, v1 = flat_v[g], flat_v[g + 1]
-    # Slopes of the normalised u(τ): mean speed / end speed, limited to [0, 3] (monotone cubic).
-    m0 = np.divide(mean, v0, out=np.full_like(mean, 3.0), where=v0 > 0)
-    m1 = np.divide(mean, v1, out=np.full_like(mean, 3.0), where=v1 > 0)
-    np.clip(m0, 0.0, 3.0, out=m0)
-    np.clip(m1, 0.0, 3.0, out=m1)
+    flat_v = np.ascontiguousarray(speed, dtype=np.float64).reshape(-1)
+    mean = np.take(flat_c[1:], g)
+    mean -= np.take(flat_c, g)                                              # h_s
+    # chord speed of the interval (0 where the interval is empty)
+    if rising:
+        mean /= h_u
+    else:
+        mean = np.divide(mean, h_u, out=np.zeros_like(mean), where=h_u > 0)
+    # Slopes of the normalised u(τ): mean speed / end speed, limited to [0, 3] (monotone cubic;
+    # 3 where the end speed is 0).
+    m0, m1 = np.take(flat_v, g), np.take(flat_v[1:], g)
+    if (flat_v > 0).all() and (mean >= 0).all():
+        np.divide(mean, m0, out=m0)
+        np.divide(mean, m1, out=m1)
+        np.minimum(m0, 3.0, out=m0)
+        np.minimum(m1, 3.0, out=m1)
+    else:
+        m0 = np.clip(np.divide(mean, m0, out=np.full_like(mean, 3.0), where=m0 > 0), 0.0, 3.0)
+        m1 = np.clip(np.divide(mean, m1, out=np.full_like(mean, 3.0), where=m1 > 0), 0.0, 3.0)
+    # g(τ) = τ + τ (1 − τ) ((m0 − 1)(1 − τ) − (m1 − 1) τ), in place; then u = lo + g h_u
     t = frac
-    g_t = t + t * (1.0 - t) * ((m0 - 1.0) * (1.0 - t) - (m1 - 1.0) * t)
-    return lo + g_t * h_u
+    rest = 1.0 - t
+    m0 -= 1.0
+    m0 *= rest
+    m1 -= 1.0
+    m1 *= t
+    m0 -= m1
+    rest *= t
+    rest *= m0
+    rest += t
+    rest *= h_u
+    rest += lo
+    return rest
 
 
 def dense_parameters(n_control: int, weights: NDArray[np.floating], n_points: int, *,
