@@ -1,8 +1,35 @@
 """Everything that talks MAVLink: mission protocol client, simulated vehicle, links, replay, CLI.
 
-The vehicle-facing API: `upload`, `download` and `verify` (`ground_station.transfer`).
+The vehicle-facing API: `upload`, `download` and `verify` (`ground_station.transfer`), each imported on
+first use, as `missionplanner`'s, so that importing one submodule (`ground_station.replay`) does not
+load the MAVLink stack.
 """
 
-from ground_station.transfer import download, upload, verify
+from __future__ import annotations
 
-__all__ = ["download", "upload", "verify"]
+import importlib
+from typing import TYPE_CHECKING, Any
+
+# Public name → the module that defines it, imported on first access (PEP 562).
+_API = {
+    "download": "ground_station.transfer",
+    "upload": "ground_station.transfer",
+    "verify": "ground_station.transfer",
+}
+
+__all__ = ["download", "upload", "verify"]  # the names of _API
+
+if TYPE_CHECKING:
+    from ground_station.transfer import download, upload, verify
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _API:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_API[name]), name)
+    globals()[name] = value  # once imported, a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_API})

@@ -8,6 +8,7 @@ import math
 import pytest
 
 import ground_station
+import ground_station.transfer
 from ground_station.link import FaultyLink, VirtualClock, memory_pair
 from ground_station.protocol import HeartbeatTimeout, VerifyError
 from ground_station.transfer import mission_types, open_client
