@@ -33,13 +33,13 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from missionplanner.city import CityModel, declared_bounds, file_hash, load_city, resolve_source
+from missionplanner.city import declared_bounds, file_hash, resolve_source
 from missionplanner.errors import DataError, InputError
 from missionplanner.fileio import atomic_path, save_figure
 from missionplanner.geo import LocalFrame
@@ -49,6 +49,9 @@ from missionplanner.objectives.obstacles import height_map, obstacle_map
 from missionplanner.objectives.radio import radio_map
 from missionplanner.objectives.risk import risk_layer, risk_map
 from missionplanner.settings import DEFAULT, Settings
+
+if TYPE_CHECKING:
+    from missionplanner.city import CityModel
 
 #: bump when the map definitions change, so old cache files are not reused
 #: (4: metadata["underlay"], the street, water and building masks the pictures draw;
@@ -527,6 +530,8 @@ def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | N
         bbox = pair_bbox(pair[0], pair[1], margin=pair_margin + _edge_pad(settings), outer=outer)
     if towers is not None and not Path(towers).is_file():
         raise InputError(f"towers file {towers} does not exist")
+    from missionplanner.city import load_city  # geopandas only when a city is read, never on a cache hit
+
     if kind == "online":
         city = load_city(source, bbox=bbox, towers=towers, settings=settings, progress=progress)
         if on_city:

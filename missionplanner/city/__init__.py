@@ -20,10 +20,9 @@ One job per module, in the order a city is loaded:
 Every public name is importable from ``missionplanner.city`` itself.
 """
 
-from missionplanner.city.classify import city_frames
-from missionplanner.city.load import load_city
-from missionplanner.city.model import CRS, CityModel, finish_city
-from missionplanner.city.online import city_from_features, load_online
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from missionplanner.city.osm import (
     EMBEDDED,
     FILE_SUFFIXES,
@@ -43,7 +42,32 @@ from missionplanner.city.tags import (
     parse_length,
     sensitive_tag,
 )
-from missionplanner.city.towers import OPENCELLID_HEADER, RADIO_TYPES, TOWER_COLUMNS, read_towers
+
+if TYPE_CHECKING:
+    from missionplanner.city.classify import city_frames
+    from missionplanner.city.load import load_city
+    from missionplanner.city.model import CRS, CityModel, finish_city
+    from missionplanner.city.online import city_from_features, load_online
+    from missionplanner.city.towers import OPENCELLID_HEADER, RADIO_TYPES, TOWER_COLUMNS, read_towers
+
+# The modules that import geopandas or pandas load on the first use of one of their names: those imports
+# take most of a second of CPU, and a plan from cached maps reads no city (issue 16).
+_LAZY = {"city_frames": "classify", "load_city": "load", "CRS": "model", "CityModel": "model",
+         "finish_city": "model", "city_from_features": "online", "load_online": "online",
+         "OPENCELLID_HEADER": "towers", "RADIO_TYPES": "towers", "TOWER_COLUMNS": "towers", "read_towers": "towers"}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
 
 __all__ = ["AREA_KEYS", "AREA_KINDS", "CRS", "EMBEDDED", "FILE_SUFFIXES", "OPENCELLID_HEADER", "RADIO_TYPES",
            "RAILWAY_KINDS", "TOWER_COLUMNS", "CityModel", "area_kind", "building_height", "city_frames",
