@@ -41,8 +41,10 @@ def cache(tmp_path_factory: pytest.TempPathFactory):
 def job(tmp_path_factory: pytest.TempPathFactory, cache):
     root = tmp_path_factory.mktemp("job")
     lines: list[str] = []
+    generations: list[dict] = []
     result = run_job(**SMALL, time_scale=400.0, runs_dir=root / "runs", flights_dir=root / "flights",
-                     cache_dir=cache, say=lines.append)
+                     cache_dir=cache, say=lines.append, on_generation=generations.append)
+    result.generations_seen = generations  # what on_generation was given, beside what the log holds
     return result, root, lines
 
 
@@ -80,6 +82,8 @@ def test_run_log_of_the_job_is_complete_and_valid(job):
     assert list(log.chosen_objectives.values()) == pytest.approx([result.objectives[n] for n in
                                                                    ("risk", "radio", "energy", "noise")])
     assert log.generations[-1]["evaluations"] <= 300 and len(log.generations) >= 2
+    # the caller's per-generation callback saw every generation the log holds
+    assert [g["evaluations"] for g in result.generations_seen] == [g["evaluations"] for g in log.generations]
     assert log.pareto["summary"]["energy_wh"][result.selected] == pytest.approx(result.objectives["energy_wh"])
     directions = {f.direction for f in log.mavlink}
     names = {f.msg for f in log.mavlink}
@@ -90,6 +94,23 @@ def test_run_log_of_the_job_is_complete_and_valid(job):
     assert [(i.command, i.x_int, i.y_int) for i in held.mission] == [(i.command, i.x_int, i.y_int)
                                                                      for i in log.mission.mission]
     assert len(held.fence) == len(log.mission.fence)
+
+
+def test_the_command_warns_of_long_runs_on_the_whole_budget(monkeypatch, capsys):
+    import ground_station.cli.run as run_cli
+    from missionplanner.cli import EtaWarning
+
+    seen = {}
+
+    def fake_job(**kwargs):
+        seen.update(kwargs)
+        raise InputError("stop here")
+    monkeypatch.setattr(run_cli, "run_job", fake_job)
+    assert cli.main(["run", "--evaluations", "300", "--quiet"]) == 2
+    assert isinstance(seen["on_generation"], EtaWarning) and seen["on_generation"].budget == 300
+    assert cli.main(["run", "--set", "evaluations=77", "--quiet"]) == 2
+    assert seen["on_generation"].budget == 77 and seen["settings"].evaluations == 77
+    assert "stop here" in capsys.readouterr().err
 
 
 def test_logged_mission_equals_the_exported_one_and_reuploads_with_verify(job, tmp_path):
