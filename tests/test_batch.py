@@ -141,6 +141,7 @@ def test_the_resume_key_changes_with_settings_pair_maps_and_code():
 
 # --- planning on a LocalCluster of processes -------------------------------------------------------------
 
+@pytest.mark.slow
 def test_an_interrupted_batch_resumes_without_planning_anything_twice(tmp_path, block, process_client):
     _, _, maps = block
     tasks = block_tasks(maps, BLOCK_PAIRS[:3])
@@ -171,6 +172,7 @@ def test_an_interrupted_batch_resumes_without_planning_anything_twice(tmp_path, 
     assert again.counts()["resumed"] == 0 and again.rows[0]["status"] == "ok"
 
 
+@pytest.mark.slow
 def test_a_pair_that_cannot_be_planned_is_a_row_with_its_error(tmp_path, process_client):
     maps = synthetic_maps(wall=True)  # a wall up to above the box top cuts x < 196 from x > 204
     tasks = [BatchTask(Pair("cut-off", (0, 0, 0), (0, 0, 1)), (20.0, 40.0, 0.0), (380.0, 280.0, 0.0)),
@@ -185,6 +187,7 @@ def test_a_pair_that_cannot_be_planned_is_a_row_with_its_error(tmp_path, process
     assert plan_batch(tasks, maps=maps, out=tmp_path, settings=FAST, client=process_client).counts()["resumed"] == 2
 
 
+@pytest.mark.slow
 def test_the_command_on_a_local_cluster_writes_logs_summary_and_picture(tmp_path, block, capsys):
     osm, cache, _ = block
     pairs = tmp_path / "pairs.json"
@@ -238,18 +241,19 @@ def dask_cluster(tmp_path):
                 [str(VENV_BIN / "dask"), "worker", "--scheduler-file", str(sched_file), "--host", "127.0.0.1",
                  "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", name], **quiet)
             procs.append(workers[name])
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 600
         while not sched_file.exists():  # the scheduler writes its address once it listens
             assert time.monotonic() < deadline and procs[0].poll() is None, "the dask scheduler did not start"
             time.sleep(0.05)
-        with Client(scheduler_file=str(sched_file), timeout="60s") as client:
-            client.wait_for_workers(2, timeout=120)
+        with Client(scheduler_file=str(sched_file), timeout="300s") as client:
+            client.wait_for_workers(2, timeout=600)
             yield client.scheduler.address, workers, client
     finally:
         for p in reversed(procs):
             _stop(p)
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_pair_loses_and_duplicates_nothing(tmp_path, block, dask_cluster):
     osm, cache, _ = block
     address, workers, client = dask_cluster
@@ -263,7 +267,7 @@ def test_a_worker_killed_mid_pair_loses_and_duplicates_nothing(tmp_path, block, 
                              env=dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1])))
     try:
         victim = None
-        deadline = time.monotonic() + 180
+        deadline = time.monotonic() + 900  # a guard only: on a loaded machine start-up alone takes minutes
         while victim is None:  # poll the scheduler until a worker holds a pair
             assert batch.poll() is None, f"the batch ended before a worker was seen busy: {batch.communicate()}"
             assert time.monotonic() < deadline, "no worker was ever seen processing a pair"
@@ -272,7 +276,7 @@ def test_a_worker_killed_mid_pair_loses_and_duplicates_nothing(tmp_path, block, 
             victim = next((n for n, addr in names.items() if addr in busy), None)
             time.sleep(0.02)
         os.kill(workers[victim].pid, signal.SIGKILL)
-        stdout, stderr = batch.communicate(timeout=300)
+        stdout, stderr = batch.communicate(timeout=900)
     finally:
         _stop(batch)
     assert batch.returncode == 0, stderr

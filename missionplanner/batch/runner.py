@@ -65,6 +65,9 @@ ROW_FIELDS = ("name", "status", "length_m", "n_p", "pareto_size", "n_feasible", 
               "energy", "noise", "energy_wh", "flight_time_s", "evaluations", "wall_s", "worker",
               "worker_peak_mb", "resumed", "log", "error")
 FINAL = ("ok", "infeasible", "failed")
+# scatters of the maps before the pairs still unplanned are given up: the maps go only with the last
+# worker that holds them, so this is the number of times every worker can die and the batch go on
+MAX_SCATTERS = 3
 
 # Planner sources whose change makes a stored log stale (with the selection, which picks the row's
 # path). The package layouts that replace a module are listed too; a name that does not exist adds
@@ -138,7 +141,7 @@ class BatchRun:
     ``timings``: ``connect`` (cluster start-up or connection), ``warmup`` (the planner imported on
     every worker), ``scatter`` (maps to every worker),
     ``plan`` (first submit to last result), seconds. ``cluster``: ``address``, ``dashboard``,
-    ``workers``, ``map_bytes``. ``files``: what `missionplanner.batch.run_batch` wrote beside the logs.
+    ``workers``, ``map_bytes``, ``maps_held_by`` (workers holding the maps, one copy each). ``files``: what `missionplanner.batch.run_batch` wrote beside the logs.
     """
 
     rows: list[dict[str, Any]]
@@ -371,6 +374,16 @@ def dashboard_address(client: Client) -> str | None:
     return str(client.dashboard_link)
 
 
+def _scatter_everywhere(client: Client, maps: MapSet) -> Any:
+    """The maps scattered to every worker (one copy each), checked: a broadcast that reached only some
+    workers is completed with `Client.replicate`, so that no single worker's death loses them."""
+    [future] = client.scatter([maps], broadcast=True, hash=False)
+    n = len(client.scheduler_info().get("workers", {}))
+    if len(client.who_has(future).get(future.key, ())) < n:
+        client.replicate([future], n=n)
+    return future
+
+
 def _stale_temporaries(runs: Path) -> None:
     # `write_atomic` leaves ".NAME.mcap.*" only when the client itself was killed mid-write
     for f in runs.glob(".*.mcap"):
@@ -485,47 +498,58 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
             t1 = time.perf_counter()
             c.run(_warm_up)
             timings["warmup"] = time.perf_counter() - t1
-            t1 = time.perf_counter()
-            [maps_future] = c.scatter([maps], broadcast=True, hash=False)
-            timings["scatter"] = time.perf_counter() - t1
-            if on_start is not None:
-                on_start(dict(cluster))
             run_id = uuid.uuid4().hex[:8]  # keys unique on a shared scheduler, across runs
+            left = list(todo)
             t2 = time.perf_counter()
-            futures = {c.submit(plan_one, maps_future, tasks[i], per_task[i], resume_key=keys[i], city=city,
-                                pure=False, key=f"batch-{run_id}-{i}-{tasks[i].name}"): i for i in todo}
-            done: set[int] = set()
-            try:
-                with progress_bar(total=len(todo), desc="pairs", unit="pair", enabled=progress) as bar:
-                    for fut in as_completed(futures):
-                        i = futures[fut]
-                        if i in done:  # as_completed yields each future once; this guards the bookkeeping
-                            continue
-                        done.add(i)
-                        try:
-                            res = fut.result()
-                        except FutureCancelledError:
-                            raise
-                        except Exception as exc:  # KilledWorker: the pair's workers kept dying
-                            res = {"row": _row(tasks[i].name, status="error", error=f"{type(exc).__name__}: {exc}"),
-                                   "path": None, "log": None}
-                        row = dict(res["row"], resumed=False, log=None)
-                        if res["log"] is not None:
-                            log_path = runs / f"{tasks[i].name}.mcap"
-                            write_atomic(log_path, res["log"])
-                            row["log"] = str(log_path)
-                        if res["path"] is not None:
-                            paths[tasks[i].name] = res["path"]
-                        rows[i] = row
-                        bar.update(1)
-                        if on_result is not None:
-                            on_result(dict(row))
-            finally:
-                timings["plan"] = time.perf_counter() - t2
-                pending = [f for f in futures if not f.done()]
-                if pending:
-                    c.cancel(pending)
-                c.cancel([maps_future])
+            with progress_bar(total=len(todo), desc="pairs", unit="pair", enabled=progress) as bar:
+                for attempt in range(MAX_SCATTERS):
+                    if not left:
+                        break
+                    t1 = time.perf_counter()
+                    maps_future = _scatter_everywhere(c, maps)
+                    timings["scatter"] += time.perf_counter() - t1
+                    cluster["maps_held_by"] = len(c.who_has(maps_future).get(maps_future.key, ()))
+                    if attempt == 0 and on_start is not None:
+                        on_start(dict(cluster))
+                    futures = {c.submit(plan_one, maps_future, tasks[i], per_task[i], resume_key=keys[i],
+                                        city=city, pure=False, key=f"batch-{run_id}-{attempt}-{i}-{tasks[i].name}"): i
+                               for i in left}
+                    lost: list[int] = []
+                    try:
+                        for fut in as_completed(futures):
+                            i = futures[fut]
+                            if rows[i] is not None:  # each task's row is taken once, whatever the cluster does
+                                continue
+                            try:
+                                res = fut.result()
+                            except FutureCancelledError:
+                                # the maps went with the last worker that held them: scatter again, retry
+                                lost.append(i)
+                                continue
+                            except Exception as exc:  # KilledWorker: the pair's workers kept dying
+                                res = {"row": _row(tasks[i].name, status="error",
+                                                   error=f"{type(exc).__name__}: {exc}"), "path": None, "log": None}
+                            row = dict(res["row"], resumed=False, log=None)
+                            if res["log"] is not None:
+                                log_path = runs / f"{tasks[i].name}.mcap"
+                                write_atomic(log_path, res["log"])
+                                row["log"] = str(log_path)
+                            if res["path"] is not None:
+                                paths[tasks[i].name] = res["path"]
+                            rows[i] = row
+                            bar.update(1)
+                            if on_result is not None:
+                                on_result(dict(row))
+                    finally:
+                        pending = [f for f in futures if not f.done()]
+                        if pending:
+                            c.cancel(pending)
+                        c.cancel([maps_future])
+                        timings["plan"] = time.perf_counter() - t2 - timings["scatter"]
+                    left = sorted(lost)
+            for i in left:  # the maps were lost MAX_SCATTERS times
+                rows[i] = _row(tasks[i].name, status="error", resumed=False,
+                               error=f"the cluster lost the maps {MAX_SCATTERS} times (workers dying?)")
     for i, t in enumerate(tasks):
         done_row = rows[i]
         if done_row is not None and done_row.get("resumed") and done_row.get("status") in ("ok", "infeasible"):
