@@ -6,6 +6,8 @@
                         [--algorithm nsga3|rvea|smsemoa] [--standard] [--evaluations N] [--seed N]
                         [--select knee|weights:NAME=W,...|index:K] [--plot FILE.png] [--json]
                         [--export FILE.plan|.waypoints|.geojson]
+    missionplanner batch PAIRS|--generate N --city CITY [--workers N | --scheduler tcp://HOST:8786]
+                        [--out DIR] [--evaluations N] [--algorithm ...] [--select ...] [--set NAME=VALUE]
 
 Each subcommand has one ``add_<name>_parser`` function that declares its options and one
 ``run_<name>`` function that does the work; `build_parser` collects them. Errors the user can fix are
