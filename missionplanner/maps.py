@@ -32,6 +32,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -43,7 +44,7 @@ from missionplanner.city import declared_bounds, file_hash, resolve_source
 from missionplanner.errors import DataError, InputError
 from missionplanner.fileio import atomic_path, save_figure
 from missionplanner.geo import LocalFrame
-from missionplanner.grids import GridMap, GridSpec, MapSet, rasterize_lines, rasterize_polygons
+from missionplanner.grids import GridMap, GridSpec, MapSet, map_workers, rasterize_lines, rasterize_polygons
 from missionplanner.objectives.noise import noise_layer, noise_map
 from missionplanner.objectives.obstacles import height_map, obstacle_map
 from missionplanner.objectives.radio import radio_map
@@ -296,12 +297,17 @@ def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAUL
     ogeo = np.array([g.buffer(r) if r > 0 and g.geom_type == "Point" else g for g in ogeo], dtype=object)
     t = step("project", t)
 
+    # the height map on a second thread beside the masks (shapely and numpy release the GIL there);
+    # each is computed exactly as alone
+    height_job = _in_background(height_map, np.concatenate([bgeo, ogeo]), np.concatenate([bh, oh]), spec)
     normal = rasterize_polygons(bgeo[~bsens], spec, all_touched=True)
     sensitive = rasterize_polygons(bgeo[bsens], spec, all_touched=True)
     obst = rasterize_polygons(ogeo, spec, all_touched=True) if len(ogeo) else np.zeros(spec.shape[:2], bool)
     built = normal | sensitive | obst
-    height = height_map(np.concatenate([bgeo, ogeo]), np.concatenate([bh, oh]), spec)
+    height = height_job.result()
     t = step("buildings", t)
+    # F_O, a 2-D distance transform of the mask, runs beside the steps below
+    obstacle_job = _in_background(obstacle_map, built, spec)
 
     kind_masks = _area_masks(city, frame, spec, margin)
     s = city.streets
@@ -333,7 +339,7 @@ def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAUL
     radio = radio_map(txyz, spec, settings=settings)
     t = step("radio", t)
 
-    obstacle = obstacle_map(built, spec)
+    obstacle = obstacle_job.result()
     t = step("obstacle", t)
     bar.close()
 
@@ -355,6 +361,23 @@ def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAUL
     return MapSet(frame=frame, spec=spec, objectives={"risk": risk, "radio": radio, "noise": noise},
                   height=height, obstacle=obstacle, buildings=built,
                   min_flight_height=float(settings.min_flight_height), metadata=metadata)
+
+
+def _in_background(fn: Callable[..., Any], *args: Any) -> Future[Any]:
+    """``fn(*args)`` on a thread of its own when the tiled steps may use two threads (else here and
+    now); its exception is raised by ``result()``."""
+    if map_workers() <= 1:
+        done: Future[Any] = Future()
+        try:
+            done.set_result(fn(*args))
+        except Exception as exc:  # noqa: BLE001 - handed to result(), as the thread would
+            done.set_exception(exc)
+        return done
+    pool = ThreadPoolExecutor(max_workers=1)
+    try:
+        return pool.submit(fn, *args)
+    finally:
+        pool.shutdown(wait=False)   # the job runs on; the thread ends with it
 
 
 def _area_masks(city: CityModel, frame: LocalFrame, spec: GridSpec, margin: float) -> dict[str, np.ndarray]:
