@@ -1,8 +1,8 @@
 """Urban many-objective 3-D path planning (Hohmann et al., IEEE OJ-ITS 2023) to MAVLink missions.
 
-The public API: `plan` (maps and two points → the Pareto set), `select` (one path of it) and
-`mission_from_path` (that path → a MAVLink mission). Each is imported on first use, so that
-``import missionplanner`` (and every CLI start) stays quick.
+The public API: `plan` (maps and two points → the Pareto set), `select` (one path of it),
+`mission_from_path` (that path → a MAVLink mission) and `read_run_log` (a run's MCAP log read back).
+Each is imported on first use, so that ``import missionplanner`` (and every CLI start) stays quick.
 
 Examples
 --------
@@ -36,14 +36,16 @@ __version__ = "0.1.0"
 _API = {
     "mission_from_path": "missionplanner.mission.builder",
     "plan": "missionplanner.planner",
+    "read_run_log": "missionplanner.runlog",
     "select": "missionplanner.selection",
 }
 
-__all__ = ["__version__", "mission_from_path", "plan", "select"]  # the names of _API
+__all__ = ["__version__", "mission_from_path", "plan", "read_run_log", "select"]  # the names of _API
 
 if TYPE_CHECKING:
     from missionplanner.mission.builder import mission_from_path
     from missionplanner.planner import plan
+    from missionplanner.runlog import read_run_log
     from missionplanner.selection import select
 
 

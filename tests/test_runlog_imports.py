@@ -21,3 +21,11 @@ def test_the_city_names_still_import_from_the_package():
             "print(CityModel.__module__, load_city.__module__, 'geopandas' in sys.modules)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300)
     assert done.stdout.split() == ["missionplanner.city.model", "missionplanner.city.load", "True"], done.stderr
+
+
+def test_read_run_log_is_public_api_imported_on_first_use():
+    code = ("import sys, missionplanner as mp; before = 'missionplanner.runlog' in sys.modules; "
+            "from missionplanner.runlog import reader; "
+            "print(before, mp.read_run_log is reader.read_run_log, 'read_run_log' in mp.__all__)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300)
+    assert done.stdout.split() == ["False", "True", "True"], done.stderr
