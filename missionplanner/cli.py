@@ -491,7 +491,7 @@ def run_plan(args: argparse.Namespace) -> int:
         No feasible path (exit code 4; the run log and the picture are still written).
     """
     from missionplanner.maps import load_or_build_maps
-    from missionplanner.planner import ALGORITHMS, plan_path, plot_plan
+    from missionplanner.planner import ALGORITHMS, plan, plot_plan
     from missionplanner.scenario import resolve_endpoints
     from missionplanner.selection import parse_selection, select
 
@@ -538,11 +538,11 @@ def run_plan(args: argparse.Namespace) -> int:
                              algorithm=settings.algorithm, seed=settings.random_seed, bbox=bbox, name=ends.name,
                              select=str(rule), standard=bool(args.standard))
             log.log_maps(maps)
-        result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, algorithm=settings.algorithm,
-                           standard=args.standard, progress=progress,
-                           callback=EtaWarning(settings.evaluations, None if log is None else log.log_history))
+        result = plan(maps, start=ends.start_geodetic, goal=ends.goal_geodetic, settings=settings,
+                      algorithm=settings.algorithm, standard=args.standard, progress=progress,
+                      callback=EtaWarning(settings.evaluations, None if log is None else log.log_history))
         result.timings["maps"] = t_maps
-        chosen = select(result.F, rule, feasible=result.feasible)
+        chosen = select(result, rule=rule)
         if log is not None:
             log.log_plan_result(result)
             log.log_selection(method=rule.kind, index=chosen, weights=rule.named_weights)
@@ -554,12 +554,12 @@ def run_plan(args: argparse.Namespace) -> int:
             raise PlanningError(infeasible_reason(result))
         exported = None
         if args.export is not None:
-            from missionplanner.mission.builder import build_mission
+            from missionplanner.mission.builder import mission_from_path
             from missionplanner.mission.files import write_mission_file
 
-            build = build_mission(result.points[chosen], maps=maps, start_alt=float(ends.start[2]),
-                                  vehicle=args.vehicle, firmware=args.firmware, profile=args.profile,
-                                  settings=settings)
+            build = mission_from_path(result.points[chosen], maps=maps, start_alt=float(ends.start[2]),
+                                      vehicle=args.vehicle, firmware=args.firmware, profile=args.profile,
+                                      settings=settings)
             for warning in build.report.warnings:
                 say(f"  mission warning: {warning}")
             for flag in build.report.px4_flags:
