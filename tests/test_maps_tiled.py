@@ -178,3 +178,19 @@ def test_a_city_built_in_small_tiles_equals_the_whole_grid_build(tmp_path, monke
                   ref_positive_shift(ref_noise_raw(layer, spec, kw["min_flight_height"], kw["settings"])))
     towers_local = np.asarray(whole.metadata["towers_local"])
     assert _equal(again.objectives["radio"].data, ref_positive_shift(ref_radio_raw(towers_local, spec)))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_an_error_of_a_background_map_reaches_the_caller(tmp_path, monkeypatch, workers):
+    from missionplanner.errors import DataError
+
+    osm, towers, _ = _bench_scale().write_city(0.3, tmp_path, seed=4)
+    city = load_city(osm, towers=towers)
+    monkeypatch.setattr(grids, "WORKERS", workers)
+
+    def covered(*a, **kw):
+        raise DataError("obstacle map: the whole box is covered by buildings, there is no free cell")
+
+    monkeypatch.setattr(maps_module, "obstacle_map", covered)
+    with pytest.raises(DataError, match="no free cell"):
+        build_maps(city)
