@@ -7,8 +7,14 @@ the obvious way: one geomdl curve per path, evaluated at the same sample paramet
 `scipy.interpolate.RegularGridInterpolator` per map on the same points, then the same sums.
 
 Run: ``python benchmarks/bench_eval.py [--repeat 20] [--population 100] [--control 15]
-[--synthetic] [--spread 0.05]``. Prints both times, the ratio and the largest relative difference
-of F (and the largest absolute difference of G).
+[--synthetic] [--spread 0.05] [--recorded EVALUATIONS]``. Prints both times, the ratio and the largest
+relative difference of F (and the largest absolute difference of G).
+
+The random population (control points jittered by ``--spread`` × the box) makes paths 3–5 times as long
+as the planner's (at n_p 56: 5.7–8 km on the 1.4 km soma-to-embarcadero pair). ``--recorded N`` times
+a population the planner really evaluated instead: the last one of a hybrid NSGA-III run of N
+evaluations at n_p = ``--control`` (whole population, and as the planner's problem evaluates it, in
+groups of similar length).
 """
 
 from __future__ import annotations
@@ -95,6 +101,31 @@ def population(ev: PathEvaluator, *, size: int, spread: float, seed: int) -> np.
     return np.clip(base.reshape(size, -1), ev.xl, ev.xu)
 
 
+def recorded_population(maps: MapSet, start: np.ndarray, goal: np.ndarray, *, n_control: int,
+                        evaluations: int) -> tuple[PathEvaluator, np.ndarray, object]:
+    """The last population a short hybrid NSGA-III run evaluated, its evaluator and its problem."""
+    from missionplanner import problem as problem_mod
+    from missionplanner.planner import plan_path
+
+    seen: dict[str, tuple[object, np.ndarray]] = {}
+    original = problem_mod.PathProblem.evaluate_population
+
+    def spy(self, X):  # noqa: ANN001, ANN202  records, then evaluates as before
+        X = np.asarray(X, dtype=float)
+        if len(X) >= 50:
+            seen["last"] = (self, X.copy())
+        return original(self, X)
+
+    problem_mod.PathProblem.evaluate_population = spy
+    try:
+        plan_path(maps, start=start, goal=goal, settings=DEFAULT.replace(evaluations=evaluations),
+                  n_control=n_control)
+    finally:
+        problem_mod.PathProblem.evaluate_population = original
+    prob, X = seen["last"]
+    return prob.path_evaluator, X, prob
+
+
 class ReferenceEvaluator:
     """The obvious way: geomdl per path, RegularGridInterpolator per map, Python sums per path."""
 
@@ -167,14 +198,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--control", type=int, default=15)
     ap.add_argument("--spread", type=float, default=0.05, help="control-point jitter, fraction of the box")
     ap.add_argument("--synthetic", action="store_true", help="skip the real maps")
+    ap.add_argument("--recorded", type=int, metavar="EVALUATIONS",
+                    help="time the last population of a hybrid NSGA-III run of this many evaluations")
     args = ap.parse_args(argv)
 
     maps, source = load_maps(synthetic=args.synthetic)
     start, goal, pair = endpoints(maps)
-    ev = PathEvaluator(maps, start=start, goal=goal, n_control=args.control)
-    X = population(ev, size=args.population, spread=args.spread, seed=1)
     print(f"maps: {source}; grid {maps.spec.shape} at {maps.spec.resolution} m")
     print(f"scenario: {pair}, start {np.round(start, 1).tolist()} → goal {np.round(goal, 1).tolist()} m")
+    if args.recorded:
+        t0 = time.perf_counter()
+        ev, X, prob = recorded_population(maps, start, goal, n_control=args.control, evaluations=args.recorded)
+        t_grouped, _, t_grouped_cpu, _ = timed(lambda: prob.evaluate_population(X), args.repeat)
+        print(f"recorded: the last population of a {args.recorded}-evaluation hybrid NSGA-III run "
+              f"({time.perf_counter() - t0:.0f} s); as the planner evaluates it (length groups): "
+              f"{t_grouped * 1e3:.1f} ms median, best CPU {t_grouped_cpu * 1e3:.1f} ms")
+    else:
+        ev = PathEvaluator(maps, start=start, goal=goal, n_control=args.control)
+        X = population(ev, size=args.population, spread=args.spread, seed=1)
 
     t_sample, _, _, pts = timed(lambda: ev.sample(X), args.repeat)
     t_fast, t_best, t_cpu, (F, G) = timed(lambda: ev.evaluate(X), args.repeat)

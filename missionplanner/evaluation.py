@@ -13,8 +13,9 @@ into F (objectives, in `OBJECTIVES` order) and G (constraint violations, pymoo's
    monotone cubic u(s) from the tangents); K grows if a chord still exceeds the limit;
 4. the curves evaluated exactly at those parameters (per-span polynomials: points lie on the
    curves);
-5. every registered term (`objectives.registry`) on the batch: the grid maps are sampled
-   together in one trilinear pass, the two constraint maps reuse its cell lookup.
+5. every registered term (`objectives.registry`) on the batch (`objectives.batch.PathBatch`): the
+   grid maps and the obstacle map (in the stack's padding channel) are read in one trilinear pass,
+   block by block, and the height map at the nearest node from the same cell lookup.
 
 Usage (``maps`` from `missionplanner.maps.load_or_build_maps`, points in the local frame)::
 

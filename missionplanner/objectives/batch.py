@@ -171,13 +171,14 @@ def path_components(points: NDArray[np.floating]) -> dict[str, NDArray[np.float6
     """
     d = np.diff(np.asarray(points, dtype=np.float64), axis=1)
     horizontal = np.hypot(d[..., 0], d[..., 1])
-    dz = d[..., 2]
-    return {
-        "length": np.sqrt(np.square(horizontal) + np.square(dz)).sum(axis=1),
-        "horizontal": horizontal.sum(axis=1),
-        "climb": np.clip(dz, 0.0, None).sum(axis=1),
-        "descent": np.clip(-dz, 0.0, None).sum(axis=1),
-    }
+    dz = np.ascontiguousarray(d[..., 2])
+    length = np.square(horizontal)
+    length += np.square(dz)
+    np.sqrt(length, out=length)
+    climb = np.maximum(dz, 0.0)
+    np.minimum(dz, 0.0, out=dz)                        # Σ max(−dz, 0) = −Σ min(dz, 0), exactly
+    return {"length": length.sum(axis=1), "horizontal": horizontal.sum(axis=1),
+            "climb": climb.sum(axis=1), "descent": 0.0 - dz.sum(axis=1)}   # 0.0 − : no −0.0
 
 
 @dataclass
