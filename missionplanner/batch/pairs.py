@@ -216,13 +216,13 @@ def read_pairs(path: str | Path, *, city: str | Path | None = None, pairs_key: s
     ...                                 "a,60.1701,24.9402,60.1709,24.9410,30\\n")
     >>> read_pairs(tmp / "p.csv")
     [Pair(name='a', start=(60.1701, 24.9402, 0.0), goal=(60.1709, 24.941, 30.0))]
-    >>> _ = (tmp / "bad.json").write_text('[{"name": "a", "start": [60.2, 24.9], "goal": [24.9, 160.2]},'
+    >>> _ = (tmp / "bad.json").write_text('[{"name": "a", "start": [60.2, 24.9], "goal": [24.9, 200.2]},'
     ...                                   ' {"name": "a", "start": [60.2], "goal": [60.1, 24.9]}]')
     >>> read_pairs(tmp / "bad.json")
     Traceback (most recent call last):
         ...
     missionplanner.batch.pairs.PairsError: 3 bad pairs in .../bad.json:
-      .../bad.json pair 0 (a) goal: longitude 160.2 is outside [-180, 180]
+      .../bad.json pair 0 (a) goal: longitude 200.2 is outside [-180, 180]
       .../bad.json pair 1 (a) start must be [lat, lon] or [lat, lon, alt] numbers, got [60.2]
       .../bad.json pair 1: name 'a' is used by .../bad.json pair 0 too (each pair has its own log)
     """
