@@ -78,7 +78,7 @@ def on_cluster(tasks: list[Any], *, maps: Any, settings: Any, workers: int, out:
             "statuses": run.counts(), "pairs_per_s": len(tasks) / run.timings["plan"],
             "worker_peak_mb": peaks, "maps_held_per_worker": held[0] if held else {},
             "maps_held_by": run.cluster.get("maps_held_by"),
-            "per_pair_s": [r["wall_s"] for r in run.rows]}
+            "per_pair_s": [r["wall_s"] for r in run.rows], "cpu_s": sum(float(r["cpu_s"] or 0) for r in run.rows)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
         seq = [plan_one(maps, t, settings, resume_key=task_key(t, settings=settings, maps_id=maps_id, code=code),
                         city="helsinki", log_dir=tmp) for t in tasks]
         t_seq = time.perf_counter() - t0
-    print(f"sequential loop: {t_seq:.1f} s ({len(tasks) / t_seq:.3f} pairs/s), statuses "
+    cpu_seq = sum(float(r["row"]["cpu_s"]) for r in seq)
+    print(f"sequential loop: {t_seq:.1f} s, {cpu_seq:.1f} CPU s ({len(tasks) / t_seq:.3f} pairs/s), statuses "
           f"{sorted({r['row']['status'] for r in seq})}, load {os.getloadavg()[0]:.2f}", flush=True)
 
     results = {}
@@ -111,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             r = on_cluster(tasks, maps=maps, settings=settings, workers=n, out=Path(tmp))
         results[n] = r
-        print(f"{n} worker{'s' if n > 1 else ''}: planning {r['plan_s']:.1f} s ({r['pairs_per_s']:.3f} pairs/s); "
+        print(f"{n} worker{'s' if n > 1 else ''}: planning {r['plan_s']:.1f} s, {r['cpu_s']:.1f} CPU s in the workers "
+              f"({r['pairs_per_s']:.3f} pairs/s); "
               f"cluster start-up {r['startup_s']:.1f} s, warm-up {r['warmup_s']:.1f} s, maps to workers "
               f"{r['scatter_s']:.2f} s; peak RSS per worker {sorted(r['worker_peak_mb'].values())} MB; "
               f"maps held per worker {sorted(r['maps_held_per_worker'].values())}; load {os.getloadavg()[0]:.2f}",
@@ -126,7 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     star = {name: math.sqrt(len(tasks) * per_pair * rate / size)
             for name, rate in (("1 Gbit/s", 125e6), ("loopback", loopback))}
     print(f"throughput 2 vs 1 worker: {speedup:.2f}x (target >= 1.7x)")
-    print(f"1-worker overhead against the loop: {overhead * 100:+.1f} % (target <= 10 %)")
+    cpu_overhead = results[1]["cpu_s"] / cpu_seq - 1
+    print(f"1-worker overhead against the loop: {overhead * 100:+.1f} % wall (target <= 10 %), "
+          f"{cpu_overhead * 100:+.1f} % CPU per pair (the part that load does not change)")
     print(f"per pair {per_pair:.2f} s, maps {size / 1e6:.1f} MB; the map transfer outweighs planning "
           f"{len(tasks)} pairs from about " + ", ".join(f"{v:.0f} workers at {k}" for k, v in star.items())
           + f"; per 1000 pairs from {math.sqrt(1000 * per_pair * 125e6 / size):.0f} at 1 Gbit/s")
@@ -134,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average at the end {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
     if args.json:
         args.json.write_text(json.dumps({"sequential_s": t_seq, "clusters": results, "speedup": speedup,
-                                         "overhead": overhead, "map_bytes": size, "per_pair_s": per_pair,
+                                         "overhead": overhead, "cpu_overhead": cpu_overhead, "sequential_cpu_s": cpu_seq, "map_bytes": size, "per_pair_s": per_pair,
                                          "transfer_dominates_at_workers": star, "load_start": load0,
                                          "load_end": load1}, indent=1, default=str))
     return 0

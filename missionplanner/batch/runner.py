@@ -62,7 +62,7 @@ __all__ = ["BatchTask", "BatchRun", "plan_batch", "connect", "map_hash", "map_by
 STATUSES = ("ok", "infeasible", "failed", "error")
 # every row has these keys (None where a failed pair has no value); summary.csv's columns
 ROW_FIELDS = ("name", "status", "length_m", "n_p", "pareto_size", "n_feasible", "selected", "risk", "radio",
-              "energy", "noise", "energy_wh", "flight_time_s", "evaluations", "wall_s", "worker",
+              "energy", "noise", "energy_wh", "flight_time_s", "evaluations", "wall_s", "cpu_s", "worker",
               "worker_peak_mb", "resumed", "log", "error")
 FINAL = ("ok", "infeasible", "failed")
 # scatters of the maps before the pairs still unplanned are given up: the maps go only with the last
@@ -135,7 +135,8 @@ class BatchRun:
 
     ``rows`` are dicts with ``name``, ``status`` (`STATUSES`), ``error``, ``length_m``, ``n_p``,
     ``pareto_size``, ``n_feasible``, ``selected``, the selected path's objective values by name,
-    ``energy_wh``, ``flight_time_s``, ``evaluations``, ``wall_s``, ``worker``, ``worker_peak_mb``,
+    ``energy_wh``, ``flight_time_s``, ``evaluations``, ``wall_s``, ``cpu_s`` (the worker's CPU seconds for
+    the pair), ``worker``, ``worker_peak_mb``,
     ``resumed`` (read back from an existing log) and ``log`` (its path, None when none was written).
     ``paths`` holds each planned pair's selected path, (K, 3) local metres, by name.
     ``timings``: ``connect`` (cluster start-up or connection), ``warmup`` (the planner imported on
@@ -272,7 +273,7 @@ def plan_one(maps: MapSet, task: BatchTask, settings: Settings, *, resume_key: s
     from missionplanner.runlog import RunLogWriter
     from missionplanner.selection import parse_selection, select
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = _row(task.name, status="error")
     path_points = None
     with tempfile.TemporaryDirectory(dir=log_dir) as tmp:
@@ -304,7 +305,8 @@ def plan_one(maps: MapSet, task: BatchTask, settings: Settings, *, resume_key: s
                                f"{Path(where.filename).name}:{where.lineno}: {exc}")
                     raise
                 finally:
-                    row.update(wall_s=round(time.perf_counter() - t0, 3), worker=_worker_name(),
+                    row.update(wall_s=round(time.perf_counter() - t0, 3), cpu_s=round(time.process_time() - c0, 3),
+                               worker=_worker_name(),
                                worker_peak_mb=_peak_mb())
                     log.metadata("batch", {"key": resume_key, "row": json.dumps(row, default=float)})
         except Exception:  # the row says what happened; the log is finished with status "failed"

@@ -34,7 +34,7 @@ def write_summary(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
     >>> _ = write_summary([{"name": "a", "status": "ok", "length_m": 312.5, "n_p": 7},
     ...                    {"name": "b", "status": "failed", "error": "PlanningError: no seed path"}], out)
     >>> print(out.read_text().splitlines()[2])
-    b,failed,,,,,,,,,,,,,,,,,,PlanningError: no seed path
+    b,failed,,,,,,,,,,,,,,,,,,,PlanningError: no seed path
     """
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore", lineterminator="\n")
