@@ -175,6 +175,9 @@ class _Stages:
         self.cpu[name] = time.process_time() - t0
         self.wall[name] = time.perf_counter() - w0
         self.peak_mib[name] = self._hwm_mib()
+        # as it happens, on stderr: a long size interrupted still shows the stages it finished
+        print(f"    [{name}: CPU {self.cpu[name]:.2f} s, wall {self.wall[name]:.2f} s, "
+              f"peak {self.peak_mib[name] / 1024:.2f} GB]", file=sys.stderr, flush=True)
         return out
 
 
