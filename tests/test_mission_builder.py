@@ -487,3 +487,10 @@ def test_a_leg_exactly_at_the_slowest_allowed_speed_is_flown_as_is(maps: MapSet)
     assert len(cruise) == 1 and cruise[0].ground_speed == pytest.approx(1.0) and cruise[0].ok
     # the take-off column ends where the path leaves it, 60 m: its minimum climb counts from the ground
     assert nav_items(build.plan)[0].alt == pytest.approx(60.0)
+
+
+def test_a_mission_item_needs_seven_params() -> None:
+    # bad input, reported as the project's InputError; still a ValueError for callers that catch that
+    with pytest.raises(InputError, match="mission item 3: need 7 params, got 6") as err:
+        MissionItem(seq=3, command=MAV_CMD.NAV_WAYPOINT, params=(0.0,) * 6)
+    assert isinstance(err.value, ValueError)

@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
+from missionplanner.errors import InputError
+
 _NAN = float("nan")
 
 
@@ -79,7 +81,7 @@ class MissionItem:
 
     def __post_init__(self) -> None:
         if len(self.params) != 7:
-            raise ValueError(f"mission item {self.seq}: need 7 params, got {len(self.params)}")
+            raise InputError(f"mission item {self.seq}: need 7 params, got {len(self.params)}")
         # One shared NaN object: tuples compare items by identity first, so two items with unset
         # params compare (and hash) equal, which plain NaN != NaN would break.
         object.__setattr__(self, "params", tuple(_NAN if math.isnan(float(p)) else float(p)
