@@ -7,9 +7,12 @@
    then logged through the old conversion, kept below as a reference and swapped in for the run: every
    value through the recursive ``_plain`` copy and the standard library's ``json.dumps``. Both files
    must hold the same messages with the same JSON content, or the benchmark stops.
-2. ``plan --json`` on the SF extract (``soma-to-embarcadero``, 5000 evaluations) in a child process,
+2. The chunk compressions the mcap writer offers (zstd at its fixed level 3, LZ4, none) on the same set:
+   CPU of logging it, file size, reading it back, and the mcap library's own reader opening each file.
+3. ``plan --json`` on the SF extract (``soma-to-embarcadero``, 5000 evaluations) in a child process,
    with its run log and with ``--no-run-log``: wall and CPU seconds against the planner's own total
-   (``timings.total`` of the JSON), imports and map loading included (cached maps).
+   (``timings.total`` of the JSON), imports and map loading included (cached maps); and the CPU of the
+   plan path's imports alone, with and without geopandas.
 
     python benchmarks/bench_runlog.py [--repeat 5] [--members 136] [--no-plan]
 
@@ -44,7 +47,6 @@ from missionplanner.runlog import RunLogWriter, encoding, read_messages, writer
 
 REPO = Path(__file__).resolve().parents[1]
 SF = REPO.parent / "shared" / "maps" / "sf_downtown" / "sf_downtown.osm"
-CACHE = REPO / "maps" / "cache"
 
 
 def sf_frame() -> LocalFrame:
@@ -326,10 +328,10 @@ def compressions(members: int, repeat: int) -> None:
 # plan --json on the SF extract
 
 
-def plan_run(run_log: Path | None) -> dict[str, float]:
+def plan_run(run_log: Path | None, cache: Path) -> dict[str, float]:
     """One ``missionplanner plan --json`` in a child process: wall, child CPU, the planner's total."""
     cmd = [sys.executable, "-m", "missionplanner.cli", "plan", "--city", str(SF), "--json", "--quiet",
-           "--cache-dir", str(CACHE)]
+           "--cache-dir", str(cache)]
     cmd += ["--no-run-log"] if run_log is None else ["--run-log", str(run_log)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     w0 = time.perf_counter()
@@ -342,25 +344,94 @@ def plan_run(run_log: Path | None) -> dict[str, float]:
             "size": 0.0 if run_log is None else run_log.stat().st_size / 1e6}
 
 
+PLAN_IMPORTS = ("missionplanner.cli", "missionplanner.maps", "missionplanner.planner", "missionplanner.selection",
+                "missionplanner.mission", "missionplanner.runlog")
+
+
+def import_cpu(repeat: int = 3) -> dict[str, float]:
+    """CPU seconds of importing what ``plan`` imports, in a fresh child process (best of ``repeat``), and
+    with geopandas imported too (what it cost before a plan from cached maps stopped importing it)."""
+    out: dict[str, float] = {}
+    for name, extra in (("plan imports", ()), ("... + geopandas", ("geopandas",))):
+        code = "import " + ", ".join((*extra, *PLAN_IMPORTS))
+        best = math.inf
+        for _ in range(repeat):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            best = min(best, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
+        out[name] = best
+    return out
+
+
+# A child process running ``missionplanner plan`` through its entry point, with the planner's calls timed
+# in CPU seconds: on a loaded machine wall seconds include the waits for a core, CPU seconds do not.
+_CPU_CHILD = """
+import contextlib, io, json, sys, time
+import missionplanner.planner as planner
+depth, spent = [0], [0.0]
+def timed(fn):
+    def call(*args, **kwargs):
+        depth[0] += 1
+        c0 = time.process_time()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            depth[0] -= 1
+            if depth[0] == 0:
+                spent[0] += time.process_time() - c0
+    return call
+for name in ("plan", "plan_path"):
+    if hasattr(planner, name):
+        setattr(planner, name, timed(getattr(planner, name)))
+from missionplanner.cli import main
+with contextlib.redirect_stdout(io.StringIO()):
+    code = main(sys.argv[1:])
+print(json.dumps({"cpu": time.process_time(), "planner_cpu": spent[0], "code": code}))
+"""
+
+
+def plan_cpu(run_log: Path | None, cache: Path) -> dict[str, float]:
+    """CPU seconds of one ``plan`` process (interpreter start and imports included) and of its planner."""
+    args = ["plan", "--city", str(SF), "--json", "--quiet", "--cache-dir", str(cache)]
+    args += ["--no-run-log"] if run_log is None else ["--run-log", str(run_log)]
+    done = subprocess.run([sys.executable, "-c", _CPU_CHILD, *args], check=True, capture_output=True, text=True,
+                          cwd=REPO)
+    out: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
+    return out
+
+
 def plan_wall() -> None:
     if not SF.exists():
         print(f"\nplan: the SF extract {SF} is absent, skipped")
         return
     from missionplanner.maps import load_or_build_maps
 
-    load_or_build_maps(SF, cache_dir=CACHE)  # the cache is built outside the timed runs
+    with tempfile.TemporaryDirectory(prefix="bench_runlog_") as tmp:
+        # a cache of its own, in the current format (a folder memory-mapped on load), built outside the
+        # timed runs: an older .npz entry would be decompressed on every load (0.9 s CPU on SF)
+        cache = Path(tmp) / "cache"
+        load_or_build_maps(SF, cache_dir=cache, progress=False)
+        runs = {"with run log": plan_run(Path(tmp) / "run.mcap", cache), "--no-run-log": plan_run(None, cache)}
+        cpus = {"with run log": plan_cpu(Path(tmp) / "run2.mcap", cache), "--no-run-log": plan_cpu(None, cache)}
     print("\nmissionplanner plan --json, SF soma-to-embarcadero, 5000 evaluations (child process, cached maps)")
     print(f"{'run':<16}{'wall':>8}{'CPU':>8}{'planner':>9}{'wall - planner':>16}{'Pareto':>8}{'log MB':>8}")
-    with tempfile.TemporaryDirectory() as tmp:
-        runs = {"with run log": plan_run(Path(tmp) / "run.mcap"), "--no-run-log": plan_run(None)}
     for name, r in runs.items():
         print(f"{name:<16}{r['wall']:>8.2f}{r['cpu']:>8.2f}{r['total']:>9.2f}{r['wall'] - r['total']:>16.2f}"
               f"{r['pareto']:>8}{r['size']:>8.1f}")
-    r, bare = runs["with run log"], runs["--no-run-log"]
-    print(f"the run log's cost: {r['cpu'] - bare['cpu']:.2f} s CPU (the same command with and without it)")
+    r = runs["with run log"]
     print(f"target: plan wall <= planner total + 1 s: {r['wall']:.2f} <= {r['total'] + 1:.2f} "
           f"{'OK' if r['wall'] <= r['total'] + 1 else 'MISSED'} (wall seconds: on a loaded machine the "
-          "waiting for a core counts too, read the CPU columns)")
+          "waiting for a core counts too, read the CPU lines)")
+    print("in CPU seconds (a second run of each, the planner's calls timed inside the process):")
+    for name, c in cpus.items():
+        print(f"  {name:<14} {c['cpu']:.2f} s in all, the planner {c['planner_cpu']:.2f} s, "
+              f"outside it {c['cpu'] - c['planner_cpu']:.2f} s (target <= 1 s)")
+    outside = {name: c["cpu"] - c["planner_cpu"] for name, c in cpus.items()}
+    print(f"  the run log's cost outside the planner: {outside['with run log'] - outside['--no-run-log']:.2f} s")
+    cpu = import_cpu()
+    print(f"  of that, the plan path's imports: {cpu['plan imports']:.2f} s (with geopandas, as before: "
+          f"{cpu['... + geopandas']:.2f} s); fresh child processes, best of 3")
 
 
 def main() -> None:
@@ -368,9 +439,11 @@ def main() -> None:
     ap.add_argument("--members", type=int, default=136)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-plan", action="store_true", help="skip the plan --json runs on the SF extract")
+    ap.add_argument("--plan-only", action="store_true", help="only the plan --json runs on the SF extract")
     args = ap.parse_args()
-    in_process(args.members, args.repeat)
-    compressions(args.members, args.repeat)
+    if not args.plan_only:
+        in_process(args.members, args.repeat)
+        compressions(args.members, args.repeat)
     if not args.no_plan:
         plan_wall()
 
