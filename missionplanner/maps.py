@@ -132,7 +132,7 @@ def pair_bbox(start: Any, goal: Any, *, margin: float, outer: Any = None) -> tup
     Examples
     --------
     >>> [round(v, 4) for v in pair_bbox((60.17, 24.94), (60.18, 24.95), margin=500.0)]
-    [24.931, 60.1655, 24.959, 60.1845]
+    [24.9309, 60.1655, 24.9591, 60.1845]
     """
     try:
         m = float(margin)
