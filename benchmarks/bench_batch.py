@@ -120,7 +120,8 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)
     speedup = results[2]["pairs_per_s"] / results[1]["pairs_per_s"]
     overhead = results[1]["plan_s"] / t_seq - 1
-    per_pair = t_seq / len(tasks)
+    # per-pair time from the loop's CPU seconds: on a shared machine its wall time is mostly waiting
+    per_pair = cpu_seq / len(tasks)
     # Sending the maps from one client costs W × S / B for W workers; the pairs cost n × P / W. The maps
     # outweigh the planning from W* = sqrt(n × P × B / S): estimated for a 1 Gbit/s link (125 MB/s) and for
     # the loopback rate measured here.
@@ -131,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     cpu_overhead = results[1]["cpu_s"] / cpu_seq - 1
     print(f"1-worker overhead against the loop: {overhead * 100:+.1f} % wall (target <= 10 %), "
           f"{cpu_overhead * 100:+.1f} % CPU per pair (the part that load does not change)")
-    print(f"per pair {per_pair:.2f} s, maps {size / 1e6:.1f} MB; the map transfer outweighs planning "
+    print(f"per pair {per_pair:.2f} CPU s, maps {size / 1e6:.1f} MB; the map transfer outweighs planning "
           f"{len(tasks)} pairs from about " + ", ".join(f"{v:.0f} workers at {k}" for k, v in star.items())
           + f"; per 1000 pairs from {math.sqrt(1000 * per_pair * 125e6 / size):.0f} at 1 Gbit/s")
     load1 = os.getloadavg()
