@@ -553,9 +553,9 @@ def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | N
         bbox = pair_bbox(pair[0], pair[1], margin=pair_margin + _edge_pad(settings), outer=outer)
     if towers is not None and not Path(towers).is_file():
         raise InputError(f"towers file {towers} does not exist")
-    from missionplanner.city import load_city  # geopandas only when a city is read, never on a cache hit
-
     if kind == "online":
+        from missionplanner.city import load_city  # geopandas only when a city is read, never on a cache hit
+
         city = load_city(source, bbox=bbox, towers=towers, settings=settings, progress=progress)
         if on_city:
             on_city(city)
@@ -584,6 +584,8 @@ def load_or_build_maps(source: str | Path, *, bbox: Any = None, towers: Path | N
                     shutil.rmtree(entry, ignore_errors=True)
                 else:
                     entry.unlink(missing_ok=True)
+    from missionplanner.city import load_city  # as above: on a cache miss only
+
     t0 = time.perf_counter()
     city = load_city(source, bbox=bbox, towers=towers, settings=settings, progress=progress)
     t_parse = time.perf_counter() - t0

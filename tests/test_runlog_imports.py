@@ -16,6 +16,17 @@ def test_the_plan_path_imports_no_geopandas_or_pandas():
     assert done.stdout.strip() == "[]", done.stdout + done.stderr
 
 
+def test_a_cache_hit_reads_no_city_and_imports_no_geopandas(tmp_path):
+    from missionplanner.samples import block_maps
+
+    block_maps(tmp_path)  # block.osm and its cache entry in tmp_path
+    code = ("import sys; from missionplanner.maps import load_or_build_maps; "
+            f"maps = load_or_build_maps({str(tmp_path / 'block.osm')!r}, cache_dir={str(tmp_path)!r}, progress=False); "
+            "print(maps.metadata['cache'].split()[0], sorted(m for m in ('geopandas', 'pandas') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300)
+    assert done.stdout.strip() == "hit []", done.stdout + done.stderr
+
+
 def test_the_city_names_still_import_from_the_package():
     code = ("import sys; from missionplanner.city import CityModel, load_city, read_towers; "
             "print(CityModel.__module__, load_city.__module__, 'geopandas' in sys.modules)")
