@@ -244,14 +244,22 @@ def _run_niches(evo: Evolution, budget: EvaluationBudget, record: Callable[[Sequ
             evo.niching["forced"] = True  # one niche that does not get feasible holds up all others
             break
     if all(_has_feasible(a.pop) for a in niches) or evo.niching.get("forced"):
-        merged = Population.merge(*[a.pop for a in niches])
-        evo.niching["merged_at"] = budget.used
-        main = merge_setup(merged)
-        p0 = main.ask()
-        todo = [i for i in range(len(p0)) if "F" not in p0[i].evaluated]
-        if todo:
-            budget.evaluate([p0[todo]])
-        main.tell(infills=p0)
-        evo.main = main
+        _merge(evo, budget, merge_setup)
     else:
         evo.niching["still_niched"] = True
+
+
+def _merge(evo: Evolution, budget: EvaluationBudget, merge_setup: Callable[[Any], Any]) -> None:
+    """The niches' populations as the initial population of one algorithm, which becomes ``evo.main``
+    (members pymoo did not carry over with their values are evaluated)."""
+    from pymoo.core.population import Population
+
+    merged = Population.merge(*[a.pop for a in evo.niches])
+    evo.niching["merged_at"] = budget.used
+    main = merge_setup(merged)
+    p0 = main.ask()
+    todo = [i for i in range(len(p0)) if "F" not in p0[i].evaluated]
+    if todo:
+        budget.evaluate([p0[todo]])
+    main.tell(infills=p0)
+    evo.main = main
