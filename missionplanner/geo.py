@@ -13,6 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pyproj import Transformer
 
+from missionplanner.errors import InputError
+
 
 @dataclass(frozen=True)
 class LocalFrame:
@@ -58,11 +60,11 @@ class LocalFrame:
         """The frame of a lon/lat box: width measured along the centre parallel, depth along the
         centre meridian, optionally trimmed down to a multiple of the cell size (x, y)."""
         if not (west < east and south < north):
-            raise ValueError(f"bbox W,S,E,N = {west},{south},{east},{north}: need W < E and S < N")
+            raise InputError(f"bbox W,S,E,N = {west},{south},{east},{north}: need W < E and S < N")
         if not (-90 <= south and north <= 90 and -180 <= west and east <= 180):
-            raise ValueError(f"bbox W,S,E,N = {west},{south},{east},{north} is outside lat/lon range")
+            raise InputError(f"bbox W,S,E,N = {west},{south},{east},{north} is outside lat/lon range")
         if top <= 0:
-            raise ValueError(f"box height (--top) must be positive, got {top}")
+            raise InputError(f"box height (--top) must be positive, got {top}")
         lat0, lon0 = (south + north) / 2.0, (west + east) / 2.0
         probe = cls(lat0=lat0, lon0=lon0, x_offset=0.0, y_offset=0.0, size=(1.0, 1.0, top))
         xw, _ = probe._fwd.transform(west, lat0)
@@ -73,10 +75,10 @@ class LocalFrame:
         if multiple_of is not None:
             rx, ry = multiple_of
             if rx <= 0 or ry <= 0:
-                raise ValueError(f"resolution must be positive, got {multiple_of}")
+                raise InputError(f"resolution must be positive, got {multiple_of}")
             lx, ly = np.floor(lx / rx + 1e-9) * rx, np.floor(ly / ry + 1e-9) * ry
             if lx <= 0 or ly <= 0:
-                raise ValueError(f"box {lx:.0f} x {ly:.0f} m is smaller than one cell {multiple_of}")
+                raise InputError(f"box {lx:.0f} x {ly:.0f} m is smaller than one cell {multiple_of}")
         return cls(lat0=lat0, lon0=lon0, x_offset=-lx / 2.0, y_offset=-ly / 2.0,
                    size=(float(lx), float(ly), float(top)))
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from missionplanner.errors import InputError
 from missionplanner.geo import LocalFrame
 
 SF = dict(west=-122.4112, south=37.7832, east=-122.3891, north=37.8014)
@@ -68,5 +69,6 @@ def test_contains_and_dict_round_trip():
     (dict(SF, multiple_of=(5000.0, 4.0)), "smaller than one cell"),
 ])
 def test_bad_boxes_say_what_is_wrong(kw, match):
-    with pytest.raises(ValueError, match=match):
+    # the project's InputError (exit 2 in the CLIs), still a ValueError for library callers
+    with pytest.raises(InputError, match=match):
         LocalFrame.from_bbox(**kw)
