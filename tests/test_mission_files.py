@@ -267,6 +267,29 @@ def test_broken_fence_is_refused_and_nothing_written(tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("param, value, match", [
+    (4, None, "latitude/longitude"),   # a vertex without a position: GeoJSON has no NaN coordinate
+    (5, None, "latitude/longitude"),
+])
+def test_fence_vertex_without_position_is_refused_on_reading(tmp_path: Path, param: int, value: None,
+                                                             match: str) -> None:
+    doc = json.loads(write_mission_file(sample_plan(), tmp_path / "f.geojson").read_text())
+    vertex = next(f for f in doc["features"] if f["properties"].get("role") == "item"
+                  and f["properties"]["mission_type"] == 1)
+    vertex["properties"]["params"][param] = value
+    (tmp_path / "edit.geojson").write_text(json.dumps(doc))
+    with pytest.raises(DataError, match=match):
+        read_geojson_file(tmp_path / "edit.geojson")
+
+
+def test_fence_circle_needs_a_positive_radius(tmp_path: Path) -> None:
+    plan = sample_plan()
+    plan.fence = fence_items([], [(True, (60.17, 24.94), float("nan"))])
+    with pytest.raises(DataError, match="radius"):
+        write_plan_file(plan, tmp_path / "m.plan")
+    assert not list(tmp_path.iterdir())
+
+
 def test_failed_write_keeps_previous_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     path = write_plan_file(sample_plan(), tmp_path / "m.plan")
     before = path.read_text()

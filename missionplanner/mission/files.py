@@ -228,6 +228,12 @@ def fence_shapes(items: list[MissionItem]) -> tuple[list[tuple[bool, list[tuple[
     ``(inclusion, (lat, lon), radius)``; a broken vertex group raises `DataError`."""
     polygons: list[tuple[bool, list[tuple[float, float]]]] = []
     circles: list[tuple[bool, tuple[float, float], float]] = []
+    for j, it in enumerate(items):
+        # a vertex or centre without a position cannot be drawn, flown or written back (GeoJSON
+        # coordinates and strict JSON have no NaN)
+        if not (math.isfinite(it.lat) and math.isfinite(it.lon)):
+            raise DataError(f"fence item {j}: latitude/longitude (param5/param6) must be numbers, "
+                            f"got {it.lat}, {it.lon}")
     k = 0
     while k < len(items):
         it = items[k]
@@ -244,6 +250,9 @@ def fence_shapes(items: list[MissionItem]) -> tuple[list[tuple[bool, list[tuple[
                              [(g.lat, g.lon) for g in group]))
             k += int(n)
         elif it.command in _CIRCLE_CMDS:
+            if not (math.isfinite(it.params[0]) and it.params[0] > 0):
+                raise DataError(f"fence item {k}: circle radius (param1) must be a positive number of metres, "
+                                f"got {it.params[0]}")
             circles.append((it.command == MAV_CMD.NAV_FENCE_CIRCLE_INCLUSION, (it.lat, it.lon), it.params[0]))
             k += 1
         else:
