@@ -27,12 +27,9 @@ from ground_station.link import open_link
 from ground_station.protocol import MissionClient
 from ground_station.replay import compare_flight
 from ground_station.vehicle import SimVehicle
-
-# Checks of the planning input that still live in the missionplanner command's module; the job needs
-# them, not the command line around them (to move into the library with the rest of issue 16).
-from missionplanner.cli import check_flight_height, check_selection_index, infeasible_reason
 from missionplanner.errors import InputError, MissionPlannerError, PlanningError
 from missionplanner.objectives import OBJECTIVES
+from missionplanner.planner.result import infeasible_reason
 from missionplanner.runlog import (
     FLIGHTS_DIR,
     RUNS_DIR,
@@ -40,6 +37,8 @@ from missionplanner.runlog import (
     default_run_log_path,
     read_flight_log,
 )
+from missionplanner.scenario import check_flight_height
+from missionplanner.selection import check_selection_index
 from missionplanner.settings import DEFAULT, Settings
 
 __all__ = ["DEFAULT_TIME_SCALE", "JobResult", "format_job", "run_job"]

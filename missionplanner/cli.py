@@ -199,20 +199,6 @@ def resolved_settings(args: argparse.Namespace, *, top: float | None = None, res
     return settings
 
 
-def check_flight_height(settings: Settings) -> None:
-    """Refuse a box lower than the minimum flight height: no path could cruise in it.
-
-    Raises
-    ------
-    InputError
-        ``top`` ≤ ``min_flight_height``.
-    """
-    if settings.top <= settings.min_flight_height:
-        raise InputError(f"--top {settings.top:g}: the box is not higher than the minimum flight height "
-                         f"{settings.min_flight_height:g} m, so no path can cruise in it; raise --top, or lower "
-                         f"the minimum with --set min_flight_height=M")
-
-
 # --- maps ---------------------------------------------------------------------------------------------
 
 def add_maps_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -417,24 +403,6 @@ def add_plan_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def check_selection_index(rule: Any, settings: Settings) -> None:
-    """Refuse ``index:K`` before planning when K cannot exist: the Pareto set holds at most one path per
-    evaluation (the archive) and never more than the population without it.
-
-    Raises
-    ------
-    InputError
-        ``K`` at or above that bound.
-    """
-    if rule.kind != "index":
-        return
-    bound = max(settings.evaluations, settings.population) if settings.pareto_archive else settings.population
-    if rule.index >= bound:
-        raise InputError(f"--select index:{rule.index}: the Pareto set of this run has fewer than {bound} paths "
-                         f"(at most one per evaluation{'' if settings.pareto_archive else ' in the final population'}"
-                         "); index:0 is the first; --json lists them all")
-
-
 class EtaWarning:
     """Wraps the planner's per-generation callback: warns once on stderr when the evolution's rate
     says the whole budget takes more than ``limit`` seconds (the progress bar alone shows the ETA
@@ -465,23 +433,6 @@ class EtaWarning:
                       "faster")
 
 
-def infeasible_reason(result: PlanResult) -> str:
-    """Why no Pareto path is feasible, from the least violating path's constraint values."""
-    import numpy as np
-
-    from missionplanner.objectives import CONSTRAINTS
-
-    G = np.asarray(result.G, dtype=float)
-    best = int(np.argmin(np.clip(G, 0, None).sum(axis=1)))
-    broken = [f"{name} by {G[best, k]:.3g}" for k, name in enumerate(CONSTRAINTS) if G[best, k] > 0]
-    what = {"min_height": "dips below the minimum flight height", "height_map": "passes below a roof",
-            "obstacle_map": "drifts into a building"}
-    hints = ", ".join(what.get(name, name) for k, name in enumerate(CONSTRAINTS) if G[best, k] > 0)
-    return (f"no feasible path: all {len(G)} Pareto paths break a constraint; the least violating "
-            f"(#{best}) {hints} ({', '.join(broken)}). A goal or start walled in by buildings taller than the "
-            "box top cannot be reached: raise --top, move the point, or give more --evaluations")
-
-
 def run_plan(args: argparse.Namespace) -> int:
     """``missionplanner plan``: maps → endpoints → plan → select → report (text or JSON), plot, export.
 
@@ -492,8 +443,9 @@ def run_plan(args: argparse.Namespace) -> int:
     """
     from missionplanner.maps import load_or_build_maps
     from missionplanner.planner import ALGORITHMS, plan, plot_plan
-    from missionplanner.scenario import resolve_endpoints
-    from missionplanner.selection import parse_selection, select
+    from missionplanner.planner.result import infeasible_reason
+    from missionplanner.scenario import check_flight_height, resolve_endpoints
+    from missionplanner.selection import check_selection_index, parse_selection, select
 
     # cheap checks first: nothing is loaded or planned for a typo
     algorithm = None if args.algorithm is None else str(args.algorithm).lower().replace("-", "").replace("_", "")
@@ -694,8 +646,8 @@ def run_batch(args: argparse.Namespace) -> int:
     from missionplanner.batch import run_batch as plan_all
     from missionplanner.maps import load_or_build_maps
     from missionplanner.planner import ALGORITHMS
-    from missionplanner.scenario import city_key
-    from missionplanner.selection import parse_selection
+    from missionplanner.scenario import check_flight_height, city_key
+    from missionplanner.selection import check_selection_index, parse_selection
 
     # cheap checks first: nothing is loaded, started or planned for a typo
     algorithm = None if args.algorithm is None else str(args.algorithm).lower().replace("-", "").replace("_", "")

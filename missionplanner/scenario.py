@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from missionplanner.errors import InputError
 from missionplanner.grids import MapSet
+from missionplanner.settings import Settings
 
 # name, start (lat, lon), goal (lat, lon): from ../shared/maps/scenarios.json
 DEFAULT_PAIRS: dict[str, tuple[str, tuple[float, float], tuple[float, float]]] = {
@@ -183,3 +184,17 @@ def resolve_endpoints(maps: MapSet, *, start: str | Sequence[float] | None,
         raise InputError(f"start and goal are the same point ({np.linalg.norm(ls - lg):.2f} m apart, "
                          f"need ≥ {MIN_SEPARATION_M:g} m)")
     return Endpoints(start_geodetic=s, goal_geodetic=g, start=ls, goal=lg, name=name)
+
+
+def check_flight_height(settings: Settings) -> None:
+    """Refuse a box lower than the minimum flight height: no path could cruise in it.
+
+    Raises
+    ------
+    InputError
+        ``top`` ≤ ``min_flight_height``.
+    """
+    if settings.top <= settings.min_flight_height:
+        raise InputError(f"--top {settings.top:g}: the box is not higher than the minimum flight height "
+                         f"{settings.min_flight_height:g} m, so no path can cruise in it; raise --top, or lower "
+                         f"the minimum with --set min_flight_height=M")

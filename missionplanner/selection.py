@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from missionplanner.errors import InputError
 from missionplanner.objectives import OBJECTIVES
+from missionplanner.settings import Settings
 
 
 @dataclass(frozen=True)
@@ -181,3 +182,21 @@ def select(front: NDArray[np.floating] | ParetoFront, rule: str | Selection = "k
         return int(pool[knee_point(F[pool])])
     assert sel.weights is not None
     return int(pool[weighted_choice(F[pool], sel.weights)])
+
+
+def check_selection_index(rule: Selection, settings: Settings) -> None:
+    """Refuse ``index:K`` before planning when K cannot exist: the Pareto set holds at most one path per
+    evaluation (the archive) and never more than the population without it.
+
+    Raises
+    ------
+    InputError
+        ``K`` at or above that bound.
+    """
+    if rule.kind != "index" or rule.index is None:
+        return
+    bound = max(settings.evaluations, settings.population) if settings.pareto_archive else settings.population
+    if rule.index >= bound:
+        raise InputError(f"--select index:{rule.index}: the Pareto set of this run has fewer than {bound} paths "
+                         f"(at most one per evaluation{'' if settings.pareto_archive else ' in the final population'}"
+                         "); index:0 is the first; --json lists them all")

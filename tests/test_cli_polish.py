@@ -21,6 +21,8 @@ import missionplanner
 from ground_station import cli as gs_cli
 from missionplanner import cli
 from missionplanner.errors import InputError
+from missionplanner.scenario import check_flight_height
+from missionplanner.selection import check_selection_index
 from missionplanner.settings import DEFAULT
 
 MAPS = cli_maps()
@@ -228,8 +230,8 @@ def test_box_below_the_minimum_flight_height(no_maps, capsys):
     err = capsys.readouterr().err
     assert "not higher than the minimum flight height 50 m" in err and "enclosed" not in err
     with pytest.raises(InputError, match="minimum flight height"):
-        cli.check_flight_height(DEFAULT.replace(top=50.0))
-    cli.check_flight_height(DEFAULT.replace(top=60.0))
+        check_flight_height(DEFAULT.replace(top=50.0))
+    check_flight_height(DEFAULT.replace(top=60.0))
 
 
 def test_index_beyond_any_pareto_set_is_refused_before_planning(no_maps, capsys):
@@ -238,11 +240,11 @@ def test_index_beyond_any_pareto_set_is_refused_before_planning(no_maps, capsys)
     from missionplanner.selection import parse_selection
 
     rule = parse_selection("index:99")
-    cli.check_selection_index(rule, DEFAULT.replace(evaluations=100, population=100))  # index 99 may exist
+    check_selection_index(rule, DEFAULT.replace(evaluations=100, population=100))  # index 99 may exist
     with pytest.raises(InputError):
-        cli.check_selection_index(parse_selection("index:100"), DEFAULT.replace(evaluations=100, population=20))
+        check_selection_index(parse_selection("index:100"), DEFAULT.replace(evaluations=100, population=20))
     with pytest.raises(InputError, match="final population"):
-        cli.check_selection_index(rule, DEFAULT.replace(pareto_archive=False, population=50))
+        check_selection_index(rule, DEFAULT.replace(pareto_archive=False, population=50))
 
 
 def test_duplicate_weights_are_refused(no_maps, capsys):

@@ -182,3 +182,16 @@ def pareto_set(evaluator: Any, X: NDArray[np.float64], *, soft_constraints: bool
     X, F, G, feas = X[keep], F[keep], G[keep], feas[keep]
     order = np.lexsort(F.T[::-1])  # deterministic order: by risk, then radio, ...
     return X[order], F[order], G[order], feas[order]
+
+
+def infeasible_reason(result: PlanResult) -> str:
+    """Why no Pareto path is feasible, from the least violating path's constraint values."""
+    G = np.asarray(result.G, dtype=float)
+    best = int(np.argmin(np.clip(G, 0, None).sum(axis=1)))
+    broken = [f"{name} by {G[best, k]:.3g}" for k, name in enumerate(CONSTRAINTS) if G[best, k] > 0]
+    what = {"min_height": "dips below the minimum flight height", "height_map": "passes below a roof",
+            "obstacle_map": "drifts into a building"}
+    hints = ", ".join(what.get(name, name) for k, name in enumerate(CONSTRAINTS) if G[best, k] > 0)
+    return (f"no feasible path: all {len(G)} Pareto paths break a constraint; the least violating "
+            f"(#{best}) {hints} ({', '.join(broken)}). A goal or start walled in by buildings taller than the "
+            "box top cannot be reached: raise --top, move the point, or give more --evaluations")
