@@ -18,11 +18,7 @@ PACKAGES = ("missionplanner", "ground_station")
 
 # Edges of cycles known to remain, each to be removed by the module's owner (leave this empty when
 # they are). An edge listed here that no longer exists fails the test, so the list cannot go stale.
-KNOWN: set[tuple[str, str]] = {
-    # runlog/writer.py takes __version__ from the package root, whose TYPE_CHECKING block imports
-    # missionplanner.runlog for the lazily imported public API (read_run_log): root → runlog → writer → root.
-    ("missionplanner.runlog.writer", "missionplanner"),
-}
+KNOWN: set[tuple[str, str]] = set()
 
 
 def _modules() -> dict[str, Path]:

@@ -16,7 +16,6 @@ from typing import Any, Self
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from missionplanner import __version__
 from missionplanner.errors import InputError
 from missionplanner.mission.items import MissionPlan
 from missionplanner.objectives import OBJECTIVES
@@ -67,6 +66,15 @@ def default_flight_log_path(name: str = "flight", *, root: str | Path = FLIGHTS_
     return Path(root) / f"{_utc_stamp(now)}_{_slug(name)}.mcap"
 
 
+def _version() -> str:
+    """This package's version. Read from the package root when asked, not imported with this module: the
+    root's TYPE_CHECKING block imports the run log for the public API, and an import of the root here
+    would close a cycle a reader (and tests/test_import_graph.py) follows."""
+    from missionplanner import __version__
+
+    return __version__
+
+
 def _versions() -> dict[str, str | None]:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -94,8 +102,8 @@ class _JsonMcapWriter:
         self._file = open(self._part, "wb")  # noqa: SIM115 - closed in close()
         self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=COMPRESSION,
                               enable_data_crcs=True)
-        self._writer.start(profile="", library=f"missionplanner {__version__}")
-        self._writer.add_metadata("missionplanner", {"kind": self.kind, "version": __version__,
+        self._writer.start(profile="", library=f"missionplanner {_version()}")
+        self._writer.add_metadata("missionplanner", {"kind": self.kind, "version": _version(),
                                                      "created": datetime.now(UTC).isoformat()})
         self._schema_ids: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}
@@ -293,7 +301,7 @@ class RunLogWriter(_JsonMcapWriter):
                     **extra}
         values = settings.as_dict() if hasattr(settings, "as_dict") else dict(settings)
         self.write("/run/settings", "missionplanner.RunSettings",
-                   {"timestamp": _stamp(t), "version": __version__, "versions": _versions(), "settings": values,
+                   {"timestamp": _stamp(t), "version": _version(), "versions": _versions(), "settings": values,
                     "scenario": scenario}, t)
         for fid, p in (("start", s), ("goal", g)):
             self.write("/geo/endpoints", "foxglove.LocationFix", _fix(p[0], p[1], p[2], t, fid), t)
