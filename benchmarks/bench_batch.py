@@ -61,7 +61,7 @@ def on_cluster(tasks: list[Any], *, maps: Any, settings: Any, workers: int, out:
 
     t0 = time.perf_counter()
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+                      dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         startup = time.perf_counter() - t0
         held: list[dict[str, int]] = []
 

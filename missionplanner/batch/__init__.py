@@ -68,7 +68,7 @@ def run_batch(pairs: Sequence[Pair], *, maps: MapSet, out: str | Path, settings:
     >>> tmp = pathlib.Path(tempfile.mkdtemp())
     >>> maps = block_maps(tmp)
     >>> pair = Pair("corner", (60.1701, 24.9402, 0), (60.1716, 24.9437, 0))
-    >>> with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
+    >>> with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address="127.0.0.1:0") as client:
     ...     run = run_batch([pair], maps=maps, out=tmp / "out", settings=DEFAULT.replace(evaluations=300),
     ...                     client=client)
     >>> run.rows[0]["status"], sorted(p.name for p in (tmp / "out").iterdir())

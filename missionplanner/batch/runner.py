@@ -451,7 +451,7 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
     ...          Pair("b", (60.1718, 24.9402, 0), (60.1701, 24.9437, 0))]
     >>> tasks = [BatchTask(p, tuple(s), tuple(g)) for p, (s, g) in zip(pairs, check_pairs(maps, pairs))]
     >>> settings = DEFAULT.replace(evaluations=300)
-    >>> with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
+    >>> with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address="127.0.0.1:0") as client:
     ...     run = plan_batch(tasks, maps=maps, out=tmp / "out", settings=settings, client=client)
     ...     again = plan_batch(tasks, maps=maps, out=tmp / "out", settings=settings, client=client)
     >>> [(r["name"], r["status"], r["n_p"] > 0) for r in run.rows]
