@@ -57,10 +57,13 @@ def _maps_held(dask_worker: Any) -> int:
 
 def on_cluster(tasks: list[Any], *, maps: Any, settings: Any, workers: int, out: Path) -> dict[str, Any]:
     """`plan_batch` on a fresh LocalCluster of ``workers`` processes; start-up timed apart."""
+    import dask
     from distributed import Client, LocalCluster
 
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+    # as `missionplanner.batch.runner.connect` starts its local cluster: no statistical profiler
+    with dask.config.set({"distributed.worker.profile.enabled": False}), \
+            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         startup = time.perf_counter() - t0
         held: list[dict[str, int]] = []

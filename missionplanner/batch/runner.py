@@ -358,9 +358,14 @@ def connect(*, workers: int | None = None, scheduler: str | None = None,
         raise InputError(f"--workers {n}: need at least one worker")
     import logging
 
-    # loopback only: a batch's workers are nobody else's business; the dashboard too (port chosen free)
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
+    import dask
+
+    # loopback only: a batch's workers are nobody else's business; the dashboard too (port chosen free).
+    # No statistical profiler in the workers: it sampled the planner's deep Python stacks every 10 ms and
+    # cost 20-30 % of each pair's CPU time (bench_batch.py); the dashboard's other pages stay.
+    with dask.config.set({"distributed.worker.profile.enabled": False}), \
+            LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                         dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
             Client(cluster) as c:
         yield c
 
