@@ -1,7 +1,8 @@
 """Urban many-objective 3-D path planning (Hohmann et al., IEEE OJ-ITS 2023) to MAVLink missions.
 
-The public API: `plan` (maps and two points → the Pareto set), `select` (one path of it),
-`mission_from_path` (that path → a MAVLink mission) and `read_run_log` (a run's MCAP log read back).
+The public API: `maps_from_osm` (a city → its maps), `plan` (maps and two points → the Pareto set),
+`select` (one path of it), `mission_from_path` (that path → a MAVLink mission) and `read_run_log`
+(a run's MCAP log read back); `ground_station.upload` puts the mission on a vehicle.
 Each is imported on first use, so that ``import missionplanner`` (and every CLI start) stays quick.
 
 Examples
@@ -11,10 +12,10 @@ evaluations), its knee point and that path as an ArduPilot mission:
 
 >>> import tempfile
 >>> import missionplanner as mp
->>> from missionplanner.samples import block_maps
+>>> from missionplanner.samples import block_osm
 >>> from missionplanner.settings import DEFAULT
 >>> tmp = tempfile.TemporaryDirectory()
->>> maps = block_maps(tmp.name)
+>>> maps = mp.maps_from_osm(block_osm(tmp.name), cache_dir=f"{tmp.name}/cache")
 >>> result = mp.plan(maps, start="60.1701,24.9402", goal="60.1719,24.9438",
 ...                  settings=DEFAULT.replace(population=8, evaluations=40))
 >>> chosen = mp.select(result, rule="knee")
@@ -34,15 +35,17 @@ __version__ = "0.1.0"
 # Public name → the module that defines it, imported on first access (PEP 562): the planner alone
 # pulls in scipy, pymoo and the map code, which `missionplanner --version` does not need.
 _API = {
+    "maps_from_osm": "missionplanner.maps",
     "mission_from_path": "missionplanner.mission.builder",
     "plan": "missionplanner.planner",
     "read_run_log": "missionplanner.runlog",
     "select": "missionplanner.selection",
 }
 
-__all__ = ["__version__", "mission_from_path", "plan", "read_run_log", "select"]  # the names of _API
+__all__ = ["__version__", "maps_from_osm", "mission_from_path", "plan", "read_run_log", "select"]  # the names of _API
 
 if TYPE_CHECKING:
+    from missionplanner.maps import maps_from_osm
     from missionplanner.mission.builder import mission_from_path
     from missionplanner.planner import plan
     from missionplanner.runlog import read_run_log
