@@ -72,3 +72,18 @@ def test_the_lock_pins_every_declared_dependency_within_its_bounds(lock, extras)
     # every pin is upper-bounded in pyproject: the lock is the first defence, the bounds the second
     for req in declared:
         assert any(s.operator in ("<", "<=", "==", "~=") for s in req.specifier), f"{req.name} has no upper bound"
+
+
+def test_the_python_session_runs(tmp_path, monkeypatch):
+    """The README's "In Python" block, as written, except a small budget (the default 5000 evaluations
+    cost 10-20 s; every call of the session is still made)."""
+    block = README.split("## In Python", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    call = 'mp.plan(maps, start='
+    assert block.count(call) == 1, "the session's plan call changed: update this test"
+    code = block.replace(call, "mp.plan(maps, settings=DEFAULT.replace(evaluations=300, population=20), start=")
+    monkeypatch.chdir(tmp_path)  # the maps cache goes under tmp_path/maps/cache
+    printed: list[str] = []
+    from missionplanner.settings import DEFAULT
+
+    exec(compile(code, "README.md", "exec"), {"DEFAULT": DEFAULT, "print": printed.append})
+    assert len(printed) == 1 and printed[0].startswith("uploaded mission ") and printed[0].endswith("verified")
