@@ -4,8 +4,9 @@ The maps are built or loaded once, by the caller, and **scattered** to the worke
 (``Client.scatter(..., broadcast=True)``); each task names the scattered maps, so a worker holds one
 copy whatever its number of tasks, and a worker that joins later copies them from a peer. Scatter was
 chosen over memory-mapping the map cache because it works the same on a multi-machine cluster whose
-workers share no disk with the client, and because today's cache is a compressed ``.npz`` that cannot
-be memory-mapped; a worker's maps cost one copy of their in-memory size (`map_bytes`).
+workers share no disk (and no cache) with the client, and for maps built without a cache; a worker's
+maps cost one copy of their in-memory size (`map_bytes`). On one machine, reading a memory-mapped cache
+would share the pages between workers instead: not done yet.
 
 Each pair is planned by `missionplanner.planner.plan_path` on a worker, which writes the pair's run
 log with the same `missionplanner.runlog.RunLogWriter` calls as ``missionplanner plan`` (settings,
