@@ -226,7 +226,8 @@ def add_maps_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run_maps(args: argparse.Namespace) -> int:
     """``missionplanner maps``: build or load the maps, print the summary (or ``--json``), optionally plot."""
     from missionplanner.city import load_city
-    from missionplanner.maps import build_maps, load_or_build_maps, plot_maps
+    from missionplanner.maps import build_maps, load_or_build_maps
+    from missionplanner.plotting import plot_maps
 
     settings = resolved_settings(args, top=args.top, resolution=args.resolution)
     bbox = parse_bbox(args.bbox) if args.bbox else None
@@ -442,8 +443,9 @@ def run_plan(args: argparse.Namespace) -> int:
         No feasible path (exit code 4; the run log and the picture are still written).
     """
     from missionplanner.maps import load_or_build_maps
-    from missionplanner.planner import ALGORITHMS, plan, plot_plan
+    from missionplanner.planner import ALGORITHMS, plan
     from missionplanner.planner.result import infeasible_reason
+    from missionplanner.plotting import plot_plan
     from missionplanner.scenario import check_flight_height, resolve_endpoints
     from missionplanner.selection import check_selection_index, parse_selection, select
 
@@ -600,7 +602,7 @@ def add_batch_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
     p = sub.add_parser("batch", help="plan many start/goal pairs over one city on a Dask cluster",
                        description="Plan every pair of PAIRS (or --generate N random ones) over one city's maps, "
                                    "on a local Dask cluster (--workers N) or an existing one (--scheduler "
-                                   "tcp://HOST:8786). Writes OUT/runs/NAME.mcap (the run log `plan` writes), "
+                                   "tcp://HOST:8786). Writes OUT/runs/NAME.mcap (the run log that plan writes), "
                                    "OUT/summary.csv and OUT/corridors.png. Running it again plans only the pairs "
                                    "without a matching log. Exit 0 when every pair was tried (failed pairs are "
                                    "rows of the summary), 2 for bad pairs (all listed, nothing planned).",

@@ -69,7 +69,7 @@ def test_every_command_has_quiet_and_the_old_name_warns(tool, capsys):
         old = next(a for a in sub._actions if "--no-progress" in a.option_strings)
         assert old.dest == quiet.dest == "quiet", name
     required = {"upload": ["m.plan"], "download": ["-o", "x.plan"], "set-current": ["1"], "replay": ["r.mcap"],
-                "maps": ["--city", "x.osm"], "plan": ["--city", "x.osm"]}
+                "maps": ["--city", "x.osm"], "plan": ["--city", "x.osm"], "batch": ["pairs.json", "--city", "x.osm"]}
     for name in subcommands(tool.build_parser()):
         parser = tool.build_parser()
         args = parser.parse_args([name, *required.get(name, []), "--no-progress"])
@@ -369,19 +369,20 @@ def small_run():
 def test_plan_picture(small_run, monkeypatch, tmp_path):
     import dataclasses
 
-    import missionplanner.planner as planner
-    from missionplanner.maps import STREET_RGB, WATER_RGB, pack_mask
+    from missionplanner import plotting
+    from missionplanner.maps import pack_mask
     from missionplanner.objectives.registry import OBJECTIVE_TERMS
+    from missionplanner.plotting import STREET_RGB, WATER_RGB
 
     figures = []
-    monkeypatch.setattr(planner, "save_figure", lambda fig, path, **kw: figures.append(fig) or path)
+    monkeypatch.setattr(plotting, "save_figure", lambda fig, path, **kw: figures.append(fig) or path)
     street = np.zeros(MAPS.buildings.shape, dtype=bool)
     street[:, 5:8] = True
     water = np.zeros_like(street)
     water[80:90, 70:75] = True
     maps = dataclasses.replace(MAPS, metadata={"underlay": {"streets": pack_mask(street),
                                                             "water": pack_mask(water)}})
-    planner.plot_plan(small_run, maps, tmp_path / "p.png", selected=0, title="synthetic: a pair")
+    plotting.plot_plan(small_run, maps, tmp_path / "p.png", selected=0, title="synthetic: a pair")
     fig = figures[0]
     ax_pc, ax_prof, _text, ax_top = fig.axes[:4]
     assert fig._suptitle.get_text() == "synthetic: a pair"
@@ -405,7 +406,7 @@ def test_plan_picture(small_run, monkeypatch, tmp_path):
 
 
 def test_plan_picture_is_written(small_run, tmp_path):
-    from missionplanner.planner import plot_plan
+    from missionplanner.plotting import plot_plan
 
     png = plot_plan(small_run, MAPS, tmp_path / "p.png", selected=None)
     assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 20_000
@@ -417,7 +418,7 @@ def test_geodetic_axes_read_the_frame():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from missionplanner.maps import add_geodetic_axes
+    from missionplanner.plotting import add_geodetic_axes
 
     fig, ax = plt.subplots()
     ax.set_xlim(0, MAPS.frame.size[0])
@@ -438,7 +439,8 @@ def test_geodetic_axes_read_the_frame():
 
 
 def test_mask_packing_round_trip_and_bad_input():
-    from missionplanner.maps import pack_mask, underlay, unpack_mask
+    from missionplanner.maps import pack_mask, unpack_mask
+    from missionplanner.plotting import underlay
 
     rng = np.random.default_rng(3)
     mask = rng.random((37, 23)) < 0.3
@@ -454,7 +456,7 @@ def test_mask_packing_round_trip_and_bad_input():
 def test_colour_scale_follows_the_data():
     from matplotlib.colors import BoundaryNorm
 
-    from missionplanner.maps import colour_norm
+    from missionplanner.plotting import colour_norm
 
     x, y = np.meshgrid(np.linspace(0, 1000, 200), np.linspace(0, 1600, 300), indexing="ij")
     r = np.hypot(x - 640, y - 100)
