@@ -246,7 +246,8 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
     # ground-station commands (and `import ground_station`) should not pay
     from missionplanner.maps import load_or_build_maps, settings_with
     from missionplanner.mission.builder import build_mission
-    from missionplanner.planner import ALGORITHMS, plan_path, plot_plan
+    from missionplanner.planner import ALGORITHMS, plan_path
+    from missionplanner.plotting import plot_plan
     from missionplanner.scenario import resolve_endpoints
     from missionplanner.selection import parse_selection
     from missionplanner.selection import select as choose

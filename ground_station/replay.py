@@ -25,7 +25,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from missionplanner.errors import DataError, InputError
-from missionplanner.fileio import save_figure
 from missionplanner.geo import LocalFrame
 from missionplanner.mission.files import write_mission_file
 from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
@@ -38,7 +37,7 @@ from missionplanner.runlog import (
 )
 
 __all__ = ["FlightComparison", "Replay", "planned_polyline", "compare_flight", "summarize_run", "format_summary",
-           "plot_comparison", "planned_curve", "export_mission", "mission_plan_from_log", "replay_run"]
+           "planned_curve", "export_mission", "mission_plan_from_log", "replay_run"]
 
 _TAKEOFF = {MAV_CMD.NAV_TAKEOFF, MAV_CMD.NAV_VTOL_TAKEOFF}
 _LAND = {MAV_CMD.NAV_LAND, MAV_CMD.NAV_VTOL_LAND}
@@ -293,8 +292,9 @@ def map_underlay(log: RunLog, plan: MissionPlan) -> dict[str, Any] | None:
     """The buildings, streets and water of a run log's maps, placed in `compare_flight`'s home-centred
     frame: ``image`` (for ``imshow(origin="lower")``), ``extent``, the maps' ``frame`` and the home's
     position in it (``dx``, ``dy``). None when the log has no maps or no underlay (older logs)."""
-    # imported for a picture only: the map builder's stack (osmnx, geopandas) costs seconds to import
-    from missionplanner.maps import underlay, underlay_image
+    # imported for a picture only: `underlay` reads the masks with the map builder's stack (osmnx,
+    # geopandas), which costs seconds to import
+    from missionplanner.plotting import underlay, underlay_image
 
     m = log.maps or {}
     masks = underlay(m.get("metadata") or {})
@@ -308,61 +308,6 @@ def map_underlay(log: RunLog, plan: MissionPlan) -> dict[str, Any] | None:
     # both frames are transverse Mercator a city apart: between them a shift, well under a metre otherwise
     return {"image": underlay_image(masks), "extent": (-hx, lx - hx, -hy, ly - hy), "frame": frame,
             "dx": hx, "dy": hy}
-
-
-def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *, title: str = "",
-                    background: dict[str, Any] | None = None) -> Path:
-    """Top view (planned vs flown over the map's buildings, streets and water when ``background`` is
-    given, `map_underlay`) and height above home over flown distance, as PNG."""
-    import matplotlib  # for a picture only, as the maps above
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    if path.suffix.lower() != ".png":
-        raise InputError(f"plot file {path}: the name must end in .png")
-    planned, flown = series["planned"], series["flown"]
-    fig, (top, side) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1.3]},
-                                    layout="constrained")
-    if background is not None:
-        top.imshow(background["image"], origin="lower", extent=background["extent"], interpolation="nearest",
-                   zorder=0)
-    top.plot(planned[:, 0], planned[:, 1], "-o", color="tab:blue", ms=3, label="planned (mission)")
-    if "curve" in series:
-        top.plot(series["curve"][:, 0], series["curve"][:, 1], "--", color="tab:green", lw=1, label="planned curve")
-    top.plot(flown[:, 0], flown[:, 1], "-", color="tab:red", lw=1, label="flown")
-    xy = np.vstack([planned[:, :2], flown[:, :2]])
-    pad = max(40.0, 0.1 * float(np.ptp(xy, axis=0).max()))
-    (x0, y0), (x1, y1) = xy.min(axis=0) - pad, xy.max(axis=0) + pad
-    half = max(x1 - x0, y1 - y0) / 2  # a square view around both tracks: the map shows the neighbourhood
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    top.set_xlim(cx - half, cx + half)
-    top.set_ylim(cy - half, cy + half)
-    top.set_aspect("equal")
-    top.set_xlabel("east of home (m)")
-    top.set_ylabel("north of home (m)")
-    top.legend(loc="best", fontsize=8, framealpha=0.85)
-    if background is not None:
-        from missionplanner.maps import add_geodetic_axes
-
-        add_geodetic_axes(top, background["frame"], dx=background["dx"], dy=background["dy"])
-        top.set_title("top view: buildings grey, streets orange, water blue (© OpenStreetMap contributors)",
-                      fontsize=9)
-    else:
-        top.set_title("top view")
-    planned_z = flown[:, 2] - series["alt_error"]
-    side.plot(series["distance"], planned_z, "-", color="tab:blue", label="planned height")
-    side.plot(series["distance"], flown[:, 2], "-", color="tab:red", lw=1, label="flown height")
-    side.set_xlabel("flown distance (m)")
-    side.set_ylabel("height above home (m)")
-    side.legend(loc="best")
-    side.set_title(f"max cross-track {series['cross_track'].max():.2f} m, "
-                   f"max altitude error {np.abs(series['alt_error']).max():.2f} m")
-    if title:
-        fig.suptitle(title)
-    save_figure(fig, path)
-    return path
 
 
 def comparison_title(summary: dict[str, Any], run: str | Path) -> str:
@@ -498,7 +443,7 @@ def replay_run(run: str | Path, *, export: str | Path | None = None, flight: str
     flight
         A flight log (``.mcap``) to compare with the chosen mission (`compare_flight`).
     plot
-        With ``flight``: draw planned vs flown into this ``.png`` (`plot_comparison`).
+        With ``flight``: draw planned vs flown into this ``.png`` (`missionplanner.plotting.plot_comparison`).
 
     Returns
     -------
@@ -554,6 +499,16 @@ def replay_run(run: str | Path, *, export: str | Path | None = None, flight: str
         track = read_flight_log(flight)
         comparison, series = compare_flight(log.mission, track, **planned_curve(log))
         if plot:
+            from missionplanner.plotting import plot_comparison
+
             files["plot"] = str(plot_comparison(series, plot, title=comparison_title(summary, run),
                                                 background=map_underlay(log, log.mission)))
     return Replay(summary=summary, comparison=comparison, files=files)
+
+
+def __getattr__(name: str) -> Any:
+    # plot_comparison moved to missionplanner.plotting (issue 16); the old name still works for one
+    # release, with a DeprecationWarning
+    from missionplanner.plotting import moved_attribute
+
+    return moved_attribute(__name__, name)

@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 
 from missionplanner.city import declared_bounds, file_hash, resolve_source
 from missionplanner.errors import DataError, InputError
-from missionplanner.fileio import atomic_path, save_figure
+from missionplanner.fileio import atomic_path
 from missionplanner.geo import LocalFrame
 from missionplanner.grids import GridMap, GridSpec, MapSet, map_workers, rasterize_lines, rasterize_polygons
 from missionplanner.objectives.noise import noise_layer, noise_map
@@ -653,7 +653,7 @@ def settings_with(settings: Settings, **changes: Any) -> Settings:
         raise InputError(str(exc)) from exc
 
 
-# --- picture ------------------------------------------------------------------------------------------
+# --- the pictures' underlay masks (drawn by missionplanner.plotting) ---------------------------------
 
 def pack_mask(mask: Any) -> dict[str, Any]:
     """A 2-D boolean mask as a small JSON value (bits, zlib, base64): the pictures' street, water and
@@ -692,153 +692,9 @@ def unpack_mask(doc: Any) -> np.ndarray | None:
         return None
 
 
-def underlay(metadata: Any) -> dict[str, np.ndarray]:
-    """The masks of ``metadata["underlay"]`` that are there and readable, by name."""
-    raw = metadata.get("underlay", {}) if isinstance(metadata, dict) else {}
-    out = {}
-    for name, doc in (raw.items() if isinstance(raw, dict) else []):
-        mask = unpack_mask(doc)
-        if mask is not None:
-            out[name] = mask
-    return out
+def __getattr__(name: str) -> Any:
+    # plot_maps and the drawing helpers moved to missionplanner.plotting (issue 16); the old names
+    # still work for one release, with a DeprecationWarning
+    from missionplanner.plotting import moved_attribute
 
-
-WATER_RGB = (0.62, 0.79, 0.90)
-STREET_RGB = (0.99, 0.87, 0.62)
-
-
-def underlay_image(masks: dict[str, np.ndarray], height: Any = None, *, vmax: float | None = None
-                   ) -> np.ndarray:
-    """An RGB image ``(ny, nx, 3)`` for ``imshow(origin="lower")``: water blue, streets pale orange,
-    buildings grey (darker = taller, from ``height`` when given), the rest white."""
-    shapes = [m.shape for m in masks.values()] + ([np.shape(height)] if height is not None else [])
-    if not shapes:
-        raise ValueError("underlay_image: no mask and no height map")
-    img = np.ones((*shapes[0], 3))
-    for name, rgb in (("water", WATER_RGB), ("streets", STREET_RGB)):
-        if name in masks:
-            img[masks[name]] = rgb
-    built = masks.get("buildings")
-    if height is not None:
-        h = np.asarray(height, dtype=float)
-        built = h > 0 if built is None else built | (h > 0)
-        top = float(vmax) if vmax else max(float(h.max()), 1.0)
-        grey = 0.82 - 0.62 * np.clip(h / top, 0.0, 1.0)  # roof 0 m light grey, the tallest near black
-        img[built] = grey[built][:, None]
-    elif built is not None:
-        img[built] = 0.55
-    return img.transpose(1, 0, 2)
-
-
-def add_geodetic_axes(ax: Any, frame: Any, *, dx: float = 0.0, dy: float = 0.0) -> None:
-    """Longitude (top) and latitude (right) ticks on a local-metre axes; ``dx``, ``dy`` shift the plot's
-    x, y to the frame's (plot x + dx = frame x). Read along the box's middle lines, where the transverse
-    Mercator frame is exact; a city box bends them by far less than a tick."""
-    lx, ly = float(frame.size[0]), float(frame.size[1])
-    lat_mid, lon_mid, _ = (float(v) for v in frame.to_geodetic(lx / 2, ly / 2, 0.0))
-
-    def x_to_lon(x: Any) -> Any:
-        return np.asarray(frame.to_geodetic(np.asarray(x, dtype=float) + dx, np.full(np.shape(x), ly / 2), 0.0)[1])
-
-    def lon_to_x(lon: Any) -> Any:
-        return np.asarray(frame.to_local(np.full(np.shape(lon), lat_mid), np.asarray(lon, dtype=float), 0.0)[0]) - dx
-
-    def y_to_lat(y: Any) -> Any:
-        return np.asarray(frame.to_geodetic(np.full(np.shape(y), lx / 2), np.asarray(y, dtype=float) + dy, 0.0)[0])
-
-    def lat_to_y(lat: Any) -> Any:
-        return np.asarray(frame.to_local(np.asarray(lat, dtype=float), np.full(np.shape(lat), lon_mid), 0.0)[1]) - dy
-
-    from matplotlib.ticker import FormatStrFormatter
-
-    top = ax.secondary_xaxis("top", functions=(x_to_lon, lon_to_x))
-    top.set_xlabel("longitude (°)", fontsize=8)
-    right = ax.secondary_yaxis("right", functions=(y_to_lat, lat_to_y))
-    right.set_ylabel("latitude (°)", fontsize=8)
-    for axis in (top.xaxis, right.yaxis):
-        axis.set_major_formatter(FormatStrFormatter("%.4f"))
-    top.tick_params(labelsize=7)
-    right.tick_params(labelsize=7)
-
-
-def colour_norm(data: Any, *, levels: int = 10) -> tuple[Any, bool]:
-    """A colour normalisation chosen from the data: linear over the full range, unless the middle 80 %
-    of the values fill less than a third of it (one radio tower puts nearly the whole box at one end
-    of a linear scale); then one colour step per decile. Returns the norm and whether it is by deciles."""
-    from matplotlib.colors import BoundaryNorm, Normalize
-
-    d = np.asarray(data, dtype=float)
-    d = d[np.isfinite(d)]
-    if d.size == 0 or not float(d.max()) > float(d.min()):
-        lo = float(d.min()) if d.size else 0.0
-        return Normalize(lo - 0.5, lo + 0.5), False
-    lo, hi = float(d.min()), float(d.max())
-    p10, p90 = (float(v) for v in np.percentile(d, [10, 90]))
-    if p90 - p10 >= (hi - lo) / 3:
-        return Normalize(lo, hi), False
-    edges = np.unique(np.percentile(d, np.linspace(0, 100, levels + 1)))
-    if len(edges) < 3:
-        return Normalize(lo, hi), False
-    return BoundaryNorm(edges, ncolors=256), True
-
-
-def plot_maps(maps: MapSet, path: str | Path, *, altitude: float | None = None) -> Path:
-    """A PNG with each objective map at one altitude (default as the paper's Figs. 3-5: risk and noise
-    at z = 0 m, radio at the antenna height z_R), the height map F_H, the obstacle map F_O and the
-    buildings with the radio towers, with colour bars and metre axes. Written atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.patches
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    if path.suffix.lower() != ".png":
-        raise InputError(f"plot file {path}: expected a .png name")
-    spec = maps.spec
-    lx, ly = spec.extent[:2]
-    extent = (0.0, lx, 0.0, ly)
-    # the paper's Figs. 3-5: risk and noise at z = 0 m, radio at the antenna height z_R
-    z_obj = 0.0 if altitude is None else float(altitude)
-    z_radio = float(maps.metadata.get("settings", {}).get("radio_tower_height", z_obj)) if altitude is None \
-        else z_obj
-
-    def layer(m: GridMap, z: float) -> tuple[np.ndarray, float]:
-        k = int(np.clip(round(z / spec.resolution[2]), 0, spec.shape[2] - 1))
-        return m.data[:, :, k], k * spec.resolution[2]
-
-    panels = []
-    for name, z, cmap in (("risk", z_obj, "Reds"), ("noise", z_obj, "Reds"), ("radio", z_radio, "Reds")):
-        data, zk = layer(maps.objectives[name], z)
-        panels.append((f"{name} F̃ at z = {zk:.0f} m", data, cmap, maps.objectives[name].metadata.get("unit", "")))
-    panels.append(("building heights F_H (eq. 10)", maps.height.data, "viridis", "m"))
-    panels.append(("obstacle map F_O (eq. 11)", maps.obstacle.data, "magma", "cells"))
-    fig, axes = plt.subplots(2, 3, figsize=(16, 10), constrained_layout=True)
-    for k, (ax, (title, data, cmap, unit)) in enumerate(zip(axes.flat, panels, strict=False)):
-        # objective panels: the scale from the data (colour_norm); heights and F_O read best in metres
-        # and cells on a linear scale
-        norm, deciles = colour_norm(data) if k < 3 else (None, False)
-        im = ax.imshow(data.T, origin="lower", extent=extent, cmap=cmap, interpolation="nearest", norm=norm)
-        ax.set_title(title)
-        ax.set_xlabel("x east [m]")
-        ax.set_ylabel("y north [m]")
-        bar = fig.colorbar(im, ax=ax, shrink=0.85, label=unit + (", one colour per decile" if deciles else ""))
-        if deciles:
-            bar.ax.tick_params(labelsize=7)
-    ax = axes.flat[5]
-    ax.imshow(maps.buildings.T, origin="lower", extent=extent, cmap="Greys", interpolation="nearest")
-    towers = np.asarray(maps.metadata.get("towers_local", []), dtype=float).reshape(-1, 3)
-    ax.scatter(towers[:, 0], towers[:, 1], marker="^", color="tab:blue", label="radio towers", zorder=3)
-    xs = np.concatenate([[0.0, lx], towers[:, 0]])
-    ys = np.concatenate([[0.0, ly], towers[:, 1]])
-    pad = 0.05 * max(lx, ly)
-    ax.set_xlim(xs.min() - pad, xs.max() + pad)
-    ax.set_ylim(ys.min() - pad, ys.max() + pad)
-    ax.add_patch(matplotlib.patches.Rectangle((0, 0), lx, ly, fill=False, edgecolor="tab:red", label="box"))
-    ax.set_title("buildings and towers in the box")
-    ax.set_xlabel("x east [m]")
-    ax.set_ylabel("y north [m]")
-    ax.legend(loc="best", fontsize=8, framealpha=0.8)
-    fig.suptitle(f"{maps.metadata.get('city', '')}: {lx:.0f} × {ly:.0f} × {spec.extent[2]:.0f} m, "
-                 f"cells {' × '.join(f'{r:g}' for r in spec.resolution)} m   (© OpenStreetMap contributors)")
-    return save_figure(fig, path, dpi=90)
+    return moved_attribute(__name__, name)

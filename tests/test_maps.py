@@ -13,9 +13,10 @@ from test_city import BUILDINGS, MAST, PARK, STREET_Y, WATER, write_city
 from missionplanner.city import load_city
 from missionplanner.errors import DataError, InputError
 from missionplanner.grids import distance_map
-from missionplanner.maps import build_maps, cache_key, load_maps, load_or_build_maps, plot_maps, save_maps
+from missionplanner.maps import build_maps, cache_key, load_maps, load_or_build_maps, save_maps
 from missionplanner.objectives.noise import noise_decay
 from missionplanner.objectives.radio import disturbance, radio_raw
+from missionplanner.plotting import plot_maps
 from missionplanner.settings import DEFAULT
 
 SETTINGS = DEFAULT.replace(top=100.0)

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from planner_city import GOAL, ROUTES, START, THROUGH_THE_TOWER, routes_as_seeds, synthetic_maps
 
-from missionplanner import metrics, planner
+from missionplanner import metrics, planner, plotting
 from missionplanner.errors import InputError, PlanningError
 from missionplanner.evaluation import PathEvaluator
 from missionplanner.grids import MapSet
@@ -295,7 +295,7 @@ def test_as_dict_is_json(hybrid):
 
 
 def test_plot(hybrid, maps, tmp_path):
-    out = planner.plot_plan(hybrid, maps, tmp_path / "run.png", selected=0)
+    out = plotting.plot_plan(hybrid, maps, tmp_path / "run.png", selected=0)
     assert out.stat().st_size > 10_000
     assert not list(tmp_path.glob(".*tmp*"))
 

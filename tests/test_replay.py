@@ -10,6 +10,7 @@ import pytest
 
 from ground_station import cli, replay
 from ground_station.replay import compare_flight, planned_polyline
+from missionplanner import plotting
 from missionplanner.errors import DataError
 from missionplanner.mission.files import read_mission_file
 from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
@@ -240,14 +241,14 @@ def test_map_underlay_puts_the_buildings_where_they_stand(tmp_path):
 def test_comparison_picture_has_the_map_and_a_real_title(logs, monkeypatch, tmp_path):
     run, flight, plan = logs
     figures = []
-    monkeypatch.setattr(replay, "save_figure", lambda fig, path, **kw: figures.append(fig))
+    monkeypatch.setattr(plotting, "save_figure", lambda fig, path, **kw: figures.append(fig))
     comp, series = compare_flight(plan, read_flight_log(flight))
     image = np.ones((10, 10, 3))
     bg = {"image": image, "extent": (-100.0, 500.0, -100.0, 500.0), "frame": _maps_frame(), "dx": 100.0,
           "dy": 100.0}
     title = replay.comparison_title(replay.summarize_run(replay.read_run_log(run)), run)
     assert title == "planned vs flown: square on synthetic, ardupilot, chosen #1 by knee (run.mcap)"
-    replay.plot_comparison(series, tmp_path / "cmp.png", title=title, background=bg)
+    plotting.plot_comparison(series, tmp_path / "cmp.png", title=title, background=bg)
     fig = figures[0]
     top = fig.axes[0]
     assert fig._suptitle.get_text() == title

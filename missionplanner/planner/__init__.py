@@ -34,7 +34,6 @@ from numpy.typing import NDArray
 
 from missionplanner.archive import ParetoArchive
 from missionplanner.errors import InputError
-from missionplanner.fileio import save_figure
 from missionplanner.grids import MapSet
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.planner.algorithms import (
@@ -80,7 +79,6 @@ __all__ = [
     "perturbed_copies",
     "plan",
     "plan_path",
-    "plot_plan",
     "reference_directions",
     "straight_line",
 ]
@@ -319,162 +317,9 @@ def _control_points(maps: MapSet, seeds: list[Seed], *, start: NDArray[np.float6
     return AncpResult(n_control=int(n_control), per_seed={}, reached=True)
 
 
-def plot_plan(result: PlanResult, maps: MapSet, path: Any, *, selected: int | None = None,
-              title: str | None = None) -> Any:
-    """Picture of a run: the Pareto front as parallel coordinates in the objectives' units (seeds and
-    selection drawn on top), the paths over buildings, streets and water with latitude/longitude (top
-    view), the altitude profiles over the share of the horizontal distance flown, and the selection's
-    figures. Written to a temporary name, then renamed.
+def __getattr__(name: str) -> Any:
+    # plot_plan moved to missionplanner.plotting (issue 16); the old name still works for one release,
+    # with a DeprecationWarning
+    from missionplanner.plotting import moved_attribute
 
-    Returns
-    -------
-    pathlib.Path
-    """
-    from pathlib import Path
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.patches as mpatches
-    import matplotlib.patheffects as pe
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import LinearSegmentedColormap, Normalize
-
-    from missionplanner.maps import STREET_RGB, WATER_RGB, add_geodetic_axes, underlay, underlay_image
-    from missionplanner.objectives.registry import OBJECTIVE_TERMS
-
-    out = Path(path)
-    units = {t.name: t.unit for t in OBJECTIVE_TERMS}
-    seed_colors = {"risk": "tab:purple", "radio": "tab:green", "energy": "tab:orange", "noise": "tab:brown"}
-    halo = [pe.Stroke(linewidth=3.2, foreground="white"), pe.Normal()]
-    M = len(result)
-    sel = selected if selected is not None and 0 <= selected < M else None
-    # hundreds of Pareto lines: the fainter the more there are, so seeds and selection stay readable
-    alpha = float(np.clip(12.0 / max(M, 1), 0.05, 0.4))
-    ex, ey, _top = maps.spec.extent
-
-    # the top view fills the right column; its width follows the box's aspect ratio
-    right = float(np.clip(1.5 * ex / ey, 0.6, 1.3))
-    fig = plt.figure(figsize=(8.5 + 8.5 * right, 10), layout="constrained")
-    gs = fig.add_gridspec(3, 2, width_ratios=[1.0, right], height_ratios=[1.0, 0.8, 0.3])
-    ax_pc = fig.add_subplot(gs[0, 0])
-    ax_prof = fig.add_subplot(gs[1, 0])
-    ax_txt = fig.add_subplot(gs[2, 0])
-    ax_top = fig.add_subplot(gs[:, 1])
-    if title:
-        fig.suptitle(title, fontsize=13)
-
-    # --- parallel coordinates over the Pareto set (+ seeds), min-max per objective ---------------------
-    allF = np.vstack([result.F, result.seed_F]) if not result.standard else result.F
-    allF = allF[np.all(np.isfinite(allF), axis=1)]
-    lo, hi = (allF.min(axis=0), allF.max(axis=0)) if len(allF) else (np.zeros(4), np.ones(4))
-    span = np.where(hi > lo, hi - lo, 1.0)
-    xs = np.arange(len(OBJECTIVES))
-    for i in range(M):
-        ax_pc.plot(xs, (result.F[i] - lo) / span, color="tab:blue" if result.feasible[i] else "tab:orange",
-                   alpha=alpha, lw=0.8, zorder=1)
-    if not result.standard:
-        for s, f in zip(result.seeds, result.seed_F, strict=False):
-            if np.all(np.isfinite(f)):
-                ax_pc.plot(xs, (f - lo) / span, color=seed_colors.get(s.objective, "k"), ls="--", lw=1.8,
-                           zorder=5, path_effects=halo, label=f"seed: best {s.objective}")
-    if sel is not None:
-        ax_pc.plot(xs, (result.F[sel] - lo) / span, color="crimson", lw=3, zorder=6, path_effects=halo,
-                   label=f"selected #{sel}")
-    ax_pc.plot([], [], color="tab:blue", lw=0.8, label=f"Pareto paths ({int(result.feasible.sum())} feasible)")
-    if not result.feasible.all():
-        ax_pc.plot([], [], color="tab:orange", lw=0.8, label="infeasible")
-    ax_pc.set_xticks(xs, [f"{n} ({units.get(n, '')})\n{lo[i]:.4g} … {hi[i]:.4g}" for i, n in enumerate(OBJECTIVES)],
-                     fontsize=8)
-    ax_pc.set_xlim(-0.1, len(OBJECTIVES) - 0.9)
-    ax_pc.set_ylabel("objective, 0 = best shown, 1 = worst")
-    ax_pc.set_title(f"Pareto set: {M} paths ({int(result.feasible.sum())} feasible); axis ranges below")
-    ax_pc.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize=8, frameon=False)
-
-    # --- top view: buildings (grey by height), streets, water; paths; lat/lon on the opposite axes -----
-    masks = underlay(maps.metadata)
-    height = maps.height.data[:, :] if maps.height.data.ndim == 2 else maps.height.data[:, :, 0]
-    hmax = max(float(height.max()), 1.0)
-    ax_top.imshow(underlay_image(masks, height, vmax=hmax), origin="lower", extent=(0, ex, 0, ey),
-                  interpolation="nearest")
-    greys = LinearSegmentedColormap.from_list("roofs", [(0.82,) * 3, (0.20,) * 3])
-    fig.colorbar(plt.cm.ScalarMappable(norm=Normalize(0, hmax), cmap=greys), ax=ax_top, shrink=0.6,
-                 location="bottom", aspect=40, label="building height (m)")
-    for i in range(M):
-        ax_top.plot(result.points[i, :, 0], result.points[i, :, 1], color="tab:blue", alpha=alpha, lw=0.8)
-    for s in result.seeds:
-        ax_top.plot(s.nodes[:, 0], s.nodes[:, 1], ls="--", lw=1.6, color=seed_colors.get(s.objective, "k"),
-                    path_effects=halo, label=f"seed: best {s.objective}")
-    if sel is not None:
-        p = result.points[sel]
-        ax_top.plot(p[:, 0], p[:, 1], color="crimson", lw=2.5, path_effects=halo, label=f"selected #{sel}")
-    ax_top.plot(*result.start[:2], "^", color="tab:green", mec="k", ms=11, label="start")
-    ax_top.plot(*result.goal[:2], "v", color="tab:red", mec="k", ms=11, label="goal")
-    handles, _ = ax_top.get_legend_handles_labels()
-    if "streets" in masks:
-        handles.append(mpatches.Patch(color=STREET_RGB, label="streets (motor traffic)"))
-    if "water" in masks and masks["water"].any():
-        handles.append(mpatches.Patch(color=WATER_RGB, label="water"))
-    ax_top.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.85)
-    ax_top.set_xlim(0, ex)
-    ax_top.set_ylim(0, ey)
-    ax_top.set_aspect("equal")
-    ax_top.set_xlabel("x east of the box's south-west corner (m)")
-    ax_top.set_ylabel("y north (m)")
-    if maps.frame is not None:
-        add_geodetic_axes(ax_top, maps.frame)
-    ax_top.set_title("top view (© OpenStreetMap contributors)", fontsize=10)
-
-    # --- altitude profiles over the share of each path's horizontal length ----------------------------
-    # In metres every path would land at its own distance, and the vertical landings of hundreds of
-    # paths drew a barcode; as a share of its own length each path takes off at 0 and lands at 1.
-    def share(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
-        d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))])
-        return d / (d[-1] if d[-1] > 0 else 1.0), float(d[-1])
-
-    for i in range(M):
-        if i != sel:
-            u, _ = share(result.points[i])
-            ax_prof.plot(u, result.points[i, :, 2], color="tab:blue", alpha=alpha, lw=0.8)
-    ax_prof.axhline(maps.min_flight_height, color="k", ls=":", lw=1, label="min flight height")
-    if sel is not None:
-        p = result.points[sel]
-        u, length = share(p)
-        ax_prof.fill_between(u, 0, maps.height.sample(p[:, :2]), color="0.55", step="mid",
-                             label="buildings under the selection")
-        ax_prof.plot(u, p[:, 2], color="crimson", lw=2.5, label=f"selected #{sel}")
-        if length > 0:
-            top_axis = ax_prof.secondary_xaxis("top", functions=(lambda f: np.multiply(f, length),
-                                                                 lambda m: np.divide(m, length)))
-            top_axis.set_xlabel("horizontal distance along the selection (m)", fontsize=8)
-    ax_prof.plot([], [], color="tab:blue", lw=0.8, label="other Pareto paths")
-    ax_prof.set_xlim(0, 1)
-    ax_prof.set_ylim(bottom=0)
-    ax_prof.set_xlabel("share of the path's horizontal length (0 = start, 1 = goal)")
-    ax_prof.set_ylabel("height above ground (m)")
-    ax_prof.legend(loc="upper right", fontsize=8, framealpha=0.85)
-
-    # --- the run and the selection, in two columns ------------------------------------------------------
-    ax_txt.axis("off")
-    t = result.timings
-    run = [f"algorithm {result.algorithm} ({'standard' if result.standard else 'hybrid'})",
-           f"n_p = {result.n_control} control points",
-           f"{result.evaluations} evaluations, {t.get('total', 0.0):.1f} s",
-           f"niching: {result.niching.get('generations', 0)} niche generations"
-           + (", still niched" if result.niching.get("still_niched") else ""),
-           f"seeds {t.get('grid', 0) + t.get('seeds', 0):.1f} s, ANCP {t.get('ancp', 0):.1f} s, "
-           f"evolution {t.get('evolution', 0):.1f} s"]
-    chosen: list[str] = []
-    if sel is not None:
-        f, sm = result.F[sel], result.summary
-        chosen = [f"selected #{sel} ({'feasible' if result.feasible[sel] else 'INFEASIBLE'})",
-                  f"risk   {f[0]:.4g} {units.get('risk', '')}", f"radio  {f[1]:.4g} {units.get('radio', '')}",
-                  f"energy {f[2]:.4g} J = {sm['energy_wh'][sel]:.2f} Wh", f"noise  {f[3]:.4g} {units.get('noise', '')}",
-                  f"{sm['length_m'][sel]:.0f} m long, climb {sm['climb_m'][sel]:.0f} m, "
-                  f"≈ {sm['flight_time_s'][sel] / 60:.1f} min"]
-        if not result.feasible[sel]:
-            chosen.append("violations G = " + ", ".join(f"{v:.3g}" for v in result.G[sel]))
-    ax_txt.text(0.0, 1.0, "\n".join(run), va="top", family="monospace", fontsize=9, transform=ax_txt.transAxes)
-    ax_txt.text(0.52, 1.0, "\n".join(chosen), va="top", family="monospace", fontsize=9,
-                transform=ax_txt.transAxes)
-    return save_figure(fig, out)
+    return moved_attribute(__name__, name)
