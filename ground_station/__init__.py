@@ -7,8 +7,9 @@ load the MAVLink stack.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from missionplanner.lazy import lazy_api
 
 # Public name → the module that defines it, imported on first access (PEP 562).
 _API = {
@@ -23,13 +24,4 @@ if TYPE_CHECKING:
     from ground_station.transfer import download, upload, verify
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _API:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_API[name]), name)
-    globals()[name] = value  # once imported, a plain attribute
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_API})
+__getattr__, __dir__ = lazy_api(globals(), _API)

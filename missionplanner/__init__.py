@@ -27,8 +27,9 @@ evaluations), its knee point and that path as an ArduPilot mission:
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from missionplanner.lazy import lazy_api
 
 __version__ = "0.1.0"
 
@@ -52,13 +53,4 @@ if TYPE_CHECKING:
     from missionplanner.selection import select
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _API:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_API[name]), name)
-    globals()[name] = value  # once imported, a plain attribute
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_API})
+__getattr__, __dir__ = lazy_api(globals(), _API)

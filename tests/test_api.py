@@ -31,7 +31,7 @@ def test_the_package_exports_the_api_without_importing_it() -> None:
     code = ("import sys, missionplanner as mp; loaded = sorted(m for m in sys.modules if m.startswith('missionplanner.'));"
             "print(loaded, 'numpy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "[] False"
+    assert out.strip() == "['missionplanner.lazy'] False"  # the first-use importer, standard library only
     assert missionplanner.plan is planner.plan
     assert missionplanner.select is selection.select
     assert missionplanner.mission_from_path is builder.mission_from_path
