@@ -4,6 +4,7 @@
 - `plot_plan`: a planning run's Pareto set, top view and altitude profiles (``missionplanner plan --plot``,
   ``ground-station run``);
 - `plot_comparison`: a mission planned vs flown (``ground-station replay --flight … --plot``);
+- `plot_corridors`: how many of a batch's selected paths cross each cell (``missionplanner batch``);
 - the parts they share: `underlay` (the street, water and building masks a `MapSet` or a run log
   carries in its metadata), `underlay_image` (those masks as an RGB image), `add_geodetic_axes`
   (longitude and latitude beside the metre axes) and `colour_norm` (a colour scale chosen from the data).
@@ -19,6 +20,7 @@ the old names still work for one release, with a `DeprecationWarning`.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,8 +35,8 @@ if TYPE_CHECKING:
     from missionplanner.grids import GridMap, MapSet
     from missionplanner.planner.result import PlanResult
 
-__all__ = ["STREET_RGB", "WATER_RGB", "add_geodetic_axes", "colour_norm", "plot_comparison", "plot_maps",
-           "plot_plan", "underlay", "underlay_image"]
+__all__ = ["STREET_RGB", "WATER_RGB", "add_geodetic_axes", "colour_norm", "plot_comparison", "plot_corridors",
+           "plot_maps", "plot_plan", "underlay", "underlay_image"]
 
 # The names each module held before they moved here (issue 16): its module-level ``__getattr__`` hands
 # them out through `moved_attribute` for one release, so that this module needs no import of them.
@@ -489,3 +491,54 @@ def plot_comparison(series: dict[str, NDArray[np.float64]], path: str | Path, *,
         fig.suptitle(title)
     save_figure(fig, path)
     return path
+
+
+def plot_corridors(maps: MapSet, paths: Mapping[str, NDArray[np.floating]], path: str | Path, *,
+                   title: str = "") -> Path:
+    """``corridors.png``: the density of the selected paths (`corridor_density`) over the city's map
+    (streets, water, buildings by height), with each pair's start and goal. Written atomically
+    (``missionplanner batch``).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from missionplanner.samples import block_maps
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> maps = block_maps(folder.name)
+    >>> line = np.array([[10.0, 10.0, 60.0], [200.0, 200.0, 60.0]])
+    >>> plot_corridors(maps, {"a": line}, Path(folder.name) / "corridors.png").stat().st_size > 10_000
+    True
+    >>> folder.cleanup()
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    from missionplanner.batch.summary import corridor_density
+
+    lx, ly = (float(v) for v in maps.spec.extent[:2])
+    extent = (0.0, lx, 0.0, ly)
+    density = corridor_density(maps, list(paths.values()))
+    fig, ax = plt.subplots(figsize=(9, 8), constrained_layout=True)
+    ax.imshow(underlay_image(underlay(maps.metadata), maps.height.data), origin="lower", extent=extent,
+              interpolation="nearest")
+    if density.max() > 0:
+        shown = np.ma.masked_equal(density, 0).T
+        norm = LogNorm(vmin=1, vmax=max(2, int(density.max()))) if density.max() > 10 else None
+        im = ax.imshow(shown, origin="lower", extent=extent, cmap="plasma", alpha=0.85, interpolation="nearest",
+                       norm=norm, vmin=None if norm else 1, vmax=None if norm else max(1, int(density.max())))
+        fig.colorbar(im, ax=ax, shrink=0.8, label="selected paths through the cell")
+    for p in paths.values():
+        p = np.asarray(p, dtype=float)
+        if len(p):
+            ax.plot(p[[0, -1], 0], p[[0, -1], 1], "o", ms=3, color="black", alpha=0.6)
+    ax.set_xlim(0, lx)
+    ax.set_ylim(0, ly)
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    add_geodetic_axes(ax, maps.frame)
+    ax.set_title(title or f"{len(paths)} selected paths of {maps.metadata.get('city', 'the city')} "
+                 "(dots: starts and goals)   © OpenStreetMap contributors", fontsize=9)
+    return save_figure(fig, path, dpi=110)

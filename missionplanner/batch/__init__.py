@@ -2,8 +2,8 @@
 
 `run_batch` is the whole job: the pairs checked against the maps, planned on a local cluster or any
 cluster by address (`missionplanner.batch.runner.plan_batch`), one run log per pair, ``summary.csv``
-and ``corridors.png`` (`missionplanner.batch.summary`). The pairs come from a file or the
-reproduction's generator (`missionplanner.batch.pairs`).
+and ``corridors.png`` (`missionplanner.batch.summary`, `missionplanner.plotting.plot_corridors`). The
+pairs come from a file or the reproduction's generator (`missionplanner.batch.pairs`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING, Any
 
 from missionplanner.batch.pairs import Pair, PairsError, check_pairs, generate_pairs, read_pairs
 from missionplanner.batch.runner import BatchRun, BatchTask, plan_batch, tasks_for
-from missionplanner.batch.summary import plot_corridors, write_summary
+from missionplanner.batch.summary import write_summary
+from missionplanner.plotting import plot_corridors
 from missionplanner.settings import DEFAULT, Settings
 
 if TYPE_CHECKING:
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
     from missionplanner.grids import MapSet
 
 __all__ = ["run_batch", "Pair", "PairsError", "read_pairs", "check_pairs", "generate_pairs", "BatchTask",
-           "BatchRun", "plan_batch", "tasks_for", "write_summary", "plot_corridors"]
+           "BatchRun", "plan_batch", "tasks_for", "write_summary"]
 
 
 def run_batch(pairs: Sequence[Pair], *, maps: MapSet, out: str | Path, settings: Settings = DEFAULT,

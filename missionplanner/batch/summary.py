@@ -1,5 +1,6 @@
-"""What a batch leaves beside its run logs: ``summary.csv`` (one row per pair) and ``corridors.png``
-(how many selected paths cross each cell of the city's map)."""
+"""What a batch leaves beside its run logs: ``summary.csv`` (one row per pair) and the counts behind
+``corridors.png`` (how many selected paths cross each cell of the city's map, `corridor_density`; the
+picture is `missionplanner.plotting.plot_corridors`)."""
 
 from __future__ import annotations
 
@@ -13,12 +14,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from missionplanner.batch.runner import ROW_FIELDS
-from missionplanner.fileio import save_figure, write_atomic
+from missionplanner.fileio import write_atomic
 
 if TYPE_CHECKING:
     from missionplanner.grids import MapSet
 
-__all__ = ["SUMMARY_COLUMNS", "write_summary", "corridor_density", "plot_corridors"]
+__all__ = ["SUMMARY_COLUMNS", "write_summary", "corridor_density"]
 
 SUMMARY_COLUMNS = ROW_FIELDS
 
@@ -74,52 +75,3 @@ def corridor_density(maps: MapSet, paths: Sequence[NDArray[np.floating]]) -> NDA
         cells = np.unique(i * ny + j)
         out.flat[cells] += 1
     return out
-
-
-def plot_corridors(maps: MapSet, paths: Mapping[str, NDArray[np.floating]], path: str | Path, *,
-                   title: str = "") -> Path:
-    """``corridors.png``: the density of the selected paths (`corridor_density`) over the city's map
-    (streets, water, buildings by height), with each pair's start and goal. Written atomically.
-
-    Examples
-    --------
-    >>> import pathlib, tempfile
-    >>> from missionplanner.samples import block_maps
-    >>> tmp = pathlib.Path(tempfile.mkdtemp())
-    >>> maps = block_maps(tmp)
-    >>> line = np.array([[10.0, 10.0, 60.0], [200.0, 200.0, 60.0]])
-    >>> plot_corridors(maps, {"a": line}, tmp / "corridors.png").stat().st_size > 10_000
-    True
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import LogNorm
-
-    from missionplanner.maps import add_geodetic_axes, underlay, underlay_image
-
-    lx, ly = (float(v) for v in maps.spec.extent[:2])
-    extent = (0.0, lx, 0.0, ly)
-    density = corridor_density(maps, list(paths.values()))
-    fig, ax = plt.subplots(figsize=(9, 8), constrained_layout=True)
-    ax.imshow(underlay_image(underlay(maps.metadata), maps.height.data), origin="lower", extent=extent,
-              interpolation="nearest")
-    if density.max() > 0:
-        shown = np.ma.masked_equal(density, 0).T
-        norm = LogNorm(vmin=1, vmax=max(2, int(density.max()))) if density.max() > 10 else None
-        im = ax.imshow(shown, origin="lower", extent=extent, cmap="plasma", alpha=0.85, interpolation="nearest",
-                       norm=norm, vmin=None if norm else 1, vmax=None if norm else max(1, int(density.max())))
-        fig.colorbar(im, ax=ax, shrink=0.8, label="selected paths through the cell")
-    for p in paths.values():
-        p = np.asarray(p, dtype=float)
-        if len(p):
-            ax.plot(p[[0, -1], 0], p[[0, -1], 1], "o", ms=3, color="black", alpha=0.6)
-    ax.set_xlim(0, lx)
-    ax.set_ylim(0, ly)
-    ax.set_xlabel("x east [m]")
-    ax.set_ylabel("y north [m]")
-    add_geodetic_axes(ax, maps.frame)
-    ax.set_title(title or f"{len(paths)} selected paths of {maps.metadata.get('city', 'the city')} "
-                 "(dots: starts and goals)   © OpenStreetMap contributors", fontsize=9)
-    return save_figure(fig, path, dpi=110)
