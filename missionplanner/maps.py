@@ -49,6 +49,7 @@ from missionplanner.objectives.noise import noise_layer, noise_map
 from missionplanner.objectives.obstacles import height_map, obstacle_map
 from missionplanner.objectives.radio import radio_map
 from missionplanner.objectives.risk import risk_layer, risk_map
+from missionplanner.progress import progress_bar
 from missionplanner.settings import DEFAULT, Settings
 
 if TYPE_CHECKING:
@@ -265,7 +266,7 @@ def build_maps(city: CityModel, *, bbox: Any = None, settings: Settings = DEFAUL
         outer = bbox if bbox is not None else (city.bounds if city.bounds is not None else city.extent())
         bbox = pair_bbox(pair[0], pair[1], margin=pair_margin + _edge_pad(settings), outer=outer)
     timings: dict[str, float] = {}
-    bar = _bar(progress, total=7, desc="maps")
+    bar = progress_bar(total=7, desc="maps", enabled=progress)
 
     def step(name: str, t0: float) -> float:
         t1 = time.perf_counter()
@@ -397,12 +398,6 @@ def _area_masks(city: CityModel, frame: LocalFrame, spec: GridSpec, margin: floa
 
 def _jsonable(obj: Any) -> Any:
     return json.loads(json.dumps(obj, default=lambda v: v.item() if hasattr(v, "item") else str(v)))
-
-
-def _bar(enabled: bool, *, total: int, desc: str) -> Any:
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=desc, disable=not enabled, leave=False)
 
 
 # --- files and cache ----------------------------------------------------------------------------------

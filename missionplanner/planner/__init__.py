@@ -103,7 +103,7 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
     standard
         The paper's baseline: no seeds, straight-line initial paths, the same n_p.
     progress
-        Show a tqdm bar on stderr.
+        Show a progress bar on stderr.
     callback
         Called after every generation with that generation's history entry.
     n_control
