@@ -443,7 +443,7 @@ def run_plan(args: argparse.Namespace) -> int:
         No feasible path (exit code 4; the run log and the picture are still written).
     """
     from missionplanner.maps import load_or_build_maps
-    from missionplanner.planner import ALGORITHMS, plan
+    from missionplanner.planner import ALGORITHMS, plan_path
     from missionplanner.planner.result import infeasible_reason
     from missionplanner.plotting import plot_plan
     from missionplanner.scenario import check_flight_height, resolve_endpoints
@@ -492,9 +492,11 @@ def run_plan(args: argparse.Namespace) -> int:
                              algorithm=settings.algorithm, seed=settings.random_seed, bbox=bbox, name=ends.name,
                              select=str(rule), standard=bool(args.standard))
             log.log_maps(maps)
-        result = plan(maps, start=ends.start_geodetic, goal=ends.goal_geodetic, settings=settings,
-                      algorithm=settings.algorithm, standard=args.standard, progress=progress,
-                      callback=EtaWarning(settings.evaluations, None if log is None else log.log_history))
+        # the endpoints are resolved above (the log and the title need them): plan_path between the
+        # local points, rather than `plan` resolving the geodetic ones a second time
+        result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings,
+                           algorithm=settings.algorithm, standard=args.standard, progress=progress,
+                           callback=EtaWarning(settings.evaluations, None if log is None else log.log_history))
         result.timings["maps"] = t_maps
         chosen = select(result, rule=rule)
         if log is not None:
