@@ -174,9 +174,7 @@ def map_hash(maps: MapSet) -> str:
     h = hashlib.sha256()
     h.update(json.dumps({"frame": maps.frame.as_dict(), "spec": maps.spec.as_dict(),
                          "min_flight_height": float(maps.min_flight_height)}, sort_keys=True).encode())
-    grids = [*(maps.objectives[k].data for k in sorted(maps.objectives)), maps.height.data, maps.obstacle.data,
-             maps.buildings]
-    for a in grids:
+    for a in _arrays(maps):
         a = np.ascontiguousarray(a)
         h.update(f"{a.dtype.str}{a.shape}".encode())
         h.update(a.tobytes())
@@ -185,8 +183,13 @@ def map_hash(maps: MapSet) -> str:
 
 def map_bytes(maps: MapSet) -> int:
     """Bytes of the maps' arrays: what scattering them costs per worker, and what each worker holds."""
-    grids = [*(m.data for m in maps.objectives.values()), maps.height.data, maps.obstacle.data, maps.buildings]
-    return int(sum(np.asarray(a).nbytes for a in grids))
+    return int(sum(np.asarray(a).nbytes for a in _arrays(maps)))
+
+
+def _arrays(maps: MapSet) -> list[Any]:
+    """The arrays that make a map set what it is, objectives in name order."""
+    return [*(maps.objectives[k].data for k in sorted(maps.objectives)), maps.height.data, maps.obstacle.data,
+            maps.buildings]
 
 
 def planner_code_version() -> str:
