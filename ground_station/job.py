@@ -301,7 +301,7 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
         log.log_settings(settings, city=str(city), start=ends.start_geodetic, goal=ends.goal_geodetic,
                          algorithm=settings.algorithm, seed=settings.random_seed, bbox=bbox, name=name,
                          select=str(rule), standard=standard, vehicle=vehicle, firmware=firmware, profile=profile,
-                         connect=connect, dry_run=dry_run)
+                         connect=connect, dry_run=dry_run, towers=towers, cache_dir=cache_dir)
         log.log_maps(maps)
         t1 = time.perf_counter()
         result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, standard=standard,

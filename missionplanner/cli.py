@@ -490,7 +490,9 @@ def run_plan(args: argparse.Namespace) -> int:
             log = stack.enter_context(RunLogWriter(log_path, frame=maps.frame))
             log.log_settings(settings, city=str(args.city), start=ends.start_geodetic, goal=ends.goal_geodetic,
                              algorithm=settings.algorithm, seed=settings.random_seed, bbox=bbox, name=ends.name,
-                             select=str(rule), standard=bool(args.standard))
+                             select=str(rule), standard=bool(args.standard), towers=args.towers,
+                             cache_dir=args.cache_dir, vehicle=args.vehicle, firmware=args.firmware,
+                             profile=args.profile)
             log.log_maps(maps)
         # the endpoints are resolved above (the log and the title need them): plan_path between the
         # local points, rather than `plan` resolving the geodetic ones a second time

@@ -40,8 +40,24 @@ class Selection:
         return "knee"
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def parse_selection(text: str, *, objectives: Sequence[str] = OBJECTIVES) -> Selection:
-    """Parse ``knee``, ``weights:risk=2,noise=1`` (unnamed objectives weigh 0) or ``index:K``.
+    """Parse ``knee``, ``weights:risk=2,noise=1`` (unnamed objectives weigh 0), ``weights:2,0,0,1``
+    (one weight per objective, in their order) or ``index:K``.
+
+    Examples
+    --------
+    >>> parse_selection("weights:risk=2,noise=1") == parse_selection("weights:2,0,0,1")
+    True
+    >>> str(parse_selection("weights:0.5,0.5,0,0")), parse_selection("index:3").index
+    ('weights:risk=0.5,radio=0.5', 3)
 
     Raises
     ------
@@ -68,7 +84,14 @@ def parse_selection(text: str, *, objectives: Sequence[str] = OBJECTIVES) -> Sel
         given: set[str] = set()
         if not body.strip():
             raise InputError(f"selection {text!r}: give at least one NAME=W, names {', '.join(objectives)}")
-        for part in body.split(","):
+        parts = body.split(",")
+        if "=" not in body and len(parts) == len(objectives):
+            # one weight per objective, in order (the explorer's sliders): the same as naming them all
+            parts = [f"{n}={v}" for n, v in zip(objectives, parts, strict=True)]
+        elif "=" not in body and all(_is_number(p) for p in parts):
+            raise InputError(f"selection {text!r}: {len(parts)} weights for {len(objectives)} objectives; "
+                             f"give one per objective ({', '.join(objectives)}) or name them, as risk=1")
+        for part in parts:
             name, eq, value = part.partition("=")
             name = name.strip()
             if name not in w:

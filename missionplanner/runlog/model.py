@@ -81,6 +81,8 @@ class RunLog:
     track: FlightTrack | None = None
     status: dict[str, Any] | None = None
     topics: dict[str, int] = field(default_factory=dict)
+    #: the city of the box (``/geo/city``): a GeoJSON FeatureCollection in lon/lat; None for older logs
+    city: dict[str, Any] | None = None
 
     @property
     def chosen_index(self) -> int | None:

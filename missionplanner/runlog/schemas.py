@@ -154,6 +154,13 @@ _PROJECT: dict[str, dict[str, Any]] = {
             "start": _LATLONALT | {"description": "lat, lon deg, alt m above ground"},
             "goal": _LATLONALT | {"description": "lat, lon deg, alt m above ground"},
             "algorithm": {"type": "string"}, "seed": {"type": ["integer", "null"]},
+            "city_file": {"type": "string", "description": "absolute path of a city given as a file"},
+            "towers": {"type": ["string", "null"], "description": "absolute path of the towers CSV, if any"},
+            "cache_dir": {"type": ["string", "null"], "description": "absolute path of the map cache folder"},
+            "vehicle": {"type": "string", "enum": ["copter", "vtol"]},
+            "firmware": {"type": "string", "enum": ["ardupilot", "px4"]},
+            "profile": {"type": "string", "description": "speed/climb/descent preset of the mission"},
+            "altitude_frame": {"type": "string", "enum": ["relative", "amsl"]},
         }, required=["city", "start", "goal", "algorithm", "seed"]),
     }, required=["settings", "scenario"]),
     "missionplanner.MapSummary": _obj("missionplanner.MapSummary", {

@@ -286,7 +286,11 @@ class RunLogWriter(_JsonMcapWriter):
         name
             Scenario name (e.g. a ``scenarios.json`` key).
         extra
-            More scenario fields (select method, standard run, ...).
+            More scenario fields (select method, standard run, ...). What rebuilding the run's maps and
+            missions reads (`missionplanner.runlog.members`): ``towers`` and ``cache_dir`` (written as
+            absolute paths), ``vehicle``, ``firmware``, ``profile``, ``altitude_frame``. A city given as a
+            file is also recorded as ``city_file``, its absolute path, so that a log read from another
+            folder still finds it.
         """
         t = time.time() if t is None else t
 
@@ -299,6 +303,11 @@ class RunLogWriter(_JsonMcapWriter):
         scenario = {"name": name or "", "city": str(city), "bbox": None if bbox is None else [float(v) for v in bbox],
                     "start": s, "goal": g, "algorithm": str(algorithm), "seed": None if seed is None else int(seed),
                     **extra}
+        if Path(str(city)).is_file():
+            scenario["city_file"] = str(Path(str(city)).resolve())
+        for key in ("towers", "cache_dir"):
+            if scenario.get(key) is not None:
+                scenario[key] = str(Path(str(scenario[key])).resolve())
         values = settings.as_dict() if hasattr(settings, "as_dict") else dict(settings)
         self.write("/run/settings", "missionplanner.RunSettings",
                    {"timestamp": _stamp(t), "version": _version(), "versions": _versions(), "settings": values,
