@@ -25,16 +25,12 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
+from missionplanner.ancp import adaptive_control_points  # noqa: E402
 from missionplanner.evaluation import PathEvaluator  # noqa: E402
+from missionplanner.fit import control_layout, min_control_points  # noqa: E402
 from missionplanner.maps import load_or_build_maps  # noqa: E402
 from missionplanner.objectives import OBJECTIVES  # noqa: E402
-from missionplanner.seeding import (  # noqa: E402
-    adaptive_control_points,
-    control_layout,
-    dijkstra_grid,
-    min_control_points,
-    seed_paths,
-)
+from missionplanner.seeding import dijkstra_grid, seed_paths  # noqa: E402
 from missionplanner.settings import DEFAULT  # noqa: E402
 
 READINGS = ("none", "vias", "length")

@@ -573,8 +573,8 @@ def _init_worker(source: str, cache_dir: str, overrides: dict[str, Any] | None =
 def run_task(task: RunTask, evaluations: int) -> dict[str, Any]:
     """Run one task in this process (the maps come from `_init_worker`); errors are returned, not
     raised, so one failing run does not stop the benchmark."""
+    from missionplanner.fit import min_control_points
     from missionplanner.planner import plan_path
-    from missionplanner.seeding import min_control_points
     from missionplanner.settings import DEFAULT
 
     maps = _WORKER["maps"]

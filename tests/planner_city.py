@@ -15,9 +15,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from missionplanner.ancp import AncpResult
+from missionplanner.fit import ControlLayout
 from missionplanner.geo import LocalFrame
 from missionplanner.grids import GridMap, GridSpec, MapSet, distance_map, layer_max_filter, positive_shift
-from missionplanner.seeding import AncpResult, ControlLayout, Seed
+from missionplanner.seeding import Seed
 
 START = np.array([20.0, 40.0, 0.0])
 GOAL = np.array([380.0, 280.0, 0.0])
@@ -111,7 +113,7 @@ def route_control(layout: ControlLayout, corners: Sequence[tuple[float, float]],
 
 def routes_as_seeds(routes: Sequence[tuple[Sequence[tuple[float, float]], float]], *,
                     n_control: int = 10) -> Callable[..., AncpResult]:
-    """A stand-in for `missionplanner.seeding.adaptive_control_points` (patch it into
+    """A stand-in for `missionplanner.ancp.adaptive_control_points` (patch it into
     `missionplanner.planner`) that gives the i-th Dijkstra seed the control points of ``routes[i]``
     at ``n_control`` points instead of its fit: the planner's seeds are then known paths."""
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from planner_city import GOAL, START, synthetic_maps
 
-from missionplanner import seeding
+from missionplanner import ancp, seeding
+from missionplanner import fit as fitting
 from missionplanner.errors import PlanningError
 from missionplanner.evaluation import PathEvaluator
 from missionplanner.settings import DEFAULT
@@ -23,7 +24,7 @@ def seeds(maps):
 
 
 def _layout(maps, n):
-    return seeding.control_layout(start=START, goal=GOAL, n_control=n, size=maps.spec.extent,
+    return fitting.control_layout(start=START, goal=GOAL, n_control=n, size=maps.spec.extent,
                                   min_height=maps.min_flight_height)
 
 
@@ -61,7 +62,7 @@ def test_seed_grid_paths_are_feasible(maps, seeds):
 def test_tightly_fitted_seeds_are_feasible(maps, seeds):
     # eq. 13 as printed (a sum over nodes, the default) fits closely enough to keep the seeds out of
     # the buildings; the mixed per-metre reading may not, which is what niching (IV-C) is there for
-    anc = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+    anc = ancp.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                           min_height=maps.min_flight_height)
     ev = PathEvaluator(maps, start=START, goal=GOAL, n_control=anc.n_control)
     F, G = ev.evaluate(ev.decision_vector(np.stack([s.control for s in seeds])))
@@ -96,8 +97,8 @@ def test_chamfer_distance_eq13():
     a = np.array([[0.0, 0, 0], [1, 0, 0]])
     b = np.array([[0.0, 0, 0], [1, 0, 0], [3, 0, 0]])
     # a→b: 0 + 0; b→a: 0 + 0 + 2² = 4; the maximum of the two sums
-    assert seeding.chamfer_distance(a, b) == pytest.approx(4.0)
-    assert seeding.chamfer_distance(b, a) == pytest.approx(4.0)
+    assert fitting.chamfer_distance(a, b) == pytest.approx(4.0)
+    assert fitting.chamfer_distance(b, a) == pytest.approx(4.0)
 
 
 def test_fit_recovers_a_nurbs_curve(maps):
@@ -107,12 +108,12 @@ def test_fit_recovers_a_nurbs_curve(maps):
 
     # rooftop start and goal (no locked points): the fit must reproduce a curve of its own family
     start, goal = START + [0, 0, 60], GOAL + [0, 0, 70]
-    lay = seeding.control_layout(start=start, goal=goal, n_control=7, size=maps.spec.extent, min_height=50.0)
+    lay = fitting.control_layout(start=start, goal=goal, n_control=7, size=maps.spec.extent, min_height=50.0)
     ctrl = lay.template.copy()
     ctrl[lay.free] = [[60, 60, 80], [150, 90, 100], [240, 150, 90], [320, 230, 75], [370, 270, 72]]
     u = np.linspace(0.0, 1.0, 4000)
     dense = evaluate_curves(ctrl[None], lay.weights, u)[0]
-    fit = seeding.fit_curve(dense[::50], lay, min_height=50.0, iterations=6)
+    fit = fitting.fit_curve(dense[::50], lay, min_height=50.0, iterations=6)
     again = evaluate_curves(fit.control[None], lay.weights, u)[0]
     # within 1.5 m everywhere on a 500 m curve (foot-point parameter correction, not exact)
     assert cKDTree(dense).query(again)[0].max() < 1.5
@@ -124,20 +125,20 @@ def test_control_layout_matches_the_evaluator(maps):
     for start, goal in ((START, GOAL), (START + [0, 0, 60], GOAL), (START, GOAL + [0, 0, 70])):
         for n in (6, 9):
             ours = _layout_for(maps, start, goal, n)
-            ev = seeding.layout_from_evaluator(PathEvaluator(maps, start=start, goal=goal, n_control=n))
+            ev = fitting.layout_from_evaluator(PathEvaluator(maps, start=start, goal=goal, n_control=n))
             np.testing.assert_array_equal(ours.free, ev.free)
             np.testing.assert_allclose(ours.weights, ev.weights)
             np.testing.assert_allclose(ours.template, ev.template)
 
 
 def _layout_for(maps, start, goal, n):
-    return seeding.control_layout(start=start, goal=goal, n_control=n, size=maps.spec.extent,
+    return fitting.control_layout(start=start, goal=goal, n_control=n, size=maps.spec.extent,
                                   min_height=maps.min_flight_height)
 
 
 def test_ancp_picks_the_smallest_count_meeting_tau(maps):
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
-    anc = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+    anc = ancp.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                           min_height=maps.min_flight_height)
     tau = DEFAULT.ancp_tau
     assert anc.reached
@@ -145,8 +146,8 @@ def test_ancp_picks_the_smallest_count_meeting_tau(maps):
 
     def err(seed, n):
         lay = _layout(maps, n)
-        fit = seeding.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
-        return seeding.ancp_error(seed, fit, lay.weights)
+        fit = fitting.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
+        return fitting.ancp_error(seed, fit, lay.weights)
 
     # the seed that sets n_p meets τ there and at no smaller count
     decisive = [s for s in seeds if s.own_n_control == anc.n_control and f"{seeds.index(s)}:{s.objective}"
@@ -165,28 +166,28 @@ def test_ancp_error_readings(maps):
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
     seed = seeds[0]
     lay = _layout(maps, 8)
-    fit = seeding.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
+    fit = fitting.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
     ref = seed.reference(DEFAULT.ancp_reference)
     length = np.linalg.norm(np.diff(ref, axis=0), axis=1).sum()
-    in_m2 = seeding.fit_error(seed, fit, lay.weights, cell=(1.0, 1.0, 1.0))
+    in_m2 = fitting.fit_error(seed, fit, lay.weights, cell=(1.0, 1.0, 1.0))
     mixed = DEFAULT.replace(ancp_normalisation="length")
-    assert seeding.ancp_error(seed, fit, lay.weights, settings=mixed) == pytest.approx(in_m2 / length)
+    assert fitting.ancp_error(seed, fit, lay.weights, settings=mixed) == pytest.approx(in_m2 / length)
     # the default is eq. 13 as printed: the sum in Dijkstra cells²
     assert DEFAULT.ancp_normalisation == "none"
-    assert seeding.ancp_error(seed, fit, lay.weights) == pytest.approx(
-        seeding.fit_error(seed, fit, lay.weights, cell=DEFAULT.dijkstra_resolution))
-    assert seeding.ancp_error(seed, fit, lay.weights, settings=DEFAULT.replace(ancp_normalisation="vias")) \
-        == pytest.approx(seeding.vias_error(seed, fit, lay.weights))
+    assert fitting.ancp_error(seed, fit, lay.weights) == pytest.approx(
+        fitting.fit_error(seed, fit, lay.weights, cell=DEFAULT.dijkstra_resolution))
+    assert fitting.ancp_error(seed, fit, lay.weights, settings=DEFAULT.replace(ancp_normalisation="vias")) \
+        == pytest.approx(fitting.vias_error(seed, fit, lay.weights))
     with pytest.raises(ValueError, match="ancp_normalisation"):
-        seeding.ancp_error(seed, fit, lay.weights, settings=DEFAULT.replace(ancp_normalisation="mean"))
+        fitting.ancp_error(seed, fit, lay.weights, settings=DEFAULT.replace(ancp_normalisation="mean"))
 
 
 def test_plain_eq13_needs_more_points_than_per_metre(maps):
     # on the city's seeds a sum over nodes in cells² is stricter than the per-metre reading
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
-    a = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+    a = ancp.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                         min_height=maps.min_flight_height)
-    b = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+    b = ancp.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                         min_height=maps.min_flight_height,
                                         settings=DEFAULT.replace(ancp_normalisation="length"))
     assert a.n_control > b.n_control
@@ -214,9 +215,9 @@ def test_plain_eq13_grows_n_p_with_path_length():
     for length in (200.0, 400.0, 800.0):
         seed = _s_shaped_seed(length)
         start, goal = seed.nodes[0], seed.nodes[-1]
-        r = seeding.adaptive_control_points(
+        r = ancp.adaptive_control_points(
             [seed], min_n_control=5, min_height=50.0, settings=plain,
-            layout_for=lambda n, s=start, g=goal: seeding.control_layout(
+            layout_for=lambda n, s=start, g=goal: fitting.control_layout(
                 start=s, goal=g, n_control=n, size=(2000.0, 2000.0, 300.0), min_height=50.0))
         assert r.reached
         counts.append(r.n_control)
@@ -225,27 +226,27 @@ def test_plain_eq13_grows_n_p_with_path_length():
 
 def test_ancp_tau_controls_the_count(maps):
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
-    loose = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+    loose = ancp.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                             settings=DEFAULT.replace(ancp_tau=200.0), min_height=50.0)
-    tight = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+    tight = ancp.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                             settings=DEFAULT.replace(ancp_tau=2.0), min_height=50.0)
     assert loose.n_control < tight.n_control
 
 
 def test_max_without_outliers_as_vias_chooses_n_p():
-    assert seeding.max_without_outliers([12, 12, 12]) == 12          # z undefined: the common count
-    assert seeding.max_without_outliers([10, 14, 30, 20]) == 30      # 4 seeds: no |z| can reach 3
+    assert ancp.max_without_outliers([12, 12, 12]) == 12          # z undefined: the common count
+    assert ancp.max_without_outliers([10, 14, 30, 20]) == 30      # 4 seeds: no |z| can reach 3
     counts = [20] * 11 + [60]
-    assert seeding.max_without_outliers(counts) == 20                # |z| of 60 is 3.3: dropped
+    assert ancp.max_without_outliers(counts) == 20                # |z| of 60 is 3.3: dropped
     with pytest.raises(PlanningError):
-        seeding.max_without_outliers([])
+        ancp.max_without_outliers([])
 
 
 def _vias_with(maps, seeds, monkeypatch, error_of_n, threshold=1.0):
-    monkeypatch.setattr(seeding, "vias_error",
+    monkeypatch.setattr(ancp, "vias_error",
                         lambda seed, fit, weights, settings=DEFAULT: error_of_n(fit.control.shape[0]))
     s = DEFAULT.replace(ancp_normalisation="vias", ancp_vias_threshold=threshold)
-    return seeding.adaptive_control_points(seeds[:1], layout_for=lambda n: _layout(maps, n), min_n_control=5,
+    return ancp.adaptive_control_points(seeds[:1], layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                            min_height=maps.min_flight_height, settings=s)
 
 
@@ -271,13 +272,13 @@ def test_vias_search_raises_its_threshold_when_nothing_meets_it(maps, monkeypatc
 def test_vias_ancp_meets_its_threshold_on_the_city(maps):
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
     s = DEFAULT.replace(ancp_normalisation="vias")
-    r = seeding.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
+    r = ancp.adaptive_control_points(seeds, layout_for=lambda n: _layout(maps, n), min_n_control=5,
                                         min_height=maps.min_flight_height, settings=s)
     assert r.n_control == max(r.per_seed.values())
     for seed in seeds:
         lay = _layout(maps, seed.own_n_control)
-        fit = seeding.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
-        assert seeding.vias_error(seed, fit, lay.weights, settings=s) < r.threshold
+        fit = fitting.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
+        assert fitting.vias_error(seed, fit, lay.weights, settings=s) < r.threshold
 
 
 def test_vias_error_grows_with_the_deviation(maps):
@@ -285,7 +286,16 @@ def test_vias_error_grows_with_the_deviation(maps):
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL)
     seed = seeds[0]
     lay = _layout(maps, 12)
-    fit = seeding.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
-    e0 = seeding.vias_error(seed, fit, lay.weights)
-    moved = seeding.CurveFit(control=fit.control + np.array([0.0, 0.0, 30.0]), u=fit.u)
-    assert seeding.vias_error(seed, moved, lay.weights) > e0 + 5.0
+    fit = fitting.fit_curve(seed.smoothed, lay, min_height=maps.min_flight_height)
+    e0 = fitting.vias_error(seed, fit, lay.weights)
+    moved = fitting.CurveFit(control=fit.control + np.array([0.0, 0.0, 30.0]), u=fit.u)
+    assert fitting.vias_error(seed, moved, lay.weights) > e0 + 5.0
+
+
+def test_names_moved_to_fit_and_ancp_still_work_from_seeding_with_a_warning():
+    with pytest.warns(DeprecationWarning, match="missionplanner.fit.fit_curve"):
+        assert seeding.fit_curve is fitting.fit_curve
+    with pytest.warns(DeprecationWarning, match="missionplanner.ancp.AncpResult"):
+        assert seeding.AncpResult is ancp.AncpResult
+    with pytest.raises(AttributeError, match="fit_curv"):
+        _ = seeding.fit_curv

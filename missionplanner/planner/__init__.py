@@ -2,7 +2,8 @@
 
 `plan_path` runs the whole pipeline on a `MapSet` between local start and goal points:
 
-1. one grid Dijkstra seed per objective (`missionplanner.seeding`), smoothed and fitted with NURBS;
+1. one grid Dijkstra seed per objective (`missionplanner.seeding`), smoothed and fitted with NURBS
+   (`missionplanner.fit`, the number of control points by `missionplanner.ancp`);
 2. ANCP picks the common number of control points n_p;
 3. niching (IV-C): one niche per seed, each filled with its seed and perturbed copies
    (population / seeds each), evolved separately — every generation of all niches is evaluated in
@@ -32,8 +33,10 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
+from missionplanner.ancp import AncpResult, adaptive_control_points
 from missionplanner.archive import ParetoArchive
 from missionplanner.errors import InputError
+from missionplanner.fit import ancp_error, control_layout, fit_curve, min_control_points
 from missionplanner.grids import MapSet
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.planner.algorithms import (
@@ -51,17 +54,7 @@ from missionplanner.planner.niching import _truncate as _truncate
 from missionplanner.planner.result import PlanResult, _pareto_indices, fill_seed_values, pareto_set
 from missionplanner.planner.result import _jsonable as _jsonable
 from missionplanner.problem import PathProblem
-from missionplanner.seeding import (
-    AncpResult,
-    Seed,
-    adaptive_control_points,
-    ancp_error,
-    control_layout,
-    dijkstra_grid,
-    fit_curve,
-    min_control_points,
-    seed_paths,
-)
+from missionplanner.seeding import Seed, dijkstra_grid, seed_paths
 from missionplanner.settings import DEFAULT, Settings
 
 # Private names (_has_feasible, ...) are imported "as" themselves: code written against the one-file

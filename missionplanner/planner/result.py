@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from missionplanner.ancp import AncpResult
 from missionplanner.objectives import CONSTRAINTS, OBJECTIVES
 from missionplanner.problem import is_feasible
-from missionplanner.seeding import AncpResult, Seed
+from missionplanner.seeding import Seed
 from missionplanner.settings import Settings
 
 
