@@ -5,7 +5,7 @@
     missionplanner plan --city helsinki|FILE [--start LAT,LON[,ALT] --goal LAT,LON[,ALT]]
                         [--algorithm nsga3|rvea|smsemoa] [--standard] [--evaluations N] [--seed N]
                         [--select knee|weights:NAME=W,...|index:K] [--plot FILE.png] [--json]
-                        [--export FILE.plan|.waypoints|.geojson]
+                        [--export FILE.plan|.waypoints|.geojson|.kml]
     missionplanner batch PAIRS|--generate N --city CITY [--workers N | --scheduler tcp://HOST:8786]
                         [--out DIR] [--evaluations N] [--algorithm ...] [--select ...] [--set NAME=VALUE]
 
@@ -387,8 +387,8 @@ def add_plan_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="which Pareto path to pick (default knee)")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="write a picture of the run")
     add_json_option(p)
-    p.add_argument("--export", type=Path, metavar="FILE.plan|.waypoints|.geojson",
-                   help="write the selected path as a mission file")
+    p.add_argument("--export", type=Path, metavar="FILE.plan|.waypoints|.geojson|.kml",
+                   help="write the selected path as a mission file (.kml for viewing in Google Earth)")
     p.add_argument("--vehicle", default="copter", choices=VEHICLES,
                    help="mission vehicle type for --export (default %(default)s)")
     p.add_argument("--firmware", default="ardupilot", choices=FIRMWARES,
@@ -464,8 +464,8 @@ def run_plan(args: argparse.Namespace) -> int:
     check_selection_index(rule, settings)
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {args.plot}: expected a .png file name")
-    if args.export is not None and args.export.suffix.lower() not in (".plan", ".waypoints", ".txt", ".geojson"):
-        raise InputError(f"--export {args.export}: expected a .plan, .waypoints or .geojson file name")
+    if args.export is not None and args.export.suffix.lower() not in (".plan", ".waypoints", ".txt", ".geojson", ".kml"):
+        raise InputError(f"--export {args.export}: expected a .plan, .waypoints, .geojson or .kml file name")
     if args.run_log is not None and args.run_log.suffix.lower() != ".mcap":
         raise InputError(f"--run-log {args.run_log}: expected a .mcap file name")
     bbox = parse_bbox(args.bbox) if args.bbox else None

@@ -1,4 +1,5 @@
-"""Mission files: .plan, QGC WPL 110 and GeoJSON round trips, and every kind of bad file."""
+"""Mission files: .plan, QGC WPL 110 and GeoJSON round trips, KML read back with fastkml, and every kind of
+bad file."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import pytest
 from missionplanner.errors import DataError, InputError
 from missionplanner.mission.files import (
     fence_items,
+    kml_from_plan,
     rally_items,
     read_geojson_file,
     read_mission_file,
@@ -156,7 +158,9 @@ def test_dispatch_by_suffix(tmp_path: Path, suffix: str) -> None:
 
 def test_unknown_suffix_and_missing_file(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="unknown mission file type"):
-        write_mission_file(sample_plan(), tmp_path / "m.kml")
+        write_mission_file(sample_plan(), tmp_path / "m.kmz")
+    with pytest.raises(InputError, match="cannot be read back"):
+        read_mission_file(write_mission_file(sample_plan(), tmp_path / "m.kml"))
     with pytest.raises(InputError, match="does not exist"):
         read_mission_file(tmp_path / "absent.plan")
     with pytest.raises(InputError, match="folder"):
@@ -429,3 +433,63 @@ def test_geojson_geometries_are_valid_and_in_lon_lat_order(tmp_path: Path) -> No
     last = [f for f in doc["features"] if f["properties"].get("role") == "item"
             and f["properties"]["mission_type"] == 0][-1]
     assert last["geometry"]["coordinates"] == [LON, LAT, 0.0]
+
+
+# --- KML (written only; read back with fastkml) -------------------------------------------------------
+
+def _kml_placemarks(text: str) -> dict[str, list]:
+    """The document's placemarks by folder ("" for the top level), read with fastkml."""
+    from fastkml import Folder, kml
+
+    doc = kml.KML.from_string(text.encode()).features[0]
+    out: dict[str, list] = {"": []}
+    for f in doc.features:
+        if isinstance(f, Folder):
+            out[f.name] = list(f.features)
+        else:
+            out[""].append(f)
+    return out
+
+
+@pytest.mark.parametrize(("frame", "mode"), [(MAV_FRAME.GLOBAL_RELATIVE_ALT, "relativeToGround"),
+                                             (MAV_FRAME.GLOBAL, "absolute"),
+                                             (MAV_FRAME.GLOBAL_TERRAIN_ALT, "relativeToGround")])
+def test_kml_holds_the_path_items_home_fence_and_rally(tmp_path: Path, frame: int, mode: str) -> None:
+    import dataclasses
+
+    plan = sample_plan("px4")
+    plan = dataclasses.replace(plan, mission=[dataclasses.replace(it, frame=frame)
+                                              if it.frame != MAV_FRAME.MISSION else it for it in plan.mission])
+    path = write_mission_file(plan, tmp_path / "m.kml")
+    assert path.read_text() == kml_from_plan(plan)
+    marks = _kml_placemarks(path.read_text())
+    located = [it for it in plan.mission if it.command != MAV_CMD.DO_CHANGE_SPEED]
+    items = marks["mission items"]
+    assert [m.name for m in items] == [f"{it.seq} {MAV_CMD(it.command).name}" for it in located]
+    for m, it in zip(items, located, strict=True):
+        assert m.geometry.coords[0] == (it.lon, it.lat, it.alt)          # full precision, lon/lat order
+        assert m.kml_geometry.altitude_mode.value == mode
+    line = next(m for m in marks[""] if m.name == "path")
+    assert line.kml_geometry.altitude_mode.value == mode
+    ground = plan.home[2] if mode == "absolute" else 0.0
+    assert list(line.geometry.coords) == [(LON, LAT, ground), *[(it.lon, it.lat, it.alt) for it in located]]
+    home = next(m for m in marks[""] if m.name == "home")
+    assert home.geometry.coords[0] == (LON, LAT, plan.home[2]) and home.kml_geometry.altitude_mode.value == "absolute"
+    fence = marks["fence"]
+    assert [m.name for m in fence] == ["inclusion", "exclusion", "exclusion circle 12.5 m"]
+    box = fence[0].geometry.exterior.coords
+    assert box[0] == box[-1] == (LON, LAT) and len(box) == 5
+    circle = fence[2].geometry.exterior.coords
+    centre = (LON + 0.002, LAT + 0.002)
+    # a 12.5 m circle: every vertex 12.5 m from the centre (metres per degree at this latitude)
+    dist = [math.hypot((x - centre[0]) * 111_320 * math.cos(math.radians(centre[1])), (y - centre[1]) * 111_320)
+            for x, y in circle]
+    assert max(abs(d - 12.5) for d in dist) < 1e-3 and circle[0] == circle[-1]
+    assert [m.geometry.coords[0] for m in marks["rally points"]] == [(it.lon, it.lat, it.alt) for it in plan.rally]
+
+
+def test_kml_of_a_plan_without_a_place(tmp_path: Path) -> None:
+    plan = MissionPlan(mission=[MissionItem(seq=0, command=MAV_CMD.DO_CHANGE_SPEED, frame=MAV_FRAME.MISSION,
+                                            params=(1, 5, -1, 0, 0, 0, 0))])
+    marks = _kml_placemarks(write_mission_file(plan, tmp_path / "m.kml").read_text())
+    assert marks == {"": []}                                      # a valid, empty document

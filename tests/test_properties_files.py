@@ -1,4 +1,4 @@
-"""Property-based tests of the mission files (.plan, QGC WPL 110, GeoJSON) with Hypothesis.
+"""Property-based tests of the mission files (.plan, QGC WPL 110, GeoJSON, KML) with Hypothesis.
 
 What each format keeps, as the properties below state it:
 
@@ -12,6 +12,8 @@ What each format keeps, as the properties below state it:
   [0, 0, 0] = unknown). Not the fence, rally, vehicle or speeds; the firmware is the reader's argument.
 * GeoJSON: everything the plan holds (current flags, fence and rally items in full, home [0, 0, 0]),
   except ±inf (JSON again).
+* KML is written only: read back with fastkml, every located item is a Placemark at exactly its
+  coordinates, with the altitude mode of its frame.
 
 Bad input: any byte string, truncation or corruption of a valid file either raises `DataError` (exit
 3 from ``ground-station upload``) or reads as a plan that writes back and reads again unchanged. A
@@ -38,6 +40,8 @@ from ground_station.cli import main as ground_station_main
 from missionplanner.errors import DataError
 from missionplanner.mission.files import (
     fence_items,
+    fence_shapes,
+    has_location,
     rally_items,
     read_mission_file,
     write_mission_file,
@@ -412,3 +416,46 @@ def test_upload_refuses_geojson_before_reading_it(tmp_path: Path) -> None:
     code, _, err = run_upload(path)
     assert code == 2 and ".plan or .waypoints" in err and "Traceback" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+
+
+# --- KML (written only) ---------------------------------------------------------------------------
+
+def _located(plan: MissionPlan) -> list[MissionItem]:
+    """The mission items KML places: a NAV command (its x, y are a position), lat/lon set and not both 0."""
+    return [it for it in plan.mission if has_location(it.command) and not math.isnan(it.lat)
+            and not math.isnan(it.lon) and (it.lon, it.lat) != (0, 0)]
+
+
+@FEW
+@given(plan=mission_plan())
+def test_kml_reads_back_with_fastkml_at_full_precision(folder: Path, plan: MissionPlan) -> None:
+    """Every located item is a Placemark at exactly its lon, lat, alt (NaN alt as 0), in the altitude mode
+    of its frame; the path runs through them in order; home, every fence shape and rally point are there."""
+    from fastkml import Folder, kml
+
+    path = write_mission_file(plan, folder / "m.kml")
+    doc = kml.KML.from_string(path.read_bytes()).features[0]
+    folders = {f.name: list(f.features) for f in doc.features if isinstance(f, Folder)}
+    top = {f.name: f for f in doc.features if not isinstance(f, Folder)}
+    located = _located(plan)
+
+    def where(it: MissionItem) -> tuple[float, float, float]:
+        return (it.lon, it.lat, 0.0 if math.isnan(it.alt) else it.alt)
+
+    marks = folders.get("mission items", [])
+    assert [bits(c) for m in marks for c in m.geometry.coords[0]] == [bits(c) for it in located for c in where(it)]
+    amsl = (MAV_FRAME.GLOBAL, MAV_FRAME.GLOBAL_INT)
+    assert [m.kml_geometry.altitude_mode.value for m in marks] == [
+        "absolute" if it.frame in amsl else "relativeToGround" for it in located]
+    line = [where(it) for it in located]
+    if located and plan.home is not None:
+        line.insert(0, (plan.home[1], plan.home[0], plan.home[2] if located[0].frame in amsl else 0.0))
+    if len(line) >= 2:
+        assert list(top["path"].geometry.coords) == line
+    else:
+        assert "path" not in top
+    assert ("home" in top) == (plan.home is not None)
+    polygons, circles = fence_shapes(plan.fence)
+    assert len(folders.get("fence", [])) == len(polygons) + len(circles)
+    rally = [(it.lon, it.lat, it.alt) for it in plan.rally]
+    assert [m.geometry.coords[0] for m in folders.get("rally points", [])] == rally

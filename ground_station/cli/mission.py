@@ -104,9 +104,9 @@ def add_parsers(sub: Any) -> None:
     p.set_defaults(func=cmd_upload)
 
     p = _parser(sub, "download", help="download the vehicle's mission to a file",
-                description="Download mission, fence and rally points into a .plan, .waypoints or "
-                            ".geojson file (written atomically).")
-    p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file (.plan, .waypoints, .geojson)")
+                description="Download mission, fence and rally points into a .plan, .waypoints, "
+                            ".geojson or .kml file (written atomically).")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file (.plan, .waypoints, .geojson, .kml)")
     p.add_argument("--type", choices=[*TYPES, "all"],
                    help="what to download (default: all for .plan/.geojson, mission for .waypoints)")
     add_client_options(p)

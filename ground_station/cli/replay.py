@@ -25,7 +25,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
     ('r.mcap', 'm.plan', None, 'cmd_replay')
     """
     parser.add_argument("run", metavar="RUN.mcap", help="run log written by ground-station run or missionplanner plan")
-    parser.add_argument("--export", metavar="FILE", help="re-export the chosen mission: .plan, .waypoints or .geojson")
+    parser.add_argument("--export", metavar="FILE", help="re-export the chosen mission (or, with --select, another "
+                        "Pareto member's): .plan, .waypoints, .geojson or .kml")
     parser.add_argument("--flight", metavar="FLIGHT.mcap", help="flight log to compare planned vs flown")
     parser.add_argument("--plot", metavar="FILE.png", help="with --flight: top view and altitude plot")
     add_json_option(parser)

@@ -1,4 +1,5 @@
-"""Mission files: QGroundControl ``.plan``, ``QGC WPL 110`` (``.waypoints``/``.txt``) and GeoJSON.
+"""Mission files: QGroundControl ``.plan``, ``QGC WPL 110`` (``.waypoints``/``.txt``), GeoJSON, and KML
+(written only, for viewing).
 
 Every reader returns a `MissionPlan` in canonical form (real items numbered 0, 1, … per mission_type,
 home kept apart in ``plan.home``); every writer takes one and writes atomically (temporary file in
@@ -31,6 +32,8 @@ Format facts kept here:
   location, null for others such as DO_CHANGE_SPEED) whose properties carry seq, command, frame,
   params, current, autocontinue and mission_type, and Polygon features of the fence for display.
   Plan-wide values live in the foreign member ``"missionplanner"``; only such files can be read back.
+* KML (through fastkml): the path LineString, a Placemark per located item, home, fence polygons and
+  rally points (`kml_from_plan`); written only, for Google Earth and GIS tools.
 """
 
 from __future__ import annotations
@@ -55,7 +58,10 @@ __all__ = [
     "read_mission_file",
     "read_plan_file",
     "read_waypoints_file",
+    "READABLE_SUFFIXES",
+    "kml_from_plan",
     "write_geojson_file",
+    "write_kml_file",
     "write_mission_file",
     "write_plan_file",
     "write_waypoints_file",
@@ -611,6 +617,137 @@ def read_geojson_file(path: PathLike) -> MissionPlan:
     return plan_from_geojson(_read_json(path), path=path)
 
 
+# --- KML -------------------------------------------------------------------------------------------
+
+#: KML altitude mode per MAV_FRAME of the located items. KML has no "relative to home": relative
+#: frames become relativeToGround, which is the same over flat ground at the height of home (a
+#: viewer shows the path that far above the terrain under each point).
+_KML_ALTITUDE = {0: "absolute", 5: "absolute", 3: "relativeToGround", 6: "relativeToGround",
+                 10: "relativeToGround", 11: "relativeToGround"}
+#: vertices of the polygon that stands for a fence circle (KML has no circle)
+_KML_CIRCLE_VERTICES = 36
+
+
+def _kml_mode(frame: int) -> Any:
+    from fastkml.enums import AltitudeMode
+
+    return AltitudeMode(_KML_ALTITUDE.get(int(frame), "relativeToGround"))
+
+
+def _command_name(command: int) -> str:
+    try:
+        return MAV_CMD(int(command)).name
+    except ValueError:
+        return f"MAV_CMD {int(command)}"
+
+
+def _circle_ring(lat: float, lon: float, radius: float) -> list[tuple[float, float]]:
+    """A fence circle as a closed ring of (lon, lat), on a sphere (metres to degrees at ``lat``)."""
+    dlat = radius / 111_320.0
+    dlon = radius / (111_320.0 * max(math.cos(math.radians(lat)), 1e-6))
+    ring = [(lon + dlon * math.cos(a), lat + dlat * math.sin(a))
+            for a in (2 * math.pi * k / _KML_CIRCLE_VERTICES for k in range(_KML_CIRCLE_VERTICES))]
+    return [*ring, ring[0]]
+
+
+def kml_from_plan(plan: MissionPlan) -> str:
+    """The mission as a KML document (for Google Earth and GIS tools), through fastkml.
+
+    The document holds the flight path as a 3-D LineString (from home on the ground, as the GeoJSON
+    file draws it), one Placemark per located mission item (``"<seq> <command>"``, a Point at the
+    item's lat, lon and altitude), home, and, when the plan has them, the fence (inclusion and exclusion
+    polygons; circles as polygons of 36 vertices) and the rally points. Altitudes keep the items' frame:
+    ``absolute`` for AMSL frames (0, 5), ``relativeToGround`` for relative and terrain frames (3, 6,
+    10, 11) — relative to home in the mission, which a viewer draws over the terrain. KML is written
+    only; nothing reads it back into a plan.
+
+    Examples
+    --------
+    >>> from fastkml import kml
+    >>> from missionplanner.mission.items import MAV_CMD, MissionItem, MissionPlan
+    >>> nan = float("nan")
+    >>> plan = MissionPlan(mission=[
+    ...     MissionItem(seq=0, command=MAV_CMD.NAV_TAKEOFF, params=(0, 0, 0, nan, 60.1701, 24.9402, 60)),
+    ...     MissionItem(seq=1, command=MAV_CMD.NAV_WAYPOINT, params=(0, 0, 0, nan, 60.1718, 24.9438, 60)),
+    ...     MissionItem(seq=2, command=MAV_CMD.NAV_LAND, params=(0, 0, 0, nan, 60.1718, 24.9438, 0))],
+    ...     home=(60.1701, 24.9402, 12.0))
+    >>> doc = kml.KML.from_string(kml_from_plan(plan).encode())
+    >>> path = next(p for p in doc.features[0].features if p.name == "path")
+    >>> path.kml_geometry.altitude_mode.value, [c[2] for c in path.geometry.coords]
+    ('relativeToGround', [0.0, 60.0, 60.0, 0.0])
+    """
+    from fastkml import Document, Folder, Placemark, kml
+    from fastkml.data import Data, ExtendedData
+    from fastkml.enums import AltitudeMode
+    from fastkml.geometry import LineString, Point, Polygon
+    from pygeoif import geometry as geo
+
+    def placemark(name: str, geometry: Any, *, description: str | None = None,
+                  data: dict[str, Any] | None = None) -> Any:
+        extended = None if not data else ExtendedData(
+            elements=[Data(name=k, value=str(v)) for k, v in data.items()])
+        return Placemark(name=name, description=description, kml_geometry=geometry, extended_data=extended)
+
+    features: list[Any] = []
+    located = [it for it in plan.mission if (p := _position(it)) is not None and (p[0], p[1]) != (0, 0)]
+    if located:
+        mode = _kml_mode(located[0].frame)
+        coords: list[tuple[float, float, float]] = [(p[0], p[1], p[2]) for it in located
+                                                    if (p := _position(it)) is not None]
+        if plan.home is not None:
+            ground = plan.home[2] if mode == AltitudeMode.absolute else 0.0
+            coords.insert(0, (plan.home[1], plan.home[0], ground))
+        if len(coords) >= 2:
+            features.append(placemark("path", LineString(geometry=geo.LineString(coords), altitude_mode=mode),
+                                      description=f"{plan.firmware} {plan.vehicle} mission, "
+                                                  f"{len(plan.mission)} items"))
+    items = []
+    for it in plan.mission:
+        pos = _position(it)
+        if pos is None or (pos[0], pos[1]) == (0, 0):
+            continue
+        items.append(placemark(f"{it.seq} {_command_name(it.command)}",
+                               Point(geometry=geo.Point(*pos), altitude_mode=_kml_mode(it.frame)),
+                               data={"seq": it.seq, "command": int(it.command), "frame": int(it.frame)}))
+    if items:
+        features.append(Folder(name="mission items", features=items))
+    if plan.home is not None:
+        features.append(placemark("home", Point(geometry=geo.Point(plan.home[1], plan.home[0], plan.home[2]),
+                                                altitude_mode=AltitudeMode.absolute),
+                                  description="home, altitude above mean sea level"))
+    polygons, circles = fence_shapes(plan.fence)
+    fence = []
+    for inclusion, pts in polygons:
+        ring = [(lon, lat) for lat, lon in pts]
+        fence.append(placemark("inclusion" if inclusion else "exclusion",
+                               Polygon(geometry=geo.Polygon([*ring, ring[0]]),
+                                       altitude_mode=AltitudeMode.clamp_to_ground)))
+    for inclusion, (lat, lon), radius in circles:
+        fence.append(placemark(f"{'inclusion' if inclusion else 'exclusion'} circle {radius:g} m",
+                               Polygon(geometry=geo.Polygon(_circle_ring(lat, lon, radius)),
+                                       altitude_mode=AltitudeMode.clamp_to_ground),
+                               data={"radius_m": radius, "lat": lat, "lon": lon}))
+    if fence:
+        features.append(Folder(name="fence", features=fence))
+    rally = [placemark(f"rally {it.seq}", Point(geometry=geo.Point(it.lon, it.lat, 0.0 if math.isnan(it.alt)
+                                                                   else it.alt),
+                                                  altitude_mode=_kml_mode(it.frame)))
+             for it in plan.rally if not (math.isnan(it.lat) or math.isnan(it.lon))]
+    if rally:
+        features.append(Folder(name="rally points", features=rally))
+    document = Document(name="mission", features=features)
+    return kml.KML(features=[document]).to_string(prettyprint=True)
+
+
+def write_kml_file(plan: MissionPlan, path: PathLike) -> Path:
+    """Write ``plan`` as KML (`kml_from_plan`); export only."""
+    try:
+        text = kml_from_plan(plan)
+    except DataError as e:
+        raise DataError(f"{path}: cannot write the plan: {e}") from None
+    return _write_atomic(path, text)
+
+
 # --- dispatch --------------------------------------------------------------------------------------
 
 _READERS: dict[str, Callable[..., MissionPlan]] = {
@@ -624,8 +761,11 @@ _WRITERS: dict[str, Callable[[MissionPlan, PathLike], Path]] = {
     ".waypoints": write_waypoints_file,
     ".txt": write_waypoints_file,
     ".geojson": write_geojson_file,
+    ".kml": write_kml_file,
 }
 MISSION_SUFFIXES = tuple(_WRITERS)
+#: the suffixes that also read back (KML is written only)
+READABLE_SUFFIXES = tuple(_READERS)
 
 
 def _suffix(path: PathLike) -> str:
@@ -637,12 +777,16 @@ def _suffix(path: PathLike) -> str:
 
 
 def read_mission_file(path: PathLike, *, firmware: str | None = None) -> MissionPlan:
-    """Read a ``.plan``, ``.waypoints``/``.txt`` or ``.geojson`` mission, chosen by suffix.
+    """Read a ``.plan``, ``.waypoints``/``.txt`` or ``.geojson`` mission, chosen by suffix (``.kml`` is
+    written only: `InputError`).
 
     ``firmware`` (``"ardupilot"`` or ``"px4"``), when given, overrides what the file says (a WPL file
     says nothing; its default is ArduPilot).
     """
     suffix = _suffix(path)
+    if suffix not in _READERS:
+        raise InputError(f"{path}: a {suffix} file is written for viewing only and cannot be read back as a "
+                         f"mission; use one of {', '.join(READABLE_SUFFIXES)}")
     fw = None if firmware is None else _check_firmware(firmware, "ardupilot")
     plan = _READERS[suffix](path, fw)
     if fw is not None:
@@ -651,7 +795,7 @@ def read_mission_file(path: PathLike, *, firmware: str | None = None) -> Mission
 
 
 def write_mission_file(plan: MissionPlan, path: PathLike) -> Path:
-    """Write ``plan`` as ``.plan``, ``.waypoints``/``.txt`` or ``.geojson``, chosen by suffix.
+    """Write ``plan`` as ``.plan``, ``.waypoints``/``.txt``, ``.geojson`` or ``.kml``, chosen by suffix.
 
     Examples
     --------
