@@ -51,14 +51,18 @@ def mission_types(kind: str) -> list[int]:
 
 
 class ProgressBars:
-    """Progress bars fed by the protocol's progress(done, total) callbacks: a new bar for each transfer."""
+    """Progress bars fed by the protocol's progress(done, total) callbacks: a new bar for each transfer;
+    ``listener(desc, done, total)``, when given, hears every update too (the explorer's progress)."""
 
-    def __init__(self, *, enabled: bool) -> None:
+    def __init__(self, *, enabled: bool, listener: Callable[[str, int, int], None] | None = None) -> None:
         self.enabled = enabled
+        self.listener = listener
         self.bar: Any = None
 
     def progress(self, desc: str) -> Callable[[int, int], None]:
         def update(done: int, total: int) -> None:
+            if self.listener is not None:
+                self.listener(desc, done, total)
             if not self.enabled:
                 return
             if self.bar is None or self.bar.desc != desc or self.bar.total != total:
@@ -206,7 +210,8 @@ class UploadResult:
 def upload(mission: MissionPlan | str | Path, *, connect: str | Link = DEFAULT_CONNECT,
            mission_type: str = "all", verify: bool = False, start: bool = False, settings: Settings = DEFAULT,
            target_system: int | None = None, source_system: int = 255, baud: int = 57600,
-           signing: bytes | None = None, progress: bool = False) -> UploadResult:
+           signing: bytes | None = None, progress: bool = False,
+           on_progress: Callable[[str, int, int], None] | None = None) -> UploadResult:
     """Upload a mission (and its fence and rally points) to a vehicle.
 
     Parameters
@@ -229,6 +234,9 @@ def upload(mission: MissionPlan | str | Path, *, connect: str | Link = DEFAULT_C
         As `open_client`.
     progress
         Show a progress bar per transfer on stderr.
+    on_progress
+        Called with (``"upload mission"``/``"verify mission"``/…, items done, items in all) as each
+        transfer goes on, from the calling thread.
 
     Returns
     -------
@@ -269,7 +277,7 @@ def upload(mission: MissionPlan | str | Path, *, connect: str | Link = DEFAULT_C
     missionplanner.errors.InputError: the plan: no fence items to upload (to delete a mission use `ground-station clear`)
     """
     plan, types, file = _plan_and_types(mission, mission_type, "upload")
-    bars = ProgressBars(enabled=progress)
+    bars = ProgressBars(enabled=progress, listener=on_progress)
     try:
         with open_client(connect, settings=settings, target_system=target_system, source_system=source_system,
                          baud=baud, signing=signing) as client:

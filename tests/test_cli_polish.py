@@ -68,7 +68,7 @@ def test_every_command_has_quiet_and_the_old_name_warns(tool, capsys):
         quiet = next(a for a in sub._actions if "--quiet" in a.option_strings)
         old = next(a for a in sub._actions if "--no-progress" in a.option_strings)
         assert old.dest == quiet.dest == "quiet", name
-    required = {"upload": ["m.plan"], "download": ["-o", "x.plan"], "set-current": ["1"], "replay": ["r.mcap"],
+    required = {"upload": ["m.plan"], "download": ["-o", "x.plan"], "set-current": ["1"], "replay": ["r.mcap"], "explore": ["r.mcap"],
                 "maps": ["--city", "x.osm"], "plan": ["--city", "x.osm"], "batch": ["pairs.json", "--city", "x.osm"]}
     for name in subcommands(tool.build_parser()):
         parser = tool.build_parser()

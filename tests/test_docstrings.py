@@ -29,6 +29,7 @@ NO_EXAMPLE = {
     "missionplanner": "package marker: the docstring and __version__ only",
     "ground_station": "package marker: the docstring only",
     "ground_station.protocol": "re-exports errors, codec and client, whose docstrings hold the examples",
+    "ground_station.explore": "re-exports session and app, whose docstrings hold the examples",
     "missionplanner.mission": "re-exports the mission submodules, whose docstrings hold the examples",
     "missionplanner.runlog": "re-exports the run-log submodules, whose docstrings hold the examples",
     "missionplanner.city": "re-exports the city submodules, whose docstrings hold the examples",

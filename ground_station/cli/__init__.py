@@ -20,7 +20,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from ground_station.cli import mission, replay, run, vehicle
+from ground_station.cli import explore, mission, replay, run, vehicle
 from ground_station.cli.options import EXIT_CODES, epilog, settings_from_args, signing_from_args
 from ground_station.cli.vehicle import DEFAULT_LISTEN
 from ground_station.transfer import DEFAULT_CONNECT
@@ -50,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     vehicle.add_parser(sub)
     run.add_parser(sub)
     replay.add_parser(sub)
+    explore.add_parser(sub)
     return parser
 
 
