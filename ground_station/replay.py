@@ -1,8 +1,9 @@
 """Replay a planning run from its MCAP log: summary, re-export, re-upload, planned vs flown.
 
 ``ground-station replay RUN.mcap`` prints the run's scenario, algorithm, Pareto size, the chosen path's
-objectives and the mission's waypoint count; ``--export FILE.plan|.waypoints|.geojson`` writes the
-chosen mission again; ``--flight FLIGHT.mcap`` compares it with a flown track (max cross-track error,
+objectives and the mission's waypoint count; ``--export FILE.plan|.waypoints|.geojson|.kml`` writes the
+chosen mission again, or with ``--select knee|weights:…|index:K`` the mission of another Pareto member,
+built on the run's maps without planning again (`missionplanner.runlog.members`); ``--flight FLIGHT.mcap`` compares it with a flown track (max cross-track error,
 max altitude error, duration) and ``--plot FILE.png`` draws both. ``ground-station upload RUN.mcap``
 re-uploads the logged mission through `mission_plan_from_log`.
 
@@ -37,7 +38,7 @@ from missionplanner.runlog import (
 )
 
 __all__ = ["FlightComparison", "Replay", "planned_polyline", "compare_flight", "summarize_run", "format_summary",
-           "planned_curve", "export_mission", "mission_plan_from_log", "replay_run"]
+           "planned_curve", "export_mission", "member_mission", "mission_plan_from_log", "replay_run"]
 
 _TAKEOFF = {MAV_CMD.NAV_TAKEOFF, MAV_CMD.NAV_VTOL_TAKEOFF}
 _LAND = {MAV_CMD.NAV_LAND, MAV_CMD.NAV_VTOL_LAND}
@@ -370,6 +371,15 @@ def format_summary(summary: dict[str, Any], comparison: FlightComparison | None 
                      f"{s['rally_items']} rally) for {s['firmware']}")
     else:
         lines.append("mission      none logged")
+    member = s.get("member")
+    if member is not None:
+        lines.append(f"selected     #{member['index']} by {member['rule']}"
+                     + (" (the logged choice)" if member["chosen"] else "")
+                     + ("" if member["feasible"] else ", INFEASIBLE") + ": "
+                     + ", ".join(f"{k} {_fmt(v)}" for k, v in member["objectives"].items()))
+        if member.get("mission_items") is not None:
+            lines.append(f"its mission  {member['waypoints']} waypoints ({member['mission_items']} items) for "
+                         f"{member['firmware']}" + "".join(f"\n  warning: {w}" for w in member["warnings"]))
     lines.append(f"mavlink      {s['mavlink_frames']} frames logged")
     lines.append(f"status       {s['status'] or 'unknown'}" + (f": {s['error']}" if s.get("error") else ""))
     if comparison is not None:
@@ -401,8 +411,32 @@ def planned_curve(log: RunLog) -> CurveArguments:
 
 
 def export_mission(log_path: str | Path, out: str | Path) -> Path:
-    """Write the chosen mission of a run log as ``.plan``, ``.waypoints`` or ``.geojson``."""
+    """Write the chosen mission of a run log as ``.plan``, ``.waypoints``, ``.geojson`` or ``.kml``."""
     return write_mission_file(mission_plan_from_log(log_path), out)
+
+
+def member_mission(log: RunLog, index: int, *, firmware: str | None = None,
+                   cache_dir: str | Path | None = None) -> tuple[MissionPlan, list[str]]:
+    """The mission of Pareto member ``index`` of a run log and the builder's warnings: the logged mission
+    when it is the logged choice in the same firmware, else built on the run's maps
+    (`missionplanner.runlog.members`).
+
+    Raises
+    ------
+    InputError
+        An index outside the Pareto set.
+    DataError
+        The maps cannot be had (their source is gone; the message says what still works).
+    PlanningError
+        The member's path cannot become a mission.
+    """
+    from missionplanner.runlog.members import maps_from_run_log, mission_for_member
+
+    if (index == log.chosen_index and log.mission is not None
+            and (firmware is None or firmware == log.mission.firmware)):
+        return log.mission, []
+    build = mission_for_member(log, index, maps=maps_from_run_log(log, cache_dir=cache_dir), firmware=firmware)
+    return build.plan, list(build.report.warnings)
 
 
 @dataclass(frozen=True)
@@ -430,7 +464,8 @@ class Replay:
 
 
 def replay_run(run: str | Path, *, export: str | Path | None = None, flight: str | Path | None = None,
-               plot: str | Path | None = None) -> Replay:
+               plot: str | Path | None = None, select: str | None = None, firmware: str | None = None,
+               cache_dir: str | Path | None = None) -> Replay:
     """Read a run log: its summary, and on request its chosen mission re-exported and a flown track
     compared with it (``ground-station replay``).
 
@@ -439,7 +474,15 @@ def replay_run(run: str | Path, *, export: str | Path | None = None, flight: str
     run
         The run log (``.mcap``) of ``ground-station run`` or ``missionplanner plan``.
     export
-        Write the chosen mission to this ``.plan``, ``.waypoints`` or ``.geojson`` file.
+        Write the chosen mission to this ``.plan``, ``.waypoints``, ``.geojson`` or ``.kml`` file.
+    select
+        ``knee``, ``weights:…`` or ``index:K`` (``--select``): another Pareto member instead of the logged
+        choice; the summary gets a ``member`` entry, and ``export`` writes that member's mission, built
+        on the run's maps (from the map cache, or rebuilt from the city source the log records).
+    firmware
+        With ``select``: the mission's firmware (default the run's).
+    cache_dir
+        With ``select``: the map cache folder to look in first (`maps_from_run_log`).
     flight
         A flight log (``.mcap``) to compare with the chosen mission (`compare_flight`).
     plot
@@ -453,9 +496,10 @@ def replay_run(run: str | Path, *, export: str | Path | None = None, flight: str
     Raises
     ------
     InputError
-        ``plot`` without ``flight``, an unknown file type.
+        ``plot`` without ``flight``, ``select`` with ``flight``, a bad rule or index, an unknown file type.
     DataError
-        The log holds no mission to export or compare; a damaged flight log.
+        The log holds no mission to export or compare, or (with ``select``) no Pareto set, or the maps'
+        source is gone (then the logged mission still exports without ``select``); a damaged flight log.
     RunLogError
         A damaged run log; what could be read is on its ``recovered``.
 
@@ -485,11 +529,34 @@ def replay_run(run: str | Path, *, export: str | Path | None = None, flight: str
     """
     if plot and not flight:
         raise InputError("--plot needs --flight FLIGHT.mcap (it draws planned vs flown)")
+    if select is not None and flight:
+        raise InputError("--flight compares the flight with the logged mission: leave out --select")
+    if select is None and (firmware is not None or cache_dir is not None):
+        raise InputError("--firmware and --cache-dir go with --select (the logged mission keeps its own)")
+    if export:
+        from missionplanner.mission.files import MISSION_SUFFIXES
+
+        if Path(export).suffix.lower() not in MISSION_SUFFIXES:  # before the maps are loaded for nothing
+            raise InputError(f"--export {export}: expected a {', '.join(MISSION_SUFFIXES)} file name")
     log = read_run_log(run)
     summary = summarize_run(log)
     comparison = None
     files: dict[str, str] = {}
-    if export:
+    if select is not None:
+        from missionplanner.runlog.members import member_index
+
+        k = member_index(log, select)
+        pareto = log.pareto or {}
+        summary["member"] = {"rule": select, "index": k, "chosen": k == log.chosen_index,
+                             "feasible": bool(pareto["feasible"][k]),
+                             "objectives": dict(zip(pareto["objectives"], pareto["F"][k], strict=False)),
+                             "warnings": []}
+        if export:
+            plan, warnings = member_mission(log, k, firmware=firmware, cache_dir=cache_dir)
+            summary["member"].update(warnings=warnings, mission_items=len(plan.mission),
+                                     waypoints=_positional_count(plan), firmware=plan.firmware)
+            files["export"] = str(write_mission_file(plan, export))
+    elif export:
         if log.mission is None:
             raise DataError(f"{run}: the log holds no mission to export")
         files["export"] = str(export_mission(run, export))

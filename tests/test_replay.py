@@ -12,7 +12,7 @@ from ground_station import cli, replay
 from ground_station.replay import compare_flight, planned_polyline
 from missionplanner import plotting
 from missionplanner.errors import DataError
-from missionplanner.mission.files import read_mission_file
+from missionplanner.mission.files import read_mission_file, write_mission_file
 from missionplanner.mission.items import MAV_CMD, MAV_FRAME, MissionItem, MissionPlan
 from missionplanner.runlog import FlightLogWriter, FlightTrack, RunLogWriter, read_flight_log
 from missionplanner.settings import DEFAULT
@@ -174,8 +174,8 @@ def test_replay_cli_errors(logs, tmp_path, capsys):
     assert out.startswith("PARTIAL") and "scenario" in out and "run log" in out
     assert cli.main(["replay", str(run), "--flight", str(run)]) == 3
     assert "not a flight log" in capsys.readouterr().err
-    assert cli.main(["replay", str(run), "--export", str(tmp_path / "x.kml")]) == 2
-    assert "unknown mission file type" in capsys.readouterr().err and not (tmp_path / "x.kml").exists()
+    assert cli.main(["replay", str(run), "--export", str(tmp_path / "x.kmz")]) == 2
+    assert "file name" in capsys.readouterr().err and not (tmp_path / "x.kmz").exists()
 
 
 def test_the_simulated_vehicles_track_log_replays(tmp_path):
@@ -255,3 +255,105 @@ def test_comparison_picture_has_the_map_and_a_real_title(logs, monkeypatch, tmp_
     assert top.images and top.images[0].get_array().shape == image.shape
     labels = [a.get_xlabel() for a in top.child_axes] + [a.get_ylabel() for a in top.child_axes]
     assert "longitude (°)" in labels and "latitude (°)" in labels
+
+
+# --- --select: another Pareto member, without planning again ---------------------------------------------
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    """A real ``missionplanner plan`` run over the sample block with its PX4 mission exported and logged."""
+    from missionplanner import cli as planner_cli
+    from missionplanner.samples import block_osm
+
+    folder = tmp_path_factory.mktemp("planned")
+    osm = block_osm(folder)
+    code = planner_cli.main(["plan", "--city", str(osm), "--start", "60.1701,24.9402", "--goal", "60.1716,24.9437",
+                             "--evaluations", "200", "--population", "20", "--quiet",
+                             "--cache-dir", str(folder / "cache"), "--run-log", str(folder / "run.mcap"),
+                             "--export", str(folder / "m.plan"), "--firmware", "px4"])
+    assert code == 0
+    return folder
+
+
+def _other_member(run):
+    """A feasible member that is not the logged choice."""
+    feasible = run.pareto["feasible"]
+    return next(k for k in range(len(feasible)) if feasible[k] and k != run.chosen_index)
+
+
+def test_select_exports_another_members_mission(planned, tmp_path, capsys):
+    from missionplanner.runlog import read_run_log
+    from missionplanner.runlog.members import maps_from_run_log, mission_for_member
+
+    run = read_run_log(planned / "run.mcap")
+    k = _other_member(run)
+    out = tmp_path / "other.plan"
+    assert cli.main(["replay", str(planned / "run.mcap"), "--select", f"index:{k}", "--export", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"selected     #{k} by index:{k}" in text and "its mission" in text and "for px4" in text
+    want = mission_for_member(run, k, maps=maps_from_run_log(run)).plan
+    assert read_mission_file(out) == read_mission_file(write_mission_file(want, tmp_path / "want.plan"))
+    assert read_mission_file(out).mission != run.mission.mission     # another path, another mission
+    # the logged choice exports the logged mission itself, KML too
+    kml = tmp_path / "chosen.kml"
+    assert cli.main(["replay", str(planned / "run.mcap"), "--select", "knee", "--export", str(kml), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["member"]["index"] == run.chosen_index and doc["member"]["chosen"] is True
+    assert kml.read_text().startswith("<kml") and doc["files"]["export"] == str(kml)
+    assert cli.main(["replay", str(planned / "run.mcap"), "--select", "weights:0,0,1,0", "--export",
+                     str(tmp_path / "ardu.waypoints"), "--firmware", "ardupilot"]) == 0
+    assert "for ardupilot" in capsys.readouterr().out
+    assert read_mission_file(tmp_path / "ardu.waypoints").firmware == "ardupilot"
+
+
+def test_select_without_export_shows_the_member(planned, capsys):
+    assert cli.main(["replay", str(planned / "run.mcap"), "--select", "weights:risk=1", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc["member"]) >= {"index", "objectives", "feasible", "rule"} and doc["files"] == {}
+
+
+def test_select_errors(planned, logs, tmp_path, capsys):
+    run = str(planned / "run.mcap")
+    assert cli.main(["replay", run, "--select", "index:999", "--export", str(tmp_path / "x.plan")]) == 2
+    err = capsys.readouterr().err
+    assert "out of range" in err and "members" in err and not (tmp_path / "x.plan").exists()
+    assert cli.main(["replay", run, "--select", "best"]) == 2
+    assert "unknown selection" in capsys.readouterr().err
+    assert cli.main(["replay", run, "--select", "knee", "--flight", str(logs[1])]) == 2
+    assert "leave out --select" in capsys.readouterr().err
+    assert cli.main(["replay", run, "--firmware", "px4", "--export", str(tmp_path / "x.plan")]) == 2
+    assert "go with --select" in capsys.readouterr().err
+    # a run that ended before its Pareto set
+    bare = tmp_path / "bare.mcap"
+    with RunLogWriter(bare) as log:
+        log.log_mission(_plan())
+    assert cli.main(["replay", str(bare), "--select", "knee", "--export", str(tmp_path / "y.plan")]) == 3
+    assert "no Pareto set" in capsys.readouterr().err
+
+
+def test_select_when_the_maps_are_gone(planned, tmp_path, capsys, monkeypatch):
+    import shutil
+
+    monkeypatch.chdir(tmp_path)  # no maps/cache of another test's in reach
+    # a copy of the run whose city file and map cache are both gone
+    folder = tmp_path / "moved"
+    shutil.copytree(planned, folder)
+    log_copy = folder / "run.mcap"
+    shutil.rmtree(planned / "cache", ignore_errors=True)
+    (planned / "block.osm").rename(tmp_path / "elsewhere.osm")
+    try:
+        from missionplanner.runlog import read_run_log
+
+        run = read_run_log(log_copy)
+        k = _other_member(run)
+        code = cli.main(["replay", str(log_copy), "--select", f"index:{k}", "--export", str(tmp_path / "x.plan"),
+                         "--cache-dir", str(tmp_path / "empty")])
+        err = capsys.readouterr().err
+        assert code == 3 and "block.osm is gone" in err and "--export FILE, without --select" in err
+        assert not (tmp_path / "x.plan").exists()
+        # what still works: the logged mission exports without --select
+        assert cli.main(["replay", str(log_copy), "--export", str(tmp_path / "logged.plan")]) == 0
+        assert read_mission_file(tmp_path / "logged.plan") == run.mission
+    finally:
+        (tmp_path / "elsewhere.osm").rename(planned / "block.osm")
+        shutil.copytree(folder / "cache", planned / "cache")

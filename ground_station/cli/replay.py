@@ -1,5 +1,5 @@
-"""``ground-station replay RUN.mcap``: a run log's summary, its mission re-exported, planned vs flown
-(`ground_station.replay.replay_run`)."""
+"""``ground-station replay RUN.mcap``: a run log's summary, its mission (or another Pareto member's, with
+``--select``) exported, planned vs flown (`ground_station.replay.replay_run`)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any
 import ground_station.replay as replay_library
 from ground_station.cli.options import epilog, finish
 from ground_station.replay import format_summary, replay_run, summarize_run
-from missionplanner.cli import add_json_option, add_quiet_option, plain_help
+from missionplanner.cli import FIRMWARES, add_json_option, add_quiet_option, plain_help
 from missionplanner.runlog import RunLogError
 
 __all__ = ["add_parser", "cmd_replay", "configure_parser"]
@@ -21,12 +21,20 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
     Examples
     --------
     >>> args = configure_parser(argparse.ArgumentParser()).parse_args(["r.mcap", "--export", "m.plan"])
-    >>> args.run, args.export, args.flight, args.func.__name__
-    ('r.mcap', 'm.plan', None, 'cmd_replay')
+    >>> args.run, args.export, args.flight, args.select, args.func.__name__
+    ('r.mcap', 'm.plan', None, None, 'cmd_replay')
     """
     parser.add_argument("run", metavar="RUN.mcap", help="run log written by ground-station run or missionplanner plan")
     parser.add_argument("--export", metavar="FILE", help="re-export the chosen mission (or, with --select, another "
                         "Pareto member's): .plan, .waypoints, .geojson or .kml")
+    parser.add_argument("--select", metavar="knee|weights:NAME=W,...|index:K",
+                        help="another Pareto member of the run (the rule of plan --select; weights:W1,W2,W3,W4 "
+                             "too): shown, and with --export its mission built on the run's maps without "
+                             "planning again")
+    parser.add_argument("--firmware", choices=FIRMWARES,
+                        help="with --select: the mission's firmware (default: the run's)")
+    parser.add_argument("--cache-dir", metavar="DIR",
+                        help="with --select: the map cache to look in first (default: the run's, then maps/cache)")
     parser.add_argument("--flight", metavar="FLIGHT.mcap", help="flight log to compare planned vs flown")
     parser.add_argument("--plot", metavar="FILE.png", help="with --flight: top view and altitude plot")
     add_json_option(parser)
@@ -47,7 +55,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 def cmd_replay(args: argparse.Namespace) -> int:
     """``ground-station replay``: the text summary on stdout (or the ``--json`` object)."""
     try:
-        result = replay_run(args.run, export=args.export, flight=args.flight, plot=args.plot)
+        result = replay_run(args.run, export=args.export, flight=args.flight, plot=args.plot, select=args.select,
+                            firmware=args.firmware, cache_dir=args.cache_dir)
     except RunLogError as err:
         # what survived is still worth seeing (which run, which choice, how far it got); the error
         # and its exit code follow
