@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 
 @dataclass(frozen=True)
@@ -142,6 +141,10 @@ def distance_map(mask: NDArray[np.bool_]) -> NDArray[np.float32]:
     mask = np.asarray(mask, dtype=bool)
     if not mask.any():
         raise ValueError("distance map of an empty mask: nothing to measure the distance to")
+    # imported here: scipy.ndimage costs ~0.5 s CPU to import and only building maps needs it, not
+    # loading them from the cache nor the ground station's mission code (issue 16)
+    from scipy import ndimage
+
     return ndimage.distance_transform_edt(~mask).astype(np.float32)
 
 
@@ -231,6 +234,8 @@ def layer_max_filter(base: NDArray[np.floating], n_layers: int, *, workers: int 
     """
     if n_layers < 1:
         raise ValueError(f"need at least one layer, got {n_layers}")
+    from scipy import ndimage  # only building maps filters (see distance_map)
+
     b = np.asarray(base, dtype=np.float32)
     layers = np.empty(b.shape + (n_layers,), dtype=np.float32)
 

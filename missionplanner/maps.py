@@ -37,7 +37,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import shapely
 from numpy.typing import NDArray
 
 from missionplanner.city import declared_bounds, file_hash, resolve_source
@@ -196,6 +195,9 @@ def _data_extent(city: CityModel) -> tuple[float, float, float, float] | None:
 
 def project(frame: LocalFrame, geoms: Any) -> np.ndarray:
     """lon/lat shapely geometries → local metres (one vectorised pyproj call for all coordinates)."""
+    # shapely is imported where the geometries are: only building maps has any (not a cache hit)
+    import shapely
+
     arr = np.asarray(geoms, dtype=object)
     if not len(arr):
         return arr
@@ -208,6 +210,8 @@ def project(frame: LocalFrame, geoms: Any) -> np.ndarray:
 
 
 def _in_box(geoms: np.ndarray, frame: LocalFrame, margin: float) -> np.ndarray:
+    import shapely  # as in project
+
     lx, ly, _ = frame.size
     b = shapely.bounds(geoms)
     return (b[:, 2] >= -margin) & (b[:, 0] <= lx + margin) & (b[:, 3] >= -margin) & (b[:, 1] <= ly + margin)

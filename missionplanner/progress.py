@@ -43,7 +43,13 @@ def progress_bar(*, total: int, desc: str, unit: str = "it", enabled: bool = Tru
     >>> bar.disable
     True
     """
-    # Imported here: tqdm costs import time, and most library calls never show a bar.
-    from tqdm.auto import tqdm
+    # Imported here: tqdm costs import time, and most library calls never show a bar. A disabled bar
+    # draws nothing, so it needs no tqdm.auto, whose notebook check imports asyncio (issue 16: ``plan
+    # --quiet`` and ``--json`` runs paid for it).
+    bar: Any
+    if enabled:
+        from tqdm.auto import tqdm as bar
+    else:
+        from tqdm.std import tqdm as bar
 
-    return tqdm(total=total, desc=desc, unit=unit, disable=not enabled, leave=leave, file=sys.stderr)
+    return bar(total=total, desc=desc, unit=unit, disable=not enabled, leave=leave, file=sys.stderr)

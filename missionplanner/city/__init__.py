@@ -31,7 +31,6 @@ from missionplanner.city.osm import (
     read_osm_file,
     resolve_source,
 )
-from missionplanner.city.repair import repair_osm_file
 from missionplanner.city.tags import (
     AREA_KEYS,
     AREA_KINDS,
@@ -48,12 +47,14 @@ if TYPE_CHECKING:
     from missionplanner.city.load import load_city
     from missionplanner.city.model import CRS, CityModel, finish_city
     from missionplanner.city.online import city_from_features, load_online
+    from missionplanner.city.repair import repair_osm_file
     from missionplanner.city.towers import OPENCELLID_HEADER, RADIO_TYPES, TOWER_COLUMNS, read_towers
 
-# The modules that import geopandas or pandas load on the first use of one of their names: those imports
-# take most of a second of CPU, and a plan from cached maps reads no city (issue 16).
+# The modules that import geopandas, pandas or shapely load on the first use of one of their names: those
+# imports take most of a second of CPU, and a plan from cached maps reads no city (issue 16).
 _LAZY = {"city_frames": "classify", "load_city": "load", "CRS": "model", "CityModel": "model",
          "finish_city": "model", "city_from_features": "online", "load_online": "online",
+         "repair_osm_file": "repair",
          "OPENCELLID_HEADER": "towers", "RADIO_TYPES": "towers", "TOWER_COLUMNS": "towers", "read_towers": "towers"}
 
 

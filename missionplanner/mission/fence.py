@@ -7,7 +7,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from missionplanner.mission.files import fence_items, rally_items
 from missionplanner.mission.items import MissionItem
@@ -19,6 +18,10 @@ def _exclusion_boxes(maps: Any, flown: NDArray[np.float64], count: int, margin: 
     ``margin``, the flown path never crosses (a fence excludes every altitude)."""
     if count <= 0:
         return []
+    # imported here: scipy.ndimage costs ~0.5 s CPU to import, and only a mission with exclusion boxes
+    # needs it (not reading or uploading missions: issue 16)
+    from scipy import ndimage
+
     labels, n = ndimage.label(np.asarray(maps.buildings, dtype=bool))
     if n == 0:
         return []
