@@ -21,7 +21,7 @@ pytest.importorskip("starlette")
 pytest.importorskip("httpx")
 
 with warnings.catch_warnings():  # Starlette's test client asks for httpx2; httpx is what the project installs
-    warnings.simplefilter("ignore", DeprecationWarning)
+    warnings.filterwarnings("ignore", message=".*httpx2")
     from starlette.testclient import TestClient  # noqa: E402
 
 from ground_station import cli as gs_cli  # noqa: E402
@@ -32,8 +32,6 @@ from missionplanner import cli as mp_cli  # noqa: E402
 from missionplanner.mission.files import write_mission_file  # noqa: E402
 from missionplanner.runlog import RunLogWriter, read_run_log  # noqa: E402
 from missionplanner.runlog.members import maps_from_run_log, mission_for_member  # noqa: E402
-
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 # ~500 × 900 m of the embedded city around its default pair, a small budget: the API is tested, not the optimiser
 SMALL = ["--city", "helsinki", "--bbox", "24.945,60.169,24.954,60.177", "--evaluations", "300",
@@ -350,3 +348,34 @@ def test_the_command_prints_the_url_first(run_log: Path, extra: list[str]) -> No
         out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     assert out == "" and "explorer stopped" in err
+
+
+def test_run_explore_opens_the_explorer_on_the_run_it_wrote(run_log: Path, tmp_path: Path) -> None:
+    log = tmp_path / "run.mcap"
+    argv = ["run", "--city", "helsinki", "--bbox", "24.945,60.169,24.954,60.177", "--evaluations", "300",
+            "--population", "20", "--seed", "3", "--cache-dir", str(run_log.parent / "cache"), "--run-log", str(log),
+            "--plot", str(tmp_path / "run.png"), "--dry-run", "--explore", "--no-browser", "--json"]
+    code = "import sys; from ground_station.cli import main; sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen([sys.executable, "-c", code, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=tmp_path)
+    try:
+        doc = json.loads(proc.stdout.readline())
+        assert doc["ok"] is True and doc["files"]["run_log"] == str(log)
+        match = re.fullmatch(r"http://127\.0\.0\.1:(\d+)/\?token=([\w-]+)", doc["explore_url"])
+        assert match
+        base = f"http://127.0.0.1:{match.group(1)}"
+        with urllib.request.urlopen(f"{base}/api/run", timeout=60) as response:
+            run = json.load(response)
+        assert run["vehicle"] is True and run["selected"] == doc["selected"]
+        # the page's upload goes to the simulated vehicle started for the explorer, and verifies
+        request = urllib.request.Request(f"{base}/api/upload", data=json.dumps({"index": run["selected"]}).encode(),
+                                         headers={"X-Explore-Token": match.group(2)}, method="POST")
+        with urllib.request.urlopen(request, timeout=120) as response:
+            result = json.load(response)
+        assert result["ok"] is True and result["verified"] is True, result
+        assert Path(result["log"]).is_absolute() or (tmp_path / result["log"]).is_file()
+    finally:
+        proc.terminate()
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert out == ""  # --json: the one object above and nothing else

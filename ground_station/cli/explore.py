@@ -20,10 +20,10 @@ import webbrowser
 from pathlib import Path
 from typing import Any
 
-from ground_station.cli.options import add_output_options, epilog
+from ground_station.cli.options import add_output_options, add_signing_option, epilog, signing_from_args
 from missionplanner.cli import FIRMWARES, plain_help
 
-__all__ = ["add_parser", "cmd_explore", "start_explorer"]
+__all__ = ["add_parser", "cmd_explore", "serve_until_stopped", "start_explorer"]
 
 DEFAULT_PORT = 8050
 
@@ -46,6 +46,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                    help="run log of missionplanner plan, ground-station run or the batch runner")
     p.add_argument("--connect", "-c", metavar="URL",
                    help="the vehicle for uploads (udpin:/udpout:/tcp:/serial); default none: uploads are off")
+    p.add_argument("--baud", type=int, default=57600, help="serial baud rate of --connect (default 57600)")
+    add_signing_option(p)
     p.add_argument("--firmware", choices=FIRMWARES,
                    help="mission dialect of the missions built for other paths (default: the run's)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help="port to listen on, 0 = any free port "
@@ -72,26 +74,34 @@ def start_explorer(args: argparse.Namespace) -> Any:
     if warning:
         print(warning, file=sys.stderr)
     return serve_explorer(args.run_log, connect=args.connect, firmware=args.firmware, host=args.host,
-                          port=args.port, allow_remote=args.allow_remote, cache_dir=args.cache_dir)
+                          port=args.port, allow_remote=args.allow_remote, cache_dir=args.cache_dir, baud=args.baud,
+                          signing=signing_from_args(args))
+
+
+def serve_until_stopped(server: Any, *, first_line: str, browser: bool, quiet: bool, what: str) -> int:
+    """Print ``first_line`` (the URL, or the --json object) on stdout, open the browser, and serve until
+    Ctrl-C (or SIGTERM); the server is stopped on the way out. Returns exit code 0."""
+    try:
+        print(first_line, flush=True)
+        if not quiet:
+            print(f"explorer of {what} at {server.url} (Ctrl-C stops it)", file=sys.stderr)
+        if browser:
+            webbrowser.open(server.url)
+        server.wait()
+    except KeyboardInterrupt:
+        if not quiet:
+            print("explorer stopped", file=sys.stderr)
+    finally:
+        server.stop()
+    return 0
 
 
 def cmd_explore(args: argparse.Namespace) -> int:
     """``ground-station explore RUN.mcap``: serve the explorer until Ctrl-C; the URL first on stdout."""
     server = start_explorer(args)
-    try:
-        if args.json:
-            print(json.dumps({"ok": True, "command": "explore", "url": server.url, "port": server.port,
-                              "run_log": str(args.run_log)}), flush=True)
-        else:
-            print(server.url, flush=True)
-        if not args.quiet:
-            print(f"explorer of {args.run_log} at {server.url} (Ctrl-C stops it)", file=sys.stderr)
-        if args.browser:
-            webbrowser.open(server.url)
-        server.wait()
-    except KeyboardInterrupt:
-        if not args.quiet:
-            print("explorer stopped", file=sys.stderr)
-    finally:
-        server.stop()
-    return 0
+    first = server.url
+    if args.json:
+        first = json.dumps({"ok": True, "command": "explore", "url": server.url, "port": server.port,
+                            "run_log": str(args.run_log)})
+    return serve_until_stopped(server, first_line=first, browser=args.browser, quiet=args.quiet,
+                               what=str(args.run_log))

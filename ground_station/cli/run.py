@@ -13,6 +13,7 @@ a real aircraft. Every MAVLink frame of the ground-station end is logged in the 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -82,6 +83,10 @@ def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--run-log", type=Path, metavar="FILE.mcap", help="default sim_logs/runs/<UTC>_<scenario>.mcap")
     p.add_argument("--flight-log", type=Path, metavar="FILE.mcap", help="default sim_logs/flights/<same name>")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="picture of the run (default: beside the run log)")
+    p.add_argument("--explore", action="store_true",
+                   help="then open the Pareto explorer on the run log (ground-station explore) until Ctrl-C; "
+                        "its uploads go to --connect, or to a new simulated vehicle")
+    p.add_argument("--no-browser", dest="browser", action="store_false", help="with --explore: print the URL only")
     add_json_option(p)
     add_quiet_option(p, "no progress bar or stage lines on stderr")
     p.set_defaults(func=cmd_run)
@@ -113,6 +118,46 @@ def cmd_run(args: argparse.Namespace) -> int:
                   time_scale=args.time_scale, run_log=args.run_log,
                   flight_log=args.flight_log, picture=args.plot, cache_dir=args.cache_dir, progress=not quiet,
                   settings=settings, say=say, on_generation=EtaWarning(budget))
+    if args.explore:
+        return _explore(args, job.as_dict(), format_job(job))
     if not args.json:
         print(format_job(job))
     return finish(args, job.as_dict())
+
+
+def _explore(args: argparse.Namespace, doc: dict[str, Any], summary: str) -> int:
+    """``run --explore``: the explorer on the run log just written. The job's simulated vehicle stops
+    with the job (`run_job` owns it), so without --connect the page uploads to a new simulated vehicle
+    of the same firmware and home; with --connect, to the same vehicle."""
+    from ground_station.cli.explore import serve_until_stopped
+    from ground_station.explore.app import serve_explorer
+
+    vehicle: Any = None
+    vehicle_link: Any = None
+    connect = args.connect
+    signing = signing_from_args(args)
+    try:
+        if connect is None:
+            from ground_station.link import open_link
+            from ground_station.vehicle import SimVehicle
+            from missionplanner.runlog import read_run_log
+
+            logged = read_run_log(doc["files"]["run_log"]).mission
+            vehicle_link = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1, signing=signing)
+            vehicle = SimVehicle(vehicle_link, firmware=args.firmware, log=False,
+                                 home=None if logged is None else logged.home)
+            vehicle.start()
+            connect = f"udpout:127.0.0.1:{vehicle_link.local_address[1]}"
+        server = serve_explorer(doc["files"]["run_log"], connect=connect, firmware=args.firmware, port=0,
+                                cache_dir=args.cache_dir, baud=args.baud, signing=signing)
+        if args.json:
+            first = json.dumps({"ok": True, "command": args.command, **doc, "explore_url": server.url}, default=str)
+        else:
+            first = f"{summary}\nexplorer   {server.url}"
+        return serve_until_stopped(server, first_line=first, browser=args.browser, quiet=args.quiet or args.json,
+                                   what=str(doc["files"]["run_log"]))
+    finally:
+        if vehicle is not None:
+            vehicle.stop()
+        if vehicle_link is not None:
+            vehicle_link.close()

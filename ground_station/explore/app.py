@@ -321,7 +321,8 @@ class ExplorerServer:
 
 def serve_explorer(run_log: str | Path, *, connect: str | None = None, firmware: str | None = None,
                    host: str = "127.0.0.1", port: int = 8050, allow_remote: bool = False,
-                   cache_dir: str | Path | None = None) -> ExplorerServer:
+                   cache_dir: str | Path | None = None, baud: int = 57600,
+                   signing: bytes | None = None) -> ExplorerServer:
     """Open a run log and serve its explorer; returns the started server (`ExplorerServer.url`,
     `ExplorerServer.wait`, `ExplorerServer.stop`). ``ground-station explore`` is this call.
 
@@ -337,6 +338,8 @@ def serve_explorer(run_log: str | Path, *, connect: str | None = None, firmware:
         Where to listen; port 0 = any free port. A non-loopback ``host`` needs ``allow_remote``.
     cache_dir
         A map cache folder to look in first for the run's maps.
+    baud, signing
+        Serial baud rate and MAVLink 2 signing key of the vehicle link.
 
     Raises
     ------
@@ -361,7 +364,8 @@ def serve_explorer(run_log: str | Path, *, connect: str | None = None, firmware:
     from ground_station.explore.security import check_bind
 
     check_bind(host, allow_remote=allow_remote)
-    session = ExploreSession.open(run_log, connect=connect, firmware=firmware, cache_dir=cache_dir)
+    session = ExploreSession.open(run_log, connect=connect, firmware=firmware, cache_dir=cache_dir, baud=baud,
+                                  signing=signing)
     session.load_maps_in_background()
     server = ExplorerServer(session, host=host, port=port)
     server.start()

@@ -149,6 +149,8 @@ class ExploreSession:
         Where each upload's log is written.
     maps
         The run's maps, when the caller has them (skips `maps_from_run_log`).
+    baud, signing
+        Serial baud rate and MAVLink 2 signing key of the links opened to ``connect``.
 
     Raises
     ------
@@ -192,7 +194,8 @@ class ExploreSession:
 
     def __init__(self, run: RunLog, *, connect: str | Link | None = None, firmware: str | None = None,
                  cache_dir: str | Path | None = None, settings: Settings | None = None,
-                 uploads_dir: str | Path = UPLOADS_DIR, maps: MapSet | None = None) -> None:
+                 uploads_dir: str | Path = UPLOADS_DIR, maps: MapSet | None = None, baud: int = 57600,
+                 signing: bytes | None = None) -> None:
         from missionplanner.runlog.members import settings_from_run_log
 
         if run.pareto is None or not run.pareto.get("F"):
@@ -207,6 +210,7 @@ class ExploreSession:
         self.run = run
         self.frame = LocalFrame.from_dict(frame)
         self.connect = connect
+        self._link_options: dict[str, Any] = {"baud": int(baud), "signing": signing}
         self.cache_dir = cache_dir
         self.settings = settings if settings is not None else settings_from_run_log(run)
         self.uploads_dir = Path(uploads_dir)
@@ -520,7 +524,7 @@ class ExploreSession:
                                  select=f"index:{k}")
                 log.log_selection(method="index", index=k)
                 log.log_mission(plan)
-                link = self.connect if isinstance(self.connect, Link) else open_link(str(self.connect))
+                link = self.connect if isinstance(self.connect, Link) else open_link(str(self.connect), **self._link_options)
                 try:
                     if id(link) not in self._tapped:
                         link.add_tap(self._tap)
