@@ -212,26 +212,44 @@ def evaluate_curves_at(control: NDArray[np.floating], weights: NDArray[np.floati
     if uu.ndim != 2 or uu.shape[0] != p_count:
         raise InputError(f"evaluate_curves_at: u must be (P, K) with P = {p_count}, got {uu.shape}")
     coef = span_polynomials(ctrl, weights) if polynomials is None else polynomials
-    spans = n - DEGREE
-    x = uu * spans
-    j = np.minimum(x.astype(np.int64), spans - 1)                           # u ≥ 0: truncation is floor
-    t = (x - j).reshape(-1)
-    j += (np.arange(p_count, dtype=np.int64) * spans)[:, None]
+    xyz = _evaluate_planes(span_planes(coef), uu, first=0, spans=n - DEGREE)
+    out = np.empty(uu.shape + (3,))
+    for c in range(3):
+        out[..., c] = xyz[c]
+    return out
+
+
+def span_planes(polynomials: NDArray[np.float64]) -> NDArray[np.float64]:
+    """`span_polynomials` output ``(P, S, p + 1, 4)`` as ``(4 (p + 1), P S)`` coefficient planes: row
+    ``4 k + c`` holds coefficient k of component c (w x, w y, w z, w) of every curve's every span."""
+    return np.ascontiguousarray(polynomials.reshape(-1, (DEGREE + 1) * 4).T)
+
+
+def _evaluate_planes(planes: NDArray[np.float64], u: NDArray[np.float64], *, first: int, spans: int
+                     ) -> list[NDArray[np.float64]]:
+    """x, y, z ``(C, K)`` each of curves ``first … first + C − 1`` of `span_planes` at their own
+    parameters ``u`` ``(C, K)`` (trusted: finite, in [0, 1])."""
+    c_count, k = u.shape
+    x = u * spans
+    j = x.astype(np.int64)                                                 # u ≥ 0: truncation is floor
+    np.minimum(j, spans - 1, out=j)
+    x -= j
+    t = x.reshape(-1)
+    j += ((np.arange(c_count, dtype=np.int64) + first) * spans)[:, None]
     j = j.reshape(-1)
     # One coefficient plane per (power, component), gathered and Horner-stepped as flat arrays:
-    # (P K,) loops instead of loops over a trailing axis of 4.
-    planes = np.ascontiguousarray(coef.reshape(-1, (DEGREE + 1) * 4).T)   # (4 (p+1), P S)
+    # (C K,) loops instead of loops over a trailing axis of 4. The indices are valid by
+    # construction, so the gathers skip the bounds check (mode="wrap").
     acc = []
     for c in range(4):
-        a = np.take(planes[4 * DEGREE + c], j)
-        for k in range(DEGREE - 1, -1, -1):
+        a = np.take(planes[4 * DEGREE + c], j, mode="wrap")
+        for q in range(DEGREE - 1, -1, -1):
             a *= t
-            a += np.take(planes[4 * k + c], j)
+            a += np.take(planes[4 * q + c], j, mode="wrap")
         acc.append(a)
-    out = np.empty((t.size, 3))
     for c in range(3):
-        np.divide(acc[c], acc[3], out=out[:, c])
-    return out.reshape(uu.shape + (3,))
+        np.divide(acc[c], acc[3], out=acc[c])
+    return [acc[c].reshape(c_count, k) for c in range(3)]
 
 
 def arc_length_positions(cumulative: NDArray[np.floating], n_samples: int
@@ -273,6 +291,14 @@ def _arc_length_stations(cumulative: NDArray[np.floating], n_samples: int
     total = cum[:, -1:]
     if not np.isfinite(total).all() or (cum[:, 1:] < cum[:, :-1]).any():
         raise InputError("arc_length_positions: cumulative lengths must be finite and non-decreasing")
+    return _stations(cum, n_samples)
+
+
+def _stations(cum: NDArray[np.float64], n_samples: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """`_arc_length_stations` of trusted input: ``(P, M ≥ 2)`` float64, 0 in the first column, finite
+    and non-decreasing (the evaluator's own cumulative lengths), ``n_samples`` ≥ 2."""
+    p_count, m = cum.shape
+    total = cum[:, -1:]
     # A zero-length polyline has no arc length to follow; spread its stations over the vertices.
     degenerate = total[:, 0] <= 0.0
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -291,8 +317,9 @@ def _arc_length_stations(cumulative: NDArray[np.floating], n_samples: int
     vertex = np.arange(p_count * m, dtype=np.int64).reshape(p_count, m)[:, :-1]
     g = np.repeat(vertex.reshape(-1), per_segment.reshape(-1)).reshape(p_count, n_samples)
     flat = norm.reshape(-1)
-    lo = np.take(flat, g)
-    span = np.take(flat[1:], g)                        # flat[1:][g] is the segment's far vertex
+    # g is a valid segment index by construction: the gathers skip the bounds check (mode="wrap")
+    lo = np.take(flat, g, mode="wrap")
+    span = np.take(flat[1:], g, mode="wrap")           # flat[1:][g] is the segment's far vertex
     span -= lo
     frac = np.linspace(0.0, 1.0, n_samples) - lo
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -362,16 +389,23 @@ def resample_parameters(u_dense: NDArray[np.floating], cumulative: NDArray[np.fl
     """
     ud = np.asarray(u_dense, dtype=np.float64)
     cum = np.asarray(cumulative, dtype=np.float64)
-    # Flat indices: one gather per quantity; x[1:][g] is x[g + 1] without an index temporary.
     g, frac = _arc_length_stations(cum, n_samples)
+    return _parameters(ud, cum, g, frac, speed=speed)
+
+
+def _parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], g: NDArray[np.int64],
+                frac: NDArray[np.float64], *, speed: NDArray[np.floating] | None) -> NDArray[np.float64]:
+    """`resample_parameters` from the stations ``g``, ``frac`` of ``cum`` (`_stations`); ``frac`` is
+    consumed. Flat indices: one gather per quantity; x[1:][g] is x[g + 1] without an index
+    temporary, and the gathers skip the bounds check (mode="wrap": the indices are valid)."""
     p_count, m = cum.shape
     if ud.ndim == 1:
         seg = g - (np.arange(p_count, dtype=np.int64) * m)[:, None]
-        lo, h_u = np.take(ud, seg), np.take(ud[1:], seg)
+        lo, h_u = np.take(ud, seg, mode="wrap"), np.take(ud[1:], seg, mode="wrap")
         rising = bool((ud[1:] > ud[:-1]).all())
     else:
         flat_u = np.ascontiguousarray(ud).reshape(-1)
-        lo, h_u = np.take(flat_u, g), np.take(flat_u[1:], g)
+        lo, h_u = np.take(flat_u, g, mode="wrap"), np.take(flat_u[1:], g, mode="wrap")
         rising = False
     h_u -= lo
     if speed is None:
@@ -380,8 +414,8 @@ def resample_parameters(u_dense: NDArray[np.floating], cumulative: NDArray[np.fl
         return frac
     flat_c = cum.reshape(-1)
     flat_v = np.ascontiguousarray(speed, dtype=np.float64).reshape(-1)
-    mean = np.take(flat_c[1:], g)
-    mean -= np.take(flat_c, g)                                              # h_s
+    mean = np.take(flat_c[1:], g, mode="wrap")
+    mean -= np.take(flat_c, g, mode="wrap")                                              # h_s
     # chord speed of the interval (0 where the interval is empty)
     if rising:
         mean /= h_u
@@ -389,7 +423,7 @@ def resample_parameters(u_dense: NDArray[np.floating], cumulative: NDArray[np.fl
         mean = np.divide(mean, h_u, out=np.zeros_like(mean), where=h_u > 0)
     # Slopes of the normalised u(τ): mean speed / end speed, limited to [0, 3] (monotone cubic;
     # 3 where the end speed is 0).
-    m0, m1 = np.take(flat_v, g), np.take(flat_v[1:], g)
+    m0, m1 = np.take(flat_v, g, mode="wrap"), np.take(flat_v[1:], g, mode="wrap")
     if (flat_v > 0).all() and (mean >= 0).all():
         np.divide(mean, m0, out=m0)
         np.divide(mean, m1, out=m1)
@@ -399,6 +433,73 @@ def resample_parameters(u_dense: NDArray[np.floating], cumulative: NDArray[np.fl
         m0 = np.clip(np.divide(mean, m0, out=np.full_like(mean, 3.0), where=m0 > 0), 0.0, 3.0)
         m1 = np.clip(np.divide(mean, m1, out=np.full_like(mean, 3.0), where=m1 > 0), 0.0, 3.0)
     # g(τ) = τ + τ (1 − τ) ((m0 − 1)(1 − τ) − (m1 − 1) τ), in place; then u = lo + g h_u
+    t = frac
+    rest = 1.0 - t
+    m0 -= 1.0
+    m0 *= rest
+    m1 -= 1.0
+    m1 *= t
+    m0 -= m1
+    rest *= t
+    rest *= m0
+    rest += t
+    rest *= h_u
+    rest += lo
+    return rest
+
+
+def _station_parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], speed: NDArray[np.float64],
+                        n_samples: int) -> NDArray[np.float64]:
+    """`resample_parameters` with ``speed`` for trusted input (the evaluator's own): ``ud`` ``(M,)``
+    strictly increasing from 0 to 1, ``cum`` ``(P, M)`` float64 from 0, finite, non-decreasing,
+    ``speed`` ``(P, M)`` float64.
+
+    The same stations and the same cubic as `resample_parameters`; the fraction along a dense
+    interval is taken in metres, (t_k L − s_g) / (s_g+1 − s_g), instead of in normalised length,
+    which reuses the gathered s_g and s_g+1 of the slopes (rounding differs in the last bits).
+    """
+    p_count, m = cum.shape
+    total = cum[:, -1:]
+    if (total <= 0.0).any() or not (ud[1:] > ud[:-1]).all():   # a zero-length curve: the general path
+        return _parameters(ud, cum, *_stations(cum, n_samples), speed=speed)
+    # stations before each vertex, then one np.repeat assigns every station its interval (see _stations)
+    before = cum / total
+    before *= n_samples - 1
+    np.ceil(before, out=before)
+    counts = before.astype(np.int64)
+    per_segment = counts[:, 1:] - counts[:, :-1]
+    per_segment[:, -1] += 1
+    vertex = np.arange(p_count * m, dtype=np.int64).reshape(p_count, m)[:, :-1]
+    g = np.repeat(vertex.reshape(-1), per_segment.reshape(-1)).reshape(p_count, n_samples)
+    # every index below is valid by construction: the gathers skip the bounds check (mode="wrap")
+    flat_c = cum.reshape(-1)
+    s_lo = np.take(flat_c, g, mode="wrap")
+    h_s = np.take(flat_c[1:], g, mode="wrap")
+    h_s -= s_lo
+    frac = np.linspace(0.0, 1.0, n_samples) * total
+    frac -= s_lo
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac /= h_s
+    if (h_s <= 0).any():                                # a zero-length interval: the station sits at its start
+        frac[h_s <= 0] = 0.0
+    np.clip(frac, 0.0, 1.0, out=frac)
+    seg = g - (np.arange(p_count, dtype=np.int64) * m)[:, None]
+    lo = np.take(ud, seg, mode="wrap")
+    h_u = np.take(ud[1:], seg, mode="wrap")
+    h_u -= lo
+    mean = np.divide(h_s, h_u, out=h_s)                 # chord speed of the interval (h_u > 0)
+    flat_v = speed.reshape(-1)
+    m0 = np.take(flat_v, g, mode="wrap")
+    m1 = np.take(flat_v[1:], g, mode="wrap")
+    if (flat_v > 0).all():
+        np.divide(mean, m0, out=m0)
+        np.divide(mean, m1, out=m1)
+        np.minimum(m0, 3.0, out=m0)
+        np.minimum(m1, 3.0, out=m1)
+    else:
+        m0 = np.clip(np.divide(mean, m0, out=np.full_like(mean, 3.0), where=m0 > 0), 0.0, 3.0)
+        m1 = np.clip(np.divide(mean, m1, out=np.full_like(mean, 3.0), where=m1 > 0), 0.0, 3.0)
+    # the cubic of `_parameters`, in place
     t = frac
     rest = 1.0 - t
     m0 -= 1.0

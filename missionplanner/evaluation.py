@@ -5,17 +5,20 @@ into F (objectives, in `OBJECTIVES` order) and G (constraint violations, pymoo's
 — the body of the planner's pymoo problem. Per population it does:
 
 1. control points: the row's free points plus start, goal and the locked take-off/landing points;
-2. points and tangents of all paths at a dense parameter grid from a precomputed rational basis
-   and its derivative (one product for the population);
+2. chord lengths and speeds of all paths at a dense parameter grid, knot span by knot span, from
+   the three rational basis functions (and derivatives) that are non-zero there: O(M P) whatever
+   n_control, and neither the dense points nor the tangents are kept;
 3. one sample count K for the population, so the longest path is sampled at most
-   ``sample_spacing`` × the finest cell apart, and each path's parameters at K stations equally
-   spaced in arc length (station counting + one ``np.repeat`` over the flattened population,
-   monotone cubic u(s) from the tangents); K grows if a chord still exceeds the limit;
+   ``sample_spacing`` × the finest cell apart; then, chunk by chunk of paths (≈ 16 k samples, so a
+   chunk's intermediates stay in cache), each path's parameters at K stations equally spaced in arc
+   length (station counting + one ``np.repeat`` per chunk, monotone cubic u(s) from the speeds);
+   K grows if a chord still exceeds the limit;
 4. the curves evaluated exactly at those parameters (per-span polynomials: points lie on the
    curves);
-5. every registered term (`objectives.registry`) on the batch (`objectives.batch.PathBatch`): the
-   grid maps and the obstacle map (in the stack's padding channel) are read in one trilinear pass,
-   block by block, and the height map at the nearest node from the same cell lookup.
+5. every registered term (`objectives.registry`) on each chunk's batch (`objectives.batch.PathBatch`;
+   the terms are per path, so chunks change nothing): the grid maps and the obstacle map (in the
+   stack's padding channel) are read in one trilinear pass, block by block, and the height map at
+   the nearest node from the same cell lookup.
 
 Usage (``maps`` from `missionplanner.maps.load_or_build_maps`, points in the local frame)::
 
@@ -38,8 +41,12 @@ from .errors import DataError, InputError
 from .grids import MapSet
 from .objectives import energy as energy_mod
 from .objectives import registry
-from .objectives.batch import GridStack, PathBatch, segment_lengths
+from .objectives.batch import GridStack, PathBatch, components_from_parts, segment_parts
 from .settings import DEFAULT, Settings
+
+# rows, parameters (C, K), x, y, z (C, K) each, and their segment_parts (seg, horizontal, dz)
+_Chunk = tuple[slice, NDArray[np.float64], list[NDArray[np.float64]],
+               tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]
 
 # PathBatch lives in objectives.batch; the name stays importable from here for one release.
 __all__ = ["PathBatch", "PathEvaluator", "path_summary"]
@@ -47,6 +54,9 @@ __all__ = ["PathBatch", "PathEvaluator", "path_summary"]
 # The dense polyline is a little shorter than the arc and the stations are placed by interpolation:
 # K is chosen for this much more length than measured.
 _LENGTH_MARGIN = 5e-3
+# Samples per chunk of paths sampled and evaluated together: a chunk's float64 intermediates
+# (≈ 128 KB each) stay in the core's cache.
+_CHUNK_SAMPLES = 16384
 
 
 class PathEvaluator:
@@ -191,51 +201,85 @@ class PathEvaluator:
         p = control.shape[0]
         if p == 0:
             return control, np.zeros((0, 2)), np.zeros((0, 2, 3)), np.zeros((0, 1))
-        dense, tangent = self._dense_points(control)                       # (M, P, 3) each
-        m = self.u_dense.size
-        d = np.diff(dense, axis=0)
-        seg = np.sqrt(np.einsum("mpc,mpc->pm", d, d))                      # (P, M − 1)
-        cum = np.zeros((p, m))
-        np.cumsum(seg, axis=1, out=cum[:, 1:])
-        k = self.n_samples(float(cum[:, -1].max()))
-        speed = np.sqrt(np.einsum("mpc,mpc->pm", tangent, tangent))      # (P, M) |C'(u)|
-        u = curve.resample_parameters(self.u_dense, cum, k, speed=speed)
-        poly = curve.span_polynomials(control, self.weights)
-        points = curve.evaluate_curves_at(control, self.weights, u, polynomials=poly)
-        # Stations drift slightly off equal spacing where a dense interval is long or turns fast;
-        # if that pushes a chord past the limit, take proportionally more samples (rarely needed).
-        for _ in range(3):
-            seg = segment_lengths(points)
-            worst = float(seg.max())
-            if worst <= self.spacing:
-                break
-            k = int(math.ceil((k - 1) * worst / self.spacing * (1.0 + _LENGTH_MARGIN))) + 1
-            u = curve.resample_parameters(self.u_dense, cum, k, speed=speed)
-            points = curve.evaluate_curves_at(control, self.weights, u, polynomials=poly)
-        else:
-            seg = segment_lengths(points)
+        chunks = self._sampled_chunks(control)
+        k = chunks[0][1].shape[1]
+        u = np.empty((p, k))
+        points = np.empty((p, k, 3))
+        seg = np.empty((p, k - 1))
+        for rows, uc, xyz, parts in chunks:
+            u[rows] = uc
+            for c in range(3):
+                points[rows, :, c] = xyz[c]
+            seg[rows] = parts[0]
         return control, u, points, seg
 
-    def _dense_points(self, control: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Points C(u) and tangents C'(u) of every path at ``u_dense``, each ``(M, P, 3)``.
+    def _sampled_chunks(self, control: NDArray[np.float64]) -> list[_Chunk]:
+        """The population sampled chunk by chunk of paths (one K for all): per chunk its rows, the
+        parameters ``(C, K)``, x, y, z ``(C, K)`` each, and their `segment_parts`.
 
-        Per knot span, its block of parameters times the span's degree + 1 control points of all
-        paths: one small product per span (einsum's C loop: a threaded BLAS is slower on such small
-        products when the cores are busy).
+        Every intermediate of a chunk (≈ ``_CHUNK_SAMPLES`` samples) stays in the core's cache; one
+        pass over the whole population per step was memory-bound.
+        """
+        cum, speed = self._arc_lengths(control)
+        k = self.n_samples(float(cum[:, -1].max()))
+        planes = curve.span_planes(curve.span_polynomials(control, self.weights))
+        spans = self.n_control - curve.DEGREE
+        out: list[_Chunk] = []
+        # Stations drift slightly off equal spacing where a dense interval is long or turns fast;
+        # if that pushes a chord past the limit, take proportionally more samples (rarely needed).
+        for attempt in range(4):
+            out = []
+            worst = 0.0
+            for rows in _chunk_rows(control.shape[0], k):
+                u = curve._station_parameters(self.u_dense, cum[rows], speed[rows], k)
+                xyz = curve._evaluate_planes(planes, u, first=rows.start, spans=spans)
+                parts = segment_parts(xyz)
+                worst = max(worst, float(parts[0].max()))
+                out.append((rows, u, xyz, parts))
+            if attempt == 3 or worst <= self.spacing:
+                break
+            k = int(math.ceil((k - 1) * worst / self.spacing * (1.0 + _LENGTH_MARGIN))) + 1
+        return out
+
+    def _arc_lengths(self, control: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Cumulative arc length of the dense polyline (0 at ``u = 0``) and the speed |C'(u)| of every
+        path at ``u_dense``, ``(P, M)`` each.
+
+        Per knot span, its block of dense parameters times the span's degree + 1 control points of
+        all paths (the only non-zero rational basis functions there): one small product per span
+        (einsum's C loop: a threaded BLAS is slower on such small products when the cores are
+        busy), whose chords and speeds are taken while the block is still in cache. Neither the
+        dense points nor the tangents are kept.
         """
         p = control.shape[0]
-        by_point = np.ascontiguousarray(control.transpose(1, 0, 2)).reshape(self.n_control, 3 * p)
-        dense = np.empty((self.u_dense.size, 3 * p))
-        tangent = np.empty_like(dense)
+        n = self.n_control
+        # by_point[i, c P + p]: coordinate c of control point i of path p, so each coordinate of a
+        # block is one contiguous (rows, P) slice
+        by_point = np.ascontiguousarray(control.transpose(1, 2, 0)).reshape(n, 3 * p)
+        m = self.u_dense.size
         b = self._span_bounds
-        for s in range(self.n_control - curve.DEGREE):
+        rows_max = int(np.diff(b).max())
+        seg = np.empty((p, m))
+        speed = np.empty((p, m))
+        block = np.empty((rows_max + 1, 3 * p))     # row 0: the previous block's last point
+        work = np.empty((rows_max, 3 * p))
+        norm = np.empty((rows_max, p))
+        for s in range(n - curve.DEGREE):
             lo, hi = int(b[s]), int(b[s + 1])
-            if lo == hi:
+            r = hi - lo
+            if r == 0:
                 continue
             window = by_point[s:s + curve.DEGREE + 1]
-            np.einsum("kj,jq->kq", self._dense_r[lo:hi], window, out=dense[lo:hi])
-            np.einsum("kj,jq->kq", self._dense_dr[lo:hi], window, out=tangent[lo:hi])
-        return dense.reshape(-1, p, 3), tangent.reshape(-1, p, 3)
+            np.einsum("kj,jq->kq", self._dense_r[lo:hi], window, out=block[1:r + 1])
+            if lo == 0:
+                block[0] = block[1]                 # the first chord is 0: cum starts at 0
+            d = np.subtract(block[1:r + 1], block[:r], out=work[:r])
+            seg[:, lo:hi] = _row_norms(d, p, norm[:r]).T
+            block[0] = block[r]
+            np.einsum("kj,jq->kq", self._dense_dr[lo:hi], window, out=d)
+            speed[:, lo:hi] = _row_norms(d, p, norm[:r]).T
+        np.cumsum(seg, axis=1, out=seg)
+        return seg, speed
 
     # --- evaluation -----------------------------------------------------------------------------
     def batch(self, X: NDArray[np.floating]) -> PathBatch:
@@ -259,10 +303,23 @@ class PathEvaluator:
             ``(P, 4)`` objectives in `OBJECTIVES` order (energy in J) and ``(P, 3)`` violations in
             `CONSTRAINTS` order: ≥ 0, 0 when satisfied (pymoo: G ≤ 0 feasible).
         """
-        b = self.batch(X)
-        F = np.column_stack([t.evaluate(b) for t in registry.OBJECTIVE_TERMS])
-        G = np.column_stack([t.evaluate(b) for t in registry.CONSTRAINT_TERMS])
-        self.n_evaluations += b.points.shape[0]
+        control = self.control_points(X)
+        p = control.shape[0]
+        F = np.empty((p, len(registry.OBJECTIVE_TERMS)))
+        G = np.empty((p, len(registry.CONSTRAINT_TERMS)))
+        # The terms are per path: evaluating them chunk by chunk keeps each chunk's samples and map
+        # readings in cache and gives the same values as one batch of the population.
+        for rows, _, xyz, (seg, horizontal, dz) in self._sampled_chunks(control) if p else []:
+            points = np.empty(xyz[0].shape + (3,))
+            for c in range(3):
+                points[..., c] = xyz[c]
+            b = PathBatch(control=control[rows], free=self.free, points=points, maps=self.maps,
+                          settings=self.settings, grid_stack=self._grid_stack,
+                          surface_stack=self._surface_stack,
+                          _cache={"seg": seg, "axes": xyz, "components": components_from_parts(seg, horizontal, dz)})
+            F[rows] = np.column_stack([t.evaluate(b) for t in registry.OBJECTIVE_TERMS])
+            G[rows] = np.column_stack([t.evaluate(b) for t in registry.CONSTRAINT_TERMS])
+        self.n_evaluations += p
         return F, G
 
     def penalised(self, F: NDArray[np.floating], G: NDArray[np.floating]) -> NDArray[np.float64]:
@@ -330,6 +387,21 @@ def path_summary(points: NDArray[np.floating], *, settings: Settings = DEFAULT
     return {"length_m": c["length"], "horizontal_m": c["horizontal"], "climb_m": c["climb"],
             "descent_m": c["descent"], "energy_j": e, "energy_wh": energy_mod.joules_to_wh(e),
             "flight_time_s": energy_mod.flight_time(points, settings=settings)}
+
+
+def _chunk_rows(p: int, k: int) -> list[slice]:
+    """Consecutive row ranges of about ``_CHUNK_SAMPLES`` samples (at least one path each)."""
+    step = max(1, _CHUNK_SAMPLES // max(k, 1))
+    return [slice(lo, min(p, lo + step)) for lo in range(0, p, step)]
+
+
+def _row_norms(d: NDArray[np.float64], p: int, out: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Euclidean norms ``(rows, P)`` of vectors stored as ``d[:, c P + p]`` (``d`` is overwritten);
+    summed x² + y² + z² in that order, as the einsum over a trailing axis of 3 did."""
+    d *= d
+    np.add(d[:, :p], d[:, p:2 * p], out=out)
+    out += d[:, 2 * p:]
+    return np.sqrt(out, out=out)
 
 
 # Samplers copy the maps (interleaved); evaluators of one MapSet (one per seed/niche, different

@@ -139,7 +139,9 @@ class GridStack:
         base = cells[0] * self._strides[0]
         for k in range(1, nd):
             base += cells[k] * self._strides[k]
-        corners = [np.take(self._wide, base + off).view(np.float32) for off in self._offsets]
+        # The cells are clamped to the lattice, so every index is valid: the gathers skip the bounds
+        # check (mode="wrap").
+        corners = [np.take(self._wide, base + off, mode="wrap").view(np.float32) for off in self._offsets]
         # Corner order is binary in (x, y[, z]) with the last axis fastest: lerp it away first. The
         # gathered arrays are fresh copies, so the lerps work in place; each fraction is repeated
         # per channel so every step is one flat float32 loop.
@@ -157,8 +159,35 @@ class GridStack:
 
 def segment_lengths(points: NDArray[np.floating]) -> NDArray[np.float64]:
     """``(P, K, 3)`` sampled paths → ``(P, K − 1)`` Euclidean segment lengths |π_i − π_{i−1}|."""
-    d = np.diff(np.asarray(points, dtype=np.float64), axis=1)
-    return np.sqrt(np.einsum("pkc,pkc->pk", d, d))
+    pts = np.asarray(points, dtype=np.float64)
+    return segment_parts([pts[..., a] for a in range(3)])[0]
+
+
+def segment_parts(axes: Sequence[NDArray[np.floating]]
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Segment lengths, horizontal segment lengths and height steps ``(P, K − 1)`` each of paths given
+    as their x, y, z ``(P, K)``.
+
+    The lengths are √((Δx² + Δy²) + Δz²) and √(Δx² + Δy²), in that order of summation everywhere
+    (the evaluator, `segment_lengths`, `path_components`), so they agree to the bit.
+    """
+    dx, dy, dz = (np.diff(np.asarray(a, dtype=np.float64), axis=-1) for a in axes)
+    dx *= dx
+    dy *= dy
+    dx += dy                                           # Δx² + Δy²
+    seg = np.square(dz)
+    seg += dx
+    np.sqrt(seg, out=seg)
+    return seg, np.sqrt(dx, out=dx), dz
+
+
+def components_from_parts(seg: NDArray[np.float64], horizontal: NDArray[np.float64],
+                          dz: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+    """`path_components` from `segment_parts` output (``dz`` is left unchanged)."""
+    climb = np.maximum(dz, 0.0)
+    fall = np.minimum(dz, 0.0)                         # Σ max(−dz, 0) = −Σ min(dz, 0), exactly
+    return {"length": seg.sum(axis=-1), "horizontal": horizontal.sum(axis=-1),
+            "climb": climb.sum(axis=-1), "descent": 0.0 - fall.sum(axis=-1)}   # 0.0 − : no −0.0
 
 
 def path_components(points: NDArray[np.floating]) -> dict[str, NDArray[np.float64]]:
@@ -169,16 +198,8 @@ def path_components(points: NDArray[np.floating]) -> dict[str, NDArray[np.float6
     dict
         ``length`` (3-D), ``horizontal`` (|Π_xy|), ``climb`` (|Π_z↑|), ``descent`` (|Π_z↓|).
     """
-    d = np.diff(np.asarray(points, dtype=np.float64), axis=1)
-    horizontal = np.hypot(d[..., 0], d[..., 1])
-    dz = np.ascontiguousarray(d[..., 2])
-    length = np.square(horizontal)
-    length += np.square(dz)
-    np.sqrt(length, out=length)
-    climb = np.maximum(dz, 0.0)
-    np.minimum(dz, 0.0, out=dz)                        # Σ max(−dz, 0) = −Σ min(dz, 0), exactly
-    return {"length": length.sum(axis=1), "horizontal": horizontal.sum(axis=1),
-            "climb": climb.sum(axis=1), "descent": 0.0 - dz.sum(axis=1)}   # 0.0 − : no −0.0
+    pts = np.asarray(points, dtype=np.float64)
+    return components_from_parts(*segment_parts([pts[..., a] for a in range(3)]))
 
 
 @dataclass
@@ -222,6 +243,12 @@ class PathBatch:
         return self._cache[key]
 
     @property
+    def axes(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """x, y, z of every sample, ``(P, K)`` each and contiguous (the evaluator hands its own in)."""
+        return self.cached("axes", lambda: tuple(np.ascontiguousarray(self.points[..., a], dtype=np.float64)
+                                                 for a in range(3)))
+
+    @property
     def segments(self) -> NDArray[np.float64]:
         """``(P, K − 1)`` segment lengths |π_i − π_{i−1}|, metres."""
         return self.cached("seg", lambda: segment_lengths(self.points))
@@ -261,7 +288,7 @@ class PathBatch:
             return
         p, k = self.points.shape[:2]
         n = p * k
-        flat = self.points.reshape(n, 3)
+        axes = [a.reshape(n) for a in self.axes]
         grid, surface = self.grid_stack, self.surface_stack
         nearest = self.settings.height_sampling == "nearest"
         n_grid = 0 if grid is None else len(grid.names) - len(grid.planar)
@@ -274,7 +301,7 @@ class PathBatch:
         ny = int(self.maps.height.data.shape[1])
         for lo in range(0, n, _BLOCK):
             hi = min(n, lo + _BLOCK)
-            coords = [flat[lo:hi, a] for a in range(3)]
+            coords = [a[lo:hi] for a in axes]
             if grid is not None:
                 cells, fractions = grid.locate(coords)
                 v = grid.interpolate(cells, fractions)
@@ -292,6 +319,6 @@ class PathBatch:
                 nx = cells[0] + (fractions[0] >= 0.5)
                 nx *= ny
                 nx += cells[1] + (fractions[1] >= 0.5)
-                height[lo:hi] = np.take(h_data, nx)
+                height[lo:hi] = np.take(h_data, nx, mode="wrap")   # a node of the lattice
         self._cache["grid"] = values.reshape(n_grid, p, k)
         self._cache["surface"] = (height.reshape(p, k), obstacle.reshape(p, k))

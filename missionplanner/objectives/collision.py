@@ -39,11 +39,11 @@ def depth_below(z: NDArray[np.floating], height: NDArray[np.floating]) -> NDArra
 def height_map(batch: PathBatch) -> NDArray[np.float64]:
     """g2 violation (eq. 10): summed depth of the samples below the height map, metres."""
     height, _ = batch.surface
-    return depth_below(batch.points[..., 2], height).sum(axis=1)
+    return depth_below(batch.axes[2], height).sum(axis=1)
 
 
 def obstacle_map(batch: PathBatch) -> NDArray[np.float64]:
     """g3 violation (eqs. 11–12): summed obstacle-map value at the unsafe samples, cells."""
     height, obstacle = batch.surface
-    unsafe = batch.points[..., 2] < height
+    unsafe = batch.axes[2] < height
     return np.where(unsafe, obstacle.astype(np.float64), 0.0).sum(axis=1)
