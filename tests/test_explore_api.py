@@ -379,3 +379,48 @@ def test_run_explore_opens_the_explorer_on_the_run_it_wrote(run_log: Path, tmp_p
         out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     assert out == ""  # --json: the one object above and nothing else
+
+
+def _mesh_roof_area(mesh: dict) -> float:
+    x, y, z = (np.asarray(mesh[c], dtype=float) for c in "xyz")
+    f = np.stack([mesh["i"], mesh["j"], mesh["k"]], axis=1)
+    roof = f[(z[f] > 0).all(axis=1)]
+    (ax, bx, cx), (ay, by, cy) = x[roof].T, y[roof].T
+    return float(0.5 * np.abs((bx - ax) * (cy - ay) - (cx - ax) * (by - ay)).sum())
+
+
+def test_scene_roofs_cover_concave_and_holed_footprints() -> None:
+    from ground_station.explore.scene import city_scene
+    from missionplanner.geo import LocalFrame
+
+    frame = LocalFrame.from_bbox(west=24.940, south=60.170, east=24.945, north=60.173)
+
+    def ring(xy):
+        lat, lon, _ = frame.to_geodetic(*zip(*xy, strict=True))
+        return [[float(a), float(b)] for a, b in zip(lon, lat, strict=True)]
+
+    def feature(kind, kind_geometry, coordinates, **props):
+        return {"type": "Feature", "geometry": {"type": kind_geometry, "coordinates": coordinates},
+                "properties": {"kind": kind, **props}}
+
+    courtyard = [ring([(100, 100), (160, 100), (160, 160), (100, 160), (100, 100)]),
+                 ring([(120, 120), (120, 140), (140, 140), (140, 120), (120, 120)])]           # 3600 - 400 m²
+    ell = [ring([(10, 10), (50, 10), (50, 20), (20, 20), (20, 50), (10, 50), (10, 10)])]         # 700 m²
+    bowtie = [ring([(200, 10), (220, 30), (220, 10), (200, 30), (200, 10)])]                      # self-crossing
+    city = {"type": "FeatureCollection", "features": [
+        feature("building", "Polygon", courtyard, height=20.0),
+        feature("building", "MultiPolygon", [ell], height=None),                                 # default height
+        feature("building", "Polygon", bowtie, height=5.0),
+        feature("water", "Polygon", [ring([(0, 200), (50, 200), (50, 250), (0, 200)])]),
+        feature("park", "Polygon", [ring([(60, 200), (90, 200), (90, 230), (60, 200)])]),
+        feature("street", "MultiLineString", [ring([(0, 90), (300, 90)]), ring([(0, 95), (10, 95)])], **{"class": "primary"}),
+        feature("tree", "Point", ring([(5, 5)])[0])]}
+    scene = city_scene(city, frame=frame)
+    assert _mesh_roof_area(scene.buildings) == pytest.approx(3200 + 700 + 200, abs=2)  # the bowtie: two 100 m² halves
+    assert sorted(set(scene.buildings["z"])) == [0.0, 5.0, 10.0, 20.0]
+    assert scene.streets["x"].count(None) == 1 and len(scene.streets["x"]) == 5
+    assert scene.water["x"][0] == pytest.approx(0, abs=0.05) and len(scene.water["x"]) == 4
+    assert len(scene.parks["y"]) == 4 and None not in scene.parks["y"]
+    # under the courtyard's roof, in the courtyard, inside the L, on open ground
+    np.testing.assert_allclose(scene.roof_below([110, 130, 15, 300], [110, 130, 40, 300]), [20, 0, 10, 0])
+    assert city_scene(None, frame=frame).as_dict()["buildings"]["i"] == []
