@@ -242,10 +242,10 @@ def _evaluate_planes(planes: NDArray[np.float64], u: NDArray[np.float64], *, fir
     # construction, so the gathers skip the bounds check (mode="wrap").
     acc = []
     for c in range(4):
-        a = np.take(planes[4 * DEGREE + c], j, mode="wrap")
+        a = planes[4 * DEGREE + c].take(j, mode="wrap")
         for q in range(DEGREE - 1, -1, -1):
             a *= t
-            a += np.take(planes[4 * q + c], j, mode="wrap")
+            a += planes[4 * q + c].take(j, mode="wrap")
         acc.append(a)
     for c in range(3):
         np.divide(acc[c], acc[3], out=acc[c])
@@ -318,8 +318,8 @@ def _stations(cum: NDArray[np.float64], n_samples: int) -> tuple[NDArray[np.int6
     g = np.repeat(vertex.reshape(-1), per_segment.reshape(-1)).reshape(p_count, n_samples)
     flat = norm.reshape(-1)
     # g is a valid segment index by construction: the gathers skip the bounds check (mode="wrap")
-    lo = np.take(flat, g, mode="wrap")
-    span = np.take(flat[1:], g, mode="wrap")           # flat[1:][g] is the segment's far vertex
+    lo = flat.take(g, mode="wrap")
+    span = flat[1:].take(g, mode="wrap")           # flat[1:][g] is the segment's far vertex
     span -= lo
     frac = np.linspace(0.0, 1.0, n_samples) - lo
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -401,11 +401,11 @@ def _parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], g: NDArray[np
     p_count, m = cum.shape
     if ud.ndim == 1:
         seg = g - (np.arange(p_count, dtype=np.int64) * m)[:, None]
-        lo, h_u = np.take(ud, seg, mode="wrap"), np.take(ud[1:], seg, mode="wrap")
+        lo, h_u = ud.take(seg, mode="wrap"), ud[1:].take(seg, mode="wrap")
         rising = bool((ud[1:] > ud[:-1]).all())
     else:
         flat_u = np.ascontiguousarray(ud).reshape(-1)
-        lo, h_u = np.take(flat_u, g, mode="wrap"), np.take(flat_u[1:], g, mode="wrap")
+        lo, h_u = flat_u.take(g, mode="wrap"), flat_u[1:].take(g, mode="wrap")
         rising = False
     h_u -= lo
     if speed is None:
@@ -414,8 +414,8 @@ def _parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], g: NDArray[np
         return frac
     flat_c = cum.reshape(-1)
     flat_v = np.ascontiguousarray(speed, dtype=np.float64).reshape(-1)
-    mean = np.take(flat_c[1:], g, mode="wrap")
-    mean -= np.take(flat_c, g, mode="wrap")                                              # h_s
+    mean = flat_c[1:].take(g, mode="wrap")
+    mean -= flat_c.take(g, mode="wrap")                                              # h_s
     # chord speed of the interval (0 where the interval is empty)
     if rising:
         mean /= h_u
@@ -423,7 +423,7 @@ def _parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], g: NDArray[np
         mean = np.divide(mean, h_u, out=np.zeros_like(mean), where=h_u > 0)
     # Slopes of the normalised u(τ): mean speed / end speed, limited to [0, 3] (monotone cubic;
     # 3 where the end speed is 0).
-    m0, m1 = np.take(flat_v, g, mode="wrap"), np.take(flat_v[1:], g, mode="wrap")
+    m0, m1 = flat_v.take(g, mode="wrap"), flat_v[1:].take(g, mode="wrap")
     if (flat_v > 0).all() and (mean >= 0).all():
         np.divide(mean, m0, out=m0)
         np.divide(mean, m1, out=m1)
@@ -473,8 +473,8 @@ def _station_parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], speed
     g = np.repeat(vertex.reshape(-1), per_segment.reshape(-1)).reshape(p_count, n_samples)
     # every index below is valid by construction: the gathers skip the bounds check (mode="wrap")
     flat_c = cum.reshape(-1)
-    s_lo = np.take(flat_c, g, mode="wrap")
-    h_s = np.take(flat_c[1:], g, mode="wrap")
+    s_lo = flat_c.take(g, mode="wrap")
+    h_s = flat_c[1:].take(g, mode="wrap")
     h_s -= s_lo
     frac = np.linspace(0.0, 1.0, n_samples) * total
     frac -= s_lo
@@ -482,15 +482,16 @@ def _station_parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], speed
         frac /= h_s
     if (h_s <= 0).any():                                # a zero-length interval: the station sits at its start
         frac[h_s <= 0] = 0.0
-    np.clip(frac, 0.0, 1.0, out=frac)
+    np.maximum(frac, 0.0, out=frac)
+    np.minimum(frac, 1.0, out=frac)
     seg = g - (np.arange(p_count, dtype=np.int64) * m)[:, None]
-    lo = np.take(ud, seg, mode="wrap")
-    h_u = np.take(ud[1:], seg, mode="wrap")
+    lo = ud.take(seg, mode="wrap")
+    h_u = ud[1:].take(seg, mode="wrap")
     h_u -= lo
     mean = np.divide(h_s, h_u, out=h_s)                 # chord speed of the interval (h_u > 0)
     flat_v = speed.reshape(-1)
-    m0 = np.take(flat_v, g, mode="wrap")
-    m1 = np.take(flat_v[1:], g, mode="wrap")
+    m0 = flat_v.take(g, mode="wrap")
+    m1 = flat_v[1:].take(g, mode="wrap")
     if (flat_v > 0).all():
         np.divide(mean, m0, out=m0)
         np.divide(mean, m1, out=m1)

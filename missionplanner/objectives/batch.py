@@ -117,7 +117,8 @@ class GridStack:
         cells, fractions = [], []
         for a in range(self.ndim):
             q = coords[a] * self.inv_res[a]
-            np.clip(q, 0.0, float(self.shape[a]) - 1.0, out=q)
+            np.maximum(q, 0.0, out=q)                  # clamp to the box (np.clip, minus its overhead)
+            np.minimum(q, float(self.shape[a]) - 1.0, out=q)
             i = q.astype(np.int64)                      # q ≥ 0, so truncation is floor
             np.minimum(i, self._upper[a], out=i)
             q -= i
@@ -141,12 +142,12 @@ class GridStack:
             base += cells[k] * self._strides[k]
         # The cells are clamped to the lattice, so every index is valid: the gathers skip the bounds
         # check (mode="wrap").
-        corners = [np.take(self._wide, base + off, mode="wrap").view(np.float32) for off in self._offsets]
+        corners = [self._wide.take(base + off, mode="wrap").view(np.float32) for off in self._offsets]
         # Corner order is binary in (x, y[, z]) with the last axis fastest: lerp it away first. The
         # gathered arrays are fresh copies, so the lerps work in place; each fraction is repeated
         # per channel so every step is one flat float32 loop.
         for k in range(nd - 1, -1, -1):
-            tk = fractions[k] if w == 1 else np.repeat(fractions[k], w)
+            tk = fractions[k] if w == 1 else fractions[k].repeat(w)
             nxt = []
             for a, b in zip(corners[0::2], corners[1::2], strict=True):
                 b -= a
@@ -319,6 +320,6 @@ class PathBatch:
                 nx = cells[0] + (fractions[0] >= 0.5)
                 nx *= ny
                 nx += cells[1] + (fractions[1] >= 0.5)
-                height[lo:hi] = np.take(h_data, nx, mode="wrap")   # a node of the lattice
+                height[lo:hi] = h_data.take(nx, mode="wrap")   # a node of the lattice
         self._cache["grid"] = values.reshape(n_grid, p, k)
         self._cache["surface"] = (height.reshape(p, k), obstacle.reshape(p, k))
