@@ -8,7 +8,10 @@ the obvious way: one geomdl curve per path, evaluated at the same sample paramet
 
 Run: ``python benchmarks/bench_eval.py [--repeat 20] [--population 100] [--control 15]
 [--synthetic] [--spread 0.05] [--recorded EVALUATIONS]``. Prints both times, the ratio and the largest
-relative difference of F (and the largest absolute difference of G).
+relative difference of F (and the largest absolute difference of G), and, in the same process, the CPU
+time of the previous whole-population formulation (`previous_evaluate`, kept here as the reference of
+issue 19's chunked pipeline) with its ratio and the F/G differences against it. Target (issue 19):
+≤ 50 ms per population at ``--control 56``.
 
 The random population (control points jittered by ``--spread`` × the box) makes paths 3–5 times as long
 as the planner's (at n_p 56: 5.7–8 km on the 1.4 km soma-to-embarcadero pair). ``--recorded N`` times
@@ -179,6 +182,58 @@ class ReferenceEvaluator:
         return F, G
 
 
+def previous_evaluate(ev: PathEvaluator, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The evaluator as it was before issue 19's chunked pipeline (commit fd8022e^), for the ratio.
+
+    Whole-population passes: points and tangents of all paths at the dense parameters (per knot
+    span, the three live basis functions, stored as (M, P, 3) arrays), their chords, cumulative
+    lengths and speeds, the public `curve.resample_parameters` and `curve.evaluate_curves_at` on
+    the population, then every term on one batch of the whole population.
+    """
+    from missionplanner import curve
+    from missionplanner.objectives import registry
+    from missionplanner.objectives.batch import PathBatch, segment_lengths
+
+    control = ev.control_points(X)
+    p, n = control.shape[0], ev.n_control
+    span, _ = curve.basis_functions(n, ev.u_dense)
+    cols = span[:, None] - curve.DEGREE + np.arange(curve.DEGREE + 1)
+    r = np.take_along_axis(curve.rational_basis(n, ev.u_dense, ev.weights), cols, axis=1)
+    dr = np.take_along_axis(curve.rational_basis_derivative(n, ev.u_dense, ev.weights), cols, axis=1)
+    by_point = np.ascontiguousarray(control.transpose(1, 0, 2)).reshape(n, 3 * p)
+    dense = np.empty((ev.u_dense.size, 3 * p))
+    tangent = np.empty_like(dense)
+    b = ev._span_bounds
+    for s in range(n - curve.DEGREE):
+        lo, hi = int(b[s]), int(b[s + 1])
+        window = by_point[s:s + curve.DEGREE + 1]
+        np.einsum("kj,jq->kq", r[lo:hi], window, out=dense[lo:hi])
+        np.einsum("kj,jq->kq", dr[lo:hi], window, out=tangent[lo:hi])
+    dense, tangent = dense.reshape(-1, p, 3), tangent.reshape(-1, p, 3)
+    d = np.diff(dense, axis=0)
+    cum = np.zeros((p, ev.u_dense.size))
+    np.cumsum(np.sqrt(np.einsum("mpc,mpc->pm", d, d)), axis=1, out=cum[:, 1:])
+    k = ev.n_samples(float(cum[:, -1].max()))
+    speed = np.sqrt(np.einsum("mpc,mpc->pm", tangent, tangent))
+    u = curve.resample_parameters(ev.u_dense, cum, k, speed=speed)
+    poly = curve.span_polynomials(control, ev.weights)
+    points = curve.evaluate_curves_at(control, ev.weights, u, polynomials=poly)
+    for _ in range(3):
+        seg = segment_lengths(points)
+        worst = float(seg.max())
+        if worst <= ev.spacing:
+            break
+        k = int(np.ceil((k - 1) * worst / ev.spacing * 1.005)) + 1
+        u = curve.resample_parameters(ev.u_dense, cum, k, speed=speed)
+        points = curve.evaluate_curves_at(control, ev.weights, u, polynomials=poly)
+    else:
+        seg = segment_lengths(points)
+    batch = PathBatch(control=control, free=ev.free, points=points, maps=ev.maps, settings=ev.settings,
+                      grid_stack=ev._grid_stack, surface_stack=ev._surface_stack, _cache={"seg": seg})
+    return (np.column_stack([t.evaluate(batch) for t in registry.OBJECTIVE_TERMS]),
+            np.column_stack([t.evaluate(batch) for t in registry.CONSTRAINT_TERMS]))
+
+
 def timed(fn, repeat: int) -> tuple[float, float, float, object]:
     """Median and best wall time and best CPU time (all threads) of ``repeat`` calls after a warm-up."""
     out = fn()
@@ -228,6 +283,23 @@ def main(argv: list[str] | None = None) -> int:
     print(f"sample spacing: largest {chords.max():.3f} m (limit {ev.spacing:g} m), "
           f"largest/mean per path {(chords.max(axis=1) / chords.mean(axis=1)).max():.4f}")
 
+    # same process, same population: the previous whole-population formulation, interleaved with
+    # the current one so that both see the same load
+    t_prev, t_now = [], []
+    for _ in range(max(3, args.repeat // 4)):
+        for fn, out in ((lambda: previous_evaluate(ev, X), t_prev), (lambda: ev.evaluate(X), t_now)):
+            c0 = time.process_time()
+            fn()
+            out.append(time.process_time() - c0)
+    F_prev, G_prev = previous_evaluate(ev, X)
+    rel_prev = np.abs(F - F_prev) / np.maximum(np.abs(F_prev), 1e-300)
+    print(f"previous formulation (whole population per pass): best CPU {min(t_prev) * 1e3:.1f} ms against "
+          f"{min(t_now) * 1e3:.1f} ms now: {min(t_prev) / min(t_now):.2f}x")
+    print(f"  against it: largest relative difference of F {rel_prev.max():.1e} (per objective "
+          + ", ".join(f"{n} {r:.1e}" for n, r in zip(OBJECTIVES, rel_prev.max(axis=0), strict=True))
+          + f"), of G {np.abs(G - G_prev).max():.1e} absolute, feasibility flags "
+          + ("identical" if np.array_equal(G > 0, G_prev > 0) else "DIFFERENT"))
+
     ref = ReferenceEvaluator(maps, ev)
     u = ev.sample_parameters(X)
     t0 = time.perf_counter()
@@ -244,8 +316,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"largest absolute difference of G: {np.abs(G - G_ref).max():.2e} "
           f"(G max {G_ref.max(axis=0).round(2).tolist()})")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} (other work inflates wall times)")
-    ok = t_fast <= 0.1 and t_ref / t_fast >= 10 and rel.max() <= 1e-4
-    print("targets (<= 100 ms, >= 10x, <= 1e-4):", "met" if ok else "NOT met")
+    ok = t_fast <= 0.05 and t_ref / t_fast >= 10 and rel.max() <= 1e-4
+    print("targets (<= 50 ms per population, >= 10x the reference, F within 1e-4 of it):",
+          "met" if ok else "NOT met")
     return 0
 
 
