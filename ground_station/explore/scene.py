@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, cast
 
 import numpy as np
@@ -79,6 +80,12 @@ class CityScene:
         """``buildings``, ``streets``, ``water`` and ``parks`` as the page's ``/api/city`` sends them."""
         return {"buildings": self.buildings, "streets": self.streets, "water": self.water, "parks": self.parks}
 
+    @cached_property
+    def _tree(self) -> shapely.STRtree:
+        """The footprints' search tree, built on first use (cached_property writes past the frozen
+        dataclass's __setattr__, into the instance's __dict__)."""
+        return shapely.STRtree(self.footprints)
+
     def roof_below(self, x: Sequence[float] | NDArray[np.float64], y: Sequence[float] | NDArray[np.float64]
                    ) -> NDArray[np.float64]:
         """The height of what is under each point: the tallest roof whose footprint holds it, else 0
@@ -99,8 +106,7 @@ class CityScene:
         out = np.zeros(len(pts))
         if not len(self.footprints) or not len(pts):
             return out
-        tree = shapely.STRtree(self.footprints)
-        point_i, poly_i = tree.query(pts, predicate="intersects")
+        point_i, poly_i = self._tree.query(pts, predicate="intersects")
         np.maximum.at(out, point_i, self.heights[poly_i])
         return out
 

@@ -238,6 +238,7 @@ class ExploreSession:
         self._maps_thread: threading.Thread | None = None
         self._lock = threading.Lock()
         self._scene: CityScene | None = None
+        self._path_docs: dict[int, dict[str, Any]] = {}
         self._upload_lock = threading.Lock()
         self.progress = UploadProgress()
         self._tap_target: Callable[[bytes, str, float], None] | None = None
@@ -426,8 +427,18 @@ class ExploreSession:
         return {"extent": [0.0, 0.0, float(sx), float(sy), round(top, 1)], **scene.as_dict()}
 
     def path_doc(self, index: int) -> dict[str, Any]:
-        """``GET /api/path/K``: the member's values, deviation from the best, path, profile and mission."""
+        """``GET /api/path/K``: the member's values, deviation from the best, path, profile and mission
+        (kept once built)."""
         k = self.check_index(index)
+        with self._lock:
+            doc = self._path_docs.get(k)
+        if doc is None:
+            doc = self._path_doc(k)
+            with self._lock:
+                doc = self._path_docs.setdefault(k, doc)
+        return doc
+
+    def _path_doc(self, k: int) -> dict[str, Any]:
         F = self.F[k]
         with np.errstate(divide="ignore", invalid="ignore"):
             dev = 100.0 * (F - self.best) / np.abs(self.best)
