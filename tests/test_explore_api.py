@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import re
+import select
 import socket
 import subprocess
 import sys
@@ -29,6 +30,7 @@ from ground_station.explore.app import ExplorerServer, explore_app, plotly_js  #
 from ground_station.explore.security import MAX_BODY, SessionToken  # noqa: E402
 from ground_station.explore.session import ExploreSession  # noqa: E402
 from missionplanner import cli as mp_cli  # noqa: E402
+from missionplanner.errors import InputError  # noqa: E402
 from missionplanner.mission.files import write_mission_file  # noqa: E402
 from missionplanner.runlog import RunLogWriter, read_run_log  # noqa: E402
 from missionplanner.runlog.members import maps_from_run_log, mission_for_member  # noqa: E402
@@ -151,6 +153,10 @@ def test_exports_are_what_write_mission_file_writes(client: TestClient, session:
 def test_static_files_and_plotly_come_from_the_machine(client: TestClient) -> None:
     response = client.get("/static/plotly.min.js")
     assert response.status_code == 200 and response.content == plotly_js().read_bytes()
+    page = client.get("/?token=x")
+    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    assert page.headers["x-frame-options"] == "DENY" and page.headers["referrer-policy"] == "no-referrer"
+    assert client.get("/static/explore.js").status_code == 200
     assert client.get("/static/../app.py").status_code == 404
     assert client.get("/static/%2e%2e/app.py").status_code == 404
 
@@ -267,6 +273,29 @@ def test_no_vehicle_is_409(client: TestClient) -> None:
     assert response.status_code == 409 and "--connect" in response.json()["error"]
 
 
+def test_a_second_upload_while_one_runs_is_409(run_log: Path, tmp_path: Path) -> None:
+    up = ExploreSession.open(run_log, connect="udpout:127.0.0.1:9", cache_dir=run_log.parent / "cache",
+                             uploads_dir=tmp_path)
+    client = TestClient(explore_app(up, token=SessionToken(TOKEN), port=8050), base_url=BASE)
+    with up._upload_lock:  # what a running upload holds
+        response = client.post("/api/upload", json={"index": 0}, headers=AUTH)
+    assert response.status_code == 409 and "already running" in response.json()["error"]
+
+
+def test_firmware_option_builds_every_mission_for_it(run_log: Path, tmp_path: Path) -> None:
+    run = read_run_log(run_log)
+    px4 = ExploreSession(run, firmware="px4", cache_dir=run_log.parent / "cache", uploads_dir=tmp_path)
+    client = TestClient(explore_app(px4, token=SessionToken(TOKEN), port=8050), base_url=BASE)
+    assert client.get("/api/run").json()["firmware"] == "px4"
+    # the logged mission is ArduPilot's: the chosen member is built again for PX4
+    built = mission_for_member(run, run.chosen_index, maps=px4.maps(), firmware="px4")
+    got = client.get(f"/api/export/{run.chosen_index}.plan")
+    assert got.content == write_mission_file(built.plan, tmp_path / "px4.plan").read_bytes()
+    assert json.loads(got.content)["mission"]["firmwareType"] == 12  # MAV_AUTOPILOT_PX4
+    with pytest.raises(InputError, match="firmware"):
+        ExploreSession(run, firmware="inav")
+
+
 def test_missions_when_the_maps_are_gone(run_log: Path, tmp_path: Path) -> None:
     run = read_run_log(run_log)
     run.scenario["city"] = str(tmp_path / "gone.osm")  # the city file is gone and so is the cache
@@ -329,6 +358,13 @@ def test_port_in_use_and_other_command_errors(run_log: Path, tmp_path: Path, cap
     assert code == 2 and doc["ok"] is False and doc["exit_code"] == 2
 
 
+def _first_line(proc: subprocess.Popen, timeout: float = 180.0) -> str:
+    """The process's first stdout line; a process that prints nothing fails the test instead of hanging it."""
+    ready, _, _ = select.select([proc.stdout], [], [], timeout)
+    assert ready, f"no line on stdout within {timeout} s"
+    return proc.stdout.readline()
+
+
 @pytest.mark.parametrize("extra", [[], ["--json"]])
 def test_the_command_prints_the_url_first(run_log: Path, extra: list[str]) -> None:
     cmd = [sys.executable, "-m", "ground_station.cli", "explore", str(run_log), "--port", "0", "--no-browser",
@@ -337,7 +373,7 @@ def test_the_command_prints_the_url_first(run_log: Path, extra: list[str]) -> No
     proc = subprocess.Popen([sys.executable, "-c", code, *cmd[3:]], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:
-        first = proc.stdout.readline().strip()
+        first = _first_line(proc).strip()
         url = json.loads(first)["url"] if extra else first
         match = re.fullmatch(r"http://127\.0\.0\.1:(\d+)/\?token=([\w-]+)", url)
         assert match, (first, proc.stderr.read() if proc.poll() is not None else "")
@@ -359,7 +395,7 @@ def test_run_explore_opens_the_explorer_on_the_run_it_wrote(run_log: Path, tmp_p
     proc = subprocess.Popen([sys.executable, "-c", code, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, cwd=tmp_path)
     try:
-        doc = json.loads(proc.stdout.readline())
+        doc = json.loads(_first_line(proc))
         assert doc["ok"] is True and doc["files"]["run_log"] == str(log)
         match = re.fullmatch(r"http://127\.0\.0\.1:(\d+)/\?token=([\w-]+)", doc["explore_url"])
         assert match
