@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -30,6 +31,7 @@ from ground_station.vehicle import SimVehicle
 from missionplanner.errors import InputError, MissionPlannerError, PlanningError
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.planner.result import infeasible_reason
+from missionplanner.progress import EtaWarning
 from missionplanner.runlog import (
     FLIGHTS_DIR,
     RUNS_DIR,
@@ -174,6 +176,11 @@ def _chain(first: Callable[[dict[str, Any]], None], then: Callable[[dict[str, An
     return both
 
 
+def _runtime_warning(text: str) -> None:
+    # the library's way to say it: a caller can filter it, turn it into an error, or record it
+    warnings.warn(text, RuntimeWarning, stacklevel=2)
+
+
 def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | None = None,
             goal: str | Sequence[float] | None = None, bbox: Sequence[float] | None = None,
             towers: Path | None = None, select: str = "knee", algorithm: str | None = None,
@@ -186,7 +193,8 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
             flights_dir: str | Path = FLIGHTS_DIR, cache_dir: str | Path = Path("maps/cache"),
             settings: Settings = DEFAULT, progress: bool = False,
             say: Callable[[str], None] = lambda _msg: None,
-            on_generation: Callable[[dict[str, Any]], None] | None = None) -> JobResult:
+            on_generation: Callable[[dict[str, Any]], None] | None = None,
+            warn: Callable[[str], None] | None = None) -> JobResult:
     """Plan, select, build, upload (with verify), fly on the simulated vehicle, log; see the module doc.
 
     Parameters
@@ -217,8 +225,11 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
     say
         Called with one line per stage (the CLI prints them).
     on_generation
-        Called with each generation's history entry (evaluations so far, …) after the run log has it;
-        the CLI warns there when the whole budget would take over an hour.
+        Called with each generation's history entry (evaluations so far, …) after the run log has it.
+    warn
+        Called once with a warning when, at the evolution's rate, the whole budget would take over an
+        hour (`missionplanner.progress.EtaWarning`); default `warnings.warn` with a ``RuntimeWarning``.
+        The CLI prints it on stderr.
 
     Raises
     ------
@@ -286,8 +297,9 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
     check_selection_index(rule, settings)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
+    loaded: list[Any] = []  # the city model, when the maps had to be built: the run log draws it
     maps = load_or_build_maps(city, bbox=bbox, towers=towers, settings=settings, cache_dir=Path(cache_dir),
-                              progress=progress)
+                              progress=progress, on_city=loaded.append)
     timings["maps"] = time.perf_counter() - t0
     say(f"maps {maps.spec.shape[0]}×{maps.spec.shape[1]}×{maps.spec.shape[2]} nodes "
         f"({maps.metadata.get('cache', 'built')}) in {timings['maps']:.1f} s")
@@ -303,9 +315,16 @@ def run_job(*, city: str | Path = "helsinki", start: str | Sequence[float] | Non
                          select=str(rule), standard=standard, vehicle=vehicle, firmware=firmware, profile=profile,
                          connect=connect, dry_run=dry_run, towers=towers, cache_dir=cache_dir)
         log.log_maps(maps)
+        from missionplanner.runlog.city import city_layer
+
+        layer = city_layer(city, maps=maps, city=loaded[-1] if loaded else None, settings=settings)
+        if layer is not None:
+            log.log_city(layer)
         t1 = time.perf_counter()
         result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings, standard=standard,
-                           progress=progress, callback=_chain(log.log_history, on_generation))
+                           progress=progress,
+                           callback=_chain(log.log_history, EtaWarning(settings.evaluations, on_generation,
+                                                                       warn=warn or _runtime_warning)))
         timings["plan"] = time.perf_counter() - t1
         log.log_plan_result(result)
         index = choose(result.F, rule, feasible=result.feasible)

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 from missionplanner import __version__
 from missionplanner.errors import InputError, MissionPlannerError, PlanningError
+from missionplanner.progress import EtaWarning  # the ETA warning is the library's; the name stays here too
 from missionplanner.settings import DEFAULT, Settings, parse_overrides
 
 if TYPE_CHECKING:  # for the annotations only: the CLI imports the planner's modules when a command runs
@@ -404,36 +405,6 @@ def add_plan_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-class EtaWarning:
-    """Wraps the planner's per-generation callback: warns once on stderr when the evolution's rate
-    says the whole budget takes more than ``limit`` seconds (the progress bar alone shows the ETA
-    without comment)."""
-
-    def __init__(self, budget: int, inner: Any = None, *, limit: float = 3600.0,
-                 clock: Any = time.perf_counter, warn: Any = None) -> None:
-        self.budget, self.inner, self.limit, self.clock = budget, inner, limit, clock
-        self.warn = warn or (lambda text: print(text, file=sys.stderr))
-        self.first: tuple[float, int] | None = None
-        self.warned = False
-
-    def __call__(self, entry: dict[str, Any]) -> None:
-        if self.inner is not None:
-            self.inner(entry)
-        done, now = int(entry.get("evaluations", 0)), self.clock()
-        if self.first is None:  # the first generation also paid for the seeds and ANCP: rate from here on
-            self.first = (now, done)
-            return
-        t0, e0 = self.first
-        if self.warned or done <= e0 or now <= t0:
-            return
-        eta = (now - t0) / (done - e0) * (self.budget - done)
-        if eta > self.limit:
-            self.warned = True
-            self.warn(f"warning: at the current rate the remaining {self.budget - done} evaluations take about "
-                      f"{eta / 3600:.1f} h; Ctrl-C stops the run (its log is kept), a smaller --evaluations is "
-                      "faster")
-
-
 def run_plan(args: argparse.Namespace) -> int:
     """``missionplanner plan``: maps → endpoints → plan → select → report (text or JSON), plot, export.
 
@@ -475,8 +446,9 @@ def run_plan(args: argparse.Namespace) -> int:
         say(f"  note: --evaluations {settings.evaluations} is below the population ({settings.population}): "
             "the run evaluates only part of its initial paths and does not evolve them")
     t0 = time.perf_counter()
+    loaded: list[CityModel] = []  # the city, when the maps had to be built: the run log draws it
     maps = load_or_build_maps(args.city, bbox=bbox, towers=args.towers, settings=settings,
-                              cache_dir=args.cache_dir, progress=progress,
+                              cache_dir=args.cache_dir, progress=progress, on_city=loaded.append,
                               **pair_box_options(args.city, args.start, args.goal, args.pair_margin))
     t_maps = time.perf_counter() - t0
     ends = resolve_endpoints(maps, start=args.start, goal=args.goal, city=args.city)
@@ -494,6 +466,11 @@ def run_plan(args: argparse.Namespace) -> int:
                              cache_dir=args.cache_dir, vehicle=args.vehicle, firmware=args.firmware,
                              profile=args.profile)
             log.log_maps(maps)
+            from missionplanner.runlog.city import city_layer
+
+            layer = city_layer(args.city, maps=maps, city=loaded[-1] if loaded else None, settings=settings)
+            if layer is not None:
+                log.log_city(layer)
         # the endpoints are resolved above (the log and the title need them): plan_path between the
         # local points, rather than `plan` resolving the geodetic ones a second time
         result = plan_path(maps, start=ends.start, goal=ends.goal, settings=settings,

@@ -66,6 +66,16 @@ def _plan() -> MissionPlan:
     return MissionPlan(mission=mission, fence=fence, rally=rally, home=(60.165, 24.94, 12.5), firmware="ardupilot")
 
 
+CITY = {"type": "FeatureCollection", "features": [
+    {"type": "Feature", "properties": {"kind": "building", "height": 31.5},
+     "geometry": {"type": "Polygon", "coordinates": [[[24.94, 60.17], [24.941, 60.17], [24.941, 60.171], [24.94, 60.17]]]}},
+    {"type": "Feature", "properties": {"kind": "street", "class": "primary"},
+     "geometry": {"type": "LineString", "coordinates": [[24.936, 60.165], [24.95, 60.178]]}},
+    {"type": "Feature", "properties": {"kind": "water"},
+     "geometry": {"type": "Polygon", "coordinates": [[[24.936, 60.165], [24.937, 60.165], [24.937, 60.166],
+                                                     [24.936, 60.165]]]}}]}
+
+
 def _write_full_log(path: Path) -> tuple[MissionPlan, dict]:
     frame = _frame()
     rng = np.random.default_rng(7)
@@ -83,6 +93,7 @@ def _write_full_log(path: Path) -> tuple[MissionPlan, dict]:
                          algorithm="nsga3", seed=1, bbox=(24.935, 60.164, 24.953, 60.179), name="demo",
                          select="knee", t=T0)
         log.log_maps(_maps(frame), t=T0 + 1)
+        log.log_city(CITY, t=T0 + 1)
         log.log_seeds({"risk": cps[0], "noise": cps[1]}, t=T0 + 2)
         for g in range(40):
             generations.append(rng.random((100, 4)) * 1e3)
@@ -124,7 +135,7 @@ def test_every_message_validates_against_its_channel_schema(full_log):
             seen[channel.topic] = seen.get(channel.topic, 0) + 1
     expected = {"/run/settings", "/run/maps", "/run/seeds", "/run/generations", "/run/pareto", "/run/selection",
                 "/run/mission", "/run/status", "/mavlink", "/geo/endpoints", "/geo/waypoints", "/geo/pareto",
-                "/geo/chosen", "/geo/mission", "/geo/fence", "/scene/paths", "/tf"}
+                "/geo/chosen", "/geo/mission", "/geo/fence", "/geo/city", "/scene/paths", "/tf"}
     assert expected <= set(seen)
     assert seen["/run/generations"] == 40 and seen["/mavlink"] == 60 and seen["/geo/endpoints"] == 2
     assert list(iter_schema_violations(path)) == []
@@ -551,3 +562,146 @@ def test_scene_points_must_be_three_dimensional():
     for bad in (np.zeros((4, 2)), np.zeros(3), np.zeros((2, 3, 1))):
         with pytest.raises(InputError, match=r"\(N, 3\) array of points"):
             foxglove._line(bad, (1.0, 0.0, 0.0))
+
+
+# --- /geo/city: the box's buildings, streets, water and parks ------------------------------------------
+
+def test_the_city_layer_reads_back(full_log):
+    path, _, _ = full_log
+    run = read_run_log(path)
+    assert run.city == CITY and run.topics["/geo/city"] == 1
+    with open(path, "rb") as f:  # what Foxglove gets: a GeoJSON string in the message's geojson field
+        msg = next(m for _, c, m in make_reader(f).iter_messages(topics=["/geo/city"]))
+    assert json.loads(json.loads(msg.data)["geojson"]) == CITY
+
+
+def test_a_log_without_the_city_reads_as_none(tmp_path):
+    with RunLogWriter(tmp_path / "old.mcap") as log:
+        log.log_selection(method="knee", index=0)
+    assert read_run_log(tmp_path / "old.mcap").city is None
+
+
+def test_a_malformed_city_message_is_a_data_error(tmp_path):
+    path = tmp_path / "bad.mcap"
+    with RunLogWriter(path) as log:
+        log.write("/geo/city", "foxglove.GeoJSON", {"geojson": "[1, 2"})
+    with pytest.raises(DataError, match="/geo/city"):
+        read_run_log(path)
+
+
+def test_log_city_refuses_what_it_cannot_draw(tmp_path):
+    from missionplanner.city import load_city
+    from missionplanner.samples import block_osm
+
+    with RunLogWriter(tmp_path / "r.mcap") as log:
+        with pytest.raises(InputError, match="FeatureCollection"):
+            log.log_city({"type": "Feature"})
+        with pytest.raises(InputError, match="frame"):
+            log.log_city(load_city(block_osm(tmp_path)))
+
+
+@pytest.fixture(scope="module")
+def block(tmp_path_factory):
+    from missionplanner.city import load_city
+    from missionplanner.maps import load_or_build_maps
+    from missionplanner.samples import block_osm
+
+    folder = tmp_path_factory.mktemp("block")
+    osm = block_osm(folder)
+    return osm, load_city(osm), load_or_build_maps(osm, cache_dir=folder / "cache")
+
+
+def test_city_features_of_a_city_model(block, tmp_path):
+    from missionplanner.runlog.city import city_features
+
+    osm, city, maps = block
+    with RunLogWriter(tmp_path / "r.mcap", frame=maps.frame) as log:
+        log.log_city(city)
+    layer = read_run_log(tmp_path / "r.mcap").city
+    assert layer == city_features(city, maps.frame)
+    kinds = [(f["properties"]["kind"], f["properties"].get("height"), f["properties"].get("class"))
+             for f in layer["features"]]
+    assert kinds == [("building", 30.0, None), ("building", 12.0, None), ("street", None, "residential")]
+    coords = np.array([c for f in layer["features"] if f["geometry"]["type"] == "Polygon"
+                       for c in f["geometry"]["coordinates"][0]])
+    np.testing.assert_array_equal(coords, np.round(coords, 6))           # rounded to 1e-6 degrees
+    w, s_, e, n = layer["bbox"]
+    assert (w <= coords[:, 0]).all() and (coords[:, 0] <= e).all() and (s_ <= coords[:, 1]).all()
+
+
+def test_lines_and_areas_are_cut_to_the_box(block):
+    import geopandas as gpd
+    from shapely.geometry import LineString, Polygon
+
+    from missionplanner.runlog.city import city_features
+
+    _, city, maps = block
+    w, s, e, n = maps.frame.bbox
+    far = LineString([(w - 0.05, s + 0.0005), (e + 0.05, s + 0.0005)])
+    lake = Polygon([(w - 0.05, s - 0.05), (e + 0.05, s - 0.05), (e + 0.05, s + 0.0003), (w - 0.05, s + 0.0003)])
+    park_far_away = Polygon([(e + 1, n + 1), (e + 1.01, n + 1), (e + 1.01, n + 1.01)])
+    streets = gpd.GeoDataFrame({"highway": ["primary"], "osm_id": [1]}, geometry=[far], crs=city.streets.crs)
+    areas = gpd.GeoDataFrame({"kind": ["water", "park", "residential"], "tag": ["", "", ""], "osm_id": [2, 3, 4]},
+                             geometry=[lake, park_far_away, lake], crs=city.streets.crs)
+    import dataclasses
+
+    layer = city_features(dataclasses.replace(city, streets=streets, areas=areas), maps.frame)
+    by_kind = {f["properties"]["kind"]: f for f in layer["features"] if f["properties"]["kind"] != "building"}
+    assert set(by_kind) == {"street", "water"}          # residential land is not drawn, the far park not there
+    xs = [c[0] for c in by_kind["street"]["geometry"]["coordinates"]]
+    assert min(xs) >= round(w, 6) - 1e-6 and max(xs) <= round(e, 6) + 1e-6
+    ring = np.array(by_kind["water"]["geometry"]["coordinates"][0])
+    assert ring[:, 1].min() >= round(s, 6) - 1e-6
+
+
+def test_city_layer_is_cached_beside_the_maps(block):
+    from missionplanner.runlog.city import city_layer, city_layer_file
+
+    osm, city, maps = block
+    cached = city_layer_file(maps)
+    assert cached is not None and cached.parent == Path(maps.metadata["cache"].split()[-1]).parent
+    cached.unlink(missing_ok=True)
+    layer = city_layer(osm, maps=maps)                 # loads the city once, writes the file
+    assert cached.is_file() and layer["features"]
+    assert city_layer(None, maps=maps) == layer        # no source needed any more
+    assert city_layer(osm, maps=maps, city=city) == layer
+    assert city_layer("nowhere.osm", maps=dataclasses_replace_metadata(maps)) is None
+
+
+def dataclasses_replace_metadata(maps):
+    import dataclasses
+
+    return dataclasses.replace(maps, metadata={})
+
+
+def test_plan_logs_the_city(tmp_path):
+    from missionplanner import cli
+    from missionplanner.samples import block_osm
+
+    osm = block_osm(tmp_path)
+    code = cli.main(["plan", "--city", str(osm), "--start", "60.1701,24.9402", "--goal", "60.1716,24.9437",
+                     "--evaluations", "60", "--population", "20", "--quiet", "--cache-dir", str(tmp_path / "c"),
+                     "--run-log", str(tmp_path / "run.mcap")])
+    assert code == 0
+    run = read_run_log(tmp_path / "run.mcap")
+    assert sorted(f["properties"].get("height", 0) for f in run.city["features"]) == [0, 12.0, 30.0]
+    # a second run on the cached maps reads the layer from beside the cache, the same layer
+    code = cli.main(["plan", "--city", str(osm), "--start", "60.1701,24.9402", "--goal", "60.1716,24.9437",
+                     "--evaluations", "60", "--population", "20", "--quiet", "--cache-dir", str(tmp_path / "c"),
+                     "--run-log", str(tmp_path / "again.mcap")])
+    assert code == 0 and read_run_log(tmp_path / "again.mcap").city == run.city
+
+
+def test_a_batch_log_has_the_city(block, tmp_path):
+    from missionplanner.batch.pairs import Pair, check_pairs
+    from missionplanner.batch.runner import BatchTask, plan_one
+    from missionplanner.runlog.city import city_layer
+
+    osm, city, maps = block
+    pair = Pair("a", (60.1701, 24.9402, 0), (60.1716, 24.9437, 0))
+    (s, g), = check_pairs(maps, [pair])
+    layer = city_layer(osm, maps=maps, city=city)
+    res = plan_one(maps, BatchTask(pair, tuple(s), tuple(g)), DEFAULT.replace(evaluations=40, population=20),
+                   resume_key="k", city=str(osm), city_layer=layer)
+    (tmp_path / "a.mcap").write_bytes(res["log"])
+    assert read_run_log(tmp_path / "a.mcap").city == layer

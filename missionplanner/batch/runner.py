@@ -28,6 +28,7 @@ a row with status ``error``. Results are collected once per task, so none is los
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import hashlib
 import json
 import os
@@ -55,7 +56,7 @@ if TYPE_CHECKING:
     from missionplanner.grids import MapSet
 
 __all__ = ["BatchTask", "BatchRun", "plan_batch", "connect", "map_hash", "map_bytes", "planner_code_version",
-           "task_key", "read_log_record", "STATUSES", "ROW_FIELDS"]
+           "task_key", "read_log_record", "STATUSES", "ROW_FIELDS", "LOCAL_CLUSTER_CONFIG"]
 
 # ok: planned, a feasible path selected; infeasible: planned, no Pareto path feasible (the row holds the
 # least bad one); failed: the planner refused (MissionPlannerError); error: a bug or a worker that kept
@@ -69,6 +70,27 @@ FINAL = ("ok", "infeasible", "failed")
 # scatters of the maps before the pairs still unplanned are given up: the maps go only with the last
 # worker that holds them, so this is the number of times every worker can die and the batch go on
 MAX_SCATTERS = 3
+
+# How `connect` starts its local cluster, so that a worker plans at the speed of a plain process
+# (bench_batch.py: +62 % CPU per pair before, measured per thread and in page faults):
+LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
+    # no statistical profiler: it sampled the planner's deep Python stacks every 10 ms and cost 20-30 %
+    "distributed.worker.profile.enabled": False,
+    # glibc's own malloc, not Dask's MALLOC_TRIM_THRESHOLD_=65536: setting any malloc threshold turns off
+    # glibc's dynamic mmap threshold, so every numpy temporary above 128 KiB became a fresh mmap,
+    # page-faulted in and unmapped again (20-30x the page faults, +40-60 % CPU per pair as system time)
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    # the event loop's housekeeping less often: each wake-up takes the GIL from the pair being planned,
+    # and at the defaults (20 ms tick, 100 ms memory check, 500 ms system monitor) it cost ~2 % of a core
+    # per second of wall time, which a loaded machine stretches into 10 % of a pair's CPU; with these 0.5 %
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+}
+# glibc's mallopt parameters (malloc.h), and the values its dynamic thresholds settle at on 64-bit Linux
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD_MAX = 32 << 20
+_malloc_checked = False
 
 # Planner sources whose change makes a stored log stale (with the selection, which picks the row's
 # path). The package layouts that replace a module are listed too; a name that does not exist adds
@@ -238,6 +260,25 @@ def _worker_name() -> str:
         return f"{socket.gethostname()}:{os.getpid()}"
 
 
+def _undo_malloc_trim() -> None:
+    """On a worker whose nanny set Dask's ``MALLOC_TRIM_THRESHOLD_`` (any ``dask worker`` at its
+    defaults), set glibc's mmap and trim thresholds where its dynamic ones would have settled (32 and
+    64 MiB): the fixed 64 KiB made each pair's numpy temporaries a fresh mmap each (see
+    `LOCAL_CLUSTER_CONFIG`). Once per process; nothing elsewhere (another libc, no variable)."""
+    global _malloc_checked
+    if _malloc_checked:
+        return
+    _malloc_checked = True
+    if "MALLOC_TRIM_THRESHOLD_" not in os.environ or not sys.platform.startswith("linux"):
+        return
+    try:
+        mallopt = ctypes.CDLL("libc.so.6").mallopt
+    except (OSError, AttributeError):  # musl or no glibc: it never read the variable
+        return
+    mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_MAX)
+    mallopt(_M_TRIM_THRESHOLD, 2 * _MMAP_THRESHOLD_MAX)
+
+
 def _peak_mb() -> float:
     # ru_maxrss is KiB on Linux, bytes on macOS
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -266,17 +307,18 @@ def _result_row(result: Any, chosen: int) -> dict[str, Any]:
 
 
 def plan_one(maps: MapSet, task: BatchTask, settings: Settings, *, resume_key: str, city: str,
-             log_dir: str | Path | None = None) -> dict[str, Any]:
+             log_dir: str | Path | None = None, city_layer: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Plan one task and write its run log; the dict holds ``row``, ``path`` (the selected path's
     points, or None) and ``log`` (the finished log's bytes). Runs on a worker; errors become rows.
 
     ``log_dir`` is where the log is written first (default a temporary folder, removed after reading
-    it back).
+    it back); ``city_layer`` the city's ``/geo/city`` layer (`missionplanner.runlog.city.city_layer`).
     """
     from missionplanner.planner import plan_path
     from missionplanner.runlog import RunLogWriter
     from missionplanner.selection import parse_selection, select
 
+    _undo_malloc_trim()
     t0, c0 = time.perf_counter(), time.process_time()
     row = _row(task.name, status="error")
     path_points = None
@@ -290,6 +332,8 @@ def plan_one(maps: MapSet, task: BatchTask, settings: Settings, *, resume_key: s
                                      algorithm=settings.algorithm, seed=settings.random_seed, name=task.name,
                                      select=str(rule), standard=bool(task.standard), batch_key=resume_key)
                     log.log_maps(maps)
+                    if city_layer is not None:
+                        log.log_city(city_layer)
                     result = plan_path(maps, start=np.array(task.start), goal=np.array(task.goal),
                                        settings=settings, algorithm=settings.algorithm, standard=task.standard,
                                        n_control=task.n_control, callback=log.log_history)
@@ -365,9 +409,8 @@ def connect(*, workers: int | None = None, scheduler: str | None = None,
     import dask
 
     # loopback only: a batch's workers are nobody else's business; the dashboard too (port chosen free).
-    # No statistical profiler in the workers: it sampled the planner's deep Python stacks every 10 ms and
-    # cost 20-30 % of each pair's CPU time (bench_batch.py); the dashboard's other pages stay.
-    with dask.config.set({"distributed.worker.profile.enabled": False}), \
+    # The workers' settings are LOCAL_CLUSTER_CONFIG's (malloc, profiler, housekeeping intervals).
+    with dask.config.set(LOCAL_CLUSTER_CONFIG), \
             LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                          dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
             Client(cluster) as c:
@@ -493,6 +536,11 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
         else:
             todo.append(i)
     timings = {"connect": 0.0, "warmup": 0.0, "scatter": 0.0, "plan": 0.0}
+    layer = None
+    if todo and city:  # the city's layer for every log, made (or read from beside the map cache) once
+        from missionplanner.runlog.city import city_layer
+
+        layer = city_layer(city, maps=maps, settings=settings)
     cluster: dict[str, Any] = {"address": None, "dashboard": None, "workers": 0, "map_bytes": map_bytes(maps)}
     if todo:
         from distributed import as_completed
@@ -518,12 +566,13 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
                         break
                     t1 = time.perf_counter()
                     maps_future = _scatter_everywhere(c, maps)
+                    layer_future = None if layer is None else c.scatter(layer, broadcast=True, hash=False)
                     timings["scatter"] += time.perf_counter() - t1
                     cluster["maps_held_by"] = len(c.who_has(maps_future).get(maps_future.key, ()))
                     if attempt == 0 and on_start is not None:
                         on_start(dict(cluster))
                     futures = {c.submit(plan_one, maps_future, tasks[i], per_task[i], resume_key=keys[i],
-                                        city=city, pure=False, key=f"batch-{run_id}-{attempt}-{i}-{tasks[i].name}"): i
+                                        city=city, city_layer=layer_future, pure=False, key=f"batch-{run_id}-{attempt}-{i}-{tasks[i].name}"): i
                                for i in left}
                     lost: list[int] = []
                     try:
@@ -555,7 +604,7 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
                         pending = [f for f in futures if not f.done()]
                         if pending:
                             c.cancel(pending)
-                        c.cancel([maps_future])
+                        c.cancel([maps_future] if layer_future is None else [maps_future, layer_future])
                         timings["plan"] = time.perf_counter() - t2 - timings["scatter"]
                     left = sorted(lost)
             for i in left:  # the maps were lost MAX_SCATTERS times

@@ -28,6 +28,8 @@ topic                  schema                            content
 ``/geo/chosen``        foxglove.GeoJSON                  the chosen path
 ``/geo/mission``       foxglove.GeoJSON                  mission legs and waypoints
 ``/geo/fence``         foxglove.GeoJSON                  fence polygons/circles and rally points
+``/geo/city``          foxglove.GeoJSON                  the box's buildings (footprint, height), streets,
+                                                         water and parks (`city`; degrees to 1e-6)
 ``/scene/paths``       foxglove.SceneUpdate              box, seeds, Pareto and chosen paths as
                                                          LINE_STRIPs in frame ``local``
 ``/tf``                foxglove.FrameTransform           ``world`` → ``local`` (identity: ``local`` is
@@ -55,8 +57,9 @@ Foxglove read LZ4 and zstd chunks alike.
 Modules: `schemas` (the JSON schemas and the schema of each topic), `encoding` (JSON of messages
 without a per-number Python step), `foxglove` (Foxglove message builders), `framing` (MAVLink frames
 of the raw traffic), `writer` (`RunLogWriter`, `FlightLogWriter`), `model` (`RunLog`, `FlightTrack`),
-`reader` (`read_run_log` and the CRC-checked read of an intact file) and `salvage` (what a damaged
-file still holds).
+`reader` (`read_run_log` and the CRC-checked read of an intact file), `salvage` (what a damaged
+file still holds), `city` (the ``/geo/city`` layer) and `members` (another Pareto member of a logged
+run: its maps and mission).
 """
 
 from missionplanner.runlog.model import FlightTrack, MavlinkFrame, RunLog, RunLogError

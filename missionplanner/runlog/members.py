@@ -7,39 +7,6 @@ back from what the log records: the map cache entry of the run (found by the sou
 map settings, even when the city file itself has gone since), else the city source rebuilt through
 `missionplanner.maps.load_or_build_maps`. When neither is there, a `DataError` says what is gone and
 what still works without the maps: viewing the run and exporting the mission it logged.
-
-Examples
---------
-A run log over the sample block with two straight paths; the second is chosen by index and becomes a
-PX4 mission on the maps rebuilt from the log:
-
->>> import tempfile, pathlib
->>> import numpy as np
->>> from missionplanner.runlog import RunLogWriter, read_run_log
->>> from missionplanner.samples import block_maps, block_osm
->>> from missionplanner.settings import DEFAULT
->>> tmp = pathlib.Path(tempfile.mkdtemp())
->>> maps = block_maps(tmp)
->>> def path(z):  # up, across at z, down
-...     return np.vstack([np.linspace([10.0, 10, 0], [10, 10, z], 61), np.linspace([10.0, 10, z], [210, 210, z], 284),
-...                       np.linspace([210.0, 210, z], [210, 210, 0], 61)])
->>> paths = [path(60.0), path(80.0)]
->>> with RunLogWriter(tmp / "run.mcap", frame=maps.frame) as log:
-...     log.log_settings(DEFAULT, city=str(block_osm(tmp)), start=(60.1701, 24.9402), goal=(60.1718, 24.9437),
-...                      algorithm="nsga3", seed=1, cache_dir=str(tmp))
-...     log.log_maps(maps)
-...     log.log_pareto(control_points=[p[::40] for p in paths], paths=paths, F=[[1, 2, 3, 4], [2, 1, 3, 4]],
-...                    G=[[0, 0, 0]] * 2, feasible=[True, True])
-...     log.log_selection(method="knee", index=0)
->>> run = read_run_log(tmp / "run.mcap")
->>> member_index(run, "index:1"), member_index(run, "weights:risk=1"), member_index(run, "weights:0,1,0,0")
-(1, 0, 1)
->>> again = maps_from_run_log(run)
->>> again.metadata["cache"].split()[0], again.frame.as_dict() == maps.frame.as_dict()
-('hit', True)
->>> build = mission_for_member(run, 1, maps=again, firmware="px4")
->>> build.plan.firmware, [item.command.name for item in build.plan.mission][0]
-('px4', 'NAV_TAKEOFF')
 """
 
 from __future__ import annotations
@@ -333,6 +300,40 @@ def mission_for_member(run: RunLog, index: int, *, maps: MapSet, firmware: str |
         The log holds no Pareto set.
     PlanningError
         The member's path cannot be flown as a mission (the builder says why).
+
+    Examples
+    --------
+    A run log over the sample block with two paths (up, across at 60 or 80 m, down); the second, chosen
+    by index, becomes a PX4 mission on the run's maps, found again from the log:
+
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> from missionplanner.runlog import RunLogWriter, read_run_log
+    >>> from missionplanner.samples import block_maps, block_osm
+    >>> from missionplanner.settings import DEFAULT
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> maps = block_maps(tmp)
+    >>> def path(z):  # up, across at z, down
+    ...     return np.vstack([np.linspace([10.0, 10, 0], [10, 10, z], 61), np.linspace([10.0, 10, z], [210, 210, z], 284),
+    ...                       np.linspace([210.0, 210, z], [210, 210, 0], 61)])
+    >>> paths = [path(60.0), path(80.0)]
+    >>> with RunLogWriter(tmp / "run.mcap", frame=maps.frame) as log:
+    ...     log.log_settings(DEFAULT, city=str(block_osm(tmp)), start=(60.1701, 24.9402), goal=(60.1718, 24.9437),
+    ...                      algorithm="nsga3", seed=1, cache_dir=str(tmp))
+    ...     log.log_maps(maps)
+    ...     log.log_pareto(control_points=[p[::40] for p in paths], paths=paths, F=[[1, 2, 3, 4], [2, 1, 3, 4]],
+    ...                    G=[[0, 0, 0]] * 2, feasible=[True, True])
+    ...     log.log_selection(method="knee", index=0)
+    >>> run = read_run_log(tmp / "run.mcap")
+    >>> member_index(run, "index:1"), member_index(run, "weights:risk=1"), member_index(run, "weights:0,1,0,0")
+    (1, 0, 1)
+    >>> again = maps_from_run_log(run)
+    >>> again.metadata["cache"].split()[0], again.frame.as_dict() == maps.frame.as_dict()
+    ('hit', True)
+    >>> build = mission_for_member(run, 1, maps=again, firmware="px4")
+    >>> build.plan.firmware, [item.command.name for item in build.plan.mission][0]
+    ('px4', 'NAV_TAKEOFF')
+    >>> import shutil; shutil.rmtree(tmp)
     """
     from missionplanner.mission.builder import mission_from_path
 

@@ -201,6 +201,15 @@ def _build_run_log(path: Path, msgs: _Decoded, *, strict: bool = True) -> RunLog
     log.pareto = last("/run/pareto")
     guarded("/run/selection", selection)
     guarded("/run/mission", mission)
+
+    def city() -> None:
+        c = last("/geo/city")
+        if c is not None:
+            log.city = json.loads(c["geojson"])
+            if not isinstance(log.city, dict) or log.city.get("type") != "FeatureCollection":
+                raise ValueError("not a GeoJSON FeatureCollection")
+
+    guarded("/geo/city", city)
     guarded("/mavlink", mavlink)
     log.status = last("/run/status")
     log.track = _track(path, msgs, strict)

@@ -238,6 +238,7 @@ TOPICS: dict[str, str] = {
     "/geo/chosen": "foxglove.GeoJSON",
     "/geo/mission": "foxglove.GeoJSON",
     "/geo/fence": "foxglove.GeoJSON",
+    "/geo/city": "foxglove.GeoJSON",
     "/scene/paths": "foxglove.SceneUpdate",
     "/tf": "foxglove.FrameTransform",
     "/vehicle/home": "foxglove.LocationFix",

@@ -350,6 +350,26 @@ class RunLogWriter(_JsonMcapWriter):
                        {"deletions": [], "entities": [_entity("box", box, t, {"size_m": f"{lx:.0f}x{ly:.0f}x{top:.0f}"})]},
                        t)
 
+    def log_city(self, city: Any, t: float | None = None) -> None:
+        """The city of the box on ``/geo/city``: a FeatureCollection (`missionplanner.runlog.city`), or a
+        `CityModel`, cut to the box of the run's frame (``frame`` or `log_maps` sets it).
+
+        Raises
+        ------
+        InputError
+            A city model before the frame is known, or something that is not a FeatureCollection.
+        """
+        t = time.time() if t is None else t
+        if not isinstance(city, Mapping):
+            if self.frame is None:
+                raise InputError("log_city of a city model needs the run's frame: give frame= or log_maps first")
+            from missionplanner.runlog.city import city_features
+
+            city = city_features(city, self.frame)
+        if city.get("type") != "FeatureCollection" or not isinstance(city.get("features"), list):
+            raise InputError("log_city expects a GeoJSON FeatureCollection or a city model")
+        self.write("/geo/city", "foxglove.GeoJSON", {"geojson": _dumps(city).decode()}, t)
+
     def log_seeds(self, seeds: Mapping[str, Any] | Sequence[Any], t: float | None = None) -> None:
         """The Dijkstra seed paths: name → (N, 3) local points, or a list of arrays."""
         t = time.time() if t is None else t
