@@ -22,10 +22,12 @@ both workers, and the ratios are what to read.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import math
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -37,6 +39,7 @@ sys.path.insert(0, str(REPO))
 
 from missionplanner.batch import check_pairs, generate_pairs, tasks_for  # noqa: E402
 from missionplanner.batch.runner import (  # noqa: E402
+    LOCAL_CLUSTER_CONFIG,
     map_bytes,
     map_hash,
     plan_batch,
@@ -61,8 +64,8 @@ def on_cluster(tasks: list[Any], *, maps: Any, settings: Any, workers: int, out:
     from distributed import Client, LocalCluster
 
     t0 = time.perf_counter()
-    # as `missionplanner.batch.runner.connect` starts its local cluster: no statistical profiler
-    with dask.config.set({"distributed.worker.profile.enabled": False}), \
+    # as `missionplanner.batch.runner.connect` starts its local cluster
+    with dask.config.set(LOCAL_CLUSTER_CONFIG), \
             LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         startup = time.perf_counter() - t0
@@ -72,8 +75,10 @@ def on_cluster(tasks: list[Any], *, maps: Any, settings: Any, workers: int, out:
             if not held:  # while the maps are scattered and the pairs run
                 held.append(client.run(_maps_held))
 
+        before = _tree_cpu(client)
         run = plan_batch(tasks, maps=maps, out=out, settings=settings, client=client, resume=False,
                          on_result=look)
+        after = _tree_cpu(client)
     peaks: dict[str, float] = {}
     for r in run.rows:
         peaks[r["worker"]] = max(peaks.get(r["worker"], 0.0), float(r["worker_peak_mb"] or 0.0))
@@ -81,7 +86,21 @@ def on_cluster(tasks: list[Any], *, maps: Any, settings: Any, workers: int, out:
             "statuses": run.counts(), "pairs_per_s": len(tasks) / run.timings["plan"],
             "worker_peak_mb": peaks, "maps_held_per_worker": held[0] if held else {},
             "maps_held_by": run.cluster.get("maps_held_by"),
-            "per_pair_s": [r["wall_s"] for r in run.rows], "cpu_s": sum(float(r["cpu_s"] or 0) for r in run.rows)}
+            "per_pair_s": [r["wall_s"] for r in run.rows], "cpu_s": sum(float(r["cpu_s"] or 0) for r in run.rows),
+            "cpu_by_process_s": {k: round(after.get(k, 0.0) - before.get(k, 0.0), 2) for k in after}}
+
+
+def _tree_cpu(client: Any) -> dict[str, float]:
+    """CPU seconds so far of this process (the client, and the LocalCluster's scheduler and nannies in
+    its threads) and of the worker processes (Linux ``/proc``): where the CPU goes besides planning."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    out = {"client+scheduler+nannies": me.ru_utime + me.ru_stime, "workers": 0.0}
+    tick = os.sysconf("SC_CLK_TCK")
+    for pid in client.run(os.getpid).values():
+        with contextlib.suppress(OSError):  # a worker that is gone
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            out["workers"] += (int(fields[11]) + int(fields[12])) / tick
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -119,8 +138,8 @@ def main(argv: list[str] | None = None) -> int:
               f"({r['pairs_per_s']:.3f} pairs/s); "
               f"cluster start-up {r['startup_s']:.1f} s, warm-up {r['warmup_s']:.1f} s, maps to workers "
               f"{r['scatter_s']:.2f} s; peak RSS per worker {sorted(r['worker_peak_mb'].values())} MB; "
-              f"maps held per worker {sorted(r['maps_held_per_worker'].values())}; load {os.getloadavg()[0]:.2f}",
-              flush=True)
+              f"maps held per worker {sorted(r['maps_held_per_worker'].values())}; CPU s by process "
+              f"{r['cpu_by_process_s']}; load {os.getloadavg()[0]:.2f}", flush=True)
     speedup = results[2]["pairs_per_s"] / results[1]["pairs_per_s"]
     overhead = results[1]["plan_s"] / t_seq - 1
     # per-pair time from the loop's CPU seconds: on a shared machine its wall time is mostly waiting
@@ -131,7 +150,16 @@ def main(argv: list[str] | None = None) -> int:
     loopback = size * 2 / max(results[2]["scatter_s"], 1e-9)
     star = {name: math.sqrt(len(tasks) * per_pair * rate / size)
             for name, rate in (("1 Gbit/s", 125e6), ("loopback", loopback))}
-    print(f"throughput 2 vs 1 worker: {speedup:.2f}x (target >= 1.7x)")
+    # What the CPU seconds predict for an idle 2-core machine, which load does not bend: one worker plans a
+    # pair in c1 CPU seconds (the client, scheduler and nannies fit on the other core); two workers share
+    # the 2 cores with that housekeeping, o2 CPU seconds per pair, so 2 / (c2 + o2) pairs per second.
+    c1 = results[1]["cpu_by_process_s"]["workers"] / len(tasks)
+    c2 = results[2]["cpu_by_process_s"]["workers"] / len(tasks)
+    o2 = results[2]["cpu_by_process_s"]["client+scheduler+nannies"] / len(tasks)
+    cpu_speedup = min(2.0, 2 * c1 / (c2 + o2))
+    print(f"throughput 2 vs 1 worker: {speedup:.2f}x wall (target >= 1.7x); from the CPU seconds on an idle "
+          f"2-core machine {cpu_speedup:.2f}x (worker CPU per pair {c1:.2f} s with 1 worker, {c2:.2f} s with 2, "
+          f"client+scheduler+nannies {o2:.2f} s per pair)")
     cpu_overhead = results[1]["cpu_s"] / cpu_seq - 1
     print(f"1-worker overhead against the loop: {overhead * 100:+.1f} % wall (target <= 10 %), "
           f"{cpu_overhead * 100:+.1f} % CPU per pair (the part that load does not change)")
@@ -142,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average at the end {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
     if args.json:
         args.json.write_text(json.dumps({"sequential_s": t_seq, "clusters": results, "speedup": speedup,
-                                         "overhead": overhead, "cpu_overhead": cpu_overhead, "sequential_cpu_s": cpu_seq, "map_bytes": size, "per_pair_s": per_pair,
+                                         "cpu_speedup": cpu_speedup, "overhead": overhead, "cpu_overhead": cpu_overhead, "sequential_cpu_s": cpu_seq, "map_bytes": size, "per_pair_s": per_pair,
                                          "transfer_dominates_at_workers": star, "load_start": load0,
                                          "load_end": load1}, indent=1, default=str))
     return 0
