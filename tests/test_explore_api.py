@@ -74,7 +74,8 @@ def test_run_describes_the_pareto_set(client: TestClient, run_log: Path) -> None
     run = read_run_log(run_log)
     F = np.asarray(run.pareto["F"])
     feasible = np.asarray(run.pareto["feasible"])
-    assert doc["objectives"] == ["risk", "radio", "energy", "noise"] and len(doc["units"]) == 4
+    assert doc["objectives"] == ["risk", "radio", "energy", "noise"]
+    assert doc["units"] == ["cells·m", "m (shifted D)", "J", "cells·m"]  # the README's objective table
     assert [m["index"] for m in doc["pareto"]] == list(range(len(F)))
     np.testing.assert_array_equal([m["F"] for m in doc["pareto"]], F)
     assert sum(m["knee"] for m in doc["pareto"]) == 1

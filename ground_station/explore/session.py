@@ -42,8 +42,16 @@ if TYPE_CHECKING:
 __all__ = ["EXPORT_FORMATS", "UNITS", "UPLOADS_DIR", "ExploreSession", "NoVehicle", "UploadBusy",
            "UploadProgress", "downsample"]
 
-#: The units of the four objectives, in `OBJECTIVES` order (README's objective table).
-UNITS = ("cells·m", "m (shifted D)", "J", "cells·m")
+
+def _units() -> dict[str, str]:
+    """Each objective's unit, from the objective table (`missionplanner.objectives.registry`)."""
+    from missionplanner.objectives.registry import OBJECTIVE_TERMS
+
+    return {t.name: t.unit for t in OBJECTIVE_TERMS}
+
+
+#: The units of the objectives by name.
+UNITS = _units()
 #: File formats the page exports, by the suffix `write_mission_file` picks the writer by.
 EXPORT_FORMATS = ("plan", "waypoints", "geojson", "kml")
 #: Where upload logs go (relative to the working directory, as the run and flight logs).
@@ -395,7 +403,7 @@ class ExploreSession:
         weights = (self.run.selection or {}).get("weights")
         w = [float(weights.get(n, 0.0)) for n in self.objectives] if weights else [1.0] * len(self.objectives)
         self.maps()
-        return {"objectives": self.objectives, "units": list(UNITS[:len(self.objectives)]),
+        return {"objectives": self.objectives, "units": [UNITS.get(n, "") for n in self.objectives],
                 "pareto": [{"index": k, "F": self.F[k].tolist(), "feasible": bool(self.feasible[k]),
                             "knee": k == self.knee} for k in range(len(self.F))],
                 "selected": self.selected, "weights": w, "best": self.best.tolist(),
