@@ -461,3 +461,18 @@ def test_scene_roofs_cover_concave_and_holed_footprints() -> None:
     # under the courtyard's roof, in the courtyard, inside the L, on open ground
     np.testing.assert_allclose(scene.roof_below([110, 130, 15, 300], [110, 130, 40, 300]), [20, 0, 10, 0])
     assert city_scene(None, frame=frame).as_dict()["buildings"]["i"] == []
+
+
+def test_the_browser_opens_only_where_there_is_a_display(monkeypatch, capsys) -> None:
+    from ground_station.cli import explore
+
+    opened: list[str] = []
+    monkeypatch.setattr(explore.webbrowser, "open", lambda url: opened.append(url) or True)
+    monkeypatch.setattr(explore.sys, "platform", "linux")
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setenv("DISPLAY", ":0")
+    explore._open_browser("http://127.0.0.1:1/?token=t", quiet=False)
+    assert opened == ["http://127.0.0.1:1/?token=t"]
+    monkeypatch.delenv("DISPLAY")
+    explore._open_browser("http://127.0.0.1:2/?token=t", quiet=False)  # a text browser would take the terminal
+    assert len(opened) == 1 and "no display" in capsys.readouterr().err

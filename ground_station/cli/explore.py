@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import webbrowser
 from pathlib import Path
@@ -78,6 +79,17 @@ def start_explorer(args: argparse.Namespace) -> Any:
                           signing=signing_from_args(args))
 
 
+def _open_browser(url: str, *, quiet: bool) -> None:
+    """Open the page in a graphical browser. Without a display (a Linux server, SSH) webbrowser would
+    start a text browser in this terminal, so the URL is left to the user there."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        if not quiet:
+            print("no display: open the URL above in a browser (or use --no-browser)", file=sys.stderr)
+        return
+    if not webbrowser.open(url) and not quiet:
+        print("could not start a browser: open the URL above yourself", file=sys.stderr)
+
+
 def serve_until_stopped(server: Any, *, first_line: str, browser: bool, quiet: bool, what: str) -> int:
     """Print ``first_line`` (the URL, or the --json object) on stdout, open the browser, and serve until
     Ctrl-C (or SIGTERM); the server is stopped on the way out. Returns exit code 0."""
@@ -86,7 +98,7 @@ def serve_until_stopped(server: Any, *, first_line: str, browser: bool, quiet: b
         if not quiet:
             print(f"explorer of {what} at {server.url} (Ctrl-C stops it)", file=sys.stderr)
         if browser:
-            webbrowser.open(server.url)
+            _open_browser(server.url, quiet=quiet)
         server.wait()
     except KeyboardInterrupt:
         if not quiet:
