@@ -88,3 +88,30 @@ def test_the_mission_package_still_exports_every_name():
     for name in mission.__all__:
         assert getattr(mission, name) is not None, name
     assert set(dir(mission)) >= set(mission.__all__)
+
+
+@pytest.mark.parametrize("argv", [["--version"], ["--help"], ["upload", "--help"], ["download", "--help"],
+                                  ["vehicle", "--help"], ["run", "--help"], ["replay", "--help"]])
+def test_ground_station_help_and_version_import_no_mavlink(argv):
+    # pymavlink and the protocol client load in the handlers that talk MAVLink, numpy in those that compute
+    code = f"from ground_station.cli import main\nmain({argv!r})"
+    assert loaded_after(code, HEAVY + ("numpy", "ground_station.link", "ground_station.transfer")) == []
+
+
+def test_a_mavlink_command_still_imports_the_stack(tmp_path):
+    missing = str(tmp_path / "missing.plan")
+    code = f"from ground_station.cli import main\nassert main(['upload', {missing!r}, '--quiet']) == 2"
+    assert "pymavlink" in loaded_after(code, ("pymavlink",))
+
+
+def test_the_clis_spelled_out_values_are_the_librarys():
+    import ground_station.cli as gs_cli
+    import ground_station.job as job
+    import ground_station.replay as replay_library
+    import ground_station.transfer as transfer
+    from ground_station.cli import options, replay, run
+
+    assert options.DEFAULT_CONNECT == transfer.DEFAULT_CONNECT == gs_cli.DEFAULT_CONNECT
+    assert options.MISSION_TYPES == tuple(transfer.TYPES)
+    assert run.DEFAULT_TIME_SCALE == job.DEFAULT_TIME_SCALE
+    assert replay.SUMMARY == (replay_library.__doc__ or "").split("\n\n")[0]

@@ -96,21 +96,55 @@ def test_run_log_of_the_job_is_complete_and_valid(job):
     assert len(held.fence) == len(log.mission.fence)
 
 
-def test_the_command_warns_of_long_runs_on_the_whole_budget(monkeypatch, capsys):
-    import ground_station.cli.run as run_cli
-    from missionplanner.cli import EtaWarning
+def test_the_command_has_the_job_warn_on_stderr(monkeypatch, capsys):
+    import ground_station.job
+    from missionplanner.progress import warn_on_stderr
 
     seen = {}
 
     def fake_job(**kwargs):
         seen.update(kwargs)
         raise InputError("stop here")
-    monkeypatch.setattr(run_cli, "run_job", fake_job)
+    monkeypatch.setattr(ground_station.job, "run_job", fake_job)
     assert cli.main(["run", "--evaluations", "300", "--quiet"]) == 2
-    assert isinstance(seen["on_generation"], EtaWarning) and seen["on_generation"].budget == 300
-    assert cli.main(["run", "--set", "evaluations=77", "--quiet"]) == 2
-    assert seen["on_generation"].budget == 77 and seen["settings"].evaluations == 77
+    assert seen["warn"] is warn_on_stderr and seen["evaluations"] == 300
+    assert "on_generation" not in seen  # the ETA warning is the job's own now, for library callers too
     assert "stop here" in capsys.readouterr().err
+
+
+@pytest.fixture
+def eta_always(monkeypatch):
+    """The job's ETA warning with a limit of 0 s, so that any run passes it; the budgets it was given."""
+    import ground_station.job
+    from missionplanner.progress import EtaWarning
+
+    budgets: list[int] = []
+
+    def eager(budget, inner=None, **kwargs):
+        budgets.append(budget)
+        return EtaWarning(budget, inner, **{**kwargs, "limit": 0.0})
+    monkeypatch.setattr(ground_station.job, "EtaWarning", eager)
+    return budgets
+
+
+DRY = ["--bbox", "24.945,60.169,24.954,60.177", "--evaluations", "100", "--population", "10", "--dry-run"]
+
+
+def test_run_job_itself_warns_of_a_long_budget(tmp_path, cache, eta_always):
+    # called as a library, without the CLI: a RuntimeWarning, once, on the settings' whole budget
+    generations: list[dict] = []
+    with pytest.warns(RuntimeWarning, match="at the current rate the remaining") as caught:
+        run_job(city="helsinki", bbox=(24.945, 60.169, 24.954, 60.177), evaluations=100, population=10,
+                dry_run=True, cache_dir=cache, run_log=tmp_path / "r.mcap", picture=tmp_path / "r.png",
+                on_generation=generations.append)
+    assert eta_always == [100] and len([w for w in caught if "current rate" in str(w.message)]) == 1
+    assert len(generations) >= 2  # the caller's callback still sees every generation
+
+
+def test_the_command_prints_the_jobs_eta_warning(tmp_path, cache, eta_always, capsys):
+    code = cli.main(["run", *DRY, "--cache-dir", str(cache), "--run-log", str(tmp_path / "r.mcap"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 0 and err.count("warning: at the current rate the remaining") == 1, err
 
 
 def test_logged_mission_equals_the_exported_one_and_reuploads_with_verify(job, tmp_path):

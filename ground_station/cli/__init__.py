@@ -21,9 +21,14 @@ from collections.abc import Sequence
 from typing import Any
 
 from ground_station.cli import explore, mission, replay, run, vehicle
-from ground_station.cli.options import EXIT_CODES, epilog, settings_from_args, signing_from_args
+from ground_station.cli.options import (
+    DEFAULT_CONNECT,
+    EXIT_CODES,
+    epilog,
+    settings_from_args,
+    signing_from_args,
+)
 from ground_station.cli.vehicle import DEFAULT_LISTEN
-from ground_station.transfer import DEFAULT_CONNECT
 from missionplanner import __version__
 from missionplanner.cli import (
     Parser,

@@ -7,15 +7,17 @@ import argparse
 from typing import Any
 
 from ground_station.cli.options import (
+    MISSION_TYPES,
     add_client_options,
     epilog,
     finish,
     settings_from_args,
     signing_from_args,
 )
-from ground_station.link import mavlink
-from ground_station.transfer import TYPES, ProgressBars, download, open_client, upload
 from missionplanner.errors import InputError
+
+# The handlers import ground_station.transfer (pymavlink, the protocol client) when they run, so that
+# building the parser for --help or another command does not (see ground_station.cli.options).
 
 __all__ = ["add_parsers", "cmd_clear", "cmd_download", "cmd_set_current", "cmd_upload"]
 
@@ -29,6 +31,8 @@ def _connection(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_upload(args: argparse.Namespace) -> int:
     """``ground-station upload FILE``: `ground_station.transfer.upload`."""
+    from ground_station.transfer import upload
+
     result = upload(args.file, mission_type=args.type or "all", verify=bool(args.verify), start=bool(args.start),
                     progress=not args.quiet, **_connection(args))
     return finish(args, result.as_dict(), summary=result.summary)
@@ -36,12 +40,17 @@ def cmd_upload(args: argparse.Namespace) -> int:
 
 def cmd_download(args: argparse.Namespace) -> int:
     """``ground-station download -o FILE``: `ground_station.transfer.download`."""
+    from ground_station.transfer import download
+
     result = download(args.output, mission_type=args.type, progress=not args.quiet, **_connection(args))
     return finish(args, result.as_dict())
 
 
 def cmd_clear(args: argparse.Namespace) -> int:
     """``ground-station clear``: MISSION_CLEAR_ALL of one type, or all."""
+    from ground_station.link import mavlink
+    from ground_station.transfer import TYPES, ProgressBars, open_client
+
     mtype = mavlink.MAV_MISSION_TYPE_ALL if args.type == "all" else TYPES[args.type]
     bars = ProgressBars(enabled=not args.quiet)
     try:
@@ -60,6 +69,8 @@ def cmd_set_current(args: argparse.Namespace) -> int:
     """``ground-station set-current SEQ``."""
     if args.seq < 0:
         raise InputError(f"set-current: seq must be ≥ 0, got {args.seq}")
+    from ground_station.transfer import ProgressBars, open_client
+
     bars = ProgressBars(enabled=not args.quiet)
     try:
         with open_client(**_connection(args)) as client:
@@ -95,7 +106,7 @@ def add_parsers(sub: Any) -> None:
                             "mission protocol; items are numbered for the firmware the vehicle's "
                             "heartbeat reports (ArduPilot: home at seq 0).")
     p.add_argument("file", help="mission file (.plan, .waypoints) or run log (.mcap, its chosen mission)")
-    p.add_argument("--type", choices=[*TYPES, "all"],
+    p.add_argument("--type", choices=[*MISSION_TYPES, "all"],
                    help="what to upload (default: all that the file holds, as QGroundControl does: mission, "
                         "fence and rally of a .plan or run log; the mission of a .waypoints file)")
     p.add_argument("--verify", action="store_true", help="download again and compare after the upload")
@@ -107,14 +118,14 @@ def add_parsers(sub: Any) -> None:
                 description="Download mission, fence and rally points into a .plan, .waypoints, "
                             ".geojson or .kml file (written atomically).")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file (.plan, .waypoints, .geojson, .kml)")
-    p.add_argument("--type", choices=[*TYPES, "all"],
+    p.add_argument("--type", choices=[*MISSION_TYPES, "all"],
                    help="what to download (default: all for .plan/.geojson, mission for .waypoints)")
     add_client_options(p)
     p.set_defaults(func=cmd_download)
 
     p = _parser(sub, "clear", help="delete the vehicle's mission (MISSION_CLEAR_ALL)",
                 description="Delete mission, fence, rally or all with MISSION_CLEAR_ALL.")
-    p.add_argument("--type", choices=[*TYPES, "all"], default="mission", help="what to delete (default mission)")
+    p.add_argument("--type", choices=[*MISSION_TYPES, "all"], default="mission", help="what to delete (default mission)")
     add_client_options(p)
     p.set_defaults(func=cmd_clear)
 

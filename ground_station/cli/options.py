@@ -9,14 +9,19 @@ import os
 import sys
 from typing import Any
 
-from ground_station.link import signing_key
-from ground_station.transfer import DEFAULT_CONNECT
 from missionplanner.cli import add_json_option, add_quiet_option, add_set_option, set_settings
 from missionplanner.errors import InputError
 from missionplanner.settings import DEFAULT, Settings
 
-__all__ = ["EXIT_CODES", "SIGNING_ENV", "add_client_options", "add_output_options", "add_signing_option",
-           "add_timing_options", "epilog", "finish", "settings_from_args", "signing_from_args"]
+__all__ = ["DEFAULT_CONNECT", "EXIT_CODES", "MISSION_TYPES", "SIGNING_ENV", "add_client_options", "add_output_options",
+           "add_signing_option", "add_timing_options", "epilog", "finish", "settings_from_args", "signing_from_args"]
+
+# The library's values, spelled out so that building the parser (--help, --version) needs no import of
+# the MAVLink stack: pymavlink and the protocol client take ~0.5 s of CPU to import, and only the commands
+# that talk MAVLink need them (issue 16). tests/test_import_cost.py checks them against
+# ground_station.transfer's DEFAULT_CONNECT and TYPES.
+DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
+MISSION_TYPES = ("mission", "fence", "rally")
 
 EXIT_CODES = {
     0: "success",
@@ -77,7 +82,11 @@ def add_signing_option(p: argparse.ArgumentParser) -> None:
 
 def signing_from_args(args: argparse.Namespace) -> bytes | None:
     """The 32-byte key of ``--signing-key``, or None (unsigned)."""
-    return signing_key(args.signing_key) if getattr(args, "signing_key", None) else None
+    if not getattr(args, "signing_key", None):
+        return None
+    from ground_station.link import signing_key  # the MAVLink stack, only for a command that signs
+
+    return signing_key(args.signing_key)
 
 
 def add_client_options(p: argparse.ArgumentParser) -> None:

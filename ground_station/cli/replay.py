@@ -6,13 +6,14 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-import ground_station.replay as replay_library
 from ground_station.cli.options import epilog, finish
-from ground_station.replay import format_summary, replay_run, summarize_run
 from missionplanner.cli import FIRMWARES, add_json_option, add_quiet_option, plain_help
-from missionplanner.runlog import RunLogError
 
 __all__ = ["add_parser", "cmd_replay", "configure_parser"]
+
+# The first line of ground_station.replay's docstring, spelled out so that building the parser does not
+# import the replay library (numpy, pyproj, the MCAP reader); tests/test_import_cost.py checks it.
+SUMMARY = "Replay a planning run from its MCAP log: summary, re-export, re-upload, planned vs flown."
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -47,13 +48,16 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``replay`` on the ``ground-station`` subcommands."""
     return configure_parser(sub.add_parser(
         "replay", help="summarise a run log, re-export its mission, compare planned vs flown",
-        description=plain_help((replay_library.__doc__ or "").split("\n\n")[0] + " Re-upload a logged mission "
-                               "with `ground-station upload RUN.mcap --connect URL`."), epilog=epilog(),
+        description=plain_help(SUMMARY + " Re-upload a logged mission with `ground-station upload RUN.mcap "
+                               "--connect URL`."), epilog=epilog(),
         formatter_class=argparse.RawDescriptionHelpFormatter))
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """``ground-station replay``: the text summary on stdout (or the ``--json`` object)."""
+    from ground_station.replay import format_summary, replay_run, summarize_run
+    from missionplanner.runlog import RunLogError
+
     try:
         result = replay_run(args.run, export=args.export, flight=args.flight, plot=args.plot, select=args.select,
                             firmware=args.firmware, cache_dir=args.cache_dir)

@@ -19,12 +19,10 @@ from pathlib import Path
 from typing import Any
 
 from ground_station.cli.options import add_signing_option, epilog, finish, signing_from_args
-from ground_station.job import DEFAULT_TIME_SCALE, format_job, run_job
 from missionplanner.cli import (
     FIRMWARES,
     PROFILES,
     VEHICLES,
-    EtaWarning,
     add_json_option,
     add_quiet_option,
     add_set_option,
@@ -33,9 +31,14 @@ from missionplanner.cli import (
     plain_help,
     set_settings,
 )
+from missionplanner.progress import warn_on_stderr
 from missionplanner.settings import DEFAULT
 
 __all__ = ["add_parser", "cmd_run", "configure_parser"]
+
+# ground_station.job's, spelled out so that building the parser does not import the job (the planner
+# and the MAVLink stack); tests/test_import_cost.py checks it against the job's.
+DEFAULT_TIME_SCALE = 100.0
 
 
 def configure_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -104,12 +107,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 def cmd_run(args: argparse.Namespace) -> int:
     """``ground-station run``: `ground_station.job.run_job` with the parsed arguments; the summary on
     stdout (or the ``--json`` object)."""
+    from ground_station.job import format_job, run_job  # the planner and the MAVLink stack: see above
+
     bbox = parse_bbox(args.bbox) if args.bbox else None
     resolution = parse_resolution(args.resolution) if args.resolution else None
     quiet = args.quiet or args.json
     say = (lambda _m: None) if quiet else (lambda m: print(m, file=sys.stderr))
     settings = set_settings(args)
-    budget = settings.evaluations if args.evaluations is None else args.evaluations
     job = run_job(city=args.city, start=args.start, goal=args.goal, bbox=bbox, towers=args.towers,
                   select=args.select, algorithm=args.algorithm, evaluations=args.evaluations,
                   population=args.population, seed=args.seed, top=args.top, resolution=resolution,
@@ -117,7 +121,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                   connect=args.connect, baud=args.baud, signing=signing_from_args(args), dry_run=args.dry_run,
                   time_scale=args.time_scale, run_log=args.run_log,
                   flight_log=args.flight_log, picture=args.plot, cache_dir=args.cache_dir, progress=not quiet,
-                  settings=settings, say=say, on_generation=EtaWarning(budget))
+                  settings=settings, say=say, warn=warn_on_stderr)
     if args.explore:
         return _explore(args, job.as_dict(), format_job(job))
     if not args.json:

@@ -18,12 +18,8 @@ from ground_station.cli.options import (
     settings_from_args,
     signing_from_args,
 )
-from ground_station.flight import NAV_COMMANDS, FlightProfile
-from ground_station.link import FaultyLink, Link, open_link
-from ground_station.vehicle import SimVehicle
 from missionplanner.errors import InputError
 from missionplanner.progress import progress_bar
-from missionplanner.runlog import FLIGHTS_DIR
 from missionplanner.settings import DEFAULT
 
 __all__ = ["DEFAULT_LISTEN", "add_parser", "cmd_vehicle", "parse_home"]
@@ -56,6 +52,13 @@ def parse_home(text: str) -> tuple[float, float, float]:
 
 def cmd_vehicle(args: argparse.Namespace) -> int:
     """Serve the simulated vehicle until ``--duration``, ``--exit-after-flight`` or Ctrl-C."""
+    # the MAVLink stack and the flight log writer load here, not when the parser is built (--help,
+    # --version and the other commands do not need them: ground_station.cli.options)
+    from ground_station.flight import NAV_COMMANDS, FlightProfile
+    from ground_station.link import FaultyLink, Link, open_link
+    from ground_station.vehicle import SimVehicle
+    from missionplanner.runlog import FLIGHTS_DIR
+
     for name in ("drop", "dup", "reorder", "delay"):
         v = getattr(args, name)
         if not 0.0 <= v <= 1.0:
