@@ -33,10 +33,6 @@ from missionplanner.grids import GridSpec, MapSet, for_each_tile
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.settings import DEFAULT, Settings
 
-# the first seed-search corridor: columns whose lower bound is within this fraction of its minimum
-# (doubled until a path is found); narrower proves the optimum at once when it lies that close
-_CORRIDOR_SLACK = 0.03
-
 # horizontal 8-neighbourhood plus straight up and down: the move set of the energy seed
 _ENERGY_OFFSETS = [(dx, dy, 0) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)] + [
     (0, 0, 1), (0, 0, -1)]
@@ -274,42 +270,6 @@ def path_cost(costs: NDArray[np.floating], nodes: NDArray[np.integer], sampling:
     return float(np.sum(lengths * 0.5 * (c[:-1] + c[1:])))
 
 
-def _band_box(shape: Sequence[int], start: tuple[int, int, int], goal: tuple[int, int, int],
-              sampling: Sequence[float], reach: float) -> tuple[slice, slice, slice] | None:
-    """The index box of the nodes n with ``|s − n| + |n − g| ≤ reach`` (metres, ``sampling``-scaled),
-    or ``None`` when it is empty.
-
-    x and y are bounded by the ellipse's horizontal projection (``|s − n| ≥ |s − n|_xy``), z by the
-    shortest path through height z, ``sqrt(|s − g|_xy² + (|z − z_s| + |z − z_g|)²)``, so the box holds
-    the whole 3-D ellipse.
-    """
-    h = np.asarray(sampling, dtype=float)
-    s, g = np.asarray(start, dtype=float) * h, np.asarray(goal, dtype=float) * h
-    x = np.arange(shape[0]) * h[0]
-    y = np.arange(shape[1]) * h[1]
-    z = np.arange(shape[2]) * h[2]
-    xy = (np.hypot(x[:, None] - s[0], y[None, :] - s[1]) + np.hypot(x[:, None] - g[0], y[None, :] - g[1])
-          <= reach)
-    d_xy = float(np.hypot(*(s[:2] - g[:2])))
-    zs = np.hypot(d_xy, np.abs(z - s[2]) + np.abs(z - g[2])) <= reach
-    if not xy.any() or not zs.any():
-        return None
-    ix, iy, iz = np.flatnonzero(xy.any(axis=1)), np.flatnonzero(xy.any(axis=0)), np.flatnonzero(zs)
-    return slice(ix[0], ix[-1] + 1), slice(iy[0], iy[-1] + 1), slice(iz[0], iz[-1] + 1)
-
-
-def _ellipse_mask(box: tuple[slice, slice, slice], start: tuple[int, int, int],
-                  goal: tuple[int, int, int], sampling: Sequence[float], reach: float) -> NDArray[np.bool_]:
-    """``True`` at the nodes of ``box`` outside the ellipse ``|s − n| + |n − g| ≤ reach``."""
-    h = np.asarray(sampling, dtype=float)
-    s, g = np.asarray(start, dtype=float) * h, np.asarray(goal, dtype=float) * h
-    axes = [np.arange(b.start, b.stop) * h[k] for k, b in enumerate(box)]
-    x, y, z = axes[0][:, None, None], axes[1][None, :, None], axes[2][None, None, :]
-    d = (np.sqrt((x - s[0]) ** 2 + (y - s[1]) ** 2 + (z - s[2]) ** 2)
-         + np.sqrt((x - g[0]) ** 2 + (y - g[1]) ** 2 + (z - g[2]) ** 2))
-    return np.asarray(d > reach)
-
-
 def min_passable_cost(costs: NDArray[np.floating]) -> float:
     """The smallest cost per metre of a node ``MCP_Geometric`` can enter (finite and ≥ 0); ``inf`` when
     there is none."""
@@ -318,76 +278,20 @@ def min_passable_cost(costs: NDArray[np.floating]) -> float:
     return float(c[ok].min()) if ok.any() else float("inf")
 
 
-def _column_distances(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tuple[int, int, int],
-                      sampling: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Lower bounds of the cost from start to every column and from every column to goal: exact
-    8-connected distances on the column minima (``inf`` where a column has no passable node).
-
-    A 26-neighbour (or energy) move from a to b costs ``|ab| (c_a + c_b) / 2``, at least its horizontal
-    length times the mean of the two columns' minima, which is the 2-D edge between the columns (or
-    nothing, for a vertical move). So the horizontal shadow of any 3-D path costs no more than the path.
-    """
-    from skimage.graph import MCP_Geometric
-
-    passable = np.isfinite(costs) & (costs >= 0)
-    column = np.where(passable, costs, np.inf).min(axis=2)
-    mcp = MCP_Geometric(column, fully_connected=True, sampling=tuple(float(v) for v in sampling[:2]))
-    # find_costs returns a view of a buffer the next call overwrites
-    from_start = np.array(mcp.find_costs([start[:2]])[0])
-    to_goal = np.array(mcp.find_costs([goal[:2]])[0])
-    return from_start, to_goal
-
-
-def _band_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tuple[int, int, int],
-               sampling: Sequence[float], offsets: Sequence[tuple[int, int, int]] | None,
-               columns: NDArray[np.bool_], reach: float | None) -> tuple[NDArray[np.int64], float]:
-    """The search restricted to the columns marked in ``columns`` and, when ``reach`` is given, to the
-    3-D ellipse ``|s − n| + |n − g| ≤ reach``; run on their bounding box, the rest impassable."""
-    none = np.empty((0, 3), dtype=np.int64), float("inf")
-    ix, iy = np.flatnonzero(columns.any(axis=1)), np.flatnonzero(columns.any(axis=0))
-    if not ix.size:
-        return none
-    box = (slice(ix[0], ix[-1] + 1), slice(iy[0], iy[-1] + 1), slice(0, costs.shape[2]))
-    if reach is not None:
-        ellipse = _band_box(costs.shape, start, goal, sampling, reach)
-        if ellipse is None:
-            return none
-        bx, by, bz = (slice(max(a.start, b.start), min(a.stop, b.stop)) for a, b in zip(box, ellipse, strict=True))
-        box = (bx, by, bz)
-    if any(b.stop <= b.start for b in box):
-        return none
-    sub = costs[box].copy()
-    sub[~columns[box[:2]]] = np.inf
-    if reach is not None:
-        sub[_ellipse_mask(box, start, goal, sampling, reach)] = np.inf
-    origin = np.array([b.start for b in box], dtype=np.int64)
-    for node in (start, goal):
-        if not all(b.start <= int(i) < b.stop for i, b in zip(node, box, strict=True)):
-            return none
-    idx, cost = _mcp_path(sub, _local(start, origin), _local(goal, origin), sampling, offsets)
-    return (idx + origin if len(idx) else idx), cost
-
-
 def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tuple[int, int, int], *,
               sampling: Sequence[float], offsets: Sequence[tuple[int, int, int]] | None = None,
               bound: float | None = None, c_min: float | None = None
               ) -> tuple[NDArray[np.int64], float]:
-    """Cheapest node path between two nodes of a 3-D cost grid (``MCP_Geometric``, eq. 3 discrete),
-    searched only where a path that cheap can go.
+    """Cheapest node path between two nodes of a 3-D cost grid (``MCP_Geometric``'s edge cost, eq. 3
+    discrete), by an A* that settles only nodes a path that cheap can use.
 
-    Two lower bounds of the cost of any path through a node n: (1) ``c_min (|s − n| + |n − g|)``, as
-    every edge costs at least ``c_min`` per metre and no grid path is shorter than the straight line;
-    (2) the 8-connected distances from start to n's column plus from n's column to goal on the grid
-    of column minima (`_column_distances`), as a path's horizontal shadow is no dearer than the path.
-    A path no dearer than C (the cost of a path known to exist) passes only nodes where both bounds
-    are ≤ C; every optimal path does. The search runs on those nodes' bounding box with the others
-    impassable, and stops when the goal is settled: the same optimum as the search over the whole grid
-    (ties may pick another path of the same cost).
-
-    C is the cheapest of ``bound`` and a first search in a corridor of the columns whose bound (2)
-    is within ``_CORRIDOR_SLACK`` (3 %) of its minimum (widened until it finds a path or reaches C).
-    When the corridor's path costs no more than the corridor's own limit, the corridor holds every
-    path that cheap: that path is the optimum, and the second search is skipped.
+    The heuristic (`missionplanner.gridsearch`) is the larger of two lower bounds of the cost from a
+    node n to the goal: (1) ``c_min`` times the shortest obstacle-free move sequence from n to g, as
+    every edge costs at least ``c_min`` per metre; (2) the 8-connected distance from n's column to the
+    goal's on the grid of column minima, as a path's horizontal shadow is no dearer than the path. Both
+    are consistent, so the goal's cost when it is settled is the optimum of the search over the whole
+    grid (ties may pick another path of the same cost). Nodes whose bound exceeds ``bound`` are never
+    queued.
 
     Parameters
     ----------
@@ -401,9 +305,10 @@ def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tup
         Moves (default: the 26-neighbourhood); every move must go to a neighbour (components -1, 0, 1).
     bound
         Cost of a known start–goal path on ``costs`` with these moves (e.g. `path_cost` of another
-        seed); ``inf`` searches the whole grid (the method before the bounds, kept to compare with).
+        seed); ``inf`` runs scikit-image's ``MCP_Geometric`` over the whole grid instead (the method
+        before the bounds, kept to compare with).
     c_min
-        `min_passable_cost` of ``costs``, if known (it is a pass over the whole grid).
+        A lower bound of the passable node costs (default: their minimum).
 
     Returns
     -------
@@ -432,44 +337,40 @@ def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tup
         return np.array([start], dtype=np.int64), 0.0
     if bound is not None and not np.isfinite(bound):
         return _mcp_path(costs, start, goal, sampling, offsets)
+    from missionplanner import gridsearch
+
+    moves = gridsearch.neighbourhood(26) if offsets is None else np.asarray(offsets, dtype=np.int64)
+    column = gridsearch.column_minima(costs)
     if c_min is None:
-        c_min = min_passable_cost(costs)
-    from_start, to_goal = _column_distances(costs, start, goal, sampling)
-    lower = from_start + to_goal
-    least = float(lower[start[:2]])
-    if not np.isfinite(least):
-        return np.empty((0, 3), dtype=np.int64), float("inf")   # not even the shadows connect
-
-    # slack for summation order: the bounds and the search add the same edges in other orders
-    def slack(c: float) -> float:
-        return c * (1.0 + 1e-9) + 1e-9
-
-    known = float("inf") if bound is None else float(bound)
-    if least > 0:
-        widen = _CORRIDOR_SLACK
-        while True:
-            limit = least * (1.0 + widen)
-            if limit >= known:
-                break
-            idx, cost = _band_path(costs, start, goal, sampling, offsets, lower <= slack(limit), None)
-            if cost <= limit:
-                # every path as cheap as this one lies in the corridor, so this one is optimal
-                return idx, cost
-            if np.isfinite(cost):
-                known = min(known, cost)
-                break
-            if not (np.isfinite(lower) & (lower > limit)).any():
-                return np.empty((0, 3), dtype=np.int64), float("inf")   # the corridor was the whole grid
-            widen *= 2.0
-    if not np.isfinite(known):
-        return _mcp_path(costs, start, goal, sampling, offsets)
-    reach = slack(known) / c_min + 1e-6 * float(h.max()) if np.isfinite(c_min) and c_min > 0 else None
-    return _band_path(costs, start, goal, sampling, offsets, lower <= slack(known), reach)
+        finite = column[np.isfinite(column)]
+        c_min = float(finite.min()) if finite.size else float("inf")
+    if not np.isfinite(c_min):
+        return np.empty((0, 3), dtype=np.int64), float("inf")      # no passable node at all
+    # a known path's cost, with slack for summation order: the bounds add the same edges in other orders
+    limit = float("inf") if bound is None else float(bound) * (1.0 + 1e-9) + 1e-9
+    # (2): Dijkstra from the goal's column over the column minima (the edge cost is symmetric)
+    to_goal = gridsearch.distances(column, (goal[0], goal[1], 0), offsets=gridsearch.neighbourhood(10)[:8],
+                                   sampling=(h[0], h[1], 1.0), limit=limit)[..., 0]
+    del column
+    nodes, cost, _ = gridsearch.astar(costs, start, goal, offsets=moves, sampling=tuple(h), metric=_metric(moves, h),
+                                      column=to_goal, c_min=max(float(c_min), 0.0), limit=limit)
+    if not np.isfinite(cost) and np.isfinite(limit):
+        # the known path was not a path on these costs: search without its bound
+        return grid_path(costs, start, goal, sampling=sampling, offsets=offsets, c_min=c_min)
+    return nodes, cost
 
 
-def _local(node: tuple[int, int, int], origin: NDArray[np.int64]) -> tuple[int, int, int]:
-    """A node's index inside a sub-box that starts at ``origin``."""
-    return int(node[0] - origin[0]), int(node[1] - origin[1]), int(node[2] - origin[2])
+def _metric(moves: NDArray[np.int64], h: NDArray[np.float64]) -> int:
+    """The tightest obstacle-free distance of `gridsearch` that these moves cannot beat."""
+    from missionplanner import gridsearch
+
+    # fewer moves only lengthen the shortest obstacle-free sequence, so a subset keeps the metric
+    have = {tuple(int(v) for v in m) for m in moves}
+    if have <= {tuple(int(v) for v in m) for m in gridsearch.neighbourhood(10)} and h[0] == h[1]:
+        return gridsearch.OCTILE_XY_Z
+    if h[0] == h[1] == h[2]:
+        return gridsearch.OCTILE_3D
+    return gridsearch.EUCLID
 
 
 def smooth_path(points: NDArray[np.floating], *, passes: int = 3) -> NDArray[np.float64]:

@@ -1,7 +1,8 @@
-"""The bounded seed search (`seeding.grid_path`) finds the full-grid Dijkstra optimum.
+"""The seed search (`seeding.grid_path`, an A* in `missionplanner.gridsearch`) finds the full-grid
+Dijkstra optimum.
 
-The full-grid search is ``grid_path(..., bound=inf)``: one ``MCP_Geometric`` pass over the whole grid
-that stops at the goal, which is what the seeds ran before the search was bounded.
+The full-grid search is ``grid_path(..., bound=inf)``: one scikit-image ``MCP_Geometric`` pass over the
+whole grid that stops at the goal, which is what the seeds ran before the search was bounded.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 from planner_city import GOAL, START, synthetic_maps
 
-from missionplanner import seeding
+from missionplanner import gridsearch, seeding
 from missionplanner.settings import DEFAULT
 
 RES = (10.0, 10.0, 10.0)
@@ -107,31 +108,17 @@ def test_a_known_path_bounds_the_search_to_the_same_optimum():
     assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
 
 
-def test_a_bound_below_the_optimum_loses_it():
-    # what the equality tests guard against: a band narrower than the proof allows misses the optimum
+def test_a_bound_below_the_optimum_loses_it_in_the_kernel_and_only_costs_time_in_grid_path():
+    # what the equality tests guard against: pruning tighter than the proof allows misses the optimum
     costs, blocked = _city(3)
     s, g = _free_pair(blocked, np.random.default_rng(3))
     _, full = seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)
-    _, cost = seeding.grid_path(costs, s, g, sampling=RES, bound=0.5 * full)
+    _, cost, _ = gridsearch.astar(costs, s, g, offsets=gridsearch.neighbourhood(26), sampling=RES,
+                                  metric=gridsearch.OCTILE_3D, c_min=1.0, limit=0.5 * full)
     assert not cost <= full * (1 + 1e-9)
-
-
-def test_the_band_is_the_ellipse_box():
-    shape = (200, 150, 30)
-    s, g = (20, 20, 5), (40, 30, 5)
-    reach = 1.2 * 10.0 * np.hypot(20, 10)
-    box = seeding._band_box(shape, s, g, RES, reach)
-    assert box is not None
-    size = [b.stop - b.start for b in box]
-    assert size[0] < 60 and size[1] < 50 and size[2] < 30        # far smaller than the grid
-    # every node inside the ellipse lies in the box, and the box's nodes outside are masked
-    idx = np.indices(shape).reshape(3, -1).T * 10.0
-    d = (np.linalg.norm(idx - np.array(s) * 10.0, axis=1) + np.linalg.norm(idx - np.array(g) * 10.0, axis=1))
-    inside = np.argwhere((d <= reach).reshape(shape))
-    lo, hi = np.array([b.start for b in box]), np.array([b.stop for b in box])
-    assert (inside >= lo).all() and (inside < hi).all()
-    mask = seeding._ellipse_mask(box, s, g, RES, reach)
-    assert mask.sum() == np.prod(size) - len(inside)
+    # grid_path takes a bound that is no path's cost as a wrong hint and searches without it
+    _, cost = seeding.grid_path(costs, s, g, sampling=RES, bound=0.5 * full)
+    assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
 
 
 def test_cut_off_pair_is_inf_both_ways():
@@ -180,59 +167,66 @@ def test_seeds_equal_the_full_grid_seeds():
         assert s.grid_cost == pytest.approx(full, rel=1e-9, abs=0.0), s.objective
 
 
+def _heuristic(costs: np.ndarray, goal: tuple, sampling: tuple, offsets: np.ndarray) -> np.ndarray:
+    """The heuristic `seeding.grid_path` hands to the A*, on the whole grid."""
+    column = gridsearch.column_minima(costs)
+    to_goal = gridsearch.distances(column, (goal[0], goal[1], 0), offsets=gridsearch.neighbourhood(10)[:8],
+                                   sampling=(sampling[0], sampling[1], 1.0))[..., 0]
+    c_min = float(column[np.isfinite(column)].min())
+    return gridsearch.heuristic(costs.shape, goal, sampling=sampling,
+                                metric=seeding._metric(offsets, np.array(sampling)), column=to_goal, c_min=c_min)
+
+
+@pytest.mark.parametrize("energy", [False, True], ids=["26", "energy"])
+@pytest.mark.parametrize("smooth", [False, True], ids=["rough", "ties"])
 @pytest.mark.parametrize("city", range(3))
-def test_column_distances_bound_the_3d_costs_from_below(city):
+def test_the_heuristic_is_admissible_and_consistent(city, smooth, energy):
+    # what makes the A* exact: h never exceeds the exact cost to the goal (admissible), and across
+    # every move h(a) ≤ cost(a, b) + h(b) (consistent), so a settled node's cost is final
     from skimage.graph import MCP_Geometric
 
-    costs, blocked = _city(city)
-    s, g = _free_pair(blocked, np.random.default_rng(300 + city))
-    from_start, to_goal = seeding._column_distances(costs, s, g, RES)
-    exact = MCP_Geometric(costs, fully_connected=True, sampling=RES).find_costs([s])[0]
+    costs, blocked = _city(city, smooth=smooth)
+    sampling = ENERGY_SAMPLING if energy else RES
+    offsets = np.array(seeding._ENERGY_OFFSETS) if energy else gridsearch.neighbourhood(26)
+    if energy:
+        costs = np.where(blocked, np.inf, 1.0)
+    _, g = _free_pair(blocked, np.random.default_rng(300 + city))
+    h = _heuristic(costs, g, sampling, offsets)
+    exact = MCP_Geometric(costs, offsets=offsets, sampling=sampling).find_costs([g])[0]
     reached = np.isfinite(exact)
-    column = np.broadcast_to(from_start[..., None], costs.shape)
-    assert (column[reached] <= exact[reached] * (1 + 1e-12)).all()
-    # and it is a bound worth having: within a factor of two of the exact cost to the goal
-    assert exact[g] <= 2.0 * (from_start + to_goal)[s[:2]]
+    assert (h[reached] <= exact[reached] * (1 + 1e-12) + 1e-9).all()
+    n = costs.shape
+    for off in offsets:
+        a = tuple(slice(max(0, -o), n[k] - max(0, o)) for k, o in enumerate(off))
+        b = tuple(slice(max(0, o), n[k] - max(0, -o)) for k, o in enumerate(off))
+        edge = np.sqrt(((off * np.array(sampling)) ** 2).sum()) * 0.5 * (costs[a] + costs[b])
+        ok = np.isfinite(edge)
+        assert (h[a][ok] <= edge[ok] + h[b][ok] + 1e-9 * (1 + h[a][ok])).all()
+    # and a bound worth having: within a factor of two of the exact cost at the farthest reached node
+    far = np.unravel_index(np.argmax(np.where(reached, exact, -1)), n)
+    assert exact[far] <= 2.0 * h[far]
 
 
 @pytest.mark.parametrize("smooth", [False, True], ids=["rough", "ties"])
-def test_the_band_searched_last_holds_every_node_an_optimal_path_may_use(monkeypatch, smooth):
-    # the invariant behind the equality: the band the answer comes from keeps every column whose lower
-    # bound is ≤ the optimum, and an ellipse at least c_min × the optimum wide
-    calls = []
-    band_path = seeding._band_path
-
-    def spy(costs, start, goal, sampling, offsets, columns, reach):
-        calls.append((columns.copy(), reach))
-        return band_path(costs, start, goal, sampling, offsets, columns, reach)
-
-    monkeypatch.setattr(seeding, "_band_path", spy)
-    checked = 0
-    for city in range(4):
-        costs, blocked = _city(city, shape=(48, 40, 12), smooth=smooth)
-        rng = np.random.default_rng(400 + city)
-        for _ in range(4):
-            s, g = _free_pair(blocked, rng)
-            _, full = seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)
-            calls.clear()
-            _, cost = seeding.grid_path(costs, s, g, sampling=RES)
-            assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
-            columns, reach = calls[-1]
-            from_start, to_goal = seeding._column_distances(costs, s, g, RES)
-            need = (from_start + to_goal) <= full
-            assert columns[need].all()
-            if reach is not None:
-                assert reach >= full / seeding.min_passable_cost(costs)
-            checked += int((~need).any())
-    assert checked > 0          # some bands were narrower than the grid
+def test_the_search_settles_a_fraction_of_the_grid_and_the_column_bound_helps(smooth):
+    costs, blocked = _city(4, shape=(60, 50, 12), smooth=smooth)
+    s, g = (18, 12, 11), (42, 36, 11)
+    _, full = seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)
+    column = gridsearch.column_minima(costs)
+    to_goal = gridsearch.distances(column, (g[0], g[1], 0), offsets=gridsearch.neighbourhood(10)[:8],
+                                   sampling=(10.0, 10.0, 1.0))[..., 0]
+    settled = {}
+    for name, col in (("distance only", None), ("with columns", to_goal)):
+        _, cost, settled[name] = gridsearch.astar(costs, s, g, offsets=gridsearch.neighbourhood(26), sampling=RES,
+                                                  metric=gridsearch.OCTILE_3D, column=col,
+                                                  c_min=float(column[np.isfinite(column)].min()))
+        assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
+    assert settled["with columns"] < settled["distance only"]
+    assert settled["with columns"] < 0.25 * (~blocked).sum()
 
 
-def test_an_impassable_start_node_is_unreachable_both_ways(monkeypatch):
-    # its column stays passable above it, and a walled-off pocket is unreachable: the corridor widens
-    # to every reachable column and stops, rather than doubling its limit until it overflows
-    calls = []
-    band_path = seeding._band_path
-    monkeypatch.setattr(seeding, "_band_path", lambda *a: calls.append(1) or band_path(*a))
+def test_an_impassable_start_node_is_unreachable_both_ways():
+    # its column stays passable above it, and a walled-off pocket is unreachable
     costs, _ = _city(5)
     costs[:, :, 11] = 2.0
     costs[30:34, 20:24, :] = np.inf
@@ -241,7 +235,6 @@ def test_an_impassable_start_node_is_unreachable_both_ways(monkeypatch):
     costs[s] = np.inf
     assert seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)[1] == np.inf
     assert seeding.grid_path(costs, s, g, sampling=RES)[1] == np.inf
-    assert len(calls) <= 12
 
 
 def test_the_installed_mcp_stops_at_the_goal_and_never_enters_inf_or_negative_nodes():

@@ -1,0 +1,341 @@
+"""Compiled exact shortest paths on an implicit node-cost lattice: A* with ``MCP_Geometric``'s edge cost.
+
+An edge between neighbouring nodes a and b of a 2-D or 3-D cost grid costs ``|ab| (c_a + c_b) / 2``
+(the trapezoidal rule of eq. 3, exactly as scikit-image's ``MCP_Geometric`` charges it); a node whose
+cost is ``inf``, ``nan`` or negative cannot be entered. The lattice is never built: the moves are a
+list of offsets (components -1, 0, 1), so a search touches only the nodes it settles.
+
+`astar` is A* from one node to another with a consistent heuristic, so the first time the goal is
+settled its cost is the optimum over the whole grid (the same as a Dijkstra over every node):
+
+``h(n) = max(column[n_xy], c_min · D(n, g))``
+
+- ``c_min · D``: every edge costs at least ``c_min`` per metre and no move sequence from n to g is
+  shorter than ``D``, the shortest move sequence with no obstacle (`astar`'s ``metric``).
+- ``column``: a lower bound per column of the cost from any node of that column to the goal, e.g. the
+  2-D distances to the goal's column on the grid of column minima (`distances`): a move's cost is at
+  least its horizontal length times the mean of its two columns' minima, the 2-D edge between them.
+
+Both terms satisfy ``h(a) ≤ cost(a, b) + h(b)`` for every move, and so does their maximum. Nodes whose
+``g + h`` exceeds a known path's cost (``limit``) are never queued: no path that cheap passes them.
+
+The kernels are numba functions compiled on their first call and cached on disk (``cache=True``), so
+only the first process after an install pays the compile; import this module only where a search runs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+# heuristic metrics D(n, g) of `astar`, by the moves they are exact for on an empty lattice
+EUCLID = 0        # any move set: the straight line
+OCTILE_3D = 1     # the 26-neighbourhood with equal spacing on all three axes
+OCTILE_XY_Z = 2   # 8 horizontal neighbours plus straight up and down, equal x and y spacing
+
+_njit = numba.njit(cache=True, nogil=True)
+
+
+def neighbourhood(kind: int) -> NDArray[np.int64]:
+    """Offsets of the 3-D 26-neighbourhood (``26``), or of the 8 horizontal neighbours plus straight up
+    and down (``10``), the move set of the energy seed."""
+    moves = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1) if (dx, dy, dz) != (0, 0, 0)]
+    if kind == 26:
+        return np.array(moves, dtype=np.int64)
+    if kind == 10:
+        return np.array([m for m in moves if m[2] == 0] + [(0, 0, 1), (0, 0, -1)], dtype=np.int64)
+    raise ValueError(f"neighbourhood is 26 or 10, got {kind}")
+
+
+@_njit
+def _less(fa: float, ga: float, fb: float, gb: float) -> bool:
+    # ties on f: the deeper node first (fewer nodes settled among equal-cost paths)
+    return fa < fb or (fa == fb and ga > gb)
+
+@_njit
+def _push(hf: Any, hg: Any, hi: Any, n: int, f: float, g: float, item: int) -> Any:
+    if n == hf.shape[0]:
+        hf2 = np.empty(2 * n, np.float64)
+        hg2 = np.empty(2 * n, np.float64)
+        hi2 = np.empty(2 * n, np.int64)
+        hf2[:n] = hf
+        hg2[:n] = hg
+        hi2[:n] = hi
+        hf, hg, hi = hf2, hg2, hi2
+    k = n
+    while k > 0:
+        p = (k - 1) >> 1
+        if _less(f, g, hf[p], hg[p]):
+            hf[k], hg[k], hi[k] = hf[p], hg[p], hi[p]
+            k = p
+        else:
+            break
+    hf[k], hg[k], hi[k] = f, g, item
+    return hf, hg, hi
+
+@_njit
+def _pop(hf: Any, hg: Any, hi: Any, n: int) -> tuple[float, int]:
+    g_top, top = hg[0], hi[0]
+    n -= 1
+    f, g, item = hf[n], hg[n], hi[n]
+    k = 0
+    while True:
+        c = 2 * k + 1
+        if c >= n:
+            break
+        if c + 1 < n and _less(hf[c + 1], hg[c + 1], hf[c], hg[c]):
+            c += 1
+        if _less(hf[c], hg[c], f, g):
+            hf[k], hg[k], hi[k] = hf[c], hg[c], hi[c]
+            k = c
+        else:
+            break
+    if n > 0:
+        hf[k], hg[k], hi[k] = f, g, item
+    return g_top, top
+
+@_njit
+def _heuristic(i: int, j: int, k: int, goal: Any, h: Any, metric: int, column: Any, c_min: float) -> float:
+    dx = abs(i - goal[0]) * h[0]
+    dy = abs(j - goal[1]) * h[1]
+    dz = abs(k - goal[2]) * h[2]
+    if metric == 1:
+        a, b, c = dx, dy, dz
+        if a < b:
+            a, b = b, a
+        if b < c:
+            b, c = c, b
+        if a < b:
+            a, b = b, a
+        d = c * math.sqrt(3.0) + (b - c) * math.sqrt(2.0) + (a - b)
+    elif metric == 2:
+        lo, hi = min(dx, dy), max(dx, dy)
+        d = lo * math.sqrt(2.0) + (hi - lo) + dz
+    else:
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    est = c_min * d
+    if column.shape[0] > 0:
+        col = column[i, j]
+        if col > est:
+            est = col
+    return est
+
+@_njit
+def _search(costs: Any, start: Any, goal: Any, offsets: Any, sampling: Any, metric: int,
+           column: Any, c_min: float, limit: float) -> tuple[Any, Any, float, int]:
+    nx, ny, nz = costs.shape
+    n_nodes = nx * ny * nz
+    n_moves = offsets.shape[0]
+    lengths = np.empty(n_moves, np.float64)
+    steps = np.empty(n_moves, np.int64)
+    for m in range(n_moves):
+        ox, oy, oz = offsets[m, 0] * sampling[0], offsets[m, 1] * sampling[1], offsets[m, 2] * sampling[2]
+        lengths[m] = math.sqrt(ox * ox + oy * oy + oz * oz)
+        steps[m] = (offsets[m, 0] * ny + offsets[m, 1]) * nz + offsets[m, 2]
+    g = np.full(n_nodes, np.inf)
+    # the move that reached each node (-1: none yet); closed nodes are marked by `done`
+    came = np.full(n_nodes, -1, np.int8)
+    done = np.zeros(n_nodes, np.bool_)
+    hf = np.empty(1 << 16, np.float64)
+    hg = np.empty(1 << 16, np.float64)
+    hi = np.empty(1 << 16, np.int64)
+    s = (start[0] * ny + start[1]) * nz + start[2]
+    t = -1 if goal[0] < 0 else (goal[0] * ny + goal[1]) * nz + goal[2]
+    g[s] = 0.0
+    h0 = 0.0 if t < 0 else _heuristic(start[0], start[1], start[2], goal, sampling, metric, column, c_min)
+    hf, hg, hi = _push(hf, hg, hi, 0, h0, 0.0, s)
+    n_heap = 1
+    settled = 0
+    while n_heap > 0:
+        g_a, a = _pop(hf, hg, hi, n_heap)
+        n_heap -= 1
+        if done[a] or g_a > g[a]:
+            continue
+        done[a] = True
+        settled += 1
+        if a == t:
+            break
+        ai = a // (ny * nz)
+        aj = (a // nz) % ny
+        ak = a % nz
+        c_a = costs[ai, aj, ak]
+        for m in range(n_moves):
+            bi, bj, bk = ai + offsets[m, 0], aj + offsets[m, 1], ak + offsets[m, 2]
+            if bi < 0 or bi >= nx or bj < 0 or bj >= ny or bk < 0 or bk >= nz:
+                continue
+            b = a + steps[m]
+            if done[b]:
+                continue
+            c_b = costs[bi, bj, bk]
+            if not (c_b >= 0.0) or c_b == np.inf:
+                continue
+            g_b = g_a + lengths[m] * 0.5 * (c_a + c_b)
+            if g_b >= g[b]:
+                continue
+            f_b = g_b
+            if t >= 0:
+                f_b += _heuristic(bi, bj, bk, goal, sampling, metric, column, c_min)
+            if f_b > limit:
+                continue
+            g[b] = g_b
+            came[b] = m
+            hf, hg, hi = _push(hf, hg, hi, n_heap, f_b, g_b, b)
+            n_heap += 1
+    return g, came, (g[t] if t >= 0 else 0.0), settled
+
+@_njit
+def _trace(came: Any, shape: Any, offsets: Any, goal: Any) -> Any:
+    ny, nz = shape[1], shape[2]
+    i, j, k = goal[0], goal[1], goal[2]
+    out = [(i, j, k)]
+    while True:
+        m = came[(i * ny + j) * nz + k]
+        if m < 0:
+            break
+        i, j, k = i - offsets[m, 0], j - offsets[m, 1], k - offsets[m, 2]
+        out.append((i, j, k))
+    arr = np.empty((len(out), 3), np.int64)
+    for r in range(len(out)):
+        arr[len(out) - 1 - r, 0] = out[r][0]
+        arr[len(out) - 1 - r, 1] = out[r][1]
+        arr[len(out) - 1 - r, 2] = out[r][2]
+    return arr
+
+@_njit
+def _column_minima(costs: Any) -> Any:
+    nx, ny, nz = costs.shape
+    out = np.full((nx, ny, 1), np.inf)
+    for i in range(nx):
+        for j in range(ny):
+            best = np.inf
+            for k in range(nz):
+                c = costs[i, j, k]
+                if c >= 0.0 and c < best:
+                    best = c
+            out[i, j, 0] = best
+    return out
+
+
+def _as_grid(costs: NDArray[np.floating]) -> NDArray[np.float64]:
+    c = np.asarray(costs)
+    if c.dtype != np.float64 or not c.flags.c_contiguous:
+        c = np.ascontiguousarray(c, dtype=np.float64)
+    return c
+
+
+def astar(costs: NDArray[np.floating], start: Sequence[int], goal: Sequence[int], *,
+          offsets: NDArray[np.integer], sampling: Sequence[float], metric: int = EUCLID,
+          column: NDArray[np.float64] | None = None, c_min: float = 0.0, limit: float = math.inf
+          ) -> tuple[NDArray[np.int64], float, int]:
+    """Cheapest node path from ``start`` to ``goal`` on a 3-D node-cost grid, by A*.
+
+    Parameters
+    ----------
+    costs
+        ``(nx, ny, nz)`` node costs per metre; ``inf``, ``nan`` or negative cannot be entered.
+    start, goal
+        Node indices.
+    offsets
+        ``(K, 3)`` moves, components -1, 0 or 1 (`neighbourhood`).
+    sampling
+        Node spacing per axis, metres.
+    metric
+        The obstacle-free move distance in the heuristic: `EUCLID` (any moves), `OCTILE_3D` (the
+        26-neighbourhood, equal spacings) or `OCTILE_XY_Z` (8 horizontal moves and straight up and down,
+        equal x and y spacing). A metric the moves can beat makes the heuristic inadmissible.
+    column
+        ``(nx, ny)`` lower bounds of the cost from each column to the goal (``inf``: no path that way),
+        or ``None``.
+    c_min
+        A lower bound of every node's passable cost (0 turns the distance term off).
+    limit
+        Nodes whose ``g + h`` exceeds this are not queued (the cost of a known path, with slack for
+        rounding).
+
+    Returns
+    -------
+    nodes
+        ``(M, 3)`` node indices from start to goal (empty when the goal cannot be reached within
+        ``limit``).
+    cost
+        The path's cost, summed from the start as ``MCP_Geometric`` sums it; ``inf`` when unreachable.
+    settled
+        Nodes settled (the work done).
+
+    Raises
+    ------
+    ValueError
+        When ``costs`` is not 3-D, the moves are not neighbour moves, or a node lies outside the grid.
+
+    Examples
+    --------
+    A 3 × 3 × 1 grid of unit cost with the centre blocked: from one corner to the opposite one the path
+    goes round the centre, two straight moves of 10 m and one diagonal, as ``MCP_Geometric`` finds it.
+
+    >>> import numpy as np
+    >>> from missionplanner.gridsearch import astar, neighbourhood
+    >>> costs = np.ones((3, 3, 1)); costs[1, 1, 0] = np.inf
+    >>> offsets = neighbourhood(26)
+    >>> nodes, cost, settled = astar(costs, (0, 0, 0), (2, 2, 0), offsets=offsets, sampling=(10.0, 10.0, 10.0))
+    >>> nodes.tolist(), round(cost, 6)
+    ([[0, 0, 0], [1, 0, 0], [2, 1, 0], [2, 2, 0]], 34.142136)
+    """
+    c = _as_grid(costs)
+    off = np.ascontiguousarray(offsets, dtype=np.int64)
+    h = np.asarray(sampling, dtype=np.float64)
+    if c.ndim != 3 or h.shape != (3,) or off.ndim != 2 or off.shape[1] != 3 or np.abs(off).max(initial=0) > 1:
+        raise ValueError(f"need a 3-D grid, three spacings and (K, 3) neighbour moves, got shapes {c.shape}, "
+                         f"{h.shape} and {off.shape}")
+    s = np.asarray(start, dtype=np.int64)
+    t = np.asarray(goal, dtype=np.int64)
+    for what, p in (("start", s), ("goal", t)):
+        if p.shape != (3,) or not all(0 <= int(i) < n for i, n in zip(p, c.shape, strict=True)):
+            raise ValueError(f"{what} node {p.tolist()} lies outside the grid {c.shape}")
+    col = np.zeros((0, 0)) if column is None else np.ascontiguousarray(column, dtype=np.float64)
+    if column is not None and col.shape != c.shape[:2]:
+        raise ValueError(f"column bounds of shape {col.shape} for a grid of {c.shape}")
+    _, came, cost, settled = _search(c, s, t, off, h, int(metric), col, float(c_min), float(limit))
+    if not np.isfinite(cost):
+        return np.empty((0, 3), dtype=np.int64), math.inf, int(settled)
+    return _trace(came, np.array(c.shape, dtype=np.int64), off, t), float(cost), int(settled)
+
+
+def distances(costs: NDArray[np.floating], source: Sequence[int], *, offsets: NDArray[np.integer],
+              sampling: Sequence[float], limit: float = math.inf) -> NDArray[np.float64]:
+    """Cost from ``source`` to every node of a 3-D node-cost grid (Dijkstra, edge cost as in `astar`;
+    symmetric, so also the cost to ``source``); ``inf`` beyond ``limit`` and where unreachable."""
+    c = _as_grid(costs)
+    g, _, _, _ = _search(c, np.asarray(source, dtype=np.int64), np.full(3, -1, dtype=np.int64),
+                             np.ascontiguousarray(offsets, dtype=np.int64), np.asarray(sampling, dtype=np.float64),
+                             EUCLID, np.zeros((0, 0)), 0.0, float(limit))
+    return np.asarray(g, dtype=np.float64).reshape(c.shape)
+
+
+def column_minima(costs: NDArray[np.floating]) -> NDArray[np.float64]:
+    """``(nx, ny, 1)`` least passable cost of each column (``inf`` where none), without a temporary copy
+    of the grid."""
+    return np.asarray(_column_minima(_as_grid(costs)), dtype=np.float64)
+
+
+@_njit
+def _heuristic_grid(shape: Any, goal: Any, sampling: Any, metric: int, column: Any, c_min: float) -> Any:
+    out = np.empty((shape[0], shape[1], shape[2]), np.float64)
+    for i in range(shape[0]):
+        for j in range(shape[1]):
+            for k in range(shape[2]):
+                out[i, j, k] = _heuristic(i, j, k, goal, sampling, metric, column, c_min)
+    return out
+
+
+def heuristic(shape: Sequence[int], goal: Sequence[int], *, sampling: Sequence[float], metric: int = EUCLID,
+              column: NDArray[np.float64] | None = None, c_min: float = 0.0) -> NDArray[np.float64]:
+    """`astar`'s heuristic at every node of a grid of ``shape`` (the same code the search runs), to check
+    that it is admissible and consistent."""
+    col = np.zeros((0, 0)) if column is None else np.ascontiguousarray(column, dtype=np.float64)
+    return np.asarray(_heuristic_grid(np.asarray(shape, dtype=np.int64), np.asarray(goal, dtype=np.int64),
+                                      np.asarray(sampling, dtype=np.float64), int(metric), col, float(c_min)))
