@@ -404,9 +404,9 @@ class ExploreSession:
         w = [float(weights.get(n, 0.0)) for n in self.objectives] if weights else [1.0] * len(self.objectives)
         self.maps()
         return {"objectives": self.objectives, "units": [UNITS.get(n, "") for n in self.objectives],
-                "pareto": [{"index": k, "F": self.F[k].tolist(), "feasible": bool(self.feasible[k]),
+                "pareto": [{"index": k, "F": [_finite(v) for v in self.F[k]], "feasible": bool(self.feasible[k]),
                             "knee": k == self.knee} for k in range(len(self.F))],
-                "selected": self.selected, "weights": w, "best": self.best.tolist(),
+                "selected": self.selected, "weights": w, "best": [_finite(v) for v in self.best],
                 "start": self._endpoint("start"), "goal": self._endpoint("goal"), "firmware": self.firmware,
                 "vehicle": self.connect is not None if vehicle is None else vehicle,
                 "missions": self._maps is not None, "missions_problem": self._maps_problem, "name": self.name}
@@ -466,7 +466,7 @@ class ExploreSession:
         except MissionPlannerError as exc:
             problem = str(exc)
         cruise, climb, descent = self._limits(mission)
-        return {"index": k, "F": F.tolist(), "deviation_pct": [_finite(v) for v in dev],
+        return {"index": k, "F": [_finite(v) for v in F], "deviation_pct": [_finite(v) for v in dev],
                 "feasible": bool(self.feasible[k]), "geodetic": geodetic, "local": _xyz(p),
                 "profile": {"s": np.round(s, 1).tolist(), "z": np.round(p[:, 2], 2).tolist(), "ground": ground},
                 "limits": {"climb_mps": climb, "descent_mps": descent, "speed_mps": cruise},
