@@ -119,10 +119,11 @@ class GridStack:
             q = coords[a] * self.inv_res[a]
             np.maximum(q, 0.0, out=q)                  # clamp to the box (np.clip, minus its overhead)
             np.minimum(q, float(self.shape[a]) - 1.0, out=q)
-            i = q.astype(np.int64)                      # q ≥ 0, so truncation is floor
-            np.minimum(i, self._upper[a], out=i)
-            q -= i
-            cells.append(i)
+            # the cell in float first: q − cell is then a float loop, not a mixed float/int one
+            low = np.floor(q)
+            np.minimum(low, float(self._upper[a]), out=low)
+            q -= low
+            cells.append(low.astype(np.int64))
             fractions.append(q.astype(np.float32))
         return cells, fractions
 
