@@ -188,7 +188,9 @@ def previous_evaluate(ev: PathEvaluator, X: np.ndarray) -> tuple[np.ndarray, np.
     Whole-population passes: points and tangents of all paths at the dense parameters (per knot
     span, the three live basis functions, stored as (M, P, 3) arrays), their chords, cumulative
     lengths and speeds, the public `curve.resample_parameters` and `curve.evaluate_curves_at` on
-    the population, then every term on one batch of the whole population.
+    the population, then every term on one batch of the whole population. It calls today's library
+    functions, so their own speed-ups (gathers without bounds checks, no ``np.hypot``) count for it:
+    the ratio understates the gain over the code as it was.
     """
     from missionplanner import curve
     from missionplanner.objectives import registry
@@ -196,10 +198,7 @@ def previous_evaluate(ev: PathEvaluator, X: np.ndarray) -> tuple[np.ndarray, np.
 
     control = ev.control_points(X)
     p, n = control.shape[0], ev.n_control
-    span, _ = curve.basis_functions(n, ev.u_dense)
-    cols = span[:, None] - curve.DEGREE + np.arange(curve.DEGREE + 1)
-    r = np.take_along_axis(curve.rational_basis(n, ev.u_dense, ev.weights), cols, axis=1)
-    dr = np.take_along_axis(curve.rational_basis_derivative(n, ev.u_dense, ev.weights), cols, axis=1)
+    r, dr = ev._dense_r, ev._dense_dr         # the live basis functions, precomputed as they were
     by_point = np.ascontiguousarray(control.transpose(1, 0, 2)).reshape(n, 3 * p)
     dense = np.empty((ev.u_dense.size, 3 * p))
     tangent = np.empty_like(dense)
