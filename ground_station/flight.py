@@ -121,7 +121,8 @@ class Flight:
     start
         Seq of the first item to fly.
     firmware
-        ``"px4"`` or ``"ardupilot"``: when the DO items run (see the module doc).
+        ``"ardupilot"`` (the default, as everywhere in both packages: `MissionPlan`, the mission builder,
+        `SimVehicle`, the commands) or ``"px4"``: when the DO items run (see the module doc).
 
     Examples
     --------
@@ -138,7 +139,7 @@ class Flight:
     """
 
     def __init__(self, items: Sequence[MissionItem], *, home: tuple[float, float, float],
-                 profile: FlightProfile = FlightProfile(), start: int = 0, firmware: str = "px4") -> None:
+                 profile: FlightProfile = FlightProfile(), start: int = 0, firmware: str = "ardupilot") -> None:
         if firmware not in ("ardupilot", "px4"):
             raise InputError(f"unknown firmware {firmware!r}; use 'ardupilot' or 'px4'")
         self.firmware = firmware

@@ -394,7 +394,7 @@ def test_change_speed_and_hold_time():
              MissionItem(seq=1, command=178, frame=2, params=(1, 5.0, -1, 0, 0, 0, 0)),
              MissionItem(seq=2, command=16, params=(3.0, 0, 0, 0, lat2, HOME[1], 20)),
              MissionItem(seq=3, command=178, frame=2, params=(1, 99.0, -1, 0, 0, 0, 0))]
-    flight = Flight(items, home=HOME, profile=profile)
+    flight = Flight(items, home=HOME, profile=profile, firmware="px4")  # the change after waypoint 2 is reached
     track = flight.run(dt=0.05)
     _, _, d = GEOD.inv(HOME[1], HOME[0], HOME[1], lat2)
     assert flight.t == pytest.approx(10.0 + d / 5.0 + 3.0, abs=0.06)
@@ -422,6 +422,16 @@ def test_do_items_run_when_each_firmware_runs_them():
     assert ardupilot.reached == px4.reached == [0, 1, 3]
     with pytest.raises(InputError, match="firmware"):
         Flight(items, home=HOME, firmware="inav")
+
+
+def test_flight_and_mission_plan_default_to_the_same_firmware():
+    import inspect
+
+    default = MissionPlan().firmware
+    assert default == "ardupilot"
+    assert Flight(route(2), home=HOME).firmware == default
+    for fn in (SimVehicle.__init__, Flight.__init__):
+        assert inspect.signature(fn).parameters["firmware"].default == default, fn
 
 
 def test_vehicle_flies_on_mission_start_and_logs_mcap(tmp_path):
