@@ -90,7 +90,7 @@ def test_export_mission(synthetic, capsys, tmp_path):
     (["--select", "weights:safety=1"], 2, "unknown objective 'safety'"),
     (["--select", "best"], 2, "unknown selection"),
     (["--plot", "run.jpg"], 2, "expected a .png"),
-    (["--export", "m.kml"], 2, "--export"),
+    (["--export", "m.kmz"], 2, "--export"),
     (["--set", "algorithm=moead"], 2, "--algorithm 'moead'"),
     (["--set", "populaton=30"], 2, "did you mean population"),
 ])

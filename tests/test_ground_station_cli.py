@@ -132,7 +132,7 @@ def test_no_vehicle_is_exit_11(tmp_path, capsys):
 @pytest.mark.parametrize("argv,code", [
     (["upload", "missing.plan"], 2),
     (["upload", "mission.kml"], 2),
-    (["download", "-o", "x.kml"], 2),
+    (["download", "-o", "x.kmz"], 2),
     (["download", "-o", "/nonexistent-folder/x.plan"], 2),
     (["upload", "m.plan", "--connect", "udpin:127.0.0.1:notaport"], 10),
     (["vehicle", "--drop", "1.5"], 2),

@@ -113,7 +113,7 @@ def test_bad_files_fail_before_any_link_opens(tmp_path):
     with pytest.raises(InputError, match="upload takes a .plan or .waypoints"):
         ground_station.upload(tmp_path / "m.kml", connect="udpout:127.0.0.1:99999")
     with pytest.raises(InputError, match="unknown mission file type"):
-        ground_station.download(tmp_path / "m.kml", connect="udpout:127.0.0.1:99999")
+        ground_station.download(tmp_path / "m.kmz", connect="udpout:127.0.0.1:99999")
     with pytest.raises(InputError, match="does not exist"):
         ground_station.download(tmp_path / "no" / "m.plan", connect="udpout:127.0.0.1:99999")
     with pytest.raises(InputError, match="use mission, fence, rally or all"):
