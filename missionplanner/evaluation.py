@@ -9,8 +9,8 @@ into F (objectives, in `OBJECTIVES` order) and G (constraint violations, pymoo's
    the three rational basis functions (and derivatives) that are non-zero there: O(M P) whatever
    n_control, and neither the dense points nor the tangents are kept;
 3. one sample count K for the population, so the longest path is sampled at most
-   ``sample_spacing`` × the finest cell apart; then, chunk by chunk of paths (≈ 16 k samples, so a
-   chunk's intermediates stay in cache), each path's parameters at K stations equally spaced in arc
+   ``sample_spacing`` × the finest cell apart; then, chunk by chunk of paths (≈ 64 k samples: the
+   temporaries stay bounded and mostly in cache), each path's parameters at K stations equally spaced in arc
    length (station counting + one ``np.repeat`` per chunk, monotone cubic u(s) from the speeds);
    K grows if a chord still exceeds the limit;
 4. the curves evaluated exactly at those parameters (per-span polynomials: points lie on the
@@ -54,9 +54,9 @@ __all__ = ["PathBatch", "PathEvaluator", "path_summary"]
 # The dense polyline is a little shorter than the arc and the stations are placed by interpolation:
 # K is chosen for this much more length than measured.
 _LENGTH_MARGIN = 5e-3
-# Samples per chunk of paths sampled and evaluated together: a chunk's float64 intermediates
-# (≈ 128 KB each) stay in the core's cache.
-_CHUNK_SAMPLES = 16384
+# Samples per chunk of paths sampled and evaluated together. Measured on SF at n_p 56 (CPU per
+# population): 4 k samples 164 ms (call overhead), 16 k 121, 32 k 113, 64 k 111, unchunked 126.
+_CHUNK_SAMPLES = 65536
 
 
 class PathEvaluator:
@@ -217,8 +217,8 @@ class PathEvaluator:
         """The population sampled chunk by chunk of paths (one K for all): per chunk its rows, the
         parameters ``(C, K)``, x, y, z ``(C, K)`` each, and their `segment_parts`.
 
-        Every intermediate of a chunk (≈ ``_CHUNK_SAMPLES`` samples) stays in the core's cache; one
-        pass over the whole population per step was memory-bound.
+        A chunk's temporaries (≈ ``_CHUNK_SAMPLES`` samples each) stay bounded and mostly in the
+        cache, where one pass over the whole population per step was memory-bound.
         """
         cum, speed = self._arc_lengths(control)
         k = self.n_samples(float(cum[:, -1].max()))
