@@ -248,3 +248,31 @@ def test_the_embedded_helsinki_city(tmp_path):
     assert "city_file" not in run.scenario                    # a name, not a file
     got = maps_from_run_log(run)
     assert got.metadata["cache"].startswith("hit") and got.spec.shape == maps.spec.shape
+
+
+def test_an_older_log_without_the_new_scenario_fields(tmp_path):
+    """Logs written before the city file, cache folder and mission options were recorded still work:
+    the maps' own metadata names the cache entry, the scenario the city."""
+    from missionplanner.runlog.encoding import _stamp
+
+    osm = block_osm(tmp_path)
+    (tmp_path / "cache").mkdir()
+    maps = block_maps(tmp_path / "cache")
+    path = tmp_path / "old.mcap"
+    with RunLogWriter(path, frame=maps.frame) as log:
+        log.write("/run/settings", "missionplanner.RunSettings", {
+            "timestamp": _stamp(0.0), "settings": DEFAULT.as_dict(),
+            "scenario": {"name": "", "city": str(osm), "bbox": None, "start": [60.1701, 24.9402, 0.0],
+                         "goal": [60.1718, 24.9437, 0.0], "algorithm": "nsga3", "seed": 1}})
+        log.log_maps(maps)
+        log.log_pareto(control_points=[_path(60.0)[::40]], paths=[_path(60.0)], F=[[1, 2, 3, 4]], G=[[0, 0, 0]],
+                       feasible=[True])
+        log.log_selection(method="knee", index=0)
+    run = read_run_log(path)
+    assert "cache_dir" not in run.scenario and "city_file" not in run.scenario and run.city is None
+    got = maps_from_run_log(run)
+    assert got.metadata["cache"].startswith("hit")
+    build = mission_for_member(run, 0, maps=got)
+    assert (build.plan.vehicle, build.plan.firmware) == ("copter", "ardupilot")   # the defaults
+    shutil.rmtree(tmp_path / "cache")
+    assert maps_from_run_log(run, cache_dir=tmp_path / "again").metadata["cache"].startswith("miss")
