@@ -39,6 +39,8 @@ OCTILE_3D = 1     # the 26-neighbourhood with equal spacing on all three axes
 OCTILE_XY_Z = 2   # 8 horizontal neighbours plus straight up and down, equal x and y spacing
 
 _njit = numba.njit(cache=True, nogil=True)
+_CLOSED = 32      # added to a node's move code in `_search` once it is settled (26 moves fit below)
+_START = 31       # the start's move code: reached by no move
 
 
 def neighbourhood(kind: int) -> NDArray[np.int64]:
@@ -57,47 +59,50 @@ def _less(fa: float, ga: float, fb: float, gb: float) -> bool:
     # ties on f: the deeper node first (fewer nodes settled among equal-cost paths)
     return fa < fb or (fa == fb and ga > gb)
 
+
 @_njit
-def _push(hf: Any, hg: Any, hi: Any, n: int, f: float, g: float, item: int) -> Any:
-    if n == hf.shape[0]:
-        hf2 = np.empty(2 * n, np.float64)
-        hg2 = np.empty(2 * n, np.float64)
-        hi2 = np.empty(2 * n, np.int64)
-        hf2[:n] = hf
-        hg2[:n] = hg
-        hi2[:n] = hi
-        hf, hg, hi = hf2, hg2, hi2
+def _push(heap: Any, n: int, f: float, g: float, item: int) -> Any:
+    # one (f, g, item) row per entry: a sift step touches one cache line, not three
+    if n == heap.shape[0]:
+        bigger = np.empty((2 * n, 3), np.float64)
+        bigger[:n] = heap
+        heap = bigger
     k = n
     while k > 0:
-        p = (k - 1) >> 1
-        if _less(f, g, hf[p], hg[p]):
-            hf[k], hg[k], hi[k] = hf[p], hg[p], hi[p]
+        p = (k - 1) >> 2
+        if _less(f, g, heap[p, 0], heap[p, 1]):
+            heap[k, 0], heap[k, 1], heap[k, 2] = heap[p, 0], heap[p, 1], heap[p, 2]
             k = p
         else:
             break
-    hf[k], hg[k], hi[k] = f, g, item
-    return hf, hg, hi
+    heap[k, 0], heap[k, 1], heap[k, 2] = f, g, float(item)
+    return heap
+
 
 @_njit
-def _pop(hf: Any, hg: Any, hi: Any, n: int) -> tuple[float, int]:
-    g_top, top = hg[0], hi[0]
+def _pop(heap: Any, n: int) -> tuple[float, int]:
+    # a 4-ary heap: half the depth of a binary one, and the four children share a cache line or two
+    g_top, top = heap[0, 1], int(heap[0, 2])
     n -= 1
-    f, g, item = hf[n], hg[n], hi[n]
+    f, g, item = heap[n, 0], heap[n, 1], heap[n, 2]
     k = 0
     while True:
-        c = 2 * k + 1
+        c = 4 * k + 1
         if c >= n:
             break
-        if c + 1 < n and _less(hf[c + 1], hg[c + 1], hf[c], hg[c]):
-            c += 1
-        if _less(hf[c], hg[c], f, g):
-            hf[k], hg[k], hi[k] = hf[c], hg[c], hi[c]
-            k = c
+        best = c
+        for d in range(c + 1, min(c + 4, n)):
+            if _less(heap[d, 0], heap[d, 1], heap[best, 0], heap[best, 1]):
+                best = d
+        if _less(heap[best, 0], heap[best, 1], f, g):
+            heap[k, 0], heap[k, 1], heap[k, 2] = heap[best, 0], heap[best, 1], heap[best, 2]
+            k = best
         else:
             break
     if n > 0:
-        hf[k], hg[k], hi[k] = f, g, item
+        heap[k, 0], heap[k, 1], heap[k, 2] = f, g, item
     return g_top, top
+
 
 @_njit
 def _heuristic(i: int, j: int, k: int, goal: Any, h: Any, metric: int, column: Any, c_min: float) -> float:
@@ -137,41 +142,42 @@ def _search(costs: Any, start: Any, goal: Any, offsets: Any, sampling: Any, metr
         ox, oy, oz = offsets[m, 0] * sampling[0], offsets[m, 1] * sampling[1], offsets[m, 2] * sampling[2]
         lengths[m] = math.sqrt(ox * ox + oy * oy + oz * oz)
         steps[m] = (offsets[m, 0] * ny + offsets[m, 1]) * nz + offsets[m, 2]
+    flat = costs.ravel()
     g = np.full(n_nodes, np.inf)
-    # the move that reached each node (-1: none yet); closed nodes are marked by `done`
+    # the move that reached each node (-1: none yet), + _CLOSED once settled: one byte read per neighbour
     came = np.full(n_nodes, -1, np.int8)
-    done = np.zeros(n_nodes, np.bool_)
-    hf = np.empty(1 << 16, np.float64)
-    hg = np.empty(1 << 16, np.float64)
-    hi = np.empty(1 << 16, np.int64)
+    heap = np.empty((1 << 16, 3), np.float64)
     s = (start[0] * ny + start[1]) * nz + start[2]
     t = -1 if goal[0] < 0 else (goal[0] * ny + goal[1]) * nz + goal[2]
     g[s] = 0.0
+    came[s] = _START
     h0 = 0.0 if t < 0 else _heuristic(start[0], start[1], start[2], goal, sampling, metric, column, c_min)
-    hf, hg, hi = _push(hf, hg, hi, 0, h0, 0.0, s)
+    heap = _push(heap, 0, h0, 0.0, s)
     n_heap = 1
     settled = 0
     while n_heap > 0:
-        g_a, a = _pop(hf, hg, hi, n_heap)
+        g_a, a = _pop(heap, n_heap)
         n_heap -= 1
-        if done[a] or g_a > g[a]:
+        if came[a] >= _CLOSED or g_a > g[a]:
             continue
-        done[a] = True
+        came[a] += _CLOSED
         settled += 1
         if a == t:
             break
         ai = a // (ny * nz)
         aj = (a // nz) % ny
         ak = a % nz
-        c_a = costs[ai, aj, ak]
+        c_a = flat[a]
+        # away from the faces no move leaves the grid: the bounds test only runs next to them
+        inner = 0 < ai < nx - 1 and 0 < aj < ny - 1 and 0 < ak < nz - 1
         for m in range(n_moves):
             bi, bj, bk = ai + offsets[m, 0], aj + offsets[m, 1], ak + offsets[m, 2]
-            if bi < 0 or bi >= nx or bj < 0 or bj >= ny or bk < 0 or bk >= nz:
+            if not inner and (bi < 0 or bi >= nx or bj < 0 or bj >= ny or bk < 0 or bk >= nz):
                 continue
             b = a + steps[m]
-            if done[b]:
+            if came[b] >= _CLOSED:
                 continue
-            c_b = costs[bi, bj, bk]
+            c_b = flat[b]
             if not (c_b >= 0.0) or c_b == np.inf:
                 continue
             g_b = g_a + lengths[m] * 0.5 * (c_a + c_b)
@@ -184,7 +190,7 @@ def _search(costs: Any, start: Any, goal: Any, offsets: Any, sampling: Any, metr
                 continue
             g[b] = g_b
             came[b] = m
-            hf, hg, hi = _push(hf, hg, hi, n_heap, f_b, g_b, b)
+            heap = _push(heap, n_heap, f_b, g_b, b)
             n_heap += 1
     return g, came, (g[t] if t >= 0 else 0.0), settled
 
@@ -196,6 +202,9 @@ def _trace(came: Any, shape: Any, offsets: Any, goal: Any) -> Any:
     while True:
         m = came[(i * ny + j) * nz + k]
         if m < 0:
+            break
+        m %= _CLOSED
+        if m == _START:
             break
         i, j, k = i - offsets[m, 0], j - offsets[m, 1], k - offsets[m, 2]
         out.append((i, j, k))

@@ -21,6 +21,7 @@ points (ANCP), and how its error is compared with a threshold, is `missionplanne
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,7 +30,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from missionplanner.errors import PlanningError
-from missionplanner.grids import GridSpec, MapSet, for_each_tile
+from missionplanner.grids import GridSpec, MapSet, for_each_tile, map_workers
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.settings import DEFAULT, Settings
 
@@ -455,29 +456,38 @@ def seed_paths(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.fl
     dz = grid.spec.resolution[2]
 
     found: dict[str, tuple[NDArray[np.int64], float]] = {}
-    # Energy first: its unit costs make its ellipse the tightest, and its path (horizontal and
-    # vertical moves, a subset of the 26-neighbourhood) bounds every grid objective's search.
-    for name in sorted(objectives, key=lambda o: o != "energy"):
-        if name in found:
-            continue
-        if name == "energy":
-            unit = np.where(grid.blocked, np.inf, 1.0)
-            stretch = 0.5 * (settings.climb_factor + settings.descent_factor)
-            sampling = (*grid.spec.resolution[:2], grid.spec.resolution[2] * stretch)
-            found[name] = grid_path(unit, ns, ng, sampling=sampling, offsets=_ENERGY_OFFSETS, c_min=1.0)
-        else:
+    if "energy" in objectives:
+        # Energy first: its path (horizontal and vertical moves, a subset of the 26-neighbourhood) prices
+        # on every grid objective, a bound that keeps their searches' queues short
+        unit = np.where(grid.blocked, np.inf, 1.0)
+        stretch = 0.5 * (settings.climb_factor + settings.descent_factor)
+        sampling = (*grid.spec.resolution[:2], grid.spec.resolution[2] * stretch)
+        found["energy"] = grid_path(unit, ns, ng, sampling=sampling, offsets=_ENERGY_OFFSETS, c_min=1.0)
+        del unit
+    names = [o for o in dict.fromkeys(objectives) if o != "energy"]
+    if "energy" not in found or np.isfinite(found["energy"][1]):
+        # one objective cut off means all are (they share the blocked nodes): then no grid search runs
+        for name in names:
             if name not in grid.costs:
                 if name not in maps.objectives:
                     raise PlanningError(f"no grid map for objective {name!r}: the maps hold "
                                         f"{sorted(maps.objectives)}")
                 grid.costs.update(dijkstra_grid(maps, objectives=[name], settings=settings).costs)
-            costs = grid.costs[name]
-            known = [path_cost(costs, p, grid.spec.resolution) for p, c in found.values() if np.isfinite(c)]
-            found[name] = grid_path(costs, ns, ng, sampling=grid.spec.resolution,
-                                    bound=min(known) if known else None)
-        if not np.isfinite(found[name][1]):
-            # one objective cut off means all are: they share the blocked nodes
-            break
+        priced = {name: path_cost(grid.costs[name], found["energy"][0], grid.spec.resolution)
+                  for name in names if "energy" in found}
+
+        def search(name: str) -> tuple[NDArray[np.int64], float]:
+            known = priced.get(name, float("inf"))
+            return grid_path(grid.costs[name], ns, ng, sampling=grid.spec.resolution,
+                             bound=known if np.isfinite(known) else None)
+
+        # the compiled searches release the GIL, so the objectives overlap on the map threads
+        workers = min(map_workers(), len(names))
+        if workers > 1:
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                found.update(zip(names, pool.map(search, names), strict=True))
+        else:
+            found.update((name, search(name)) for name in names)
 
     seeds: list[Seed] = []
     for name in objectives:

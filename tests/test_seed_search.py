@@ -150,7 +150,12 @@ def test_bad_input_is_a_clear_error(costs, start, goal, sampling, match):
         seeding.grid_path(costs, start, goal, sampling=sampling)
 
 
-def test_seeds_equal_the_full_grid_seeds():
+@pytest.mark.parametrize("workers", [1, 2])
+def test_seeds_equal_the_full_grid_seeds(monkeypatch, workers):
+    # the grid objectives' searches run on the map threads when there are two
+    from missionplanner import grids
+
+    monkeypatch.setattr(grids, "WORKERS", workers)
     maps = synthetic_maps()
     grid = seeding.dijkstra_grid(maps)
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL, grid=grid)
