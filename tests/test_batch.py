@@ -19,7 +19,14 @@ import numpy as np
 import pytest
 
 from missionplanner.batch import Pair, PairsError, check_pairs, generate_pairs, read_pairs
-from missionplanner.batch.runner import BatchTask, plan_batch, read_log_record, task_key, tasks_for
+from missionplanner.batch.runner import (
+    BatchTask,
+    plan_batch,
+    read_log_record,
+    remove_orphans,
+    task_key,
+    tasks_for,
+)
 from missionplanner.cli import main
 from missionplanner.runlog import read_run_log
 from missionplanner.samples import block_maps, block_osm
@@ -116,15 +123,28 @@ def test_pairs_outside_the_box_are_all_listed_and_nothing_is_planned(tmp_path, b
 
 
 def test_generated_pairs_are_the_reproductions(block, rp):
-    _, _, maps = block
-    ours = generate_pairs(maps, n=3, min_distance=150, seed=4, min_clearance=4)
-    ref = rp.generate_pairs(maps.buildings, resolution=maps.spec.resolution, n=3, min_distance=150,
-                            min_clearance=4, seed=4)
-    for p, (s, g, _, _) in zip(ours, ref, strict=True):
-        for geo, local in ((p.start, s), (p.goal, g)):
+    maps = synthetic_maps()
+    ours = generate_pairs(maps, n=3, min_distance=150, seed=4)
+    ref = rp.generated_scenarios(maps, n=3, min_distance=150, seed=4)
+    for p, s in zip(ours, ref, strict=True):
+        assert (p.start, p.goal) == (s.start_geodetic, s.goal_geodetic)
+        for geo, local in ((p.start, s.start), (p.goal, s.goal)):
             assert np.allclose(maps.frame.to_local(*geo), local, atol=0.05)
     with pytest.raises(PairsError, match="found only 0 of 1 pairs"):
-        generate_pairs(maps, n=1, min_distance=1000)
+        generate_pairs(block[2], n=1, min_distance=1000)
+
+
+def test_a_dead_workers_log_folder_is_removed_and_a_live_ones_kept(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    gone = tmp_path / f"missionplanner-batch-{dead.pid}-x1"
+    mine = tmp_path / f"missionplanner-batch-{os.getpid()}-x2"
+    other = tmp_path / "missionplanner-batch-notapid"
+    for d in (gone, mine, other):
+        d.mkdir()
+        (d / "a.mcap.part").write_bytes(b"half")
+    assert remove_orphans(tmp_path) == 1
+    assert not gone.exists() and mine.exists() and other.exists()
 
 
 def test_the_resume_key_changes_with_settings_pair_maps_and_code():
@@ -227,7 +247,8 @@ def _stop(proc: subprocess.Popen) -> None:
 @pytest.fixture
 def dask_cluster(tmp_path):
     """``dask scheduler`` and two ``dask worker`` processes (no nanny: a killed worker stays dead) on
-    loopback; yields (address, {worker name: process}); every process is stopped afterwards."""
+    loopback, the workers' temporary directory ``tmp_path/wtmp``; yields (address, {worker name:
+    process}, client); every process is stopped afterwards."""
     from distributed import Client
 
     sched_file = tmp_path / "scheduler.json"
@@ -235,11 +256,13 @@ def dask_cluster(tmp_path):
     procs = [subprocess.Popen([str(VENV_BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
                                "--no-dashboard", "--scheduler-file", str(sched_file)], **quiet)]
     workers = {}
+    (tmp_path / "wtmp").mkdir()
     try:
         for name in ("wa", "wb"):
             workers[name] = subprocess.Popen(
                 [str(VENV_BIN / "dask"), "worker", "--scheduler-file", str(sched_file), "--host", "127.0.0.1",
-                 "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", name], **quiet)
+                 "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", name],
+                env=dict(os.environ, TMPDIR=str(tmp_path / "wtmp")), **quiet)
             procs.append(workers[name])
         deadline = time.monotonic() + 600
         while not sched_file.exists():  # the scheduler writes its address once it listens
@@ -257,6 +280,7 @@ def dask_cluster(tmp_path):
 def test_a_worker_killed_mid_pair_loses_and_duplicates_nothing(tmp_path, block, dask_cluster):
     osm, cache, _ = block
     address, workers, client = dask_cluster
+    wtmp = tmp_path / "wtmp"
     names = {info["name"]: addr for addr, info in client.scheduler_info()["workers"].items()}
     pairs = tmp_path / "pairs.json"
     pairs.write_text(json.dumps(BLOCK_PAIRS))
@@ -268,12 +292,14 @@ def test_a_worker_killed_mid_pair_loses_and_duplicates_nothing(tmp_path, block, 
     try:
         victim = None
         deadline = time.monotonic() + 900  # a guard only: on a loaded machine start-up alone takes minutes
-        while victim is None:  # poll the scheduler until a worker holds a pair
+        by_pid = {proc.pid: n for n, proc in workers.items()}
+        while victim is None:  # poll until a worker the scheduler reports busy has its log folder open
             assert batch.poll() is None, f"the batch ended before a worker was seen busy: {batch.communicate()}"
             assert time.monotonic() < deadline, "no worker was ever seen processing a pair"
             busy = {addr for addr, keys in client.processing().items()
                     if any(str(k).startswith("batch-") for k in keys)}
-            victim = next((n for n, addr in names.items() if addr in busy), None)
+            writing = {by_pid.get(int(d.name.split("-")[2])) for d in wtmp.glob("missionplanner-batch-*")}
+            victim = next((n for n, addr in names.items() if addr in busy and n in writing), None)
             time.sleep(0.02)
         os.kill(workers[victim].pid, signal.SIGKILL)
         stdout, stderr = batch.communicate(timeout=900)
@@ -288,5 +314,7 @@ def test_a_worker_killed_mid_pair_loses_and_duplicates_nothing(tmp_path, block, 
     assert logs(out) == sorted(f"{p['name']}.mcap" for p in BLOCK_PAIRS)  # exactly one complete log each
     for p in BLOCK_PAIRS:
         assert read_run_log(out / "runs" / f"{p['name']}.mcap").status["status"] == "ok"
+    # the dead worker's half-written log went with the rerun of its pair or the batch's end
+    assert not list(wtmp.glob("missionplanner-batch-*"))
     with contextlib.suppress(ProcessLookupError):
         assert workers[victim].wait(timeout=10) == -signal.SIGKILL

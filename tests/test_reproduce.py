@@ -153,36 +153,48 @@ def _city() -> np.ndarray:
     return block[:, None] & block[None, :]
 
 
-def test_generated_pairs_respect_buildings_distance_and_box(rp):
+def _city_maps(mask: np.ndarray | None = None):
+    """What the scenario generator reads of a map set: the footprint mask of `_city` at 10 m cells
+    and a local frame over its 1000 × 1000 m."""
+    from types import SimpleNamespace
+
+    from missionplanner.geo import LocalFrame
+
+    b = _city() if mask is None else mask
+    frame = LocalFrame.from_bbox(west=24.90, south=60.16, east=24.918, north=60.169)
+    return SimpleNamespace(buildings=b, frame=frame, spec=SimpleNamespace(resolution=(10.0, 10.0, 10.0)))
+
+
+def test_generated_scenarios_respect_buildings_distance_and_box(rp):
     from scipy.ndimage import distance_transform_edt
 
-    b = _city()
-    res = (10.0, 10.0)
-    pairs = rp.generate_pairs(b, resolution=res, n=25, min_distance=400.0, min_clearance=12.0, seed=5)
-    assert len(pairs) == 25
-    dist = distance_transform_edt(~b, sampling=res) - 5.0  # node-centred mask: edge half a cell out
-    for s, g, cs, cg in pairs:
-        assert s[2] == 0.0 and g[2] == 0.0
-        assert np.linalg.norm(s[:2] - g[:2]) >= 400.0
-        for p, c in ((s, cs), (g, cg)):
-            i, j = (p[:2] / 10.0).round().astype(int)
+    maps = _city_maps()
+    b = maps.buildings
+    sc = rp.generated_scenarios(maps, n=25, min_distance=400.0, seed=5)
+    assert len(sc) == 25 and [s.name for s in sc[:2]] == ["s00", "s01"] and sc[3].seed == 5003
+    dist = distance_transform_edt(~b, sampling=(10.0, 10.0)) - 5.0  # node-centred mask: edge half a cell out
+    for s in sc:
+        assert s.start[2] == 0.0 and s.goal[2] == 0.0 and s.distance >= 400.0
+        for p, c, geo in ((s.start, s.clearance[0], s.start_geodetic), (s.goal, s.clearance[1], s.goal_geodetic)):
+            i, j = int(p[0] // 10), int(p[1] // 10)
+            assert (p[0], p[1]) == (10.0 * i, 10.0 * j)  # exactly a grid node
             assert not b[i, j]
             assert dist[i, j] >= 12.0 and c >= 12.0
             assert 100.0 <= p[0] <= 900.0 and 100.0 <= p[1] <= 900.0  # inner 80 % of 1000 m
-    again = rp.generate_pairs(b, resolution=res, n=25, min_distance=400.0, seed=5)
-    assert all(np.array_equal(a[0], c[0]) and np.array_equal(a[1], c[1]) for a, c in zip(pairs, again, strict=True))
-    other = rp.generate_pairs(b, resolution=res, n=25, min_distance=400.0, seed=6)
-    assert any(not np.array_equal(a[0], c[0]) for a, c in zip(pairs, other, strict=True))
+            assert np.allclose(maps.frame.to_local(*geo)[:2], p[:2], atol=0.05)
+    again = rp.generated_scenarios(maps, n=25, min_distance=400.0, seed=5)
+    assert [(s.start, s.goal) for s in again] == [(s.start, s.goal) for s in sc]
+    other = rp.generated_scenarios(maps, n=25, min_distance=400.0, seed=6)
+    assert [(s.start, s.goal) for s in other] != [(s.start, s.goal) for s in sc]
 
 
-def test_generated_pairs_impossible_requests_fail_clearly(rp):
-    b = _city()
+def test_generated_scenarios_impossible_requests_fail_clearly(rp):
     with pytest.raises(rp.ScenarioError, match="apart"):
-        rp.generate_pairs(b, resolution=(10.0, 10.0), n=2, min_distance=5000.0, max_tries=5)
+        rp.generated_scenarios(_city_maps(), n=2, min_distance=5000.0, seed=1)
     with pytest.raises(rp.ScenarioError, match="clearance|from buildings"):
-        rp.generate_pairs(np.ones((50, 50), bool), resolution=(10.0, 10.0), n=1, min_distance=10.0)
+        rp.generated_scenarios(_city_maps(np.ones((50, 50), bool)), n=1, min_distance=10.0, seed=1)
     with pytest.raises(rp.ScenarioError, match="at least 1"):
-        rp.generate_pairs(b, resolution=(10.0, 10.0), n=0, min_distance=10.0)
+        rp.generated_scenarios(_city_maps(), n=0, min_distance=10.0, seed=1)
 
 
 def test_generated_scenarios_on_a_map_set_are_outside_buildings(rp):
@@ -269,15 +281,74 @@ def test_cli_bad_input_exit_codes(rp, tmp_path, capsys):
     assert not (tmp_path / "REPORT.md").exists()
 
 
-def test_failed_run_is_reported_not_raised(rp):
+@pytest.fixture
+def thread_client():
+    """An in-process Dask cluster of one worker thread (the runs are tiny)."""
+    from distributed import Client
+
+    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address="127.0.0.1:0") as client:
+        yield client
+
+
+def test_failed_run_is_reported_not_raised(rp, tmp_path, thread_client):
     sys.path.insert(0, str(REPO / "tests"))
     from planner_city import synthetic_maps
 
-    rp._WORKER["maps"] = synthetic_maps()
     s = rp.Scenario(name="out", start=(-500.0, 0.0, 0.0), goal=(100.0, 100.0, 0.0), start_geodetic=(0, 0, 0),
                     goal_geodetic=(0, 0, 0), clearance=(0, 0), seed=0)
-    res = rp.run_task(rp.RunTask(s, "H-NSGA-III", "nsga3"), 200)
+    runner = rp.Runner(source="synthetic", cache_dir=tmp_path, store=tmp_path / "store", evaluations=200,
+                       workers=1, maps=synthetic_maps(), client=thread_client, only=("H-NSGA-III",),
+                       log=lambda m: None)
+    [res] = runner.run([s])
     assert res["error"].startswith("InputError") and "outside the box" in res["error"]
+
+
+@pytest.mark.slow
+def test_runs_go_through_the_batch_and_come_back_from_their_logs(rp, tmp_path, thread_client):
+    """A run planned by the batch runner, then read back from its stored log (what --report-only
+    does): the same fronts, histories and seeds, nothing planned the second time."""
+    sys.path.insert(0, str(REPO / "tests"))
+    from planner_city import GOAL, START, synthetic_maps
+
+    maps = synthetic_maps()
+    geo = [tuple(float(v) for v in maps.frame.to_geodetic(*p)) for p in (START, GOAL)]
+    s = rp.Scenario(name="x", start=tuple(map(float, START)), goal=tuple(map(float, GOAL)),
+                    start_geodetic=geo[0], goal_geodetic=geo[1], clearance=(0, 0), seed=3)
+    seen: list[str] = []
+    kw = {"source": "synthetic", "cache_dir": tmp_path, "store": tmp_path / "store", "evaluations": 200,
+          "workers": 1, "maps": maps, "client": thread_client, "only": ("H-NSGA-III", "NSGA-III"),
+          "log": seen.append}
+    fresh = rp.Runner(**kw).run([s])
+    assert [r["label"] for r in fresh] == ["H-NSGA-III", "NSGA-III"]
+    assert not any(r["error"] or r["cached"] for r in fresh)
+    assert sorted(p.name for p in (tmp_path / "store" / "runs").iterdir()) == ["x-H-NSGA-III.mcap", "x-NSGA-III.mcap"]
+    stored = rp.Runner(**dict(kw, client=None), execute=False).run([s])
+    assert all(r["cached"] for r in stored)
+    for a, b in zip(fresh, stored, strict=True):
+        for k in ("F", "feasible", "seed_F", "seed_G", "top"):
+            np.testing.assert_array_equal(a[k], b[k])
+        assert [h["evaluations"] for h in a["history"]] == [h["evaluations"] for h in b["history"]]
+        for ha, hb in zip(a["history"], b["history"], strict=True):
+            np.testing.assert_array_equal(ha["F"], hb["F"])
+            np.testing.assert_array_equal(ha["feasible"], hb["feasible"])
+        assert (a["n_control"], a["n_min"], a["niching_info"]) == (b["n_control"], b["n_min"], b["niching_info"])
+    assert fresh[0]["seed_F"].shape[1] == 4 and len(fresh[0]["history"]) >= 2
+    # the analysis takes them as it took the pickled runs
+    a = rp.analyse([s], stored, evaluations=200)
+    assert a["n_p"] == {"x": fresh[0]["n_control"]} and not a["errors"]
+
+
+def test_report_only_without_stored_runs_leaves_the_summary_alone(rp, tmp_path, synthetic, capsys):
+    city = tmp_path / "walled.osm"
+    city.write_text("<osm/>")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "SUMMARY.md").write_text("the committed summary\n")
+    assert rp.main(["--map", str(city), "--scenarios", "1", "--min-distance", "150", "--out", str(out),
+                    "--report-only"]) == 1
+    assert "found no stored run" in capsys.readouterr().err
+    assert (out / "SUMMARY.md").read_text() == "the committed summary\n"
+    assert not (out / "REPORT.md").exists()
 
 
 def test_conflicting_options_exit_nonzero(rp):

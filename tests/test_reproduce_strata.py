@@ -73,27 +73,36 @@ def test_fig8_readings_count_each_offset_against_the_ancp_count(rp):
     assert any(line.startswith("| -10 | 3 | 2/3 |") for line in lines)
 
 
-def test_code_version_ignores_absent_layouts_and_follows_new_ones(rp, tmp_path, monkeypatch):
+def test_code_version_ignores_absent_layouts_and_follows_new_ones(rp, tmp_path):
+    """One planner code version for the batch command and the reproduction (the Runner's default),
+    hashed by each file's path relative to the package, so that two files of one name differ."""
+    import hashlib
+
+    from missionplanner.batch.runner import planner_code_version
+
+    assert rp.Runner.__dataclass_fields__["code"].default_factory is planner_code_version
     pkg = tmp_path / "missionplanner"
     (pkg / "objectives").mkdir(parents=True)
     (pkg / "planner.py").write_text("a = 1\n")
     (pkg / "objectives" / "noise.py").write_text("b = 2\n")
-    monkeypatch.setattr(rp, "REPO", tmp_path)
-    before = rp.code_version()
-    # what the old list hashed, computed by hand: absent names add nothing
-    import hashlib
+    before = planner_code_version(root=pkg)
+    # what the list hashes, computed by hand: absent names add nothing
     h = hashlib.sha256()
     for f in (pkg / "planner.py", pkg / "objectives" / "noise.py"):
-        h.update(f.name.encode())
+        h.update(str(f.relative_to(pkg)).encode())
         h.update(f.read_bytes())
     assert before == h.hexdigest()[:16]
     (pkg / "planner").mkdir()
     (pkg / "planner" / "core.py").write_text("c = 3\n")
-    after_pkg = rp.code_version()
+    after_pkg = planner_code_version(root=pkg)
     (pkg / "fit.py").write_text("d = 4\n")
-    assert len({before, after_pkg, rp.code_version()}) == 3
+    assert len({before, after_pkg, planner_code_version(root=pkg)}) == 3
     (pkg / "objectives" / "batch.py").write_text("e = 5\n")      # PathBatch's new home counts too
-    assert rp.code_version() not in {before, after_pkg}
+    assert planner_code_version(root=pkg) not in {before, after_pkg}
+    # a file moved to another folder under its own name is another version (by name it was not)
+    moved = planner_code_version(root=pkg)
+    (pkg / "objectives" / "batch.py").rename(pkg / "planner" / "batch.py")
+    assert planner_code_version(root=pkg) != moved
 
 
 def test_table2_by_stratum_compares_hybrid_and_standard_inside_each(rp):

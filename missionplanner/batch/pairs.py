@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from missionplanner.errors import InputError
 from missionplanner.grids import MapSet
 
-__all__ = ["Pair", "PairsError", "read_pairs", "check_pairs", "generate_pairs", "MIN_CLEARANCE",
+__all__ = ["Pair", "PairsError", "read_pairs", "check_pairs", "generate_pairs", "clearance_map", "MIN_CLEARANCE",
            "INNER_FRACTION"]
 
 # The reproduction's rule for random street-level pairs (benchmarks/reproduce.py): this far from every
@@ -289,7 +289,7 @@ def check_pairs(maps: MapSet, pairs: Sequence[Pair]) -> list[tuple[NDArray[np.fl
     return out
 
 
-def _clearance(buildings: NDArray[np.bool_], resolution: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]:
+def clearance_map(buildings: NDArray[np.bool_], resolution: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]:
     """Metres from each node to the nearest footprint, a lower bound: footprints are node-centred, so
     their edge lies up to half a cell before the nearest building node."""
     from scipy.ndimage import distance_transform_edt
@@ -336,7 +336,7 @@ def generate_pairs(maps: MapSet, *, n: int, min_distance: float, seed: int = 0,
     if not 0 < inner <= 1:
         raise PairsError(f"the inner fraction of the box must lie in (0, 1], got {inner}")
     cell = np.asarray(maps.spec.resolution[:2], dtype=float)
-    clear = _clearance(maps.buildings, cell)
+    clear = clearance_map(maps.buildings, cell)
     size = (np.array(clear.shape) - 1) * cell
     lo, hi = 0.5 * (1 - inner) * size, 0.5 * (1 + inner) * size
     ii, jj = np.nonzero(clear >= min_clearance)

@@ -15,6 +15,15 @@ file back. The client alone writes ``OUT/runs/NAME.mcap``, atomically (`missionp
 each result arrives: no shared disk is needed, two writers never race for one name, and a pair that
 was interrupted leaves no file under its name.
 
+A worker writes into a folder of its own, ``missionplanner-batch-PID-*`` in its temporary directory
+(`tempfile.gettempdir`); one killed mid-pair leaves it behind, and the next pair planned on that host,
+or the end of the batch on every worker, removes each such folder whose process is gone
+(`remove_orphans`).
+
+A caller that needs more of a run than its row (the reproduction: every generation, the seeds) gives
+``collect``, called on the worker with the planner's result; what it returns is kept in the log as one
+JSON message on `EXTRA_TOPIC` and comes back in `BatchRun.extras`, for resumed pairs too.
+
 Resume: every log carries the pair's key in an MCAP metadata record ``batch`` (pair, settings, map
 hash, planner code version, selection rule). A pair whose log exists with the same key is not planned
 again; its row is read back from that record.
@@ -56,7 +65,8 @@ if TYPE_CHECKING:
     from missionplanner.grids import MapSet
 
 __all__ = ["BatchTask", "BatchRun", "plan_batch", "connect", "map_hash", "map_bytes", "planner_code_version",
-           "task_key", "read_log_record", "STATUSES", "ROW_FIELDS", "LOCAL_CLUSTER_CONFIG"]
+           "task_key", "read_log_record", "read_extra", "stored_runs", "remove_orphans", "STATUSES", "ROW_FIELDS",
+           "LOCAL_CLUSTER_CONFIG", "EXTRA_TOPIC"]
 
 # ok: planned, a feasible path selected; infeasible: planned, no Pareto path feasible (the row holds the
 # least bad one); failed: the planner refused (MissionPlannerError); error: a bug or a worker that kept
@@ -92,11 +102,16 @@ _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 _MMAP_THRESHOLD_MAX = 32 << 20
 _malloc_checked = False
 
-# Planner sources whose change makes a stored log stale (with the selection, which picks the row's
-# path). The package layouts that replace a module are listed too; a name that does not exist adds
-# nothing, so the version stays what it was until a file really changes.
+# Planner sources whose change makes a stored log or a stored reproduction run stale (with the
+# selection, which picks the row's path). The package layouts that replace a module are listed too; a
+# name that does not exist adds nothing, so the version stays what it was until a file really changes.
 CODE_FILES = ("planner.py", "planner", "seeding.py", "seeding", "fit.py", "ancp.py", "evaluation.py",
               "problem.py", "curve.py", "grids.py", "settings.py", "objectives", "selection.py")
+# the `collect` record of a log: one JSON message, any object (its caller knows its fields)
+EXTRA_TOPIC = "/batch/extra"
+_EXTRA_SCHEMA = {"type": "object", "description": "what a batch caller's collect function returned for this run"}
+# a worker's temporary log folders: the PID says whether the worker that made one is still alive
+_TMP_PREFIX = "missionplanner-batch-"
 
 
 @dataclass(frozen=True)
@@ -166,6 +181,7 @@ class BatchRun:
     every worker), ``scatter`` (maps to every worker),
     ``plan`` (first submit to last result), seconds. ``cluster``: ``address``, ``dashboard``,
     ``workers``, ``map_bytes``, ``maps_held_by`` (workers holding the maps, one copy each). ``files``: what `missionplanner.batch.run_batch` wrote beside the logs.
+    ``extras``: by name, what ``collect`` returned for each planned or resumed pair (with ``collect`` only).
     """
 
     rows: list[dict[str, Any]]
@@ -173,6 +189,7 @@ class BatchRun:
     timings: dict[str, float]
     cluster: dict[str, Any]
     files: dict[str, str] = field(default_factory=dict)
+    extras: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def counts(self) -> dict[str, int]:
         """How many rows have each status, and how many were resumed."""
@@ -214,9 +231,24 @@ def _arrays(maps: MapSet) -> list[Any]:
             maps.buildings]
 
 
-def planner_code_version() -> str:
-    """A digest of the planner's sources (`CODE_FILES`): a change to them makes stored logs stale."""
-    root = Path(__file__).resolve().parents[1]
+def planner_code_version(*, root: str | Path | None = None) -> str:
+    """A digest of the planner's sources (`CODE_FILES` under ``root``, default this package), each by
+    its path relative to ``root`` and its bytes: a change to them makes stored logs and stored
+    reproduction runs stale. One version for the batch command and ``benchmarks/reproduce.py``.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> root = pathlib.Path(tempfile.mkdtemp())
+    >>> (root / "planner.py").write_text("a = 1")
+    5
+    >>> before = planner_code_version(root=root)
+    >>> (root / "fit.py").write_text("b = 2")
+    5
+    >>> before == planner_code_version(root=root), len(before)
+    (False, 16)
+    """
+    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
     h = hashlib.sha256()
     for name in CODE_FILES:
         p = root / name
@@ -249,7 +281,70 @@ def read_log_record(path: Path) -> dict[str, Any] | None:
     return None
 
 
+def read_extra(path: Path) -> dict[str, Any] | None:
+    """The `EXTRA_TOPIC` record of a finished log (what ``collect`` returned), or None."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            for _, _, message in make_reader(f).iter_messages(topics=[EXTRA_TOPIC]):
+                out = json.loads(message.data)
+                return out if isinstance(out, dict) else None
+    except Exception:  # a damaged or foreign file: no record
+        return None
+    return None
+
+
+def stored_runs(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, settings: Settings = DEFAULT,
+                extras: bool = False) -> list[tuple[dict[str, Any], dict[str, Any] | None] | None]:
+    """For each task, its finished log's (row, extra record) when ``OUT/runs/NAME.mcap`` exists with
+    the task's key (pair, settings, maps, planner code) and a final status, else None: what `plan_batch`
+    would not plan again. ``extras``: also read the `EXTRA_TOPIC` record (else None in its place)."""
+    runs = Path(out) / "runs"
+    maps_id, code = map_hash(maps), planner_code_version()
+    found: list[tuple[dict[str, Any], dict[str, Any] | None] | None] = []
+    for t in tasks:
+        log = runs / f"{t.name}.mcap"
+        record = read_log_record(log) if log.is_file() else None
+        key = task_key(t, settings=t.settings(settings), maps_id=maps_id, code=code)
+        if record is None or record["key"] != key or record["row"].get("status") not in FINAL:
+            found.append(None)
+            continue
+        found.append((_row(t.name, record["row"], resumed=True, log=str(log)), read_extra(log) if extras else None))
+    return found
+
+
 # --- on a worker ----------------------------------------------------------------------------------------
+
+def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` of this host still runs (a zombie does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive, and not ours to clean
+        return True
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):  # no /proc (not Linux): kill(0) said enough
+        return True
+
+
+def remove_orphans(folder: str | Path | None = None) -> int:
+    """Remove the temporary log folders (``missionplanner-batch-PID-*`` in ``folder``, default the
+    temporary directory) of workers that died mid-pair; the number removed. Runs on a worker (or
+    anywhere: a live process's folder is never touched)."""
+    import shutil
+
+    base = Path(tempfile.gettempdir() if folder is None else folder)
+    removed = 0
+    for d in base.glob(f"{_TMP_PREFIX}*"):
+        pid = d.name[len(_TMP_PREFIX):].split("-", 1)[0]
+        if d.is_dir() and pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+            removed += not d.exists()
+    return removed
+
 
 def _worker_name() -> str:
     try:
@@ -307,22 +402,28 @@ def _result_row(result: Any, chosen: int) -> dict[str, Any]:
 
 
 def plan_one(maps: MapSet, task: BatchTask, settings: Settings, *, resume_key: str, city: str,
-             log_dir: str | Path | None = None, city_layer: Mapping[str, Any] | None = None) -> dict[str, Any]:
+             log_dir: str | Path | None = None, city_layer: Mapping[str, Any] | None = None,
+             collect: Callable[..., Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """Plan one task and write its run log; the dict holds ``row``, ``path`` (the selected path's
-    points, or None) and ``log`` (the finished log's bytes). Runs on a worker; errors become rows.
+    points, or None), ``log`` (the finished log's bytes) and ``extra`` (what ``collect`` returned, or
+    None). Runs on a worker; errors become rows.
 
-    ``log_dir`` is where the log is written first (default a temporary folder, removed after reading
-    it back); ``city_layer`` the city's ``/geo/city`` layer (`missionplanner.runlog.city.city_layer`).
+    The log is written first into a folder of its own in ``log_dir`` (default the temporary
+    directory), removed after reading it back; ``city_layer`` is the city's ``/geo/city`` layer
+    (`missionplanner.runlog.city.city_layer`); ``collect(result, maps=, task=)`` runs after planning,
+    and its dict goes into the log (`EXTRA_TOPIC`).
     """
     from missionplanner.planner import plan_path
     from missionplanner.runlog import RunLogWriter
     from missionplanner.selection import parse_selection, select
 
     _undo_malloc_trim()
+    remove_orphans(log_dir)  # a worker that died here before left its folder
     t0, c0 = time.perf_counter(), time.process_time()
     row = _row(task.name, status="error")
     path_points = None
-    with tempfile.TemporaryDirectory(dir=log_dir) as tmp:
+    extra: dict[str, Any] | None = None
+    with tempfile.TemporaryDirectory(prefix=f"{_TMP_PREFIX}{os.getpid()}-", dir=log_dir) as tmp:
         log_path = Path(tmp) / f"{task.name}.mcap"
         try:
             with RunLogWriter(log_path, frame=maps.frame) as log:
@@ -342,6 +443,9 @@ def plan_one(maps: MapSet, task: BatchTask, settings: Settings, *, resume_key: s
                     log.log_selection(method=rule.kind, index=chosen, weights=rule.named_weights)
                     row.update(_result_row(result, chosen))
                     path_points = np.asarray(result.points[chosen], dtype=float)
+                    if collect is not None:
+                        extra = dict(collect(result, maps=maps, task=task))
+                        log.write(EXTRA_TOPIC, "missionplanner.BatchExtra", extra, schema=_EXTRA_SCHEMA)
                 except MissionPlannerError as exc:
                     row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
                     raise
@@ -360,7 +464,7 @@ def plan_one(maps: MapSet, task: BatchTask, settings: Settings, *, resume_key: s
         except Exception:  # the row says what happened; the log is finished with status "failed"
             pass
         data = log_path.read_bytes() if log_path.is_file() else None
-    return {"row": row, "path": path_points, "log": data}
+    return {"row": row, "path": path_points, "log": data, "extra": extra}
 
 
 def _warm_up() -> str:
@@ -448,7 +552,8 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
                city: str = "", workers: int | None = None, scheduler: str | None = None,
                client: Client | None = None, resume: bool = True, progress: bool = False,
                on_start: Callable[[dict[str, Any]], None] | None = None,
-               on_result: Callable[[dict[str, Any]], None] | None = None) -> BatchRun:
+               on_result: Callable[[dict[str, Any]], None] | None = None,
+               collect: Callable[..., Mapping[str, Any]] | None = None) -> BatchRun:
     """Plan every task on a Dask cluster, one run log per task in ``OUT/runs/NAME.mcap``.
 
     Parameters
@@ -475,6 +580,11 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
         CLI prints the dashboard address from it).
     on_result
         Called with each new row as it is written (not for resumed rows).
+    collect
+        ``collect(result, maps=, task=)`` on the worker after planning (a
+        `missionplanner.planner.PlanResult`); its dict of JSON values and numpy arrays is kept in the log
+        (`EXTRA_TOPIC`) and returned in `BatchRun.extras`, read back from the logs of resumed pairs.
+        A function the workers can import, or one pickled by value.
 
     Returns
     -------
@@ -527,14 +637,17 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
     keys = [task_key(t, settings=s, maps_id=maps_id, code=code) for t, s in zip(tasks, per_task, strict=True)]
     rows: list[dict[str, Any] | None] = [None] * len(tasks)
     paths: dict[str, NDArray[np.float64]] = {}
+    extras: dict[str, dict[str, Any]] = {}
     todo = []
-    for i, (t, k) in enumerate(zip(tasks, keys, strict=True)):
-        log = runs / f"{t.name}.mcap"
-        record = read_log_record(log) if resume and log.is_file() else None
-        if record is not None and record["key"] == k and record["row"].get("status") in FINAL:
-            rows[i] = _row(t.name, record["row"], resumed=True, log=str(log))
-        else:
+    stored = (stored_runs(tasks, maps=maps, out=out, settings=settings, extras=collect is not None) if resume
+              else [None] * len(tasks))
+    for i, (t, got) in enumerate(zip(tasks, stored, strict=True)):
+        if got is None:
             todo.append(i)
+            continue
+        rows[i] = got[0]
+        if got[1] is not None:
+            extras[t.name] = got[1]
     timings = {"connect": 0.0, "warmup": 0.0, "scatter": 0.0, "plan": 0.0}
     layer = None
     if todo and city:  # the city's layer for every log, made (or read from beside the map cache) once
@@ -572,7 +685,7 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
                     if attempt == 0 and on_start is not None:
                         on_start(dict(cluster))
                     futures = {c.submit(plan_one, maps_future, tasks[i], per_task[i], resume_key=keys[i],
-                                        city=city, city_layer=layer_future, pure=False, key=f"batch-{run_id}-{attempt}-{i}-{tasks[i].name}"): i
+                                        city=city, city_layer=layer_future, collect=collect, pure=False, key=f"batch-{run_id}-{attempt}-{i}-{tasks[i].name}"): i
                                for i in left}
                     lost: list[int] = []
                     try:
@@ -588,7 +701,8 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
                                 continue
                             except Exception as exc:  # KilledWorker: the pair's workers kept dying
                                 res = {"row": _row(tasks[i].name, status="error",
-                                                   error=f"{type(exc).__name__}: {exc}"), "path": None, "log": None}
+                                                   error=f"{type(exc).__name__}: {exc}"), "path": None, "log": None,
+                                       "extra": None}
                             row = dict(res["row"], resumed=False, log=None)
                             if res["log"] is not None:
                                 log_path = runs / f"{tasks[i].name}.mcap"
@@ -596,6 +710,8 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
                                 row["log"] = str(log_path)
                             if res["path"] is not None:
                                 paths[tasks[i].name] = res["path"]
+                            if res.get("extra") is not None:
+                                extras[tasks[i].name] = res["extra"]
                             rows[i] = row
                             bar.update(1)
                             if on_result is not None:
@@ -607,6 +723,8 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
                         c.cancel([maps_future] if layer_future is None else [maps_future, layer_future])
                         timings["plan"] = time.perf_counter() - t2 - timings["scatter"]
                     left = sorted(lost)
+            with contextlib.suppress(Exception):  # a best effort: a worker gone now cleans up next time
+                c.run(remove_orphans)
             for i in left:  # the maps were lost MAX_SCATTERS times
                 rows[i] = _row(tasks[i].name, status="error", resumed=False,
                                error=f"the cluster lost the maps {MAX_SCATTERS} times (workers dying?)")
@@ -619,7 +737,8 @@ def plan_batch(tasks: Sequence[BatchTask], *, maps: MapSet, out: str | Path, set
                 chosen = read_run_log(Path(done_row["log"])).chosen_path
                 if chosen is not None:
                     paths[t.name] = chosen
-    return BatchRun(rows=[r for r in rows if r is not None], paths=paths, timings=timings, cluster=cluster)
+    return BatchRun(rows=[r for r in rows if r is not None], paths=paths, timings=timings, cluster=cluster,
+                    extras=extras)
 
 
 def tasks_for(pairs: Sequence[Pair], ends: Sequence[tuple[Any, Any]], *, select: str = "knee",
