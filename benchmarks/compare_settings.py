@@ -61,6 +61,11 @@ def load_runs(folder: Path) -> tuple[dict[str, Any], dict[tuple[str, str], np.nd
             continue
         newest[key] = f.stat().st_mtime
         fronts[key] = np.asarray(r["F"], dtype=float)[np.asarray(r["feasible"], dtype=bool)]
+    if not fronts:  # reproduce.py stores run logs (runs/MAP/runs/*.mcap) since it plans through plan_batch
+        sys.path.insert(0, str(REPO / "benchmarks"))
+        from repro.runs import stored_fronts
+
+        fronts = stored_fronts(runs)
     if not fronts:
         raise SystemExit(f"{runs}: no stored runs")
     return meta, fronts

@@ -333,6 +333,9 @@ def test_runs_go_through_the_batch_and_come_back_from_their_logs(rp, tmp_path, t
             np.testing.assert_array_equal(ha["feasible"], hb["feasible"])
         assert (a["n_control"], a["n_min"], a["niching_info"]) == (b["n_control"], b["n_min"], b["niching_info"])
     assert fresh[0]["seed_F"].shape[1] == 4 and len(fresh[0]["history"]) >= 2
+    fronts = rp.stored_fronts(tmp_path / "store")  # what compare_settings.py reads
+    assert sorted(fronts) == [("x", "H-NSGA-III"), ("x", "NSGA-III")]
+    np.testing.assert_array_equal(fronts[("x", "H-NSGA-III")], fresh[0]["F"][fresh[0]["feasible"]])
     # the analysis takes them as it took the pickled runs
     a = rp.analyse([s], stored, evaluations=200)
     assert a["n_p"] == {"x": fresh[0]["n_control"]} and not a["errors"]

@@ -28,7 +28,7 @@ from missionplanner.batch.runner import planner_code_version
 from missionplanner.objectives import OBJECTIVES
 
 from .pairs import Scenario, map_options
-from .paper import ALGORITHMS, ANCP_OFFSETS, NO_NICHE
+from .paper import ALGORITHMS, ANCP_OFFSETS, NO_NICHE, SOLVERS
 from .stats import ancp_counts
 
 #: a run's stored result fields that the analysis reads (besides scenario, label, error, wall)
@@ -51,12 +51,34 @@ class RunTask:
     @property
     def name(self) -> str:
         """The run's log name: scenario and solver, in the characters a batch name may hold."""
-        label = self.label.replace("+", "_plus").replace(" (no niching)", "_no-niching")
-        return re.sub(r"[^A-Za-z0-9._-]+", "_", f"{self.scenario.name}-{label}")[:100]
+        return re.sub(r"[^A-Za-z0-9._-]+", "_", f"{self.scenario.name}-{label_slug(self.label)}")[:100]
 
     def overrides(self) -> dict[str, Any]:
         """The settings this run changes from the reproduction's (its solver, seed and niching)."""
         return {"algorithm": self.algorithm, "random_seed": int(self.scenario.seed), "niching": self.niching}
+
+
+def label_slug(label: str) -> str:
+    """A solver label as it ends a run's log name (``n_p+5`` → ``n_p_plus5``)."""
+    return label.replace("+", "_plus").replace(" (no niching)", "_no-niching")
+
+
+def stored_fronts(store: str | Path) -> dict[tuple[str, str], np.ndarray]:
+    """The feasible final members of every run log under ``store/runs`` by (scenario, label), read from
+    the logs' `collect` records (runs without a result are left out): what
+    ``benchmarks/compare_settings.py`` compares."""
+    from missionplanner.batch.runner import read_extra
+
+    labels = [*SOLVERS, NO_NICHE, *(f"n_p{d:+d}" for d in ANCP_OFFSETS)]
+    slugs = sorted(((label_slug(lb), lb) for lb in labels), key=lambda x: -len(x[0]))  # H-X before X
+    out: dict[tuple[str, str], np.ndarray] = {}
+    for f in sorted((Path(store) / "runs").glob("*.mcap")):
+        slug, label = next(((sl, lb) for sl, lb in slugs if f.stem.endswith("-" + sl)), ("", ""))
+        extra = read_extra(f) if slug else None
+        if extra is not None:
+            F = _rows(extra["F"], len(OBJECTIVES))
+            out[(f.stem[:-len(slug) - 1], label)] = F[np.asarray(extra["feasible"], dtype=bool).reshape(-1)]
+    return out
 
 
 def table2_tasks(s: Scenario) -> list[RunTask]:
