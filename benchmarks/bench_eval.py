@@ -285,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     # same process, same population: the previous whole-population formulation, interleaved with
     # the current one so that both see the same load
     t_prev, t_now = [], []
-    for _ in range(max(3, args.repeat // 4)):
+    for _ in range(max(5, args.repeat // 2)):
         for fn, out in ((lambda: previous_evaluate(ev, X), t_prev), (lambda: ev.evaluate(X), t_now)):
             c0 = time.process_time()
             fn()
