@@ -9,17 +9,18 @@ one nearest 89 % (11 km apart at 10 km, as in the issue).
     python benchmarks/bench_scale.py [--sizes 2,5,10] [--evaluations 5000] [--repeat 3]
 
 Each size runs in its own process (peak memory per size): maps built cold (cache in the temporary
-directory), the seed search of the old method (one ``MCP_Geometric`` pass over the whole grid per
-objective, stopping at the goal) and of `missionplanner.seeding.seed_paths` on the same Dijkstra grid,
-then ``plan_path`` (seeds, ANCP, evolution). Each stage gets CPU seconds of the process (all threads)
+directory), the load of the seed search's compiled kernels (numba compiles them in the first process
+after an install or a change of `missionplanner.gridsearch`, later ones load them from its cache), the
+seed search of the old method (one ``MCP_Geometric`` pass over the whole grid per objective, stopping
+at the goal) and of `missionplanner.seeding.seed_paths` on the same Dijkstra grid, then ``plan_path``
+(seeds, ANCP, evolution). Each stage gets CPU seconds of the process (all threads)
 and wall seconds: the map steps run on two threads (issue 20), so their wall time is what they save, and
 CPU time is what stays comparable on a shared machine; the old/new seed ratio is measured in one
 process; ``plan_path``'s own stage table is wall seconds. Per stage it prints the peak RSS reached during that stage (``VmHWM`` after resetting
 it through ``/proc/self/clear_refs``; where that is refused, the process's peak so far) and, over the
 sizes, the growth exponent of the stage's time against the area (least-squares slope in log-log).
 
-10 km needs about 6.6 GB and minutes on the 2-core machine (before the map work of issue 20): run it
-alone, not on a loaded machine.
+10 km needs about 6.3 GB and minutes on the 2-core machine: run it alone, not on a loaded machine.
 """
 
 from __future__ import annotations
@@ -205,6 +206,17 @@ def _full_grid_seed_costs(maps: Any, grid: Any, start: np.ndarray, goal: np.ndar
     return out
 
 
+def _load_seed_kernel() -> None:
+    """One tiny search, so that every kernel the seeds use is compiled or loaded from numba's cache."""
+    from missionplanner import gridsearch
+
+    costs = np.ones((3, 3, 2))
+    column = gridsearch.column_minima(costs)
+    gridsearch.distances(column, (2, 2, 0), offsets=gridsearch.neighbourhood(10)[:8], sampling=(10.0, 10.0, 1.0))
+    gridsearch.astar(costs, (0, 0, 0), (2, 2, 1), offsets=gridsearch.neighbourhood(26), sampling=(10.0, 10.0, 10.0),
+                     column=column[..., 0], c_min=1.0)
+
+
 def one_size(size_km: float, evaluations: int, out: Path, repeat: int = 1, full_grid: bool = True) -> None:
     """Child process: one city size, every stage, results as JSON in ``out``."""
     from missionplanner import planner
@@ -223,6 +235,9 @@ def one_size(size_km: float, evaluations: int, out: Path, repeat: int = 1, full_
                                                          settings=settings))
     start_text, goal_text = diagonal_pair(size_km)
     ends = resolve_endpoints(maps, start=start_text, goal=goal_text)
+    # numba compiles the seed search on its first call in a fresh install, else loads it from its cache:
+    # shown apart, so the seed stage is the search alone
+    st.run("seed_kernel_load", _load_seed_kernel)
     grid = st.run("dijkstra_grid", dijkstra_grid, maps,
                   objectives=[o for o in OBJECTIVES if o != "energy"], settings=settings)
     # alternated and the fastest of each kept: on a shared machine a neighbour's burst lands on one run
