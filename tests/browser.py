@@ -114,6 +114,22 @@ class Browser:
             raise AssertionError(f"timed out after {timeout} s waiting for {what}; body data: {marks}; "
                                  f"console: {json.dumps(self.console())[:2000]}") from None
 
+    def brush_axis(self, axis: int, *, top: float, bottom: float, steps: int = 6) -> None:
+        """Press on the parallel coordinates' axis number ``axis`` (in drawing order) at ``top`` (a
+        fraction of its height, from its top), drag to ``bottom`` and release: a user's brush, done with
+        real mouse events (ActionChains), so that plotly sees what it sees from a hand."""
+        from selenium.webdriver.common.action_chains import ActionChains
+        from selenium.webdriver.common.by import By
+
+        target = self.driver.find_elements(By.CSS_SELECTOR, "#parcoords .axis-brush rect.background")[axis]
+        self.js("arguments[0].scrollIntoView({block: 'center'})", target)
+        height = target.size["height"]
+        start = int(height * (top - 0.5))  # offsets are from the element's centre
+        chain = ActionChains(self.driver).move_to_element_with_offset(target, 0, start).click_and_hold()
+        for _ in range(steps):
+            chain.move_by_offset(0, int(height * (bottom - top) / steps))
+        chain.release().perform()
+
     def wait_data(self, name: str, predicate: Callable[[str], bool] = bool, *, timeout: float = 30.0) -> str:
         """Wait until ``document.body.dataset[name]`` satisfies ``predicate``; a page error ends it early."""
         def check(driver: Any) -> str | None:

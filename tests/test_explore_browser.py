@@ -128,7 +128,7 @@ def test_one_entry_per_pareto_member(page: Browser, server: ExplorerServer, run_
     assert page.js("return document.body.dataset.shown") == str(members)
     assert page.js("return document.querySelector('#shown-count').textContent") == f"{members} of {members} paths shown"
     # the paths trace of the 3-D view holds every member's points, one null between members
-    nulls = page.js("return document.querySelector('#view3d').data[5].x.filter(v => v === null).length")
+    nulls = page.js("return document.querySelector('#view3d').data.find(t => t.name === 'paths').x.filter(v => v === null).length")
     assert nulls == members
     # the weight sliders, one per objective, and the export links
     assert page.js("return [...document.querySelectorAll('#weights input[type=range]')].map(s => s.dataset.objective)") \
@@ -141,28 +141,11 @@ def _brushes(b: Browser) -> int:
     return int(b.js("return performance.getEntriesByName('brush').length"))
 
 
-def _drag_on_axis(b: Browser, axis: int, top: float, bottom: float) -> None:
-    """Press on parallel-coordinates axis ``axis`` at ``top`` (fraction of its height from its top),
-    drag to ``bottom`` and release: the gesture a user brushes with."""
-    from selenium.webdriver.common.action_chains import ActionChains
-    from selenium.webdriver.common.by import By
-
-    target = b.driver.find_elements(By.CSS_SELECTOR, "#parcoords .axis-brush rect.background")[axis]
-    b.js("arguments[0].scrollIntoView({block: 'center'})", target)
-    height = target.size["height"]
-    start = int(height * (top - 0.5))  # offsets are from the element's centre
-    steps = 6
-    chain = ActionChains(b.driver).move_to_element_with_offset(target, 0, start).click_and_hold()
-    for _ in range(steps):
-        chain.move_by_offset(0, int(height * (bottom - top) / steps))
-    chain.release().perform()
-
-
 def test_brushing_an_axis_filters_the_3d_view(page: Browser, server: ExplorerServer) -> None:
     run = _api(server, "/api/run")
     F = np.array([m["F"] for m in run["pareto"]])
     before = _brushes(page)
-    _drag_on_axis(page, 0, top=0.15, bottom=0.6)  # the member highest on the axis is left out
+    page.brush_axis(0, top=0.15, bottom=0.6)  # the member highest on the axis is left out
     page.wait(lambda d: _brushes(page) > before, what="the brush measure")
     shown = int(page.js("return document.body.dataset.shown"))
     brushed = page.js("""const d = document.querySelector('#parcoords').data[0].dimensions;
@@ -171,7 +154,7 @@ def test_brushing_an_axis_filters_the_3d_view(page: Browser, server: ExplorerSer
     inside = [k for k in range(len(F)) if any(lo <= F[k, 0] <= hi for lo, hi in ranges)]
     assert shown == len(inside) < len(F)
     # the 3-D view draws exactly those members (one null after each), and the table shows their rows
-    assert page.js("return document.querySelector('#view3d').data[5].x.filter(v => v === null).length") == shown
+    assert page.js("return document.querySelector('#view3d').data.find(t => t.name === 'paths').x.filter(v => v === null).length") == shown
     visible = page.js("return [...document.querySelectorAll('#pareto-table tbody tr')].filter(r => !r.hidden)"
                       ".map(r => +r.dataset.index)")
     assert sorted(visible) == inside

@@ -32,6 +32,7 @@
     members: [],            // run.pareto, in index order
     byIndex: new Map(),     // K -> member
     paths: new Map(),       // K -> {x, y, z}
+    overview: new Map(),    // K -> the path thinned for the view of all paths
     seeds: [],
     city: null,
     colorBy: 0,             // objective shown by colour
@@ -50,14 +51,24 @@
     return node;
   };
 
-  // Trace numbers of the 3-D figure; the paths are ONE trace (null-separated) because rebuilding one
-  // trace's arrays redraws faster than toggling the visibility of hundreds of traces.
-  const TRACE = { buildings: 0, streets: 1, water: 2, parks: 3, seeds: 4, paths: 5, selected: 6, ends: 7 };
+  // Trace numbers of the 3-D figure, set when it is drawn (streets, water and parks get a trace each
+  // only when the city has them). Every trace costs WebGL programs to compile (seconds in software
+  // WebGL) and every change to one makes plotly convert all of them again, so there are few: the
+  // paths are ONE null-separated trace (rebuilding its arrays also redraws faster than toggling the
+  // visibility of hundreds of traces, see benchmarks/bench_explore.py), start and goal are SVG
+  // annotations, and the seeds are added only when asked for.
+  const TRACE = { buildings: 0, paths: -1, selected: -1, seeds: -1 };
+  const GROUND_COLOURS = { streets: "#a3aab3", water: "#5b9bd5", parks: "#70ad47" };
+  // Points per path in the overview of all paths (the selected path is drawn in full): the cost of a
+  // brush grows with the points plotly converts, and 60 still follow the curves at this scale.
+  const OVERVIEW_POINTS = 60;
 
   // The same stops in the 3-D view and the parallel coordinates, so a colour means one value in both.
   const VIRIDIS = ["#440154", "#414487", "#2a788e", "#22a884", "#7ad151", "#fde725"];
   const ACCENT = "#e4572e";
-  const PLOT_CONFIG = { displaylogo: false, responsive: true };
+  // plotly renders WebGL at twice the screen's resolution by default: four times the pixels to shade,
+  // which software WebGL (and a weak GPU) pays on every frame. The screen's own ratio is as sharp.
+  const PLOT_CONFIG = { displaylogo: false, responsive: true, plotGlPixelRatio: Math.min(window.devicePixelRatio || 1, 2) };
 
   // ---------------------------------------------------------------- formatting
   const number = new Intl.NumberFormat("en", { maximumSignificantDigits: 4 });
@@ -119,10 +130,12 @@
   async function applyFilter() {
     state.shown = new Set(state.members.filter(insideRanges).map((m) => m.index));
     const arrays = pathArrays(state.members.filter((m) => state.shown.has(m.index)));
-    await Plotly.restyle($("#view3d"), {
-      x: [arrays.x], y: [arrays.y], z: [arrays.z], text: [arrays.text], customdata: [arrays.customdata],
-      "line.color": [arrays.color],
-    }, [TRACE.paths]);
+    if (!updatePathsInPlace(arrays)) {
+      await Plotly.restyle($("#view3d"), {
+        x: [arrays.x], y: [arrays.y], z: [arrays.z], text: [arrays.text], customdata: [arrays.customdata],
+        "line.color": [arrays.color],
+      }, [TRACE.paths]);
+    }
     for (const row of document.querySelectorAll("#pareto-table tbody tr")) {
       row.hidden = !state.shown.has(Number(row.dataset.index));
     }
@@ -130,6 +143,24 @@
     await afterPaint();
     performance.measure("brush", "brush-start");
     document.body.dataset.shown = String(state.shown.size);
+  }
+
+  // Plotly.restyle converts and uploads every trace of a 3-D scene again, on SF the buildings' 160 000
+  // mesh vertices for each brush (seconds in software WebGL). So the paths alone are updated through
+  // the scene's own object for their trace, when this plotly.js has one (versions 2 to 4 do; else
+  // restyle), and the figure's data is kept in step so that any later redraw shows the same paths.
+  function updatePathsInPlace(arrays) {
+    const view = $("#view3d");
+    const scene = view._fullLayout && view._fullLayout.scene && view._fullLayout.scene._scene;
+    const full = view._fullData && view._fullData[TRACE.paths];
+    const object = scene && full && scene.traces && scene.traces[full.uid];
+    if (!object || typeof object.update !== "function" || !scene.glplot) return false;
+    const { x, y, z, text, customdata, color } = arrays;
+    Object.assign(view.data[TRACE.paths], { x, y, z, text, customdata });
+    view.data[TRACE.paths].line.color = color;
+    object.update({ ...full, x, y, z, text, customdata, _length: x.length, line: { ...full.line, color } });
+    scene.glplot.redraw();
+    return true;
   }
 
   function showCount() {
@@ -173,11 +204,18 @@
     return `<b>path ${member.index}</b>${flags ? ` (${flags})` : ""}<br>${lines.join("<br>")}`;
   }
 
+  // Every n-th point of a path, n such that at most `limit` remain, the last point always kept.
+  function thinned(path, limit) {
+    const step = Math.max(1, Math.ceil((path.x.length - 1) / (limit - 1)));
+    const keep = (_, p) => p % step === 0 || p === path.x.length - 1;
+    return { x: path.x.filter(keep), y: path.y.filter(keep), z: path.z.filter(keep) };
+  }
+
   // One null-separated polyline of the given members, with per-point colour, hover text and index.
   function pathArrays(members) {
     const out = { x: [], y: [], z: [], color: [], text: [], customdata: [] };
     for (const member of members) {
-      const path = state.paths.get(member.index);
+      const path = state.overview.get(member.index);
       if (!path) continue;
       const value = member.F[state.colorBy];
       const text = member.hover;
@@ -242,9 +280,18 @@
     };
   }
 
-  const flatLines = (shape, color, name) => ({
-    type: "scatter3d", mode: "lines", name, x: shape.x, y: shape.y, z: shape.x.map((v) => (v === null ? null : 0)),
-    line: { color, width: 2 }, hoverinfo: "skip",
+  // Streets, water and park outlines at z = 0, a trace per kind the city has: one colour per trace,
+  // because per-point colours cost plotly a colour parse per point on every brush.
+  function groundTraces(city) {
+    return Object.entries(GROUND_COLOURS).filter(([kind]) => city[kind].x.length).map(([kind, colour]) => ({
+      type: "scatter3d", mode: "lines", name: kind, x: city[kind].x, y: city[kind].y,
+      z: city[kind].x.map((v) => (v === null ? null : 0)), line: { color: colour, width: 2 }, hoverinfo: "skip",
+    }));
+  }
+
+  const endMark = (point, text, colour) => ({
+    x: point[0], y: point[1], z: point[2], text, showarrow: true, arrowhead: 0, arrowcolor: colour, ax: 0, ay: -30,
+    bgcolor: colour, bordercolor: colour, font: { color: "#fff", size: 11 }, borderpad: 2,
   });
 
   function seedTrace() {
@@ -256,9 +303,18 @@
       out.x.push(null); out.y.push(null); out.z.push(null); out.text.push(null);
     }
     return {
-      type: "scatter3d", mode: "lines", name: "seeds", ...out, visible: $("#show-seeds").checked,
+      type: "scatter3d", mode: "lines", name: "seeds", ...out,
       line: { color: "#8a8f98", width: 2, dash: "dash" }, hovertemplate: "%{text}<extra></extra>",
     };
+  }
+
+  async function showSeeds(on) {
+    const view = $("#view3d");
+    if (view.data.length > TRACE.seeds) {
+      await Plotly.restyle(view, { visible: [on] }, [TRACE.seeds]);
+    } else if (on) {
+      await Plotly.addTraces(view, seedTrace());
+    }
   }
 
   function viewTraces() {
@@ -267,34 +323,31 @@
     const all = pathArrays(state.members);
     const line = pathLine();
     line.color = all.color;
-    const { start, goal } = state.run;
     return [
       {
         type: "mesh3d", name: "buildings", x: b.x, y: b.y, z: b.z, i: b.i, j: b.j, k: b.k, color: "#c3c9d1",
         flatshading: true, lighting: { ambient: 0.55, diffuse: 0.7, specular: 0.05, roughness: 0.9 },
         lightposition: { x: 1000, y: -2000, z: 4000 }, hoverinfo: "skip",
       },
-      flatLines(c.streets, "#a3aab3", "streets"),
-      flatLines(c.water, "#5b9bd5", "water"),
-      flatLines(c.parks, "#70ad47", "parks"),
-      seedTrace(),
+      ...groundTraces(c),
       {
         type: "scatter3d", mode: "lines", name: "paths", x: all.x, y: all.y, z: all.z, text: all.text,
         customdata: all.customdata, line, hovertemplate: "%{text}<extra></extra>",
       },
       { type: "scatter3d", mode: "lines", name: "selected", x: [], y: [], z: [], text: [], customdata: [],
         line: { color: ACCENT, width: 9 }, hovertemplate: "%{text}<extra></extra>" },
-      {
-        type: "scatter3d", mode: "markers+text", name: "start and goal", x: [start[0], goal[0]], y: [start[1], goal[1]],
-        z: [start[2], goal[2]], text: ["start", "goal"], textposition: "top center",
-        marker: { size: 6, color: ["#2e7d32", "#c62828"], symbol: "diamond" }, hoverinfo: "text",
-      },
     ];
   }
 
   async function drawView() {
     const view = $("#view3d");
-    await Plotly.newPlot(view, viewTraces(), sceneLayout(sceneBox()), PLOT_CONFIG);
+    const traces = viewTraces();
+    TRACE.paths = traces.findIndex((t) => t.name === "paths");
+    TRACE.selected = TRACE.paths + 1;
+    TRACE.seeds = traces.length;
+    const layout = sceneLayout(sceneBox());
+    layout.scene.annotations = [endMark(state.run.start, "start", "#2e7d32"), endMark(state.run.goal, "goal", "#c62828")];
+    await Plotly.newPlot(view, traces, layout, PLOT_CONFIG);
     view.on("plotly_click", (event) => {
       const point = event && event.points && event.points[0];
       const k = point && point.customdata;
@@ -590,7 +643,7 @@
       xaxis: { title: { text: "distance along the path [m]" }, zeroline: false },
       yaxis: { title: { text: "height [m]" }, rangemode: "tozero" },
       legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", font: { size: 10 } },
-    }, PLOT_CONFIG);
+    }, { ...PLOT_CONFIG, displayModeBar: false });   // its buttons would cover the legend
   }
 
   // ---------------------------------------------------------------- exports and upload
@@ -688,7 +741,7 @@
     $("#color-by").addEventListener("change", (event) => recolour(Number(event.target.value)).catch(reportError));
     $("#show-seeds").disabled = state.seeds.length === 0;
     $("#show-seeds").addEventListener("change", (event) => {
-      Plotly.restyle($("#view3d"), { visible: [event.target.checked] }, [TRACE.seeds]).catch(reportError);
+      showSeeds(event.target.checked).catch(reportError);
     });
     $("#clear-brush").addEventListener("click", () => clearBrushes().catch(reportError));
     $("#upload").addEventListener("click", () => upload().catch(reportError));
@@ -701,7 +754,10 @@
       m.hover = hoverText(m);
       state.byIndex.set(m.index, m);
     }
-    for (const p of paths.paths) state.paths.set(p.index, p);
+    for (const p of paths.paths) {
+      state.paths.set(p.index, p);
+      state.overview.set(p.index, thinned(p, OVERVIEW_POINTS));
+    }
     state.seeds = paths.seeds || [];
     state.city = city;
     state.ranges = run.objectives.map(() => []);
