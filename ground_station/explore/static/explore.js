@@ -764,8 +764,21 @@
     state.shown = new Set(state.members.map((m) => m.index));
   }
 
+  // This script runs before plotly.js (index.html orders them), so the data is on its way while the
+  // browser parses plotly's 4.8 MB; Plotly is used only once DOMContentLoaded says every deferred
+  // script has run.
+  const plotlyLoaded = new Promise((done, fail) => {
+    if (window.Plotly) { done(); return; }
+    document.addEventListener("DOMContentLoaded", () => (window.Plotly ? done()
+      : fail(new Error("plotly.js did not load (/static/plotly.min.js)"))));
+  });
+  const requested = Promise.all([api("/api/run"), api("/api/paths"), api("/api/city")]);
+  plotlyLoaded.catch(() => {});   // reported by main(), which awaits both
+  requested.catch(() => {});
+
   async function main() {
-    const [run, paths, city] = await Promise.all([api("/api/run"), api("/api/paths"), api("/api/city")]);
+    const [run, paths, city] = await requested;
+    await plotlyLoaded;
     performance.mark("explore-data");
     load(run, paths, city);
     fillHeader(run);
