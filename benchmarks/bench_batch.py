@@ -13,10 +13,12 @@ time; throughput 2 workers / 1 worker (target ≥ 1.7×); the 1-worker overhead 
 ≤ 10 %); each worker's peak RSS; how many copies of the maps each worker holds while it plans (target
 one), and the map size with the estimated cluster size at which sending the maps outweighs planning.
 
-    python benchmarks/bench_batch.py [--pairs 20] [--evaluations 1000] [--json FILE]
+    python benchmarks/bench_batch.py [--pairs 20] [--evaluations 1000] [--json FILE] [--side-by-side]
 
 The machine's load average is printed with the times: other work on a shared 2-core machine slows
-both workers, and the ratios are what to read.
+both workers, and the ratios are what to read; the CPU seconds are the part load does not stretch.
+``--side-by-side`` also runs the loop and a 1-worker cluster at the same time on the same pairs, so
+that their wall times see the same load.
 """
 
 from __future__ import annotations
@@ -103,11 +105,55 @@ def _tree_cpu(client: Any) -> dict[str, float]:
     return out
 
 
+def side_by_side(tasks: list[Any], *, maps: Any, settings: Any) -> dict[str, float]:
+    """The plain loop in this process and `plan_one` on a 1-worker LocalCluster over the same pairs, at
+    the same time: on a shared machine each sees the same background load, so their wall times compare
+    (each has one of the 2 cores; both are warmed up first)."""
+    import threading
+
+    import dask
+    from distributed import Client, LocalCluster
+
+    from missionplanner.batch.runner import _warm_up
+
+    maps_id, code = map_hash(maps), planner_code_version()
+    keys = [task_key(t, settings=settings, maps_id=maps_id, code=code) for t in tasks]
+    warm = settings.replace(evaluations=100)
+    with dask.config.set(LOCAL_CLUSTER_CONFIG), \
+            LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                         dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
+            Client(cluster) as client, tempfile.TemporaryDirectory() as tmp:
+        client.run(_warm_up)
+        [maps_future] = client.scatter([maps], broadcast=True, hash=False)
+        client.submit(plan_one, maps_future, tasks[0], warm, resume_key=keys[0], city="", pure=False).result()
+        plan_one(maps, tasks[0], warm, resume_key=keys[0], city="", log_dir=tmp)
+        t0 = time.perf_counter()
+        futures = [client.submit(plan_one, maps_future, t, settings, resume_key=k, city="", pure=False)
+                   for t, k in zip(tasks, keys, strict=True)]
+        worker: dict[str, Any] = {}
+
+        def gather() -> None:
+            worker["rows"] = [f.result()["row"] for f in futures]
+            worker["wall"] = time.perf_counter() - t0
+
+        waiter = threading.Thread(target=gather)
+        waiter.start()
+        loop = [plan_one(maps, t, settings, resume_key=k, city="", log_dir=tmp)["row"]
+                for t, k in zip(tasks, keys, strict=True)]
+        loop_wall = time.perf_counter() - t0
+        waiter.join()
+    return {"loop_wall_s": loop_wall, "loop_cpu_s": sum(float(r["cpu_s"]) for r in loop),
+            "worker_wall_s": float(worker["wall"]), "worker_cpu_s": sum(float(r["cpu_s"]) for r in worker["rows"])}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", type=int, default=20)
     ap.add_argument("--evaluations", type=int, default=1000)
     ap.add_argument("--json", type=Path, help="also write the numbers here")
+    ap.add_argument("--side-by-side", action="store_true",
+                    help="also run the plain loop and a 1-worker cluster at the same time, on the same pairs: "
+                         "their wall times then see the same load")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()
     maps = load_or_build_maps("helsinki", cache_dir=CACHE)
@@ -129,6 +175,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"sequential loop: {t_seq:.1f} s, {cpu_seq:.1f} CPU s ({len(tasks) / t_seq:.3f} pairs/s), statuses "
           f"{sorted({r['row']['status'] for r in seq})}, load {os.getloadavg()[0]:.2f}", flush=True)
 
+    side = side_by_side(tasks, maps=maps, settings=settings) if args.side_by_side else None
+    if side is not None:
+        print(f"side by side, same pairs, same load: loop {side['loop_wall_s']:.1f} s / {side['loop_cpu_s']:.1f} CPU s, "
+              f"1 worker {side['worker_wall_s']:.1f} s / {side['worker_cpu_s']:.1f} CPU s: "
+              f"{(side['worker_wall_s'] / side['loop_wall_s'] - 1) * 100:+.1f} % wall, "
+              f"{(side['worker_cpu_s'] / side['loop_cpu_s'] - 1) * 100:+.1f} % CPU; load {os.getloadavg()[0]:.2f}",
+              flush=True)
     results = {}
     for n in (1, 2):
         with tempfile.TemporaryDirectory() as tmp:
@@ -170,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average at the end {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
     if args.json:
         args.json.write_text(json.dumps({"sequential_s": t_seq, "clusters": results, "speedup": speedup,
-                                         "cpu_speedup": cpu_speedup, "overhead": overhead, "cpu_overhead": cpu_overhead, "sequential_cpu_s": cpu_seq, "map_bytes": size, "per_pair_s": per_pair,
+                                         "cpu_speedup": cpu_speedup, "side_by_side": side, "overhead": overhead, "cpu_overhead": cpu_overhead, "sequential_cpu_s": cpu_seq, "map_bytes": size, "per_pair_s": per_pair,
                                          "transfer_dominates_at_workers": star, "load_start": load0,
                                          "load_end": load1}, indent=1, default=str))
     return 0
