@@ -76,12 +76,14 @@ def planned_run(*, osm: Path, evaluations: int, population: int, seed: int, min_
     return log
 
 
-def load_page(b: Browser, url: str) -> float:
-    """Navigate to the page and wait for its first path's detail; the ready time in ms."""
+def load_page(b: Browser, url: str) -> tuple[float, float]:
+    """Navigate to the page and wait for its first path's detail; the ready time in ms and the CPU
+    time (ms) the browser used up to the detail."""
+    cpu = b.cpu_seconds()
     b.driver.get(url)
     b.wait_data("ready", lambda v: v == "1", timeout=120)
     b.wait_data("selected", timeout=120)
-    return float(b.js("return performance.getEntriesByName('explore-ready')[0].startTime"))
+    return float(b.js("return performance.getEntriesByName('explore-ready')[0].startTime")), 1000 * (b.cpu_seconds() - cpu)
 
 
 def parts(b: Browser) -> dict[str, float]:
@@ -91,20 +93,22 @@ def parts(b: Browser) -> dict[str, float]:
                                                            ".map(m => ({name: m.name, startTime: m.startTime}))")}
 
 
-def brush_times(b: Browser, count: int, members: int) -> tuple[list[float], list[int]]:
-    """``count`` real brushes, each cleared before the next; their ``brush`` durations (ms) and the
-    number of paths each left shown."""
-    durations, shown = [], []
+def brush_times(b: Browser, count: int, members: int) -> tuple[list[float], list[float], list[int]]:
+    """``count`` real brushes, each cleared before the next; their ``brush`` durations (ms), the
+    browser's CPU time (ms) from the drag to the measure, and the number of paths each left shown."""
+    durations, cpu, shown = [], [], []
     for axis, top, bottom in (BRUSHES * (count // len(BRUSHES) + 1))[:count]:
         b.js("document.querySelector('#clear-brush').click()")
         b.wait_data("shown", lambda v: v == str(members))
         before = int(b.js("return performance.getEntriesByName('brush').length"))
+        start = b.cpu_seconds()
         b.brush_axis(axis, top=top, bottom=bottom)
         b.wait(lambda d, n=before: int(b.js("return performance.getEntriesByName('brush').length")) > n,
                timeout=60, what="the brush measure")
+        cpu.append(1000 * (b.cpu_seconds() - start))
         durations.append(float(b.js("return performance.getEntriesByName('brush').slice(-1)[0].duration")))
         shown.append(int(b.js("return +document.body.dataset.shown")))
-    return durations, shown
+    return durations, cpu, shown
 
 
 _COMPARE = """
@@ -186,11 +190,12 @@ def main() -> None:
     load_before = os.getloadavg()
     try:
         with start_chromium() as b:
-            cold = load_page(b, server.url)
+            cold, cold_cpu = load_page(b, server.url)
             cold_parts = parts(b)
-            warm = [load_page(b, server.url) for _ in range(args.loads)]
+            warm_loads = [load_page(b, server.url) for _ in range(args.loads)]
+            warm, warm_cpu = [w for w, _ in warm_loads], [c for _, c in warm_loads]
             warm_parts = parts(b)
-            durations, shown = brush_times(b, args.brushes, members)
+            durations, brush_cpu, shown = brush_times(b, args.brushes, members)
             compared = compare_traces(b, members, args.brushes) if args.compare_traces else None
     finally:
         server.stop()
@@ -198,6 +203,9 @@ def main() -> None:
         "run_log": str(log), "pareto_paths": members, "buildings": buildings,
         "city_json_bytes": len(json.dumps(session.city_doc(), separators=(",", ":"))),
         "ready_cold_ms": round(cold), "ready_warm_ms": [round(w) for w in warm],
+        "load_cpu_cold_ms": round(cold_cpu), "load_cpu_warm_ms": [round(c) for c in warm_cpu],
+        "brush_cpu_ms": [round(c) for c in brush_cpu],
+        "brush_cpu_median_ms": round(statistics.median(brush_cpu)) if brush_cpu else None,
         "ready_warm_median_ms": round(statistics.median(warm)) if warm else None,
         "marks_cold_ms": cold_parts, "marks_warm_ms": warm_parts,
         "brush_median_ms": round(statistics.median(durations), 1), "brush_ms": [round(d, 1) for d in durations],
@@ -212,8 +220,11 @@ def main() -> None:
     print(f"ready: cold {result['ready_cold_ms']} ms, warm median {result['ready_warm_median_ms']} ms "
           f"{result['ready_warm_ms']} (target <= 3000 ms)")
     print(f"  cold marks {cold_parts}")
+    print(f"  browser CPU per load (all its processes, to the first detail): cold {result['load_cpu_cold_ms']} ms, "
+          f"warm {result['load_cpu_warm_ms']} ms")
     print(f"brush: median {result['brush_median_ms']} ms over {len(durations)} (target <= 200 ms), "
           f"all {result['brush_ms']}, paths shown {shown}")
+    print(f"  browser CPU per brush: median {result['brush_cpu_median_ms']} ms, all {result['brush_cpu_ms']}")
     if compared:
         print(f"filtering the 3-D view: one null-separated trace median {compared['single']['median_ms']} ms, "
               f"one trace per path median {compared['traces']['median_ms']} ms")

@@ -80,11 +80,33 @@ class Browser:
         The ``selenium.webdriver.Chrome`` instance.
     downloads
         The folder the browser saves downloads to.
+    profile
+        Its ``--user-data-dir`` (which also tells its processes from other browsers').
     """
 
-    def __init__(self, driver: Any, downloads: Path) -> None:
+    def __init__(self, driver: Any, downloads: Path, profile: Path | None = None) -> None:
         self.driver = driver
         self.downloads = downloads
+        self.profile = profile
+
+    def cpu_seconds(self) -> float:
+        """CPU time (user + system) used so far by this browser's processes (Linux /proc): a measure
+        that other work on a shared machine disturbs less than wall time does."""
+        import os
+
+        if self.profile is None:
+            return float("nan")
+        tick = os.sysconf("SC_CLK_TCK")
+        total = 0.0
+        for proc in Path("/proc").glob("[0-9]*"):
+            try:
+                if str(self.profile) not in (proc / "cmdline").read_bytes().decode(errors="replace"):
+                    continue
+                fields = (proc / "stat").read_text().rsplit(")", 1)[1].split()
+                total += (int(fields[11]) + int(fields[12])) / tick
+            except OSError:
+                continue
+        return total
 
     def console(self) -> list[dict[str, Any]]:
         """The browser console's entries since the last call (Chrome's log is drained by reading it)."""
@@ -182,7 +204,7 @@ def start_chromium(folder: Path | None = None) -> Iterator[Browser]:
             if not driver.execute_script(_WEBGL_PROBE):
                 raise RuntimeError(f"Chromium opened no WebGL context with {' '.join(FLAGS)}")
             driver.get_log("browser")  # start the tests with an empty console
-            yield Browser(driver, downloads)
+            yield Browser(driver, downloads, profile)
         finally:
             driver.quit()
 
