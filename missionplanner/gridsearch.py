@@ -194,6 +194,72 @@ def _search(costs: Any, start: Any, goal: Any, offsets: Any, sampling: Any, metr
             n_heap += 1
     return g, came, (g[t] if t >= 0 else 0.0), settled
 
+# the four column directions of `_pair_weights`; each also stands for its reverse
+_DIRECTIONS = np.array([(1, 0), (0, 1), (1, 1), (1, -1)], dtype=np.int64)
+
+
+@_njit
+def _pair_weights(costs: Any, offsets: Any, sampling: Any, directions: Any) -> Any:
+    # w[i, j, d]: the cheapest single move between column (i, j) and its neighbour in direction d, over
+    # every height and every move of that direction (a lower bound of any path's step between the two)
+    nx, ny, nz = costs.shape
+    w = np.full((nx, ny, directions.shape[0]), np.inf)
+    for m in range(offsets.shape[0]):
+        dx, dy, dz = offsets[m, 0], offsets[m, 1], offsets[m, 2]
+        d = -1
+        for q in range(directions.shape[0]):
+            if directions[q, 0] == dx and directions[q, 1] == dy:
+                d = q
+        if d < 0:
+            continue          # vertical, or the reverse of a direction (a symmetric set has its twin)
+        ox, oy, oz = dx * sampling[0], dy * sampling[1], dz * sampling[2]
+        length = math.sqrt(ox * ox + oy * oy + oz * oz)
+        for i in range(0, nx - dx):
+            for j in range(max(0, -dy), ny - max(0, dy)):
+                best = w[i, j, d]
+                for k in range(max(0, -dz), nz - max(0, dz)):
+                    ca = costs[i, j, k]
+                    cb = costs[i + dx, j + dy, k + dz]
+                    if ca >= 0.0 and cb >= 0.0:
+                        v = length * 0.5 * (ca + cb)
+                        if v < best:
+                            best = v
+                w[i, j, d] = best
+    return w
+
+
+@_njit
+def _pair_distances(w: Any, directions: Any, source: Any, limit: float) -> Any:
+    # Dijkstra over the columns with the symmetric weights w, from `source`; inf beyond `limit`
+    nx, ny = w.shape[0], w.shape[1]
+    g = np.full((nx, ny), np.inf)
+    done = np.zeros((nx, ny), np.bool_)
+    heap = np.empty((1 << 12, 3), np.float64)
+    g[source[0], source[1]] = 0.0
+    heap = _push(heap, 0, 0.0, 0.0, source[0] * ny + source[1])
+    n = 1
+    while n > 0:
+        g_a, a = _pop(heap, n)
+        n -= 1
+        ai, aj = a // ny, a % ny
+        if done[ai, aj] or g_a > g[ai, aj]:
+            continue
+        done[ai, aj] = True
+        for q in range(directions.shape[0]):
+            for sign in (1, -1):
+                bi, bj = ai + sign * directions[q, 0], aj + sign * directions[q, 1]
+                if bi < 0 or bi >= nx or bj < 0 or bj >= ny or done[bi, bj]:
+                    continue
+                weight = w[ai, aj, q] if sign == 1 else w[bi, bj, q]
+                g_b = g_a + weight
+                if g_b >= g[bi, bj] or g_b > limit:
+                    continue
+                g[bi, bj] = g_b
+                heap = _push(heap, n, g_b, g_b, bi * ny + bj)
+                n += 1
+    return g
+
+
 @_njit
 def _trace(came: Any, shape: Any, offsets: Any, goal: Any) -> Any:
     ny, nz = shape[1], shape[2]
@@ -348,3 +414,25 @@ def heuristic(shape: Sequence[int], goal: Sequence[int], *, sampling: Sequence[f
     col = np.zeros((0, 0)) if column is None else np.ascontiguousarray(column, dtype=np.float64)
     return np.asarray(_heuristic_grid(np.asarray(shape, dtype=np.int64), np.asarray(goal, dtype=np.int64),
                                       np.asarray(sampling, dtype=np.float64), int(metric), col, float(c_min)))
+
+
+def column_bounds(costs: NDArray[np.floating], goal: Sequence[int], *, offsets: NDArray[np.integer],
+                  sampling: Sequence[float], limit: float = math.inf) -> NDArray[np.float64]:
+    """``(nx, ny)`` lower bounds of the cost from each column to the goal's, for `astar`'s ``column``.
+
+    Each pair of neighbouring columns gets the cheapest single move between them over every height and
+    every move of that direction; the bound is the Dijkstra distance over those weights. A path's moves
+    between columns each cost at least their pair's weight and its vertical moves at least 0, so no path
+    from a column costs less; and ``bound(a) ≤ cost(a → b) + bound(b)`` for every move, which keeps the
+    heuristic consistent. It is at least the distance over the column minima, and tighter where
+    neighbouring columns' cheapest nodes lie at different heights. The moves must be symmetric (each
+    move's reverse is a move); ``inf`` beyond ``limit``.
+    """
+    c = _as_grid(costs)
+    off = np.ascontiguousarray(offsets, dtype=np.int64)
+    have = {tuple(int(v) for v in m) for m in off}
+    if any((-a, -b, -z) not in have for a, b, z in have):
+        raise ValueError("column_bounds needs a symmetric move set (each move's reverse a move)")
+    w = _pair_weights(c, off, np.asarray(sampling, dtype=np.float64), _DIRECTIONS)
+    return np.asarray(_pair_distances(w, _DIRECTIONS, np.asarray(goal[:2], dtype=np.int64), float(limit)))
+

@@ -34,6 +34,10 @@ from missionplanner.grids import GridSpec, MapSet, for_each_tile, map_workers
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.settings import DEFAULT, Settings
 
+# the column-minima bound at the start below this fraction of a known path's cost (or no known path):
+# the seed search builds the tighter column-pair bound first (`gridsearch.column_bounds`)
+_PAIR_BOUND_BELOW = 0.9
+
 # horizontal 8-neighbourhood plus straight up and down: the move set of the energy seed
 _ENERGY_OFFSETS = [(dx, dy, 0) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)] + [
     (0, 0, 1), (0, 0, -1)]
@@ -292,7 +296,9 @@ def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tup
     goal's on the grid of column minima, as a path's horizontal shadow is no dearer than the path. Both
     are consistent, so the goal's cost when it is settled is the optimum of the search over the whole
     grid (ties may pick another path of the same cost). Nodes whose bound exceeds ``bound`` are never
-    queued.
+    queued. When (2) at the start is below ``_PAIR_BOUND_BELOW`` (90 %) of ``bound``, or there is no
+    bound, (2) is replaced by the tighter `gridsearch.column_bounds` (the cheapest single move between
+    neighbouring columns instead of the mean of their minima; symmetric move sets only).
 
     Parameters
     ----------
@@ -353,6 +359,12 @@ def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tup
     to_goal = gridsearch.distances(column, (goal[0], goal[1], 0), offsets=gridsearch.neighbourhood(10)[:8],
                                    sampling=(h[0], h[1], 1.0), limit=limit)[..., 0]
     del column
+    have = {tuple(int(v) for v in m) for m in moves}
+    symmetric = all((-a, -b, -z) in have for a, b, z in have)
+    if symmetric and not float(to_goal[start[:2]]) >= _PAIR_BOUND_BELOW * limit:
+        # a loose column bound (risk at 10 km: 82 % of the optimum) leaves a wide band to settle; the
+        # bound over neighbouring columns' cheapest moves is tighter (86 %) for one more grid pass
+        to_goal = gridsearch.column_bounds(costs, goal, offsets=moves, sampling=tuple(h), limit=limit)
     nodes, cost, _ = gridsearch.astar(costs, start, goal, offsets=moves, sampling=tuple(h), metric=_metric(moves, h),
                                       column=to_goal, c_min=max(float(c_min), 0.0), limit=limit)
     if not np.isfinite(cost) and np.isfinite(limit):

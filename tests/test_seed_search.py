@@ -172,20 +172,32 @@ def test_seeds_equal_the_full_grid_seeds(monkeypatch, workers):
         assert s.grid_cost == pytest.approx(full, rel=1e-9, abs=0.0), s.objective
 
 
-def _heuristic(costs: np.ndarray, goal: tuple, sampling: tuple, offsets: np.ndarray) -> np.ndarray:
-    """The heuristic `seeding.grid_path` hands to the A*, on the whole grid."""
+def _column_bound(costs: np.ndarray, goal: tuple, sampling: tuple, offsets: np.ndarray, pairs: bool) -> np.ndarray:
+    """Either column bound of `seeding.grid_path`: distances over the column minima, or over the column pairs."""
     column = gridsearch.column_minima(costs)
     to_goal = gridsearch.distances(column, (goal[0], goal[1], 0), offsets=gridsearch.neighbourhood(10)[:8],
                                    sampling=(sampling[0], sampling[1], 1.0))[..., 0]
+    if not pairs:
+        return to_goal
+    tighter = gridsearch.column_bounds(costs, goal, offsets=offsets, sampling=sampling)
+    assert (tighter[np.isfinite(to_goal)] >= to_goal[np.isfinite(to_goal)] * (1 - 1e-12)).all()
+    return tighter
+
+
+def _heuristic(costs: np.ndarray, goal: tuple, sampling: tuple, offsets: np.ndarray, pairs: bool) -> np.ndarray:
+    """The heuristic `seeding.grid_path` hands to the A*, on the whole grid, with either column bound."""
+    column = gridsearch.column_minima(costs)
     c_min = float(column[np.isfinite(column)].min())
     return gridsearch.heuristic(costs.shape, goal, sampling=sampling,
-                                metric=seeding._metric(offsets, np.array(sampling)), column=to_goal, c_min=c_min)
+                                metric=seeding._metric(offsets, np.array(sampling)),
+                                column=_column_bound(costs, goal, sampling, offsets, pairs), c_min=c_min)
 
 
+@pytest.mark.parametrize("pairs", [False, True], ids=["column-minima", "column-pairs"])
 @pytest.mark.parametrize("energy", [False, True], ids=["26", "energy"])
 @pytest.mark.parametrize("smooth", [False, True], ids=["rough", "ties"])
 @pytest.mark.parametrize("city", range(3))
-def test_the_heuristic_is_admissible_and_consistent(city, smooth, energy):
+def test_the_heuristic_is_admissible_and_consistent(city, smooth, energy, pairs):
     # what makes the A* exact: h never exceeds the exact cost to the goal (admissible), and across
     # every move h(a) ≤ cost(a, b) + h(b) (consistent), so a settled node's cost is final
     from skimage.graph import MCP_Geometric
@@ -196,7 +208,7 @@ def test_the_heuristic_is_admissible_and_consistent(city, smooth, energy):
     if energy:
         costs = np.where(blocked, np.inf, 1.0)
     _, g = _free_pair(blocked, np.random.default_rng(300 + city))
-    h = _heuristic(costs, g, sampling, offsets)
+    h = _heuristic(costs, g, sampling, offsets, pairs)
     exact = MCP_Geometric(costs, offsets=offsets, sampling=sampling).find_costs([g])[0]
     reached = np.isfinite(exact)
     assert (h[reached] <= exact[reached] * (1 + 1e-12) + 1e-9).all()
@@ -228,6 +240,28 @@ def test_the_search_settles_a_fraction_of_the_grid_and_the_column_bound_helps(sm
         assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
     assert settled["with columns"] < settled["distance only"]
     assert settled["with columns"] < 0.25 * (~blocked).sum()
+
+
+def test_the_column_pair_bound_needs_a_symmetric_move_set():
+    with pytest.raises(ValueError, match="symmetric"):
+        gridsearch.column_bounds(np.ones((4, 4, 3)), (3, 3, 1), offsets=np.array([(1, 0, 0), (0, 1, 0)]),
+                                 sampling=RES)
+
+
+@pytest.mark.parametrize("smooth", [False, True], ids=["rough", "ties"])
+def test_the_column_pair_bound_settles_fewer_nodes_for_the_same_optimum(smooth):
+    costs, blocked = _city(4, shape=(60, 50, 12), smooth=smooth)
+    s, g = (18, 12, 11), (42, 36, 11)
+    _, full = seeding.grid_path(costs, s, g, sampling=RES, bound=np.inf)
+    settled = {}
+    for pairs in (False, True):
+        column = gridsearch.column_minima(costs)
+        _, cost, settled[pairs] = gridsearch.astar(
+            costs, s, g, offsets=gridsearch.neighbourhood(26), sampling=RES, metric=gridsearch.OCTILE_3D,
+            column=_column_bound(costs, g, RES, gridsearch.neighbourhood(26), pairs),
+            c_min=float(column[np.isfinite(column)].min()))
+        assert cost == pytest.approx(full, rel=1e-9, abs=0.0)
+    assert settled[True] < settled[False]
 
 
 def test_an_impassable_start_node_is_unreachable_both_ways():
