@@ -37,6 +37,9 @@ from missionplanner.settings import DEFAULT, Settings
 # the column-minima bound at the start below this fraction of a known path's cost (or no known path):
 # the seed search builds the tighter column-pair bound first (`gridsearch.column_bounds`)
 _PAIR_BOUND_BELOW = 0.9
+# ... on grids of at least this many nodes: the extra pass (~50 ns a node, and 0.5 s to load its kernels)
+# costs more than it saves on SF (1.2 M nodes: 0.42 against 0.24 s) and about breaks even at 5 km (7.8 M)
+_PAIR_BOUND_MIN_NODES = 16_000_000
 
 # horizontal 8-neighbourhood plus straight up and down: the move set of the energy seed
 _ENERGY_OFFSETS = [(dx, dy, 0) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)] + [
@@ -296,8 +299,8 @@ def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tup
     goal's on the grid of column minima, as a path's horizontal shadow is no dearer than the path. Both
     are consistent, so the goal's cost when it is settled is the optimum of the search over the whole
     grid (ties may pick another path of the same cost). Nodes whose bound exceeds ``bound`` are never
-    queued. When (2) at the start is below ``_PAIR_BOUND_BELOW`` (90 %) of ``bound``, or there is no
-    bound, (2) is replaced by the tighter `gridsearch.column_bounds` (the cheapest single move between
+    queued. On grids of ``_PAIR_BOUND_MIN_NODES`` or more, when (2) at the start is below
+    ``_PAIR_BOUND_BELOW`` (90 %) of ``bound`` or there is no bound, (2) is replaced by the tighter `gridsearch.column_bounds` (the cheapest single move between
     neighbouring columns instead of the mean of their minima; symmetric move sets only).
 
     Parameters
@@ -361,7 +364,8 @@ def grid_path(costs: NDArray[np.float64], start: tuple[int, int, int], goal: tup
     del column
     have = {tuple(int(v) for v in m) for m in moves}
     symmetric = all((-a, -b, -z) in have for a, b, z in have)
-    if symmetric and not float(to_goal[start[:2]]) >= _PAIR_BOUND_BELOW * limit:
+    if (symmetric and costs.size >= _PAIR_BOUND_MIN_NODES
+            and not float(to_goal[start[:2]]) >= _PAIR_BOUND_BELOW * limit):
         # a loose column bound (risk at 10 km: 82 % of the optimum) leaves a wide band to settle; the
         # bound over neighbouring columns' cheapest moves is tighter (86 %) for one more grid pass
         to_goal = gridsearch.column_bounds(costs, goal, offsets=moves, sampling=tuple(h), limit=limit)

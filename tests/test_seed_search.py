@@ -57,9 +57,12 @@ def _check_path(costs: np.ndarray, nodes: np.ndarray, start: tuple, goal: tuple,
     assert steps <= allowed
 
 
+@pytest.mark.parametrize("pairs", [False, True], ids=["column-minima", "column-pairs"])
 @pytest.mark.parametrize("smooth", [False, True], ids=["rough", "ties"])
 @pytest.mark.parametrize("city", range(4))
-def test_bounded_search_equals_the_full_grid_search(city, smooth):
+def test_bounded_search_equals_the_full_grid_search(monkeypatch, city, smooth, pairs):
+    # the column-pair bound only runs on large grids: forced here on small ones
+    monkeypatch.setattr(seeding, "_PAIR_BOUND_MIN_NODES", 0 if pairs else 10**12)
     costs, blocked = _city(city, smooth=smooth)
     rng = np.random.default_rng(100 + city)
     for _ in range(5):
