@@ -14,6 +14,7 @@ the tiling: the same bits as one whole-grid pass.
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -167,6 +168,8 @@ def tile_slices(n: int, *, width: int | None = None) -> list[slice]:
 
 #: threads of the tiled map steps; ``None``: `map_workers` decides
 WORKERS: int | None = None
+# serialises shapely's prepare + contains_xy across the map threads (see `rasterize_polygons`)
+_GEOS_LOCK = threading.Lock()
 
 
 def map_workers() -> int:
@@ -359,8 +362,11 @@ def rasterize_polygons(geometries: Any, spec: GridSpec, *, values: Any = None, a
             ii = i0[sel][owner] + k // nj[owner]
             jj = j0[sel][owner] + k % nj[owner]
             g = geoms[sel[owner]]
-            shapely.prepare(geoms[sel[part]])
-            inside = shapely.contains_xy(g, ii * rx, jj * ry)
+            # GEOS prepares a geometry in place and builds its index on first use: the map slabs'
+            # threads share the city's geometries, so concurrent calls corrupted the heap (issue 20)
+            with _GEOS_LOCK:
+                shapely.prepare(geoms[sel[part]])
+                inside = shapely.contains_xy(g, ii * rx, jj * ry)
             np.maximum.at(out, (ii[inside], jj[inside]), vals[sel[owner[inside]]])
             start = stop
         # outlines (all_touched), lines and points: the cells their densified coordinates fall in
