@@ -432,20 +432,7 @@ def _parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], g: NDArray[np
     else:
         m0 = np.clip(np.divide(mean, m0, out=np.full_like(mean, 3.0), where=m0 > 0), 0.0, 3.0)
         m1 = np.clip(np.divide(mean, m1, out=np.full_like(mean, 3.0), where=m1 > 0), 0.0, 3.0)
-    # g(τ) = τ + τ (1 − τ) ((m0 − 1)(1 − τ) − (m1 − 1) τ), in place; then u = lo + g h_u
-    t = frac
-    rest = 1.0 - t
-    m0 -= 1.0
-    m0 *= rest
-    m1 -= 1.0
-    m1 *= t
-    m0 -= m1
-    rest *= t
-    rest *= m0
-    rest += t
-    rest *= h_u
-    rest += lo
-    return rest
+    return _monotone_cubic(frac, m0, m1, h_u, lo)
 
 
 def _station_parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], speed: NDArray[np.float64],
@@ -500,20 +487,7 @@ def _station_parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], speed
     else:
         m0 = np.clip(np.divide(mean, m0, out=np.full_like(mean, 3.0), where=m0 > 0), 0.0, 3.0)
         m1 = np.clip(np.divide(mean, m1, out=np.full_like(mean, 3.0), where=m1 > 0), 0.0, 3.0)
-    # the cubic of `_parameters`, in place
-    t = frac
-    rest = 1.0 - t
-    m0 -= 1.0
-    m0 *= rest
-    m1 -= 1.0
-    m1 *= t
-    m0 -= m1
-    rest *= t
-    rest *= m0
-    rest += t
-    rest *= h_u
-    rest += lo
-    return rest
+    return _monotone_cubic(frac, m0, m1, h_u, lo)
 
 
 def dense_parameters(n_control: int, weights: NDArray[np.floating], n_points: int, *,
@@ -611,3 +585,22 @@ def _check_control(control: NDArray[np.floating]) -> tuple[NDArray[np.float64], 
     if not np.isfinite(c).all():
         raise InputError("control points contain NaN or infinity")
     return c, single
+
+
+def _monotone_cubic(t: NDArray[np.float64], m0: NDArray[np.float64], m1: NDArray[np.float64],
+                    h_u: NDArray[np.float64], lo: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``lo + h_u g(t)`` with g(τ) = τ + τ (1 − τ) ((m0 − 1)(1 − τ) − (m1 − 1) τ), the monotone cubic
+    through (0, 0) and (1, 1) with end slopes m0 and m1; in place in ``m0`` and ``m1`` (one temporary),
+    since both callers run it over every sample of a population."""
+    rest = 1.0 - t
+    m0 -= 1.0
+    m0 *= rest
+    m1 -= 1.0
+    m1 *= t
+    m0 -= m1
+    rest *= t
+    rest *= m0
+    rest += t
+    rest *= h_u
+    rest += lo
+    return rest
