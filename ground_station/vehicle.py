@@ -484,7 +484,7 @@ def _has_position(command: int) -> bool:
     return (16 <= command <= 95 and command not in (20, 93)) or 5000 <= command < 5200
 
 
-def validate_item(item: MissionItem, *, firmware: str = "px4") -> int | None:
+def validate_item(item: MissionItem, *, firmware: str = "ardupilot") -> int | None:
     """The MAV_MISSION_RESULT error ``firmware`` answers for ``item`` when it arrives at seq 1 of a
     mission_type's upload, or None when it is stored (PX4 checks positions only when a mission is
     activated, so it accepts what ArduPilot refuses as INVALID_PARAM5_X…7).

@@ -1,6 +1,6 @@
 """``ground-station``: upload, download, clear and set the current item of missions over MAVLink, run a
-simulated vehicle, run the main job end to end (``run``: plan → mission → upload → fly → MCAP logs) and
-replay its logs (``replay``).
+simulated vehicle, run the main job end to end (``run``: plan → mission → upload → fly → MCAP logs),
+replay its logs (``replay``) and choose among a run's Pareto paths in the browser (``explore``).
 
 Every subcommand has ``--help``, a progress bar on stderr (``--quiet`` hides it; ``--no-progress`` is its
 deprecated old name), ``--json`` (one JSON object on stdout, also on failure) and the exit codes below, so
