@@ -27,9 +27,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
-from missionplanner.errors import PlanningError
+from missionplanner.errors import InputError, PlanningError
 from missionplanner.grids import GridSpec, MapSet, for_each_tile, map_workers
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.settings import DEFAULT, Settings
@@ -134,6 +133,30 @@ class Seed:
                 "own_n_control": self.own_n_control}
 
 
+def max_filter(data: NDArray[np.floating], *, size: Sequence[int]) -> NDArray[np.floating]:
+    """The moving maximum over an odd ``size`` window per axis, edges repeated outward: what
+    ``scipy.ndimage.maximum_filter(data, size=size, mode="nearest")`` gives, bit for bit (a maximum is
+    exact and separable), without importing scipy.ndimage (~0.5 s CPU) on every planning run.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> max_filter(np.array([[0.0, 3, 0, 0, 1]]), size=(1, 3)).tolist()
+    [[3.0, 3.0, 3.0, 1.0, 1.0]]
+    """
+    out = np.asarray(data)
+    for axis, k in enumerate(size):
+        if k % 2 != 1 or k < 1:
+            raise InputError(f"max_filter: window sizes must be odd and positive, got {tuple(size)}")
+        if k == 1:
+            continue
+        pad = [(0, 0)] * out.ndim
+        pad[axis] = (k // 2, k // 2)
+        windows = np.lib.stride_tricks.sliding_window_view(np.pad(out, pad, mode="edge"), k, axis=axis)
+        out = windows.max(axis=-1)
+    return out
+
+
 def dijkstra_grid(maps: MapSet, *, objectives: Sequence[str] | None = None,
                   settings: Settings = DEFAULT) -> DijkstraGrid:
     """Build the coarse seed grid over the maps' box.
@@ -161,7 +184,7 @@ def dijkstra_grid(maps: MapSet, *, objectives: Sequence[str] | None = None,
     res = maps.height.spec.resolution
     half = 0.5 * max(settings.dijkstra_resolution[:2])
     size_x, size_y = (2 * int(np.ceil(half / r)) + 1 for r in res[:2])
-    grown = ndimage.maximum_filter(maps.height.data, size=(size_x, size_y), mode="nearest")
+    grown = max_filter(maps.height.data, size=(size_x, size_y))
     top = _resample(grown[..., None], maps.height.spec.resolution, axes[:2] + [np.zeros(1)])[..., 0]
     z = axes[2][None, None, :]
     blocked = (z < maps.min_flight_height - 1e-9) | (z <= top[..., None])

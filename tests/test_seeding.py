@@ -8,7 +8,7 @@ from planner_city import GOAL, START, synthetic_maps
 
 from missionplanner import ancp, seeding
 from missionplanner import fit as fitting
-from missionplanner.errors import PlanningError
+from missionplanner.errors import InputError, PlanningError
 from missionplanner.evaluation import PathEvaluator
 from missionplanner.settings import DEFAULT
 
@@ -299,3 +299,21 @@ def test_names_moved_to_fit_and_ancp_still_work_from_seeding_with_a_warning():
         assert seeding.AncpResult is ancp.AncpResult
     with pytest.raises(AttributeError, match="fit_curv"):
         _ = seeding.fit_curv
+
+
+@pytest.mark.parametrize("size", [(1, 1), (3, 1), (1, 5), (5, 5), (3, 7)])
+def test_max_filter_is_scipys_maximum_filter_bit_for_bit(size):
+    from scipy import ndimage
+
+    rng = np.random.default_rng(7)
+    for shape in ((1, 1), (4, 9), (23, 17)):
+        data = rng.choice([0.0, 12.5, 40.0, 160.0], size=shape).astype(np.float32)  # ties, as roofs have
+        data += rng.normal(scale=0.01, size=shape).astype(np.float32) * (rng.random(shape) < 0.3)
+        want = ndimage.maximum_filter(data, size=size, mode="nearest")
+        got = seeding.max_filter(data, size=size)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
+def test_max_filter_refuses_even_windows():
+    with pytest.raises(InputError, match="odd"):
+        seeding.max_filter(np.zeros((3, 3)), size=(2, 3))
