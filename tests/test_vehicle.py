@@ -458,7 +458,9 @@ def test_vehicle_flies_on_mission_start_and_logs_mcap(tmp_path):
                 currents.append(m.seq)
         assert ended == [log]
         assert reached == list(range(1, 9))  # ArduPilot: seq 0 is home, the mission starts at 1
-        assert positions > 3 and currents
+        # positions go out every 0.1 s of wall time, so how many arrive depends on how fast the machine
+        # runs the 400x flight; the track's own density is checked in the log below
+        assert positions >= 1 and currents
         assert veh.last_flight is not None and veh.last_flight.reached == reached
         assert visits_in_order(veh.last_flight.track, items, HOME)
     finally:
@@ -474,6 +476,7 @@ def test_vehicle_flies_on_mission_start_and_logs_mcap(tmp_path):
         for schema, channel, message in reader.iter_messages(topics=["/vehicle/location"]):
             assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
             fixes.append(json.loads(message.data))
+    assert len(fixes) > 3
     jsonschema.validate(fixes[0], LOCATION_FIX_SCHEMA)
     from ground_station.flight import TrackPoint
 
