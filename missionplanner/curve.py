@@ -297,7 +297,7 @@ def _arc_length_stations(cumulative: NDArray[np.floating], n_samples: int
 def _stations(cum: NDArray[np.float64], n_samples: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """`_arc_length_stations` of trusted input: ``(P, M ≥ 2)`` float64, 0 in the first column, finite
     and non-decreasing (the evaluator's own cumulative lengths), ``n_samples`` ≥ 2."""
-    p_count, m = cum.shape
+    m = cum.shape[1]
     total = cum[:, -1:]
     # A zero-length polyline has no arc length to follow; spread its stations over the vertices.
     degenerate = total[:, 0] <= 0.0
@@ -309,13 +309,7 @@ def _stations(cum: NDArray[np.float64], n_samples: int) -> tuple[NDArray[np.int6
     # stations before vertex j, so each segment's station count is a difference and one np.repeat
     # assigns all stations of the population (no search, no per-path loop). The last station
     # (t = 1) closes the last segment.
-    before = norm * (n_samples - 1)
-    np.ceil(before, out=before)
-    counts = before.astype(np.int64)
-    per_segment = counts[:, 1:] - counts[:, :-1]
-    per_segment[:, -1] += 1
-    vertex = np.arange(p_count * m, dtype=np.int64).reshape(p_count, m)[:, :-1]
-    g = np.repeat(vertex.reshape(-1), per_segment.reshape(-1)).reshape(p_count, n_samples)
+    g = _station_segments(norm * (n_samples - 1), n_samples)
     flat = norm.reshape(-1)
     # g is a valid segment index by construction: the gathers skip the bounds check (mode="wrap")
     lo = flat.take(g, mode="wrap")
@@ -452,12 +446,7 @@ def _station_parameters(ud: NDArray[np.float64], cum: NDArray[np.float64], speed
     # stations before each vertex, then one np.repeat assigns every station its interval (see _stations)
     before = cum / total
     before *= n_samples - 1
-    np.ceil(before, out=before)
-    counts = before.astype(np.int64)
-    per_segment = counts[:, 1:] - counts[:, :-1]
-    per_segment[:, -1] += 1
-    vertex = np.arange(p_count * m, dtype=np.int64).reshape(p_count, m)[:, :-1]
-    g = np.repeat(vertex.reshape(-1), per_segment.reshape(-1)).reshape(p_count, n_samples)
+    g = _station_segments(before, n_samples)
     # every index below is valid by construction: the gathers skip the bounds check (mode="wrap")
     flat_c = cum.reshape(-1)
     s_lo = flat_c.take(g, mode="wrap")
@@ -604,3 +593,17 @@ def _monotone_cubic(t: NDArray[np.float64], m0: NDArray[np.float64], m1: NDArray
     rest *= h_u
     rest += lo
     return rest
+
+
+def _station_segments(before: NDArray[np.float64], n_samples: int) -> NDArray[np.int64]:
+    """The flat segment index of each of ``n_samples`` stations per path, from ``before`` =
+    ``(P, M)`` normalised vertex positions times ``n_samples − 1`` (overwritten): ceil counts the
+    stations before each vertex, so one np.repeat assigns all of them; the last station closes the
+    last segment."""
+    p_count, m = before.shape
+    np.ceil(before, out=before)
+    counts = before.astype(np.int64)
+    per_segment = counts[:, 1:] - counts[:, :-1]
+    per_segment[:, -1] += 1
+    vertex = np.arange(p_count * m, dtype=np.int64).reshape(p_count, m)[:, :-1]
+    return np.repeat(vertex.reshape(-1), per_segment.reshape(-1)).reshape(p_count, n_samples)
