@@ -326,13 +326,19 @@ class ExploreSession:
         """
         return self._mission(self.check_index(index)).plan
 
-    def _mission(self, index: int) -> _Mission:
+    def _kept(self, store: dict[int, Any], key: int, build: Callable[[int], Any]) -> Any:
+        """``store[key]``, built on first use outside the lock (a build takes up to a second and must not
+        block the other requests); when two requests race, the first one stored wins."""
         with self._lock:
-            got = self._missions.get(index)
+            got = store.get(key)
         if got is None:
-            got = self._build(index)
+            got = build(key)
             with self._lock:
-                got = self._missions.setdefault(index, got)
+                got = store.setdefault(key, got)
+        return got
+
+    def _mission(self, index: int) -> _Mission:
+        got = self._kept(self._missions, index, self._build)
         if isinstance(got, MissionPlannerError):
             raise got
         return got
@@ -438,13 +444,7 @@ class ExploreSession:
         """``GET /api/path/K``: the member's values, deviation from the best, path, profile and mission
         (kept once built)."""
         k = self.check_index(index)
-        with self._lock:
-            doc = self._path_docs.get(k)
-        if doc is None:
-            doc = self._path_doc(k)
-            with self._lock:
-                doc = self._path_docs.setdefault(k, doc)
-        return doc
+        return self._kept(self._path_docs, k, self._path_doc)
 
     def _path_doc(self, k: int) -> dict[str, Any]:
         F = self.F[k]
