@@ -105,8 +105,9 @@ _malloc_checked = False
 # Planner sources whose change makes a stored log or a stored reproduction run stale (with the
 # selection, which picks the row's path). The package layouts that replace a module are listed too; a
 # name that does not exist adds nothing, so the version stays what it was until a file really changes.
-CODE_FILES = ("planner.py", "planner", "seeding.py", "seeding", "fit.py", "ancp.py", "evaluation.py",
-              "problem.py", "curve.py", "grids.py", "settings.py", "objectives", "selection.py")
+CODE_FILES = ("planner.py", "planner", "seeding.py", "seeding", "gridsearch.py", "fit.py", "ancp.py",
+              "evaluation.py", "problem.py", "curve.py", "grids.py", "settings.py", "objectives",
+              "selection.py", "archive.py", "metrics.py")
 # the `collect` record of a log: one JSON message, any object (its caller knows its fields)
 EXTRA_TOPIC = "/batch/extra"
 _EXTRA_SCHEMA = {"type": "object", "description": "what a batch caller's collect function returned for this run"}
