@@ -8,6 +8,7 @@ the reading the setting ``ancp_normalisation`` names (eq. 13 as printed by defau
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -152,7 +153,7 @@ def fit_curve(points: NDArray[np.floating], layout: ControlLayout, *,
     >>> fitted.control[layout.free].round(0).tolist()
     [[67.0, 50.0, 60.0], [200.0, 50.0, 60.0], [333.0, 50.0, 60.0]]
     """
-    from missionplanner.curve import evaluate_curves, rational_basis
+    from missionplanner.curve import rational_basis
 
     q = np.asarray(points, dtype=np.float64)
     n = layout.n_control
@@ -177,7 +178,7 @@ def fit_curve(points: NDArray[np.floating], layout: ControlLayout, *,
         control[free] = np.clip(sol, lower, layout.upper)
         if it == iterations:
             break
-        dense = evaluate_curves(control[None], layout.weights, dense_u)[0]
+        dense = _points_at(control, layout.weights, dense_u)
         new_u = dense_u[cKDTree(dense).query(q)[1]]
         new_u[0], new_u[-1] = u[0], u[-1]
         u = np.maximum.accumulate(new_u)  # the order along the path is kept
@@ -193,11 +194,32 @@ def chamfer_distance(a: NDArray[np.floating], b: NDArray[np.floating]) -> float:
     return float(max(np.square(ab).sum(), np.square(ba).sum()))
 
 
+@functools.lru_cache(maxsize=16)
 def _dense_u(n_points: int) -> NDArray[np.float64]:
     """Curve parameters dense enough for arc length: uniform, plus geometric clusters at both ends,
-    where a weight-100 locked point packs the whole vertical leg into u < 1e-3."""
+    where a weight-100 locked point packs the whole vertical leg into u < 1e-3. Cached read-only:
+    ANCP asks for the same set in every one of its ~60 fits of a seed."""
     ends = np.geomspace(1e-8, 2e-2, 400)
-    return np.unique(np.concatenate([np.linspace(0.0, 1.0, n_points), ends, 1.0 - ends]))
+    u = np.unique(np.concatenate([np.linspace(0.0, 1.0, n_points), ends, 1.0 - ends]))
+    u.setflags(write=False)
+    return u
+
+
+def _points_at(control: NDArray[np.float64], weights: NDArray[np.float64],
+               u: NDArray[np.float64]) -> NDArray[np.float64]:
+    """One curve's points at ``u`` from the degree + 1 non-zero basis functions of each parameter.
+
+    The same curve as `missionplanner.curve.evaluate_curves` (to rounding) without its dense
+    ``(len(u), n_control)`` basis: the parameter correction evaluates 20 points per seed node at
+    every count ANCP tries, which at 10 km (1 400 nodes, counts up to 60) was most of ANCP's time.
+    """
+    from missionplanner.curve import DEGREE, basis_functions
+
+    span, vals = basis_functions(len(weights), u)
+    cols = span[:, None] - DEGREE + np.arange(DEGREE + 1)
+    nw = vals * weights[cols]
+    r = nw / nw.sum(axis=1, keepdims=True)
+    return np.einsum("mj,mjk->mk", r, control[cols])
 
 
 def curve_correspondents(seed: Seed, fit: CurveFit, weights: NDArray[np.floating]) -> NDArray[np.float64]:
