@@ -40,7 +40,7 @@ from . import curve
 from .errors import DataError, InputError
 from .grids import MapSet
 from .objectives import energy as energy_mod
-from .objectives import registry
+from .objectives import kernels, registry
 from .objectives.batch import GridStack, PathBatch, components_from_parts, segment_parts
 from .settings import DEFAULT, Settings
 
@@ -222,7 +222,10 @@ class PathEvaluator:
         """
         cum, speed = self._arc_lengths(control)
         k = self.n_samples(float(cum[:, -1].max()))
-        planes = curve.span_planes(curve.span_polynomials(control, self.weights))
+        coef = curve.span_polynomials(control, self.weights)
+        # the compiled sampler needs every path's length > 0 (a point-like path takes the numpy one)
+        compiled = kernels.ENABLED and curve.DEGREE == 2 and bool((cum[:, -1] > 0.0).all())
+        planes = None if compiled else curve.span_planes(coef)
         spans = self.n_control - curve.DEGREE
         out: list[_Chunk] = []
         # Stations drift slightly off equal spacing where a dense interval is long or turns fast;
@@ -231,9 +234,17 @@ class PathEvaluator:
             out = []
             worst = 0.0
             for rows in _chunk_rows(control.shape[0], k):
-                u = curve._station_parameters(self.u_dense, cum[rows], speed[rows], k)
-                xyz = curve._evaluate_planes(planes, u, first=rows.start, spans=spans)
-                parts = segment_parts(xyz)
+                if planes is None:
+                    c = rows.stop - rows.start
+                    u, x, y, z = (np.empty((c, k)) for _ in range(4))
+                    parts = (np.empty((c, k - 1)), np.empty((c, k - 1)), np.empty((c, k - 1)))
+                    kernels.sample_paths(self.u_dense, cum[rows], speed[rows], np.linspace(0.0, 1.0, k), coef,
+                                         rows.start, u, x, y, z, *parts)
+                    xyz = [x, y, z]
+                else:
+                    u = curve._station_parameters(self.u_dense, cum[rows], speed[rows], k)
+                    xyz = curve._evaluate_planes(planes, u, first=rows.start, spans=spans)
+                    parts = segment_parts(xyz)
                 worst = max(worst, float(parts[0].max()))
                 out.append((rows, u, xyz, parts))
             if attempt == 3 or worst <= self.spacing:
@@ -251,6 +262,8 @@ class PathEvaluator:
         busy), whose chords and speeds are taken while the block is still in cache. Neither the
         dense points nor the tangents are kept.
         """
+        if kernels.ENABLED:
+            return kernels.arc_lengths(self._dense_r, self._dense_dr, self._span_bounds, control)
         p = control.shape[0]
         n = self.n_control
         # by_point[i, c P + p]: coordinate c of control point i of path p, so each coordinate of a
@@ -316,7 +329,7 @@ class PathEvaluator:
             b = PathBatch(control=control[rows], free=self.free, points=points, maps=self.maps,
                           settings=self.settings, grid_stack=self._grid_stack,
                           surface_stack=self._surface_stack,
-                          _cache={"seg": seg, "axes": xyz, "components": components_from_parts(seg, horizontal, dz)})
+                          _cache={"seg": seg, "axes": xyz, "components": _components(seg, horizontal, dz)})
             F[rows] = np.column_stack([t.evaluate(b) for t in registry.OBJECTIVE_TERMS])
             G[rows] = np.column_stack([t.evaluate(b) for t in registry.CONSTRAINT_TERMS])
         self.n_evaluations += p
@@ -393,6 +406,16 @@ def _chunk_rows(p: int, k: int) -> list[slice]:
     """Consecutive row ranges of about ``_CHUNK_SAMPLES`` samples (at least one path each)."""
     step = max(1, _CHUNK_SAMPLES // max(k, 1))
     return [slice(lo, min(p, lo + step)) for lo in range(0, p, step)]
+
+
+def _components(seg: NDArray[np.float64], horizontal: NDArray[np.float64], dz: NDArray[np.float64]
+                ) -> dict[str, NDArray[np.float64]]:
+    """`components_from_parts`, compiled when `kernels.ENABLED`."""
+    if not kernels.ENABLED:
+        return components_from_parts(seg, horizontal, dz)
+    out = {name: np.empty(seg.shape[0]) for name in ("length", "horizontal", "climb", "descent")}
+    kernels.components(seg, horizontal, dz, out["length"], out["horizontal"], out["climb"], out["descent"])
+    return out
 
 
 def _row_norms(d: NDArray[np.float64], p: int, out: NDArray[np.float64]) -> NDArray[np.float64]:

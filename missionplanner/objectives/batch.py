@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from ..errors import DataError, InputError
 from ..grids import GridMap, MapSet
 from ..settings import Settings
+from . import kernels
 
 # Samples per block of the map pass: the corner values and fractions of one block (≈ 1 MB) stay in
 # the core's cache between the gathers and the seven lerps.
@@ -284,6 +285,19 @@ class PathBatch:
         self._read_maps()
         return self._cache["surface"]
 
+    def path_sums(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Compiled per-path sums (`kernels.path_sums`): eq. 3's line integral of every grid map
+        ``(C, P)`` in `GridStack` order, and the g2 and g3 sums ``(P,)`` each."""
+        def compute() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+            self._read_maps()
+            grid = self._cache["grid"]
+            height, obstacle = self._cache["surface"]
+            p = self.points.shape[0]
+            out = (np.empty((grid.shape[0], p)), np.empty(p), np.empty(p))
+            kernels.path_sums(grid, self.segments, self.axes[2], height, obstacle, *out)
+            return out
+        return self.cached("path_sums", compute)
+
     def _read_maps(self) -> None:
         """One pass over the samples, block by block: grid values ``(C, P, K)`` and the surface."""
         if "surface" in self._cache:
@@ -301,7 +315,13 @@ class PathBatch:
         obstacle = np.empty(n, dtype=np.float32)
         h_data = np.asarray(self.maps.height.data).reshape(-1)
         ny = int(self.maps.height.data.shape[1])
-        for lo in range(0, n, _BLOCK):
+        # the compiled pass covers the evaluator's stack: three grid maps and the obstacle map in channel 3
+        compiled = (kernels.ENABLED and grid is not None and not separate and grid.ndim == 3 and grid._width == 4
+                    and n_grid == 3 and grid.names.index("obstacle") == 3)
+        if compiled and grid is not None:
+            # one pass: each sample's cell and weights once, then every channel and the height
+            kernels.read_maps(axes[0], axes[1], axes[2], grid._data, grid.shape, grid.inv_res, h_data, values, obstacle, height)
+        for lo in range(0, 0 if compiled else n, _BLOCK):
             hi = min(n, lo + _BLOCK)
             coords = [a[lo:hi] for a in axes]
             if grid is not None:

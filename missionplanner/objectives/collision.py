@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
+
 if TYPE_CHECKING:
     from .batch import PathBatch
 
@@ -38,12 +40,16 @@ def depth_below(z: NDArray[np.floating], height: NDArray[np.floating]) -> NDArra
 
 def height_map(batch: PathBatch) -> NDArray[np.float64]:
     """g2 violation (eq. 10): summed depth of the samples below the height map, metres."""
+    if kernels.ENABLED:
+        return batch.path_sums()[1]
     height, _ = batch.surface
     return depth_below(batch.axes[2], height).sum(axis=1)
 
 
 def obstacle_map(batch: PathBatch) -> NDArray[np.float64]:
     """g3 violation (eqs. 11–12): summed obstacle-map value at the unsafe samples, cells."""
+    if kernels.ENABLED:
+        return batch.path_sums()[2]
     height, obstacle = batch.surface
     unsafe = batch.axes[2] < height
     return np.where(unsafe, obstacle.astype(np.float64), 0.0).sum(axis=1)

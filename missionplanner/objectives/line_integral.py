@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .batch import GridStack, PathBatch, segment_lengths
 
 __all__ = ["GridStack", "grid_objective", "line_integral", "segment_lengths", "trapezoid_weights"]
@@ -59,6 +60,9 @@ def grid_objective(map_name: str) -> Callable[[PathBatch], NDArray[np.float64]]:
     """The eq. 3 objective over ``MapSet.objectives[map_name]`` (one registry row per map)."""
 
     def evaluate(batch: PathBatch) -> NDArray[np.float64]:
+        if kernels.ENABLED and batch.grid_stack is not None and map_name in batch.grid_stack.names:
+            # one compiled pass sums every grid map (and the collision terms) of the batch
+            return batch.path_sums()[0][batch.grid_stack.names.index(map_name)]
         # the trapezoid weights are shared by every grid objective of the batch
         w = batch.cached("trapezoid_weights", lambda: trapezoid_weights(batch.segments))
         return _weighted_sum(batch.grid_values(map_name), w)
