@@ -51,7 +51,8 @@ def assert_same(fast: tuple[np.ndarray, ...], slow: tuple[np.ndarray, ...]) -> N
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(n_control=st.integers(5, 40), size=st.integers(1, 12), spread=st.floats(0.0, 0.4),
        low=st.floats(0.0, 140.0), seed=st.integers(0, 2**32 - 1))
-def test_compiled_evaluation_equals_numpy_on_random_populations(n_control, size, spread, low, seed):
+def test_compiled_evaluation_equals_numpy_on_random_populations(n_control: int, size: int, spread: float, low: float,
+                                                                seed: int) -> None:
     ev = PathEvaluator(MAPS, start=START, goal=GOAL, n_control=n_control)
     rng = np.random.default_rng(seed)
     line = np.linspace(START, GOAL, n_control)[ev.free]
@@ -61,7 +62,7 @@ def test_compiled_evaluation_equals_numpy_on_random_populations(n_control, size,
     assert_same(*both(ev, X))
 
 
-def test_a_point_like_path_takes_the_numpy_sampler_and_still_agrees():
+def test_a_point_like_path_takes_the_numpy_sampler_and_still_agrees() -> None:
     # every control point on the start: zero length, which the compiled sampler leaves to numpy
     start = np.array([200.0, 160.0, 60.0])
     ev = PathEvaluator(MAPS, start=start, goal=start, n_control=6)
@@ -71,7 +72,7 @@ def test_a_point_like_path_takes_the_numpy_sampler_and_still_agrees():
 
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), height64=st.booleans())
-def test_one_map_pass_equals_the_stack_interpolation_to_the_bit(seed, height64):
+def test_one_map_pass_equals_the_stack_interpolation_to_the_bit(seed: int, height64: bool) -> None:
     ev = PathEvaluator(MAPS, start=START, goal=GOAL, n_control=5)
     stack = ev._grid_stack
     assert stack is not None and stack.names == ("risk", "radio", "noise", "obstacle")
@@ -82,7 +83,7 @@ def test_one_map_pass_equals_the_stack_interpolation_to_the_bit(seed, height64):
     pts[: n // 5] = np.round(pts[: n // 5] / MAPS.spec.resolution) * MAPS.spec.resolution
     pts[n // 5: n // 4] = MAPS.spec.extent
     x, y, z = (np.ascontiguousarray(pts[:, a]) for a in range(3))
-    h_map = np.asarray(MAPS.height.data, dtype=np.float64 if height64 else np.float32)
+    h_map: np.ndarray = np.asarray(MAPS.height.data, dtype=np.float64 if height64 else np.float32)
     values, obstacle = np.empty((3, n), dtype=np.float32), np.empty(n, dtype=np.float32)
     height = np.empty(n, dtype=h_map.dtype)
     kernels.read_maps(x, y, z, stack._data, stack.shape, stack.inv_res, h_map.reshape(-1), values, obstacle, height)
@@ -96,7 +97,7 @@ def test_one_map_pass_equals_the_stack_interpolation_to_the_bit(seed, height64):
 
 
 @pytest.mark.parametrize("n_control", [5, 56])
-def test_the_compiled_sums_equal_the_terms_per_path(n_control):
+def test_the_compiled_sums_equal_the_terms_per_path(n_control: int) -> None:
     ev = PathEvaluator(MAPS, start=START, goal=GOAL, n_control=n_control)
     rng = np.random.default_rng(n_control)
     X = rng.uniform(ev.xl, ev.xu, (7, ev.n_var))
