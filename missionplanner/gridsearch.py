@@ -19,6 +19,9 @@ settled its cost is the optimum over the whole grid (the same as a Dijkstra over
 Both terms satisfy ``h(a) ≤ cost(a, b) + h(b)`` for every move, and so does their maximum. Nodes whose
 ``g + h`` exceeds a known path's cost (``limit``) are never queued: no path that cheap passes them.
 
+`trilinear_slab` samples a map at the seed grid's nodes in one compiled pass (the seed grid's costs,
+`missionplanner.seeding.dijkstra_grid`), with the arithmetic of the per-axis passes it replaces.
+
 The kernels are numba functions compiled on their first call and cached on disk (``cache=True``), so
 only the first process after an install pays the compile; import this module only where a search runs.
 """
@@ -294,6 +297,56 @@ def _column_minima(costs: Any) -> Any:
                     best = c
             out[i, j, 0] = best
     return out
+
+
+@_njit
+def _lerp_x(data: Any, i0: int, wx: float, j: int, k: int) -> float:
+    if i0 < 0:
+        return np.float64(data[0, j, k])
+    return np.float64(data[i0, j, k]) * (1.0 - wx) + np.float64(data[i0 + 1, j, k]) * wx
+
+
+@_njit
+def _lerp_xy(data: Any, i0: int, wx: float, j0: int, wy: float, k: int) -> float:
+    if j0 < 0:
+        return _lerp_x(data, i0, wx, 0, k)
+    return _lerp_x(data, i0, wx, j0, k) * (1.0 - wy) + _lerp_x(data, i0, wx, j0 + 1, k) * wy
+
+
+@_njit
+def _trilinear_slab(data: Any, lo: int, ix: Any, tx: Any, iy: Any, ty: Any, iz: Any, tz: Any, blocked: Any,
+                    out: Any) -> None:
+    # per output node the three separable passes of `seeding._resample` (x, then y, then z; each
+    # a * (1 - t) + b * t in float64), so the values are its bits; an index < 0 marks an axis of one
+    # input node, whose values are taken as they are
+    for i in range(out.shape[0]):
+        i0 = ix[i] - lo if ix[i] >= 0 else -1
+        wx = tx[i]
+        for j in range(out.shape[1]):
+            j0, wy = iy[j], ty[j]
+            for k in range(out.shape[2]):
+                if blocked[i, j, k]:
+                    out[i, j, k] = np.inf
+                    continue
+                k0, wz = iz[k], tz[k]
+                if k0 < 0:
+                    out[i, j, k] = _lerp_xy(data, i0, wx, j0, wy, 0)
+                else:
+                    out[i, j, k] = (_lerp_xy(data, i0, wx, j0, wy, k0) * (1.0 - wz)
+                                    + _lerp_xy(data, i0, wx, j0, wy, k0 + 1) * wz)
+
+
+def trilinear_slab(data: NDArray[np.floating], *, lo: int, weights: Sequence[tuple[NDArray[np.int64], NDArray[np.float64]]],
+                   blocked: NDArray[np.bool_], out: NDArray[np.float64]) -> None:
+    """Fill ``out`` with a node grid sampled trilinearly at new nodes, ``inf`` where ``blocked``.
+
+    ``data`` holds rows ``lo, lo + 1, …`` of the input on axis 0; ``weights`` gives per axis the lower
+    input index and the fraction towards the next (index -1: the axis has one input node). One
+    compiled pass without the float64 temporaries of a pass per axis; the same arithmetic, so the
+    same values as `missionplanner.seeding._resample`.
+    """
+    (ix, tx), (iy, ty), (iz, tz) = weights
+    _trilinear_slab(data, int(lo), ix, tx, iy, ty, iz, tz, blocked, out)
 
 
 def _as_grid(costs: NDArray[np.floating]) -> NDArray[np.float64]:

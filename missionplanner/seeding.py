@@ -190,28 +190,37 @@ def dijkstra_grid(maps: MapSet, *, objectives: Sequence[str] | None = None,
     blocked = (z < maps.min_flight_height - 1e-9) | (z <= top[..., None])
 
     costs: dict[str, NDArray[np.float64]] = {}
+    if names:
+        from missionplanner import gridsearch
     for name in names:
         grid = maps.objectives[name]
         c = np.empty(spec.shape, dtype=np.float64)
-        n_in = grid.data.shape[0]
-        rx = grid.spec.resolution[0]
+        weights = [_lerp_weights(axes[i], grid.spec.resolution[i], grid.data.shape[i]) for i in range(3)]
 
         def tile(t: slice, data: NDArray[np.float32] = grid.data, c: NDArray[np.float64] = c,
-                 n_in: int = n_in, rx: float = rx, res: Sequence[float] = grid.spec.resolution) -> None:
-            # the input rows this slab interpolates between, found as _resample finds them, so the
-            # slab's values are the whole grid's (no float64 copy of the whole 3-D map)
-            if n_in == 1:
-                lo, hi = 0, 1
-            else:
-                u = np.clip(axes[0][t] / rx, 0.0, n_in - 1.0)
-                i0 = np.minimum(np.floor(u).astype(np.int64), n_in - 2)
-                lo, hi = int(i0.min()), int(i0.max()) + 2
-            c[t] = _resample(data[lo:hi], res, [axes[0][t], *axes[1:]], offset=lo, rows=n_in)
-            c[t][blocked[t]] = np.inf
+                 w: list[tuple[NDArray[np.int64], NDArray[np.float64]]] = weights) -> None:
+            # the input rows this slab interpolates between, so the slab's values are the whole grid's
+            # (`_resample`'s, in one compiled pass: no float64 copy of the whole 3-D map, no per-axis
+            # temporaries)
+            ix = w[0][0][t]
+            lo, hi = (0, 1) if ix[0] < 0 else (int(ix.min()), int(ix.max()) + 2)
+            gridsearch.trilinear_slab(np.asarray(data[lo:hi]), lo=lo, weights=[(ix, w[0][1][t]), w[1], w[2]],
+                                      blocked=blocked[t], out=c[t])
 
         for_each_tile(tile, spec.shape[0])
         costs[name] = c
     return DijkstraGrid(spec=spec, blocked=blocked, costs=costs)
+
+
+def _lerp_weights(coords: NDArray[np.float64], resolution: float, n: int
+                  ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Per new coordinate the lower of the two input nodes `_resample` interpolates between and the
+    fraction towards the upper one (index -1 when the axis has one input node)."""
+    if n == 1:
+        return np.full(len(coords), -1, dtype=np.int64), np.zeros(len(coords))
+    u = np.clip(coords / resolution, 0.0, n - 1.0)
+    i0 = np.minimum(np.floor(u).astype(np.int64), n - 2)
+    return i0, u - i0
 
 
 def _resample(data: NDArray[np.floating], resolution: Sequence[float],

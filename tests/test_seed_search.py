@@ -328,3 +328,21 @@ def test_the_dijkstra_grid_in_slabs_equals_the_whole_grid_resampling(monkeypatch
         want = _whole_grid_resample(m.data, m.spec.resolution, axes)
         want[grid.blocked] = np.inf
         assert grid.costs[name].dtype == np.float64 and np.array_equal(grid.costs[name], want), name
+
+
+@pytest.mark.parametrize("shape", [(1, 4, 1), (3, 1, 5), (4, 5, 1), (2, 2, 2)])
+def test_the_compiled_slab_resampling_equals_the_per_axis_passes_also_on_axes_of_one_node(shape):
+    from missionplanner import gridsearch
+
+    rng = np.random.default_rng(3)
+    data = rng.uniform(1.0, 9.0, shape).astype(np.float32)
+    resolution = (4.0, 4.0, 10.0)
+    axes = [np.linspace(0.0, 4.0 * (n - 1) + 3.0, 2 * n + 1) for n in shape]    # past the last node too
+    weights = [seeding._lerp_weights(a, r, n) for a, r, n in zip(axes, resolution, shape, strict=True)]
+    blocked = np.zeros([len(a) for a in axes], dtype=bool)
+    blocked[0, 0, 0] = True
+    out = np.empty(blocked.shape)
+    gridsearch.trilinear_slab(data, lo=0, weights=weights, blocked=blocked, out=out)
+    want = _whole_grid_resample(data, resolution, axes)
+    want[blocked] = np.inf
+    assert np.array_equal(out, want)
