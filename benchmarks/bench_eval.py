@@ -7,10 +7,13 @@ the obvious way: one geomdl curve per path, evaluated at the same sample paramet
 `scipy.interpolate.RegularGridInterpolator` per map on the same points, then the same sums.
 
 Run: ``python benchmarks/bench_eval.py [--repeat 20] [--population 100] [--control 15]
-[--synthetic] [--spread 0.05] [--recorded EVALUATIONS]``. Prints both times, the ratio and the largest
-relative difference of F (and the largest absolute difference of G), and, in the same process, the CPU
-time of the previous whole-population formulation (`previous_evaluate`, kept here as the reference of
-issue 19's chunked pipeline) with its ratio and the F/G differences against it. Target (issue 19):
+[--synthetic] [--spread 0.05] [--recorded EVALUATIONS]``. Prints the time of the first call (it loads
+the compiled kernels of `missionplanner.objectives.kernels`, or compiles them in the first process
+after an install), both times, the ratio and the largest relative difference of F (and the largest
+absolute difference of G), and, in the same process and interleaved, the CPU time of the evaluator's
+numpy pipeline (``kernels.ENABLED = False``, the code before the kernels) and of the previous
+whole-population formulation (`previous_evaluate`, the code before issue 19's chunked pipeline, also
+with the kernels off), each with its ratio and the F/G differences against it. Target (issue 19):
 ≤ 50 ms per population at ``--control 56``.
 
 The random population (control points jittered by ``--spread`` × the box) makes paths 3–5 times as long
@@ -37,7 +40,7 @@ sys.path.insert(0, str(REPO))
 
 from missionplanner.evaluation import PathEvaluator  # noqa: E402
 from missionplanner.grids import GridMap, GridSpec, MapSet  # noqa: E402
-from missionplanner.objectives import OBJECTIVES  # noqa: E402
+from missionplanner.objectives import OBJECTIVES, kernels  # noqa: E402
 from missionplanner.settings import DEFAULT, Settings  # noqa: E402
 
 SF_OSM = REPO.parent / "shared" / "maps" / "sf_downtown" / "sf_downtown.osm"
@@ -190,7 +193,7 @@ def previous_evaluate(ev: PathEvaluator, X: np.ndarray) -> tuple[np.ndarray, np.
     lengths and speeds, the public `curve.resample_parameters` and `curve.evaluate_curves_at` on
     the population, then every term on one batch of the whole population. It calls today's library
     functions, so their own speed-ups (gathers without bounds checks, no ``np.hypot``) count for it:
-    the ratio understates the gain over the code as it was.
+    the ratio understates the gain over the code as it was. The caller switches the kernels off.
     """
     from missionplanner import curve
     from missionplanner.objectives import registry
@@ -270,6 +273,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         ev = PathEvaluator(maps, start=start, goal=goal, n_control=args.control)
         X = population(ev, size=args.population, spread=args.spread, seed=1)
+    if not args.recorded:
+        c0 = time.process_time()
+        ev.evaluate(X)
+        print(f"first call: {(time.process_time() - c0) * 1e3:.0f} ms CPU (loads the compiled kernels, or "
+              f"compiles them in the first process after an install)")
 
     t_sample, _, _, pts = timed(lambda: ev.sample(X), args.repeat)
     t_fast, t_best, t_cpu, (F, G) = timed(lambda: ev.evaluate(X), args.repeat)
@@ -282,22 +290,35 @@ def main(argv: list[str] | None = None) -> int:
     print(f"sample spacing: largest {chords.max():.3f} m (limit {ev.spacing:g} m), "
           f"largest/mean per path {(chords.max(axis=1) / chords.mean(axis=1)).max():.4f}")
 
-    # same process, same population: the previous whole-population formulation, interleaved with
-    # the current one so that both see the same load
-    t_prev, t_now = [], []
+    # same process, same population: the numpy pipeline (kernels off) and the previous
+    # whole-population formulation, interleaved with the current one so that all see the same load
+    def kernels_off(fn):  # noqa: ANN001, ANN202  fn() with the numpy formulation
+        def run():  # noqa: ANN202
+            kernels.ENABLED = False
+            try:
+                return fn()
+            finally:
+                kernels.ENABLED = True
+        return run
+
+    numpy_now = kernels_off(lambda: ev.evaluate(X))
+    previous = kernels_off(lambda: previous_evaluate(ev, X))
+    t_numpy, t_prev, t_now = [], [], []
     for _ in range(max(5, args.repeat // 2)):
-        for fn, out in ((lambda: previous_evaluate(ev, X), t_prev), (lambda: ev.evaluate(X), t_now)):
+        for fn, out in ((numpy_now, t_numpy), (previous, t_prev), (lambda: ev.evaluate(X), t_now)):
             c0 = time.process_time()
             fn()
             out.append(time.process_time() - c0)
-    F_prev, G_prev = previous_evaluate(ev, X)
-    rel_prev = np.abs(F - F_prev) / np.maximum(np.abs(F_prev), 1e-300)
-    print(f"previous formulation (whole population per pass): best CPU {min(t_prev) * 1e3:.1f} ms against "
-          f"{min(t_now) * 1e3:.1f} ms now: {min(t_prev) / min(t_now):.2f}x")
-    print(f"  against it: largest relative difference of F {rel_prev.max():.1e} (per objective "
-          + ", ".join(f"{n} {r:.1e}" for n, r in zip(OBJECTIVES, rel_prev.max(axis=0), strict=True))
-          + f"), of G {np.abs(G - G_prev).max():.1e} absolute, feasibility flags "
-          + ("identical" if np.array_equal(G > 0, G_prev > 0) else "DIFFERENT"))
+    for label, t_ref_cpu, (F_o, G_o) in (
+            ("numpy pipeline (kernels off)", t_numpy, numpy_now()),
+            ("previous formulation (whole population per pass, kernels off)", t_prev, previous())):
+        rel_o = np.abs(F - F_o) / np.maximum(np.abs(F_o), 1e-300)
+        print(f"{label}: best CPU {min(t_ref_cpu) * 1e3:.1f} ms against {min(t_now) * 1e3:.1f} ms now: "
+              f"{min(t_ref_cpu) / min(t_now):.2f}x")
+        print(f"  against it: largest relative difference of F {rel_o.max():.1e} (per objective "
+              + ", ".join(f"{n} {r:.1e}" for n, r in zip(OBJECTIVES, rel_o.max(axis=0), strict=True))
+              + f"), of G {np.abs(G - G_o).max():.1e} absolute, feasibility flags "
+              + ("identical" if np.array_equal(G > 0, G_o > 0) else "DIFFERENT"))
 
     ref = ReferenceEvaluator(maps, ev)
     u = ev.sample_parameters(X)

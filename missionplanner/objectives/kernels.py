@@ -133,6 +133,7 @@ def sample_paths(ud: NDArray[np.float64], cum: NDArray[np.float64], speed: NDArr
     for p in range(c_count):
         total = cum[p, m - 1]
         station = 0
+        px = py = pz = 0.0
         count = 0                        # stations before vertex j: ceil(s_j / L (K − 1))
         for j in range(m - 1):
             nxt = int(math.ceil(cum[p, j + 1] / total * (k_count - 1)))
@@ -170,18 +171,17 @@ def sample_paths(ud: NDArray[np.float64], cum: NDArray[np.float64], speed: NDArr
                 w1 = (c[2, 1] * tl + c[1, 1]) * tl + c[0, 1]
                 w2 = (c[2, 2] * tl + c[1, 2]) * tl + c[0, 2]
                 w3 = (c[2, 3] * tl + c[1, 3]) * tl + c[0, 3]
-                x[p, station] = w0 / w3
-                y[p, station] = w1 / w3
-                z[p, station] = w2 / w3
+                xk, yk, zk = w0 / w3, w1 / w3, w2 / w3
+                x[p, station], y[p, station], z[p, station] = xk, yk, zk
+                if station > 0:
+                    # segment_parts: sqrt((dx² + dy²) + dz²) and sqrt(dx² + dy²)
+                    ddx, ddy, ddz = xk - px, yk - py, zk - pz
+                    h2 = ddx * ddx + ddy * ddy
+                    seg[p, station - 1] = math.sqrt(ddz * ddz + h2)
+                    horizontal[p, station - 1] = math.sqrt(h2)
+                    dz[p, station - 1] = ddz
+                px, py, pz = xk, yk, zk
                 station += 1
-        for i in range(k_count - 1):
-            ddx = x[p, i + 1] - x[p, i]
-            ddy = y[p, i + 1] - y[p, i]
-            ddz = z[p, i + 1] - z[p, i]
-            h2 = ddx * ddx + ddy * ddy
-            seg[p, i] = math.sqrt(ddz * ddz + h2)
-            horizontal[p, i] = math.sqrt(h2)
-            dz[p, i] = ddz
 
 
 @_njit
