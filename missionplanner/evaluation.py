@@ -20,6 +20,11 @@ into F (objectives, in `OBJECTIVES` order) and G (constraint violations, pymoo's
    stack's padding channel) are read in one trilinear pass, block by block, and the height map at
    the nearest node from the same cell lookup.
 
+Steps 2–5 run as compiled loops (`missionplanner.objectives.kernels`: per path or per sample, the same
+arithmetic in the same order, without the whole-array temporaries; the per-path sums of the grid and
+collision terms too). ``kernels.ENABLED = False`` runs the numpy formulation described above, which
+the tests and ``benchmarks/bench_eval.py`` compare against.
+
 Usage (``maps`` from `missionplanner.maps.load_or_build_maps`, points in the local frame)::
 
     ev = PathEvaluator(maps, start=np.array([10.0, 10, 0]), goal=np.array([900.0, 700, 0]), n_control=15)
