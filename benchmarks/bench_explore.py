@@ -9,20 +9,20 @@ Measured in headless Chromium (tests/browser.py: Debian's chromium, SwiftShader 
 real server (`ground_station.explore.ExplorerServer`):
 
 - **ready**: navigation start → the page's ``explore-ready`` performance mark (3-D view and parallel
-  coordinates drawn), target ≤ 3 s. The first load in a fresh browser (cold: plotly.js parsed and every
-  WebGL shader compiled for the first time) and the median of ``--loads`` reloads (warm) are reported.
+  coordinates drawn), target ≤ 3 s. The first load in a fresh browser (cold: every script parsed and
+  every WebGL shader compiled for the first time) and the median of ``--loads`` reloads (warm) are
+  reported, with the page's marks of its parts (data fetched, 3-D view drawn, parallel coordinates).
 - **brush**: the page's ``brush`` performance measure, from the pointer release that ends a brush on a
   parallel-coordinates axis to the 3-D view's update having been painted, target ≤ 200 ms; the median
   over ``--brushes`` real mouse drags (Selenium ActionChains) on different axes and ranges.
-- with ``--compare-traces``: the two ways of filtering the 3-D view, timed in the same page on the
-  same data: rebuilding ONE null-separated trace's arrays (what the page does) against restyling the
-  visibility of one trace per path.
+- **frame** and **pick**: the 3-D view redrawn after a camera turn (to the frame painted), and one
+  hover pick (the id pass at one pixel and its read-back), medians over ``--frames`` of each.
 
 Software WebGL makes every figure here slower than on a machine with a GPU; the load average is
 printed with them, since the other sessions on a shared machine take the same cores.
 
     python benchmarks/bench_explore.py                  # plan once (minutes), then measure
-    python benchmarks/bench_explore.py --compare-traces --json
+    python benchmarks/bench_explore.py --json
 """
 
 from __future__ import annotations
@@ -111,50 +111,32 @@ def brush_times(b: Browser, count: int, members: int) -> tuple[list[float], list
     return durations, cpu, shown
 
 
-_COMPARE = """
+_FRAMES = """
 const done = arguments[arguments.length - 1];
-const subsets = arguments[0];
+const count = arguments[0];
 (async () => {
-  const [paths, city] = await Promise.all(['/api/paths', '/api/city'].map((u) => fetch(u).then((r) => r.json())));
-  const view = document.querySelector('#view3d');
-  const layout = JSON.parse(JSON.stringify(view.layout));
-  const b = city.buildings;
-  const mesh = {type: 'mesh3d', x: b.x, y: b.y, z: b.z, i: b.i, j: b.j, k: b.k, color: '#c3c9d1', flatshading: true};
-  const paint = () => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)));
-  const box = () => { const d = document.createElement('div'); d.style.width = view.clientWidth + 'px';
-                      d.style.height = view.clientHeight + 'px'; document.body.append(d); return d; };
-  const one = (keep) => { const o = {x: [], y: [], z: []};
-    for (const p of paths.paths) { if (!keep.has(p.index)) continue;
-      o.x.push(...p.x, null); o.y.push(...p.y, null); o.z.push(...p.z, null); } return o; };
-  const time = async (fn) => { const t = performance.now(); await fn(); await paint(); return performance.now() - t; };
-  const out = {single: [], traces: []};
-  const a = box();
-  const all = one(new Set(paths.paths.map((p) => p.index)));
-  await Plotly.newPlot(a, [mesh, {type: 'scatter3d', mode: 'lines', ...all, line: {width: 4}}], layout);
-  for (const s of subsets) { const keep = new Set(s); const o = one(keep);
-    out.single.push(await time(() => Plotly.restyle(a, {x: [o.x], y: [o.y], z: [o.z]}, [1]))); }
-  Plotly.purge(a); a.remove();
-  const c = box();
-  await Plotly.newPlot(c, [mesh, ...paths.paths.map((p) => ({type: 'scatter3d', mode: 'lines', x: p.x, y: p.y,
-    z: p.z, line: {width: 4}}))], layout);
-  const idx = paths.paths.map((_, n) => n + 1);
-  for (const s of subsets) { const keep = new Set(s);
-    out.traces.push(await time(() => Plotly.restyle(c, {visible: paths.paths.map((p) => keep.has(p.index))}, idx))); }
-  Plotly.purge(c); c.remove();
+  const view = document.querySelector('#view3d').view;
+  const out = {frame: [], pick: []};
+  for (let n = 0; n < count; n++) {
+    view.camera.azimuth += 0.05;
+    const t = performance.now();
+    await view.frame();
+    out.frame.push(performance.now() - t);
+  }
+  for (let n = 0; n < count; n++) {
+    const t = performance.now();
+    view.pick(view.cssWidth * (0.3 + 0.4 * n / count), view.cssHeight / 2);
+    out.pick.push(performance.now() - t);
+  }
   done(out);
 })().catch((e) => done({error: String(e)}));
 """
 
 
-def compare_traces(b: Browser, members: int, count: int) -> dict[str, Any]:
-    """Filter time (ms, to the next painted frame) of one null-separated trace against one trace per
-    path, for the same random subsets of the members, in the loaded page."""
-    import random
-
-    rng = random.Random(17)
-    subsets = [rng.sample(range(members), rng.randint(members // 5, 4 * members // 5)) for _ in range(count)]
+def frame_times(b: Browser, count: int) -> dict[str, Any]:
+    """The 3-D view's redraw after a camera turn (to the next painted frame) and one hover pick, in ms."""
     b.driver.set_script_timeout(600)
-    out = b.js_async(_COMPARE, subsets)
+    out = b.js_async(_FRAMES, count)
     if "error" in out:
         raise RuntimeError(out["error"])
     return {k: {"median_ms": round(statistics.median(v), 1), "all_ms": [round(x, 1) for x in v]} for k, v in out.items()}
@@ -170,8 +152,7 @@ def main() -> None:
     ap.add_argument("--replan", action="store_true", help="plan again instead of using the kept run log")
     ap.add_argument("--loads", type=int, default=3, help="warm reloads after the cold first load")
     ap.add_argument("--brushes", type=int, default=10)
-    ap.add_argument("--compare-traces", action="store_true",
-                    help="also time one null-separated trace against one trace per path")
+    ap.add_argument("--frames", type=int, default=10, help="camera turns and picks timed (0: none)")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of lines")
     args = ap.parse_args()
 
@@ -196,7 +177,7 @@ def main() -> None:
             warm, warm_cpu = [w for w, _ in warm_loads], [c for _, c in warm_loads]
             warm_parts = parts(b)
             durations, brush_cpu, shown = brush_times(b, args.brushes, members)
-            compared = compare_traces(b, members, args.brushes) if args.compare_traces else None
+            frames = frame_times(b, args.frames) if args.frames else None
     finally:
         server.stop()
     result = {
@@ -209,7 +190,7 @@ def main() -> None:
         "ready_warm_median_ms": round(statistics.median(warm)) if warm else None,
         "marks_cold_ms": cold_parts, "marks_warm_ms": warm_parts,
         "brush_median_ms": round(statistics.median(durations), 1), "brush_ms": [round(d, 1) for d in durations],
-        "brush_shown": shown, "compare_traces": compared,
+        "brush_shown": shown, "view": frames,
         "loadavg_before": [round(v, 2) for v in load_before], "loadavg_after": [round(v, 2) for v in os.getloadavg()],
     }
     if args.json:
@@ -220,14 +201,15 @@ def main() -> None:
     print(f"ready: cold {result['ready_cold_ms']} ms, warm median {result['ready_warm_median_ms']} ms "
           f"{result['ready_warm_ms']} (target <= 3000 ms)")
     print(f"  cold marks {cold_parts}")
+    print(f"  warm marks {warm_parts}")
     print(f"  browser CPU per load (all its processes, to the first detail): cold {result['load_cpu_cold_ms']} ms, "
           f"warm {result['load_cpu_warm_ms']} ms")
     print(f"brush: median {result['brush_median_ms']} ms over {len(durations)} (target <= 200 ms), "
           f"all {result['brush_ms']}, paths shown {shown}")
     print(f"  browser CPU per brush: median {result['brush_cpu_median_ms']} ms, all {result['brush_cpu_ms']}")
-    if compared:
-        print(f"filtering the 3-D view: one null-separated trace median {compared['single']['median_ms']} ms, "
-              f"one trace per path median {compared['traces']['median_ms']} ms")
+    if frames:
+        print(f"3-D view: a frame after a camera turn median {frames['frame']['median_ms']} ms, "
+              f"a hover pick median {frames['pick']['median_ms']} ms")
     print(f"load average: before {result['loadavg_before']}, after {result['loadavg_after']}")
 
 

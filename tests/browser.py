@@ -11,7 +11,7 @@ root in a container, where Chromium's sandbox cannot start), ``--disable-gpu`` (
 that it contacts nothing and does no start-up work of its own. Each browser gets a fresh
 ``--user-data-dir``.
 
-WebGL (plotly's 3-D view and parallel coordinates need it) comes from SwiftShader, Chromium's software
+WebGL (the page's 3-D view needs it) comes from SwiftShader, Chromium's software
 renderer. Measured with Chromium 150: without a flag, Chromium still falls back to SwiftShader but logs
 "Automatic fallback to software WebGL has been deprecated" (a console message the tests would have to
 ignore, and a fallback announced to go); ``--enable-unsafe-swiftshader`` opts in and silences it;
@@ -139,11 +139,11 @@ class Browser:
     def brush_axis(self, axis: int, *, top: float, bottom: float, steps: int = 6) -> None:
         """Press on the parallel coordinates' axis number ``axis`` (in drawing order) at ``top`` (a
         fraction of its height, from its top), drag to ``bottom`` and release: a user's brush, done with
-        real mouse events (ActionChains), so that plotly sees what it sees from a hand."""
+        real mouse events (ActionChains), so that the page sees what it sees from a hand."""
         from selenium.webdriver.common.action_chains import ActionChains
         from selenium.webdriver.common.by import By
 
-        target = self.driver.find_elements(By.CSS_SELECTOR, "#parcoords .axis-brush rect.background")[axis]
+        target = self.driver.find_elements(By.CSS_SELECTOR, "#parcoords .pc-brush-area")[axis]
         self.js("arguments[0].scrollIntoView({block: 'center'})", target)
         height = target.size["height"]
         start = int(height * (top - 0.5))  # offsets are from the element's centre

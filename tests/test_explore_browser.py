@@ -127,9 +127,8 @@ def test_one_entry_per_pareto_member(page: Browser, server: ExplorerServer, run_
     assert sorted(indices) == list(range(members))
     assert page.js("return document.body.dataset.shown") == str(members)
     assert page.js("return document.querySelector('#shown-count').textContent") == f"{members} of {members} paths shown"
-    # the paths trace of the 3-D view holds every member's points, one null between members
-    nulls = page.js("return document.querySelector('#view3d').data.find(t => t.name === 'paths').x.filter(v => v === null).length")
-    assert nulls == members
+    # the 3-D view draws every member's path
+    assert sorted(page.js("return document.querySelector('#view3d').view.shownPaths()")) == list(range(members))
     # the weight sliders, one per objective, and the export links
     assert page.js("return [...document.querySelectorAll('#weights input[type=range]')].map(s => s.dataset.objective)") \
         == ["risk", "radio", "energy", "noise"]
@@ -148,13 +147,12 @@ def test_brushing_an_axis_filters_the_3d_view(page: Browser, server: ExplorerSer
     page.brush_axis(0, top=0.15, bottom=0.6)  # the member highest on the axis is left out
     page.wait(lambda d: _brushes(page) > before, what="the brush measure")
     shown = int(page.js("return document.body.dataset.shown"))
-    brushed = page.js("""const d = document.querySelector('#parcoords').data[0].dimensions;
-        return d.find(x => x.objective === 0).constraintrange;""")
-    ranges = brushed if isinstance(brushed[0], list) else [brushed]
+    ranges = page.js("return document.querySelector('#parcoords').pc.ranges()[0]")
+    assert len(ranges) == 1
     inside = [k for k in range(len(F)) if any(lo <= F[k, 0] <= hi for lo, hi in ranges)]
     assert shown == len(inside) < len(F)
-    # the 3-D view draws exactly those members (one null after each), and the table shows their rows
-    assert page.js("return document.querySelector('#view3d').data.find(t => t.name === 'paths').x.filter(v => v === null).length") == shown
+    # the 3-D view draws exactly those members, and the table shows their rows
+    assert sorted(page.js("return document.querySelector('#view3d').view.shownPaths()")) == inside
     visible = page.js("return [...document.querySelectorAll('#pareto-table tbody tr')].filter(r => !r.hidden)"
                       ".map(r => +r.dataset.index)")
     assert sorted(visible) == inside
@@ -163,6 +161,88 @@ def test_brushing_an_axis_filters_the_3d_view(page: Browser, server: ExplorerSer
     # clearing the filters brings every member back
     page.driver.find_element("css selector", "#clear-brush").click()
     page.wait_data("shown", lambda v: v == str(len(F)))
+
+
+# For each candidate path, a screen point (CSS px in the 3-D canvas) on one of its points where the
+# page's own pick pass finds that path (not hidden there by a building or another path), or null.
+_PICKABLE = """
+const view = document.querySelector('#view3d').view;
+const [paths, wanted] = arguments;
+const out = {};
+for (const k of wanted) {
+  const p = paths[k];
+  out[k] = null;
+  for (let n = 1; n + 1 < p.x.length && out[k] === null; n++) {
+    const s = view.project([p.x[n], p.y[n], p.z[n]]);
+    if (!s || s[0] < 5 || s[1] < 5 || s[0] > view.cssWidth - 60 || s[1] > view.cssHeight - 5) continue;
+    if (view.pick(s[0], s[1]) === k) out[k] = s;
+  }
+}
+return out;
+"""
+
+
+def test_hover_and_click_on_the_3d_view_after_a_brush(page: Browser, server: ExplorerServer) -> None:
+    """Real mouse events on the WebGL canvas: the page picks what is under the pointer with its own id
+    pass (view.pick), and the screen point is chosen with that same function, so the test does not
+    depend on where SwiftShader happens to put a pixel."""
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    paths = {p["index"]: p for p in _api(server, "/api/paths")["paths"]}
+    before = _brushes(page)
+    page.brush_axis(1, top=0.3, bottom=0.9)
+    page.wait(lambda d: _brushes(page) > before, what="the brush measure")
+    shown = set(page.js("return document.querySelector('#view3d').view.shownPaths()"))
+    selected = int(page.js("return +document.body.dataset.selected"))
+    hidden = sorted(set(paths) - shown - {selected})
+    assert shown and hidden
+    # a filtered-out path is never picked, at any of its points that are on screen
+    for k, point in page.js(_PICKABLE, {str(k): paths[k] for k in hidden}, hidden).items():
+        assert point is None, f"path {k} is filtered out but picked at {point}"
+    spots = page.js(_PICKABLE, {str(k): paths[k] for k in shown}, sorted(shown - {selected}))
+    k, (x, y) = next((int(k), p) for k, p in spots.items() if p is not None)
+    canvas = page.driver.find_element("css selector", "#view3d canvas")
+    page.js("arguments[0].scrollIntoView({block: 'center'})", canvas)
+    size = canvas.size
+    # Selenium 4 offsets are from the element's centre
+    ActionChains(page.driver).move_to_element_with_offset(
+        canvas, int(x - size["width"] / 2), int(y - size["height"] / 2)).perform()
+    label = page.wait(lambda d: page.js("const l = document.querySelector('#view3d .hover-label');"
+                                        "return l && !l.hidden && l.textContent"), what="the hover label")
+    assert label.startswith(f"path {k}") and "risk" in label and "noise" in label
+    ActionChains(page.driver).click().perform()
+    page.wait_data("selected", lambda v: v == str(k))
+    assert page.js("return document.querySelector('#detail-title').textContent") == f"Path {k}"
+    page.driver.find_element("css selector", "#clear-brush").click()
+    page.wait_data("shown", lambda v: v == str(len(paths)))
+
+
+def test_when_the_maps_are_gone_the_page_says_what_still_works(page: Browser, run_log: Path, tmp_path: Path) -> None:
+    run = read_run_log(run_log)
+    run.scenario["city"] = str(tmp_path / "gone.osm")  # the city file is gone and so is the map cache
+    run.maps["metadata"]["source_hash"] = "0" * 64
+    gone = ExploreSession(run, cache_dir=tmp_path / "empty-cache", uploads_dir=tmp_path)
+    srv = ExplorerServer(gone, port=0)
+    srv.start()
+    module_tab = page.driver.current_window_handle
+    page.driver.switch_to.new_window("tab")
+    try:
+        _load(page, srv.url)
+        banner = page.js("return document.querySelector('#msg-missions').textContent")
+        problem = gone.maps_problem
+        assert problem and banner == f"Missions cannot be built for other paths: {problem}."
+        assert page.js("return document.querySelector('#msg-missions').classList.contains('warning')")
+        # the rest of the page works: the table, and a member's detail, which says why it has no mission
+        other = next(k for k in range(len(gone.F)) if k != gone.selected)
+        _select_row(page, other)
+        summary = page.js("return document.querySelector('#mission-summary').textContent")
+        assert summary.startswith("No mission for this path: ") and "still work" in summary
+        assert page.js("return document.querySelector('#exports a[data-format=plan]').hasAttribute('href')") is False
+        assert page.js("return document.querySelector('#upload').disabled") is True
+    finally:
+        page.driver.close()
+        page.driver.switch_to.window(module_tab)
+        srv.stop()
 
 
 def _select_row(b: Browser, k: int) -> None:

@@ -1,4 +1,6 @@
-// The Pareto explorer's page (issue 17): plain JavaScript on plotly.js, no build step.
+// The Pareto explorer's page (issue 17): plain JavaScript, no build step. The 3-D view (view3d.js, WebGL)
+// and the parallel coordinates (parcoords.js, a 2-D canvas) are the page's own; plotly.js, loaded after
+// the page is ready, draws the selected path's altitude profile.
 //
 // Everything that reacts to the user's hand (brushing, colouring, the weight sliders) runs here in the
 // page, on data fetched once; the server is asked only for what it alone knows (a path's mission, the
@@ -32,7 +34,7 @@
     members: [],            // run.pareto, in index order
     byIndex: new Map(),     // K -> member
     paths: new Map(),       // K -> {x, y, z}
-    overview: new Map(),    // K -> the path thinned for the view of all paths
+    overview: new Map(),    // K -> the path simplified for the view of all paths
     seeds: [],
     city: null,
     colorBy: 0,             // objective shown by colour
@@ -51,24 +53,15 @@
     return node;
   };
 
-  // Trace numbers of the 3-D figure, set when it is drawn (streets, water and parks get a trace each
-  // only when the city has them). Every trace costs WebGL programs to compile (seconds in software
-  // WebGL) and every change to one makes plotly convert all of them again, so there are few: the
-  // paths are ONE null-separated trace (rebuilding its arrays also redraws faster than toggling the
-  // visibility of hundreds of traces, see benchmarks/bench_explore.py), start and goal are SVG
-  // annotations, and the seeds are added only when asked for.
-  const TRACE = { buildings: 0, paths: -1, selected: -1, seeds: -1 };
-  const GROUND_COLOURS = { streets: "#a3aab3", water: "#5b9bd5", parks: "#70ad47" };
-  // Points per path in the overview of all paths (the selected path is drawn in full): the cost of a
-  // brush grows with the points plotly converts, and 60 still follow the curves at this scale.
-  const OVERVIEW_POINTS = 60;
+  // The overview of all paths drops the points that lie within this share of the scene's size of the
+  // line through their neighbours (the selected path is drawn in full): software WebGL's frame time
+  // grows with the segments drawn, and 2 m on SF's 1.6 km is below a pixel.
+  const OVERVIEW_TOLERANCE = 0.0012;
 
   // The same stops in the 3-D view and the parallel coordinates, so a colour means one value in both.
   const VIRIDIS = ["#440154", "#414487", "#2a788e", "#22a884", "#7ad151", "#fde725"];
   const ACCENT = "#e4572e";
-  // plotly renders WebGL at twice the screen's resolution by default: four times the pixels to shade,
-  // which software WebGL (and a weak GPU) pays on every frame. The screen's own ratio is as sharp.
-  const PLOT_CONFIG = { displaylogo: false, responsive: true, plotGlPixelRatio: Math.min(window.devicePixelRatio || 1, 2) };
+  const PLOT_CONFIG = { displaylogo: false, responsive: true };
 
   // ---------------------------------------------------------------- formatting
   const number = new Intl.NumberFormat("en", { maximumSignificantDigits: 4 });
@@ -84,8 +77,8 @@
     return m ? `${m} min ${String(s).padStart(2, "0")} s` : `${s} s`;
   }
 
-  // Two animation frames: the first lets plotly's WebGL scene draw, the second starts after that
-  // frame has been painted, so timings end when the user can see the change.
+  // Two animation frames: the first draws, the second starts after that frame has been painted, so
+  // timings end when the user can see the change.
   const afterPaint = () => new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)));
 
   // ---------------------------------------------------------------- messages
@@ -115,86 +108,71 @@
   const insideRanges = (member) => state.ranges.every(
     (ranges, j) => ranges.length === 0 || ranges.some(([lo, hi]) => member.F[j] >= lo && member.F[j] <= hi));
 
-  // Parcoords keeps its brushes in the input dimensions, one [lo, hi] or a list of them, and may
-  // reorder the dimensions (axes can be dragged), so they are matched by label, not position.
-  function readBrushes(parcoords) {
-    state.ranges = state.run.objectives.map(() => []);
-    for (const dim of parcoords.data[0].dimensions) {
-      const j = dim.objective;
-      const range = dim.constraintrange;
-      if (j === undefined || !range || range.length === 0) continue;
-      state.ranges[j] = Array.isArray(range[0]) ? range.map((r) => [r[0], r[1]]) : [[range[0], range[1]]];
-    }
+  // The parallel coordinates report their bands by objective (axes can be reordered by dragging).
+  function readBrushes(ranges) {
+    state.ranges = state.run.objectives.map((_, j) => (ranges[j] || []).map(([lo, hi]) => [lo, hi]));
   }
 
+  // A brush changes which ranges of the 3-D view's path buffer are drawn, nothing else: no buffer is
+  // rebuilt and the buildings are not touched.
   async function applyFilter() {
     state.shown = new Set(state.members.filter(insideRanges).map((m) => m.index));
-    const arrays = pathArrays(state.members.filter((m) => state.shown.has(m.index)));
-    if (!updatePathsInPlace(arrays)) {
-      await Plotly.restyle($("#view3d"), {
-        x: [arrays.x], y: [arrays.y], z: [arrays.z], text: [arrays.text], customdata: [arrays.customdata],
-        "line.color": [arrays.color],
-      }, [TRACE.paths]);
-    }
+    state.view.setVisible(state.shown);
     for (const row of document.querySelectorAll("#pareto-table tbody tr")) {
       row.hidden = !state.shown.has(Number(row.dataset.index));
     }
     showCount();
-    await afterPaint();
+    await state.view.frame();
     performance.measure("brush", "brush-start");
     document.body.dataset.shown = String(state.shown.size);
-  }
-
-  // Plotly.restyle converts and uploads every trace of a 3-D scene again, on SF the buildings' 160 000
-  // mesh vertices for each brush (seconds in software WebGL). So the paths alone are updated through
-  // the scene's own object for their trace, when this plotly.js has one (versions 2 to 4 do; else
-  // restyle), and the figure's data is kept in step so that any later redraw shows the same paths.
-  function updatePathsInPlace(arrays) {
-    const view = $("#view3d");
-    const scene = view._fullLayout && view._fullLayout.scene && view._fullLayout.scene._scene;
-    const full = view._fullData && view._fullData[TRACE.paths];
-    const object = scene && full && scene.traces && scene.traces[full.uid];
-    if (!object || typeof object.update !== "function" || !scene.glplot) return false;
-    const { x, y, z, text, customdata, color } = arrays;
-    Object.assign(view.data[TRACE.paths], { x, y, z, text, customdata });
-    view.data[TRACE.paths].line.color = color;
-    object.update({ ...full, x, y, z, text, customdata, _length: x.length, line: { ...full.line, color } });
-    scene.glplot.redraw();
-    return true;
   }
 
   function showCount() {
     $("#shown-count").textContent = `${state.shown.size} of ${state.members.length} paths shown`;
   }
 
-  // The input event that ends a brush is the pointer release on the parallel coordinates; plotly
-  // reports the new range (plotly_restyle) after its own redraw, so the mark is set at the release when
-  // there was one, and at the report otherwise (a brush set from code, as Plotly.restyle does).
-  function watchBrushes(parcoords) {
-    let pressed = false;
-    let releasedAt = -Infinity;
-    parcoords.addEventListener("pointerdown", () => { pressed = true; }, true);
-    window.addEventListener("pointerup", () => {
-      if (!pressed) return;
-      pressed = false;
-      releasedAt = performance.now();
-      performance.mark("brush-start");
-    }, true);
-    parcoords.on("plotly_restyle", (event) => {
-      const changed = Object.keys((event && event[0]) || {});
-      if (!changed.some((key) => key.includes("constraintrange"))) return;
-      if (performance.now() - releasedAt > 1000) performance.mark("brush-start");
-      releasedAt = -Infinity;
-      readBrushes(parcoords);
-      applyFilter().catch(reportError);
-    });
+  // The brush is timed from the input event that ends it (the pointer release, its own timestamp);
+  // a brush set from code (clear filters) from the call.
+  function onBrush(ranges, event) {
+    const at = event && Number.isFinite(event.timeStamp) && event.timeStamp > 0 ? event.timeStamp : performance.now();
+    performance.mark("brush-start", { startTime: at });
+    readBrushes(ranges);
+    applyFilter().catch(reportError);
   }
 
-  async function clearBrushes() {
-    const parcoords = $("#parcoords");
-    const update = {};
-    parcoords.data[0].dimensions.forEach((_, p) => { update[`dimensions[${p}].constraintrange`] = null; });
-    await Plotly.restyle(parcoords, update, [0]);
+  function clearBrushes() {
+    if (!state.parcoords.clear()) onBrush(state.parcoords.ranges());
+  }
+
+  // ---------------------------------------------------------------- colours
+  const STOPS = VIRIDIS.map((hex) => [1, 3, 5].map((p) => parseInt(hex.slice(p, p + 2), 16)));
+  function viridis(t) {
+    const f = Math.min(1, Math.max(0, Number.isFinite(t) ? t : 0)) * (STOPS.length - 1);
+    const n = Math.min(STOPS.length - 2, Math.floor(f));
+    const w = f - n;
+    const c = STOPS[n].map((v, i) => Math.round(v + (STOPS[n + 1][i] - v) * w));
+    return `rgb(${c[0]}, ${c[1]}, ${c[2]})`;
+  }
+
+  function colorRange(j) {
+    const values = state.members.map((m) => m.F[j]).filter(Number.isFinite);
+    return values.length ? [Math.min(...values), Math.max(...values)] : [0, 1];
+  }
+
+  // Each member's place on the colour scale of objective j, in [0, 1].
+  function scaleValues(j) {
+    const [lo, hi] = colorRange(j);
+    const span = hi > lo ? hi - lo : 1;
+    return new Map(state.members.map((m) => [m.index, (m.F[j] - lo) / span]));
+  }
+
+  function showColorbar(j) {
+    const [lo, hi] = colorRange(j);
+    const bar = $("#colorbar");
+    bar.querySelector(".colorbar-title").textContent = labelOf(j);
+    bar.querySelector(".colorbar-max").textContent = fmt(hi);
+    bar.querySelector(".colorbar-min").textContent = fmt(lo);
+    bar.querySelector(".colorbar-ramp").style.background = `linear-gradient(to top, ${VIRIDIS.join(", ")})`;
   }
 
   // ---------------------------------------------------------------- 3-D view
@@ -204,44 +182,33 @@
     return `<b>path ${member.index}</b>${flags ? ` (${flags})` : ""}<br>${lines.join("<br>")}`;
   }
 
-  // Every n-th point of a path, n such that at most `limit` remain, the last point always kept.
-  function thinned(path, limit) {
-    const step = Math.max(1, Math.ceil((path.x.length - 1) / (limit - 1)));
-    const keep = (_, p) => p % step === 0 || p === path.x.length - 1;
-    return { x: path.x.filter(keep), y: path.y.filter(keep), z: path.z.filter(keep) };
-  }
-
-  // One null-separated polyline of the given members, with per-point colour, hover text and index.
-  function pathArrays(members) {
-    const out = { x: [], y: [], z: [], color: [], text: [], customdata: [] };
-    for (const member of members) {
-      const path = state.overview.get(member.index);
-      if (!path) continue;
-      const value = member.F[state.colorBy];
-      const text = member.hover;
-      for (let p = 0; p < path.x.length; p++) {
-        out.x.push(path.x[p]); out.y.push(path.y[p]); out.z.push(path.z[p]);
-        out.color.push(value); out.text.push(text); out.customdata.push(member.index);
+  // The path with the points that lie within `tolerance` (metres) of the chord through the points kept
+  // around them left out (Douglas–Peucker, in 3-D); the ends are always kept.
+  function simplified(path, tolerance) {
+    const n = path.x.length;
+    if (n <= 2) return path;
+    const keep = new Uint8Array(n);
+    keep[0] = 1; keep[n - 1] = 1;
+    const stack = [[0, n - 1]];
+    while (stack.length) {
+      const [a, b] = stack.pop();
+      const ax = path.x[a]; const ay = path.y[a]; const az = path.z[a];
+      const dx = path.x[b] - ax; const dy = path.y[b] - ay; const dz = path.z[b] - az;
+      const len2 = dx * dx + dy * dy + dz * dz;
+      let worst = -1; let far = 0;
+      for (let p = a + 1; p < b; p++) {
+        const px = path.x[p] - ax; const py = path.y[p] - ay; const pz = path.z[p] - az;
+        const t = len2 > 0 ? Math.min(1, Math.max(0, (px * dx + py * dy + pz * dz) / len2)) : 0;
+        const d = Math.hypot(px - t * dx, py - t * dy, pz - t * dz);
+        if (d > far) { far = d; worst = p; }
       }
-      out.x.push(null); out.y.push(null); out.z.push(null);
-      out.color.push(value); out.text.push(null); out.customdata.push(null);
+      if (worst >= 0 && far > tolerance) {
+        keep[worst] = 1;
+        stack.push([a, worst], [worst, b]);
+      }
     }
-    return out;
-  }
-
-  function colorRange(j) {
-    const values = state.members.map((m) => m.F[j]).filter(Number.isFinite);
-    return values.length ? [Math.min(...values), Math.max(...values)] : [0, 1];
-  }
-
-  const viridisScale = (top = 1) => VIRIDIS.map((c, i) => [top * i / (VIRIDIS.length - 1), c]);
-
-  function pathLine() {
-    const [cmin, cmax] = colorRange(state.colorBy);
-    return {
-      width: 4, color: [], colorscale: viridisScale(), cmin, cmax: cmax > cmin ? cmax : cmin + 1, showscale: true,
-      colorbar: { title: { text: labelOf(state.colorBy), side: "right" }, thickness: 12, len: 0.6 },
-    };
+    const pick = (_, p) => keep[p] === 1;
+    return { x: path.x.filter(pick), y: path.y.filter(pick), z: path.z.filter(pick) };
   }
 
   function sceneBox() {
@@ -260,145 +227,62 @@
     return { x: [Math.min(...xs), Math.max(...xs)], y: [Math.min(...ys), Math.max(...ys)], z: [0, 1.05 * zmax] };
   }
 
-  function sceneLayout(box) {
-    const dx = box.x[1] - box.x[0] || 1;
-    const dy = box.y[1] - box.y[0] || 1;
-    // True scale flattens a city into a sheet: heights get at least a quarter of the width.
-    const dz = Math.max(box.z[1] / Math.max(dx, dy), 0.25);
-    const axis = (title, range) => ({
-      title: { text: title }, range, backgroundcolor: "#f4f6f8", showbackground: true, gridcolor: "#dde2e7",
-      zeroline: false,
-    });
-    return {
-      margin: { l: 0, r: 0, t: 0, b: 0 }, paper_bgcolor: "rgba(0,0,0,0)", showlegend: false, uirevision: "keep",
-      hoverlabel: { align: "left" },
-      scene: {
-        xaxis: axis("east [m]", box.x), yaxis: axis("north [m]", box.y), zaxis: axis("up [m]", box.z),
-        aspectmode: "manual", aspectratio: { x: dx / Math.max(dx, dy), y: dy / Math.max(dx, dy), z: dz },
-        camera: { eye: { x: -0.75, y: -1.2, z: 0.75 } },
-      },
-    };
-  }
-
-  // Streets, water and park outlines at z = 0, a trace per kind the city has: one colour per trace,
-  // because per-point colours cost plotly a colour parse per point on every brush.
-  function groundTraces(city) {
-    return Object.entries(GROUND_COLOURS).filter(([kind]) => city[kind].x.length).map(([kind, colour]) => ({
-      type: "scatter3d", mode: "lines", name: kind, x: city[kind].x, y: city[kind].y,
-      z: city[kind].x.map((v) => (v === null ? null : 0)), line: { color: colour, width: 2 }, hoverinfo: "skip",
-    }));
-  }
-
-  const endMark = (point, text, colour) => ({
-    x: point[0], y: point[1], z: point[2], text, showarrow: true, arrowhead: 0, arrowcolor: colour, ax: 0, ay: -30,
-    bgcolor: colour, bordercolor: colour, font: { color: "#fff", size: 11 }, borderpad: 2,
-  });
-
-  function seedTrace() {
-    const out = { x: [], y: [], z: [], text: [] };
-    for (const seed of state.seeds) {
-      for (let p = 0; p < seed.x.length; p++) {
-        out.x.push(seed.x[p]); out.y.push(seed.y[p]); out.z.push(seed.z[p]); out.text.push(`seed ${seed.name}`);
-      }
-      out.x.push(null); out.y.push(null); out.z.push(null); out.text.push(null);
-    }
-    return {
-      type: "scatter3d", mode: "lines", name: "seeds", ...out,
-      line: { color: "#8a8f98", width: 2, dash: "dash" }, hovertemplate: "%{text}<extra></extra>",
-    };
-  }
-
-  async function showSeeds(on) {
-    const view = $("#view3d");
-    if (view.data.length > TRACE.seeds) {
-      await Plotly.restyle(view, { visible: [on] }, [TRACE.seeds]);
-    } else if (on) {
-      await Plotly.addTraces(view, seedTrace());
-    }
-  }
-
-  function viewTraces() {
-    const c = state.city;
-    const b = c.buildings;
-    const all = pathArrays(state.members);
-    const line = pathLine();
-    line.color = all.color;
-    return [
-      {
-        type: "mesh3d", name: "buildings", x: b.x, y: b.y, z: b.z, i: b.i, j: b.j, k: b.k, color: "#c3c9d1",
-        flatshading: true, lighting: { ambient: 0.55, diffuse: 0.7, specular: 0.05, roughness: 0.9 },
-        lightposition: { x: 1000, y: -2000, z: 4000 }, hoverinfo: "skip",
-      },
-      ...groundTraces(c),
-      {
-        type: "scatter3d", mode: "lines", name: "paths", x: all.x, y: all.y, z: all.z, text: all.text,
-        customdata: all.customdata, line, hovertemplate: "%{text}<extra></extra>",
-      },
-      { type: "scatter3d", mode: "lines", name: "selected", x: [], y: [], z: [], text: [], customdata: [],
-        line: { color: ACCENT, width: 9 }, hovertemplate: "%{text}<extra></extra>" },
-    ];
-  }
-
   async function drawView() {
-    const view = $("#view3d");
-    const traces = viewTraces();
-    TRACE.paths = traces.findIndex((t) => t.name === "paths");
-    TRACE.selected = TRACE.paths + 1;
-    TRACE.seeds = traces.length;
-    const layout = sceneLayout(sceneBox());
-    layout.scene.annotations = [endMark(state.run.start, "start", "#2e7d32"), endMark(state.run.goal, "goal", "#c62828")];
-    await Plotly.newPlot(view, traces, layout, PLOT_CONFIG);
-    view.on("plotly_click", (event) => {
-      const point = event && event.points && event.points[0];
-      const k = point && point.customdata;
-      if (k !== null && k !== undefined && state.byIndex.has(k)) select(k).catch(reportError);
-    });
+    const container = $("#view3d");
+    const view = new window.ExploreView3D(container, { stops: VIRIDIS });
+    container.view = view;   // the browser tests and the benchmark ask it what it draws
+    state.view = view;
+    view.setScene({ box: sceneBox(), city: state.city });
+    view.setPaths(state.members.filter((m) => state.overview.has(m.index))
+      .map((m) => ({ id: m.index, ...state.overview.get(m.index) })));
+    view.setValues(scaleValues(state.colorBy));
+    if (state.seeds.length) view.setSeeds(state.seeds);
+    view.setMarks([
+      { point: state.run.start, text: "start", colour: "#2e7d32" },
+      { point: state.run.goal, text: "goal", colour: "#c62828" },
+    ]);
+    view.on("hover", (k) => (state.byIndex.has(k) ? state.byIndex.get(k).hover : null));
+    view.on("click", (k) => { if (state.byIndex.has(k)) select(k).catch(reportError); });
+    showColorbar(state.colorBy);
+    await view.frame();
   }
 
   function drawSelectedPath() {
-    const member = state.byIndex.get(state.selected);
     const path = state.paths.get(state.selected);
-    if (!member || !path) return Promise.resolve();
-    return Plotly.restyle($("#view3d"), {
-      x: [path.x], y: [path.y], z: [path.z], text: [path.x.map(() => member.hover)],
-      customdata: [path.x.map(() => member.index)],
-    }, [TRACE.selected]);
+    if (!state.view || !path) return Promise.resolve();
+    state.view.setSelected(path, state.selected);
+    return state.view.frame();
+  }
+
+  async function showSeeds(on) {
+    state.view.setSeedsShown(on);
+    await state.view.frame();
   }
 
   // ---------------------------------------------------------------- parallel coordinates
-  // Parcoords has no per-line width, so the knee is marked by colour: the members' values fill the
-  // lower 95 % of the scale and the knee alone sits at the top, in the accent colour.
-  function parcoordsLine() {
-    const [lo, hi] = colorRange(state.colorBy);
-    const span = hi > lo ? hi - lo : 1;
-    const color = state.members.map((m) => (m.knee ? 1 : 0.95 * (m.F[state.colorBy] - lo) / span));
-    return { color, cmin: 0, cmax: 1, colorscale: [...viridisScale(0.95), [0.96, ACCENT], [1, ACCENT]] };
+  // The members' colours on the objective shown; the knee is drawn last, thicker, in the accent colour.
+  function parcoordsColours() {
+    const values = scaleValues(state.colorBy);
+    return state.members.map((m) => (m.knee ? ACCENT : viridis(values.get(m.index))));
   }
 
   async function drawParcoords() {
-    const parcoords = $("#parcoords");
+    const container = $("#parcoords");
     const dimensions = state.run.objectives.map((_, j) => ({
-      label: labelOf(j), objective: j, values: state.members.map((m) => m.F[j]), tickformat: "~s",
+      label: labelOf(j), key: j, values: state.members.map((m) => m.F[j]),
     }));
-    await Plotly.newPlot(parcoords, [{
-      type: "parcoords", dimensions, line: parcoordsLine(), labelangle: 0,
-      labelfont: { size: 12 }, tickfont: { size: 10 }, rangefont: { size: 9 },
-    }], { margin: { l: 50, r: 50, t: 50, b: 20 }, paper_bgcolor: "rgba(0,0,0,0)" },
-    { ...PLOT_CONFIG, displayModeBar: false });   // its buttons would cover the last axis' label
-    watchBrushes(parcoords);
+    const emphasis = state.members.map((m, n) => (m.knee ? n : -1)).filter((n) => n >= 0);
+    state.parcoords = new window.ExploreParcoords(container, { dimensions, colours: parcoordsColours(), emphasis, onBrush });
+    container.pc = state.parcoords;
+    await afterPaint();
   }
 
   async function recolour(j) {
     state.colorBy = j;
-    const line = pathLine();
-    const shown = pathArrays(state.members.filter((m) => state.shown.has(m.index)));
-    await Promise.all([
-      Plotly.restyle($("#view3d"), {
-        "line.color": [shown.color], "line.cmin": [line.cmin], "line.cmax": [line.cmax],
-        "line.colorbar.title.text": [labelOf(j)],
-      }, [TRACE.paths]),
-      Plotly.restyle($("#parcoords"), { "line.color": [parcoordsLine().color] }, [0]),
-    ]);
+    state.view.setValues(scaleValues(j));
+    showColorbar(j);
+    state.parcoords.setColours(parcoordsColours());
+    await state.view.frame();
   }
 
   // ---------------------------------------------------------------- weights
@@ -620,7 +504,7 @@
     return { up, down };
   }
 
-  function renderProfile(detail) {
+  async function renderProfile(detail) {
     const { profile, limits } = detail;
     const traces = [];
     if (profile.ground && profile.ground.some((g) => g !== null)) {
@@ -638,7 +522,8 @@
     $("#limits").textContent = `Limits: climb ≤ ${fmt(limits.climb_mps)} m/s, descent ≤ ${fmt(limits.descent_mps)} m/s, ` +
       `cruise ${fmt(limits.speed_mps)} m/s (at cruise speed at most ${deg(limits.climb_mps)}° up, ` +
       `${deg(limits.descent_mps)}° down).`;
-    return Plotly.react($("#profile"), traces, {
+    await loadPlotly();
+    return window.Plotly.react($("#profile"), traces, {
       margin: { l: 50, r: 10, t: 30, b: 40 }, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fbfcfd",
       xaxis: { title: { text: "distance along the path [m]" }, zeroline: false },
       yaxis: { title: { text: "height [m]" }, rangemode: "tozero" },
@@ -743,7 +628,7 @@
     $("#show-seeds").addEventListener("change", (event) => {
       showSeeds(event.target.checked).catch(reportError);
     });
-    $("#clear-brush").addEventListener("click", () => clearBrushes().catch(reportError));
+    $("#clear-brush").addEventListener("click", clearBrushes);
     $("#upload").addEventListener("click", () => upload().catch(reportError));
   }
 
@@ -754,31 +639,36 @@
       m.hover = hoverText(m);
       state.byIndex.set(m.index, m);
     }
-    for (const p of paths.paths) {
-      state.paths.set(p.index, p);
-      state.overview.set(p.index, thinned(p, OVERVIEW_POINTS));
-    }
-    state.seeds = paths.seeds || [];
     state.city = city;
+    for (const p of paths.paths) state.paths.set(p.index, p);
+    const box = sceneBox();
+    const tolerance = OVERVIEW_TOLERANCE * Math.max(box.x[1] - box.x[0], box.y[1] - box.y[0]);
+    for (const p of paths.paths) state.overview.set(p.index, simplified(p, tolerance));
+    state.seeds = paths.seeds || [];
     state.ranges = run.objectives.map(() => []);
     state.shown = new Set(state.members.map((m) => m.index));
   }
 
-  // This script runs before plotly.js (index.html orders them), so the data is on its way while the
-  // browser parses plotly's 4.8 MB; Plotly is used only once DOMContentLoaded says every deferred
-  // script has run.
-  const plotlyLoaded = new Promise((done, fail) => {
-    if (window.Plotly) { done(); return; }
-    document.addEventListener("DOMContentLoaded", () => (window.Plotly ? done()
-      : fail(new Error("plotly.js did not load (/static/plotly.min.js)"))));
-  });
+  // plotly.js (4.8 MB to parse) draws only the altitude profile, so it is loaded once the 3-D view and
+  // the parallel coordinates are up: its parsing no longer delays them.
+  let plotlyLoaded = null;
+  function loadPlotly() {
+    plotlyLoaded = plotlyLoaded || new Promise((done, fail) => {
+      if (window.Plotly) { done(); return; }
+      const script = el("script", { src: "/static/plotly.min.js", async: true });
+      script.addEventListener("load", () => (window.Plotly ? done() : fail(new Error("plotly.js did not define Plotly"))));
+      script.addEventListener("error", () => fail(new Error("plotly.js did not load (/static/plotly.min.js)")));
+      document.head.append(script);
+    });
+    return plotlyLoaded;
+  }
+
+  // The data is asked for as soon as this script runs (the scripts are deferred, so the page is parsed).
   const requested = Promise.all([api("/api/run"), api("/api/paths"), api("/api/city")]);
-  plotlyLoaded.catch(() => {});   // reported by main(), which awaits both
-  requested.catch(() => {});
+  requested.catch(() => {});   // reported by main()
 
   async function main() {
     const [run, paths, city] = await requested;
-    await plotlyLoaded;
     performance.mark("explore-data");
     load(run, paths, city);
     fillHeader(run);
@@ -796,6 +686,7 @@
     document.body.dataset.shown = String(state.shown.size);
     document.body.dataset.ready = "1";
     performance.mark("explore-ready");
+    loadPlotly();
     if (state.byIndex.has(run.selected)) await select(run.selected);
   }
 
