@@ -5,7 +5,8 @@ Convention: node k of an axis sits at ``k * resolution`` (edges included), array
 ``[x, y, z]`` (or ``[x, y]`` for 2-D maps), data are float32, sampling clamps to the box.
 
 The 3-D map steps run tile by tile: slabs of `TILE` x indices (`tile_slices`), in a pool of threads
-(`for_each_tile`; numpy's element-wise loops and scipy's filters release the GIL), each slab writing
+(`for_each_tile`; numpy's element-wise loops, scipy's filters and the compiled maximum filter
+release the GIL), each slab writing
 into the float32 result, so no step holds a whole-grid float64 temporary. Every tiled step is
 element-wise per node (or, for the maximum filter, exact per layer), so its values do not depend on
 the tiling: the same bits as one whole-grid pass.
@@ -233,24 +234,75 @@ def layer_max_filter(base: NDArray[np.floating], n_layers: int, *, workers: int 
 
     k passes of the 3×3 filter (edges repeated) equal one (2k+1)×(2k+1) filter: the maximum over a
     window clipped to the grid, of windows clipped to the grid, is the maximum over the larger clipped
-    window. So each layer is computed on its own, the layers shared among threads.
+    window. So a slab of x rows gets every layer from the base rows within ``n_layers − 1`` of it
+    (compiled 3×3 passes, numba), the slabs shared among threads; a maximum is exact, so the layers
+    are those of ``scipy.ndimage.maximum_filter(base, size=2k+1, mode="nearest")``.
     """
     if n_layers < 1:
         raise ValueError(f"need at least one layer, got {n_layers}")
-    from scipy import ndimage  # only building maps filters (see distance_map)
-
-    b = np.asarray(base, dtype=np.float32)
+    b = np.ascontiguousarray(base, dtype=np.float32)
+    if b.ndim != 2:
+        raise ValueError(f"layer_max_filter needs a 2-D base layer, got shape {b.shape}")
     layers = np.empty(b.shape + (n_layers,), dtype=np.float32)
+    kernel = _max3_stack_kernel()
 
-    def layer(ks: slice) -> None:
-        for k in range(ks.start, ks.stop):
-            if k == 0:
-                layers[..., 0] = b
-            else:
-                ndimage.maximum_filter(b, size=2 * k + 1, mode="nearest", output=layers[..., k])
+    def slab(xs: slice) -> None:
+        kernel(b, layers, xs.start, xs.stop)
 
-    for_each_tile(layer, n_layers, width=1, workers=workers)
+    # slabs of x rows, each computing every layer of its rows: the layers of a slab stay in cache
+    # (one (2k+1)-window filter per layer wrote each layer across the whole 3-D array, and its 1-D
+    # passes cost ~20 ns a cell: 8 s CPU at 10 km against ~1 s)
+    for_each_tile(slab, b.shape[0], workers=workers)
     return layers
+
+
+def _max3_stack(base: Any, out: Any, x0: int, x1: int) -> None:  # pragma: no cover - compiled by numba
+    # rows x0 .. x1 of every layer: layer k is the 3x3 maximum (clipped to the grid) of layer k - 1,
+    # iterated on the rows within n - 1 of the slab; a row that far from a cut edge is not reached by
+    # the cut before the last layer, so the slab's rows are the whole grid's
+    nx, ny = base.shape
+    n = out.shape[2]
+    lo, hi = max(0, x0 - (n - 1)), min(nx, x1 + (n - 1))
+    m = hi - lo
+    prev = base[lo:hi].copy()
+    tmp = np.empty((m, ny), np.float32)
+    cur = np.empty((m, ny), np.float32)
+    for x in range(x0, x1):
+        for y in range(ny):
+            out[x, y, 0] = base[x, y]
+    for k in range(1, n):
+        for x in range(m):
+            for y in range(ny):
+                v = prev[x, y]
+                if y > 0 and prev[x, y - 1] > v:
+                    v = prev[x, y - 1]
+                if y + 1 < ny and prev[x, y + 1] > v:
+                    v = prev[x, y + 1]
+                tmp[x, y] = v
+        for x in range(m):
+            for y in range(ny):
+                v = tmp[x, y]
+                if x > 0 and tmp[x - 1, y] > v:
+                    v = tmp[x - 1, y]
+                if x + 1 < m and tmp[x + 1, y] > v:
+                    v = tmp[x + 1, y]
+                cur[x, y] = v
+        for x in range(x0, x1):
+            for y in range(ny):
+                out[x, y, k] = cur[x - lo, y]
+        prev, cur = cur, prev
+
+
+_MAX3_KERNEL: list[Any] = []
+
+
+def _max3_stack_kernel() -> Any:
+    """`_max3_stack` compiled (numba, cached on disk): numba is imported only when maps are built."""
+    if not _MAX3_KERNEL:
+        import numba
+
+        _MAX3_KERNEL.append(numba.njit(cache=True, nogil=True)(_max3_stack))
+    return _MAX3_KERNEL[0]
 
 
 @dataclass
