@@ -11,7 +11,9 @@ without the whole-array temporaries and the per-map corner gathers:
 - `sample_paths`: per path, the stations equally spaced in arc length, their parameters (the
   monotone cubic u(s)), the curve points from the span polynomials and the segment parts;
 - `read_maps`: per sample, the trilinear cell and weights once, then every channel of the
-  interleaved grid stack (grid maps and the obstacle map) and the height map at the nearest node.
+  interleaved grid stack (grid maps and the obstacle map) and the height map at the nearest node,
+  with the cache lines of a sample a few ahead prefetched (its cell is known from its coordinates);
+- `path_sums`, `components`: the per-path sums of the grid, collision and energy terms.
 
 They run single-threaded (the batch runner runs one worker process per core) and release the GIL.
 numba compiles them on their first call and caches them on disk beside this module (``cache=True``),
@@ -37,15 +39,41 @@ height map of 3, 4, 5, 6 m:
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
+from llvmlite import ir  # type: ignore[import-untyped]  # numba's own dependency, no stubs
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 # Tests (and bench_eval's reference) switch the compiled path off to compare with the numpy one.
 ENABLED = True
 
 _njit = numba.njit(cache=True, nogil=True)
+# Samples this far ahead have their cell's corner lines prefetched in `read_maps`: along a path the
+# cell changes every few samples and its x neighbours lie a plane (≈ 250 kB) apart, which the hardware
+# prefetchers do not follow. Measured on SF at n_p 56: 8–64 ahead all ≈ 30 % off the map pass.
+_AHEAD = 16
+
+
+def _prefetch_typing(typingctx: Any, array: Any, row: Any) -> Any:
+    """Prefetch the cache line of ``array[row, 0]`` for reading (LLVM's ``llvm.prefetch``)."""
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, signature.args[0], ary,
+                                       [args[1], context.get_constant(types.intp, 0)], wraparound=False)
+        i8p, i32 = ir.PointerType(ir.IntType(8)), ir.IntType(32)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
+                                            "llvm.prefetch.p0")
+        # read, high temporal locality, data cache
+        builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+    return types.void(array, row), codegen
+
+
+_prefetch: Any = intrinsic(_prefetch_typing)
 
 
 @_njit
@@ -130,19 +158,20 @@ def sample_paths(ud: NDArray[np.float64], cum: NDArray[np.float64], speed: NDArr
     c_count, m = cum.shape
     k_count = stations.size
     spans = coef.shape[1]                # degree 2: three coefficients per span and component
+    count = np.empty(m, dtype=np.int64)
     for p in range(c_count):
         total = cum[p, m - 1]
-        station = 0
+        # stations before each vertex, ceil(s_j / L (K − 1)) (curve._station_segments); a first
+        # branch-free pass, so that the station loop below only steps through it
+        for j in range(m):
+            count[j] = int(math.ceil(cum[p, j] / total * (k_count - 1)))
+        count[m - 1] = k_count           # the last station closes the last interval
+        j = 0
         px = py = pz = 0.0
-        count = 0                        # stations before vertex j: ceil(s_j / L (K − 1))
-        for j in range(m - 1):
-            nxt = int(math.ceil(cum[p, j + 1] / total * (k_count - 1)))
-            n_here = nxt - count
-            if j == m - 2:
-                n_here += 1              # the last station closes the last interval
-            count = nxt
-            if n_here <= 0:
-                continue
+        for station in range(k_count):
+            while count[j + 1] <= station:
+                j += 1
+            # curve._station_parameters: the fraction along interval j in metres, then the cubic
             s_lo = cum[p, j]
             h_s = cum[p, j + 1] - s_lo
             lo = ud[j]
@@ -151,37 +180,34 @@ def sample_paths(ud: NDArray[np.float64], cum: NDArray[np.float64], speed: NDArr
             v0, v1 = speed[p, j], speed[p, j + 1]
             m0 = min(mean / v0, 3.0) if v0 > 0 else 3.0
             m1 = min(mean / v1, 3.0) if v1 > 0 else 3.0
-            for _ in range(n_here):
-                if h_s > 0:
-                    t = (stations[station] * total - s_lo) / h_s
-                    t = min(max(t, 0.0), 1.0)
-                else:
-                    t = 0.0
-                # the monotone cubic of curve._monotone_cubic, in its order of operations
-                rest = 1.0 - t
-                a = (m0 - 1.0) * rest - (m1 - 1.0) * t
-                uu = ((rest * t) * a + t) * h_u + lo
-                u[p, station] = uu
-                # the span polynomial at uu (curve._evaluate_planes)
-                xs = uu * spans
-                js = min(int(xs), spans - 1)
-                tl = xs - js
-                c = coef[first + p, js]
-                w0 = (c[2, 0] * tl + c[1, 0]) * tl + c[0, 0]
-                w1 = (c[2, 1] * tl + c[1, 1]) * tl + c[0, 1]
-                w2 = (c[2, 2] * tl + c[1, 2]) * tl + c[0, 2]
-                w3 = (c[2, 3] * tl + c[1, 3]) * tl + c[0, 3]
-                xk, yk, zk = w0 / w3, w1 / w3, w2 / w3
-                x[p, station], y[p, station], z[p, station] = xk, yk, zk
-                if station > 0:
-                    # segment_parts: sqrt((dx² + dy²) + dz²) and sqrt(dx² + dy²)
-                    ddx, ddy, ddz = xk - px, yk - py, zk - pz
-                    h2 = ddx * ddx + ddy * ddy
-                    seg[p, station - 1] = math.sqrt(ddz * ddz + h2)
-                    horizontal[p, station - 1] = math.sqrt(h2)
-                    dz[p, station - 1] = ddz
-                px, py, pz = xk, yk, zk
-                station += 1
+            if h_s > 0:
+                t = min(max((stations[station] * total - s_lo) / h_s, 0.0), 1.0)
+            else:
+                t = 0.0                  # a zero-length interval: the station sits at its start
+            # the monotone cubic of curve._monotone_cubic, in its order of operations
+            rest = 1.0 - t
+            a = (m0 - 1.0) * rest - (m1 - 1.0) * t
+            uu = ((rest * t) * a + t) * h_u + lo
+            u[p, station] = uu
+            # the span polynomial at uu (curve._evaluate_planes)
+            xs = uu * spans
+            js = min(int(xs), spans - 1)
+            tl = xs - js
+            c = coef[first + p, js]
+            w0 = (c[2, 0] * tl + c[1, 0]) * tl + c[0, 0]
+            w1 = (c[2, 1] * tl + c[1, 1]) * tl + c[0, 1]
+            w2 = (c[2, 2] * tl + c[1, 2]) * tl + c[0, 2]
+            w3 = (c[2, 3] * tl + c[1, 3]) * tl + c[0, 3]
+            xk, yk, zk = w0 / w3, w1 / w3, w2 / w3
+            x[p, station], y[p, station], z[p, station] = xk, yk, zk
+            if station > 0:
+                # segment_parts: sqrt((dx² + dy²) + dz²) and sqrt(dx² + dy²)
+                ddx, ddy, ddz = xk - px, yk - py, zk - pz
+                h2 = ddx * ddx + ddy * ddy
+                seg[p, station - 1] = math.sqrt(ddz * ddz + h2)
+                horizontal[p, station - 1] = math.sqrt(h2)
+                dz[p, station - 1] = ddz
+            px, py, pz = xk, yk, zk
 
 
 @_njit
@@ -215,6 +241,16 @@ def read_maps(x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.floa
     ux, uy, uz = float(max(nx - 2, 0)), float(max(ny - 2, 0)), float(max(nz - 2, 0))
     v = np.empty(4, dtype=np.float32)
     for i in range(n):
+        # the lower corners' lines of sample i + _AHEAD (the upper z corners share them mostly)
+        ia = min(i + _AHEAD, n - 1)
+        ax = int(min(np.floor(min(max(x[ia] * inv_res[0], 0.0), nx - 1.0)), ux))
+        ay = int(min(np.floor(min(max(y[ia] * inv_res[1], 0.0), ny - 1.0)), uy))
+        az = int(min(np.floor(min(max(z[ia] * inv_res[2], 0.0), nz - 1.0)), uz))
+        ahead = ax * sx + ay * sy + az
+        _prefetch(data, ahead)
+        _prefetch(data, ahead + oy)
+        _prefetch(data, ahead + ox)
+        _prefetch(data, ahead + ox + oy)
         # GridStack.locate: clamp to the box, the cell in float, the fraction as float32
         qx = min(max(x[i] * inv_res[0], 0.0), nx - 1.0)
         qy = min(max(y[i] * inv_res[1], 0.0), ny - 1.0)
