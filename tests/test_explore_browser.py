@@ -217,6 +217,27 @@ def test_hover_and_click_on_the_3d_view_after_a_brush(page: Browser, server: Exp
     page.wait_data("shown", lambda v: v == str(len(paths)))
 
 
+def test_colour_by_and_seeds_redraw_the_3d_view(page: Browser, server: ExplorerServer) -> None:
+    frames = int(page.js("return document.querySelector('#view3d').view.frames"))
+    colours = page.js("return document.querySelector('#parcoords').pc.colours.slice()")
+    page.js("const s = document.querySelector('#color-by'); s.value = '2'; s.dispatchEvent(new Event('change'))")
+    page.wait(lambda d: page.js("return document.querySelector('#colorbar .colorbar-title').textContent") == "energy [J]",
+              what="the colour bar's title")
+    energy = [m["F"][2] for m in _api(server, "/api/run")["pareto"]]
+    top = float(page.js("return document.querySelector('#colorbar .colorbar-max').textContent").replace(",", ""))
+    assert top == pytest.approx(max(energy), rel=1e-3)  # shown to 4 significant digits
+    assert page.js("return document.querySelector('#parcoords').pc.colours") != colours
+    seeds = page.js("return document.querySelector('#view3d').view.seeds !== null")
+    assert page.js("return document.querySelector('#show-seeds').disabled") is (not seeds)
+    if seeds:
+        page.driver.find_element("css selector", "#show-seeds").click()
+        page.wait(lambda d: page.js("return document.querySelector('#view3d').view.showSeeds"), what="the seeds")
+        page.driver.find_element("css selector", "#show-seeds").click()
+    page.wait(lambda d: int(page.js("return document.querySelector('#view3d').view.frames")) > frames,
+              what="a new frame of the 3-D view")
+    page.js("const s = document.querySelector('#color-by'); s.value = '0'; s.dispatchEvent(new Event('change'))")
+
+
 def test_when_the_maps_are_gone_the_page_says_what_still_works(page: Browser, run_log: Path, tmp_path: Path) -> None:
     run = read_run_log(run_log)
     run.scenario["city"] = str(tmp_path / "gone.osm")  # the city file is gone and so is the map cache

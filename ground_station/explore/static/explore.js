@@ -54,7 +54,7 @@
   };
 
   // The overview of all paths drops the points that lie within this share of the scene's size of the
-  // line through their neighbours (the selected path is drawn in full): software WebGL's frame time
+  // line through their neighbours (the selected path with a quarter of it): software WebGL's frame time
   // grows with the segments drawn, and 2 m on SF's 1.6 km is below a pixel.
   const OVERVIEW_TOLERANCE = 0.0012;
 
@@ -250,7 +250,8 @@
   function drawSelectedPath() {
     const path = state.paths.get(state.selected);
     if (!state.view || !path) return Promise.resolve();
-    state.view.setSelected(path, state.selected);
+    // a quarter of the overview's tolerance: finer, and without the jagged joins of 200 tiny segments
+    state.view.setSelected(simplified(path, state.tolerance / 4), state.selected);
     return state.view.frame();
   }
 
@@ -642,8 +643,8 @@
     state.city = city;
     for (const p of paths.paths) state.paths.set(p.index, p);
     const box = sceneBox();
-    const tolerance = OVERVIEW_TOLERANCE * Math.max(box.x[1] - box.x[0], box.y[1] - box.y[0]);
-    for (const p of paths.paths) state.overview.set(p.index, simplified(p, tolerance));
+    state.tolerance = OVERVIEW_TOLERANCE * Math.max(box.x[1] - box.x[0], box.y[1] - box.y[0]);
+    for (const p of paths.paths) state.overview.set(p.index, simplified(p, state.tolerance));
     state.seeds = paths.seeds || [];
     state.ranges = run.objectives.map(() => []);
     state.shown = new Set(state.members.map((m) => m.index));

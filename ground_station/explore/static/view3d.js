@@ -66,7 +66,7 @@
   const LINE_VS = `
     attribute vec3 aPos; attribute vec3 aOther; attribute float aSide; attribute float aId;
     attribute vec3 aColor; attribute float aAlong; attribute float aShown;
-    uniform mat4 uMVP; uniform vec2 uViewport; uniform float uWidth; uniform float uPick;
+    uniform mat4 uMVP; uniform vec2 uViewport; uniform float uWidth; uniform float uPick; uniform float uBias;
     varying vec3 vColor; varying float vAlong;
     void main() {
       if (aShown < 0.5) { gl_Position = vec4(2.0, 2.0, 2.0, 1.0); return; }   // outside the clip volume
@@ -77,6 +77,7 @@
       vec2 d = sb - sa;
       d = length(d) > 1e-6 ? normalize(d) : vec2(1.0, 0.0);
       a.xy += vec2(-d.y, d.x) * aSide * uWidth / uViewport * a.w;
+      a.z -= uBias * a.w;   // drawn over what lies at the same depth (the selected path over itself)
       gl_Position = a;
       vAlong = aAlong;
       float id = aId + 1.0;
@@ -615,6 +616,7 @@
       gl.uniform2f(line.uniform.uViewport, this.width / 2, this.height / 2);
       gl.uniform1f(line.uniform.uPick, pick ? 1 : 0);
       gl.uniform1f(line.uniform.uDash, 0);
+      gl.uniform1f(line.uniform.uBias, 0);
       const widen = (w) => (pick ? Math.max(w, 12) : w) * this.dpr;
       const U32 = gl.UNSIGNED_INT;
       if (this.paths && this.paths.elements && this.buffers.values) {
@@ -627,7 +629,9 @@
         disableAll();
         this.bindLine(this.selectedSet, { colour: rgb("#e4572e") });
         gl.uniform1f(line.uniform.uWidth, widen(9));
+        gl.uniform1f(line.uniform.uBias, 2e-4);
         gl.drawElements(gl.TRIANGLES, this.selectedSet.elements, U32, 0);
+        gl.uniform1f(line.uniform.uBias, 0);
       }
       if (this.seeds && this.seeds.elements && this.showSeeds && !pick) {
         disableAll();
