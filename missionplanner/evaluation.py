@@ -9,7 +9,7 @@ into F (objectives, in `OBJECTIVES` order) and G (constraint violations, pymoo's
    the three rational basis functions (and derivatives) that are non-zero there: O(M P) whatever
    n_control, and neither the dense points nor the tangents are kept;
 3. one sample count K for the population, so the longest path is sampled at most
-   ``sample_spacing`` × the finest cell apart; then, chunk by chunk of paths (≈ 64 k samples: the
+   ``sample_spacing`` × the finest cell apart; then, chunk by chunk of paths (≈ 256 k samples: the
    temporaries stay bounded and mostly in cache), each path's parameters at K stations equally spaced in arc
    length (station counting + one ``np.repeat`` per chunk, monotone cubic u(s) from the speeds);
    K grows if a chord still exceeds the limit;
@@ -59,9 +59,11 @@ __all__ = ["PathBatch", "PathEvaluator", "path_summary"]
 # The dense polyline is a little shorter than the arc and the stations are placed by interpolation:
 # K is chosen for this much more length than measured.
 _LENGTH_MARGIN = 5e-3
-# Samples per chunk of paths sampled and evaluated together. Measured on SF at n_p 56 (CPU per
-# population): 4 k samples 164 ms (call overhead), 16 k 121, 32 k 113, 64 k 111, unchunked 126.
-_CHUNK_SAMPLES = 65536
+# Samples per chunk of paths sampled and evaluated together (≈ 100 bytes of temporaries each). With the
+# numpy formulation, SF at n_p 56 (CPU per population): 4 k samples 164 ms (call overhead), 16 k 121,
+# 32 k 113, 64 k 111, unchunked 126. With the compiled kernels, whose loops keep no large temporaries,
+# the per-chunk Python calls dominate instead (load 5): 16 k 65 ms, 64 k 61, 128 k 58, 256 k 56, 1 M 56.
+_CHUNK_SAMPLES = 262144
 
 
 class PathEvaluator:
