@@ -21,7 +21,7 @@ points (ANCP), and how its error is compared with a threshold, is `missionplanne
 from __future__ import annotations
 
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -504,38 +504,52 @@ def seed_paths(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.fl
     dz = grid.spec.resolution[2]
 
     found: dict[str, tuple[NDArray[np.int64], float]] = {}
-    if "energy" in objectives:
-        # Energy first: its path (horizontal and vertical moves, a subset of the 26-neighbourhood) prices
-        # on every grid objective, a bound that keeps their searches' queues short
-        unit = np.where(grid.blocked, np.inf, 1.0)
-        stretch = 0.5 * (settings.climb_factor + settings.descent_factor)
-        sampling = (*grid.spec.resolution[:2], grid.spec.resolution[2] * stretch)
-        found["energy"] = grid_path(unit, ns, ng, sampling=sampling, offsets=_ENERGY_OFFSETS, c_min=1.0)
-        del unit
     names = [o for o in dict.fromkeys(objectives) if o != "energy"]
-    if "energy" not in found or np.isfinite(found["energy"][1]):
-        # one objective cut off means all are (they share the blocked nodes): then no grid search runs
-        for name in names:
-            if name not in grid.costs:
-                if name not in maps.objectives:
-                    raise PlanningError(f"no grid map for objective {name!r}: the maps hold "
-                                        f"{sorted(maps.objectives)}")
-                grid.costs.update(dijkstra_grid(maps, objectives=[name], settings=settings).costs)
-        priced = {name: path_cost(grid.costs[name], found["energy"][0], grid.spec.resolution)
-                  for name in names if "energy" in found}
+    # the compiled searches release the GIL, so the objectives overlap on the map threads
+    workers = min(map_workers(), len(names))
+    pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
+    early: dict[str, Future[tuple[NDArray[np.int64], float]]] = {}
+    try:
+        if (pool is not None and "energy" in objectives and names[0] in grid.costs
+                and grid.costs[names[0]].size >= _PAIR_BOUND_MIN_NODES):
+            # On a large grid the first objective (risk: the longest search) starts now, beside the
+            # energy search, without its bound: there it takes the column-pair bound anyway, and the
+            # bound only keeps out of the queue nodes that are never settled before the goal (the
+            # same path). Should energy find no path, this search is waited for and discarded.
+            early[names[0]] = pool.submit(grid_path, grid.costs[names[0]], ns, ng, sampling=grid.spec.resolution)
+        if "energy" in objectives:
+            # Energy first: its path (horizontal and vertical moves, a subset of the 26-neighbourhood)
+            # prices on every grid objective, a bound that keeps their searches' queues short
+            unit = np.where(grid.blocked, np.inf, 1.0)
+            stretch = 0.5 * (settings.climb_factor + settings.descent_factor)
+            sampling = (*grid.spec.resolution[:2], grid.spec.resolution[2] * stretch)
+            found["energy"] = grid_path(unit, ns, ng, sampling=sampling, offsets=_ENERGY_OFFSETS, c_min=1.0)
+            del unit
+        if "energy" not in found or np.isfinite(found["energy"][1]):
+            # one objective cut off means all are (they share the blocked nodes): then no grid search runs
+            for name in names:
+                if name not in grid.costs:
+                    if name not in maps.objectives:
+                        raise PlanningError(f"no grid map for objective {name!r}: the maps hold "
+                                            f"{sorted(maps.objectives)}")
+                    grid.costs.update(dijkstra_grid(maps, objectives=[name], settings=settings).costs)
+            priced = {name: path_cost(grid.costs[name], found["energy"][0], grid.spec.resolution)
+                      for name in names if "energy" in found and name not in early}
 
-        def search(name: str) -> tuple[NDArray[np.int64], float]:
-            known = priced.get(name, float("inf"))
-            return grid_path(grid.costs[name], ns, ng, sampling=grid.spec.resolution,
-                             bound=known if np.isfinite(known) else None)
+            def search(name: str) -> tuple[NDArray[np.int64], float]:
+                known = priced.get(name, float("inf"))
+                return grid_path(grid.costs[name], ns, ng, sampling=grid.spec.resolution,
+                                 bound=known if np.isfinite(known) else None)
 
-        # the compiled searches release the GIL, so the objectives overlap on the map threads
-        workers = min(map_workers(), len(names))
-        if workers > 1:
-            with ThreadPoolExecutor(max_workers=workers) as pool:
-                found.update(zip(names, pool.map(search, names), strict=True))
-        else:
-            found.update((name, search(name)) for name in names)
+            rest = [name for name in names if name not in early]
+            if pool is not None:
+                found.update(zip(rest, pool.map(search, rest), strict=True))
+            else:
+                found.update((name, search(name)) for name in rest)
+            found.update((name, job.result()) for name, job in early.items())
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
 
     seeds: list[Seed] = []
     for name in objectives:

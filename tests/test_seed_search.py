@@ -153,12 +153,16 @@ def test_bad_input_is_a_clear_error(costs, start, goal, sampling, match):
         seeding.grid_path(costs, start, goal, sampling=sampling)
 
 
+@pytest.mark.parametrize("large", [False, True], ids=["small-grid", "large-grid"])
 @pytest.mark.parametrize("workers", [1, 2])
-def test_seeds_equal_the_full_grid_seeds(monkeypatch, workers):
-    # the grid objectives' searches run on the map threads when there are two
+def test_seeds_equal_the_full_grid_seeds(monkeypatch, workers, large):
+    # the grid objectives' searches run on the map threads when there are two; on a large grid the
+    # first one starts beside the energy search, without the energy path's bound
     from missionplanner import grids
 
     monkeypatch.setattr(grids, "WORKERS", workers)
+    if large:
+        monkeypatch.setattr(seeding, "_PAIR_BOUND_MIN_NODES", 0)
     maps = synthetic_maps()
     grid = seeding.dijkstra_grid(maps)
     seeds = seeding.seed_paths(maps, start=START, goal=GOAL, grid=grid)

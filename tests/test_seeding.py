@@ -78,7 +78,14 @@ def test_energy_seed_minimises_eq5(seeds):
     assert energy.grid_cost == pytest.approx(_eq5_length(energy.body), rel=0.05)
 
 
-def test_cut_off_start_and_goal_raise_planning_error():
+@pytest.mark.parametrize("large", [False, True], ids=["small-grid", "large-grid"])
+def test_cut_off_start_and_goal_raise_planning_error(monkeypatch, large):
+    from missionplanner import grids
+
+    if large:
+        # the first grid objective's search runs beside the energy search: the error all the same
+        monkeypatch.setattr(grids, "WORKERS", 2)
+        monkeypatch.setattr(seeding, "_PAIR_BOUND_MIN_NODES", 0)
     walled = synthetic_maps(wall=True)
     with pytest.raises(PlanningError, match="cut off"):
         seeding.seed_paths(walled, start=START, goal=GOAL)
