@@ -349,6 +349,16 @@ def _cell_index(coords: NDArray[np.float64], spec: GridSpec) -> tuple[NDArray[np
     return ij, inside
 
 
+def _burn(out: NDArray[np.float32], cells: tuple[NDArray[np.int64], NDArray[np.int64]],
+          values: NDArray[np.float32] | None) -> None:
+    """The largest value per cell into ``out``; ``None``: a mask's 1, where a plain assignment is the
+    same result as ``np.maximum.at`` (every value 1 over 0) at a fifth of its time."""
+    if values is None:
+        out[cells] = 1.0
+    else:
+        np.maximum.at(out, cells, values)
+
+
 def rasterize_polygons(geometries: Any, spec: GridSpec, *, values: Any = None, all_touched: bool = False,
                        fill: float = 0.0) -> NDArray[Any]:
     """Burn geometries in local metres into a 2-D ``[x, y]`` grid of ``spec``.
@@ -419,7 +429,7 @@ def rasterize_polygons(geometries: Any, spec: GridSpec, *, values: Any = None, a
             with _GEOS_LOCK:
                 shapely.prepare(geoms[sel[part]])
                 inside = shapely.contains_xy(g, ii * rx, jj * ry)
-            np.maximum.at(out, (ii[inside], jj[inside]), vals[sel[owner[inside]]])
+            _burn(out, (ii[inside], jj[inside]), None if mask_only else vals[sel[owner[inside]]])
             start = stop
         # outlines (all_touched), lines and points: the cells their densified coordinates fall in
         edge_like = ~polygonal
@@ -431,8 +441,8 @@ def rasterize_polygons(geometries: Any, spec: GridSpec, *, values: Any = None, a
             coords, owner = shapely.get_coordinates(parts, return_index=True)
             if len(coords):
                 ij, ok = _cell_index(coords, spec)
-                owner_vals = vals[np.flatnonzero(pick)][owner[ok]]
-                np.maximum.at(out, (ij[ok, 0], ij[ok, 1]), owner_vals)
+                owner_vals = None if mask_only else vals[np.flatnonzero(pick)][owner[ok]]
+                _burn(out, (ij[ok, 0], ij[ok, 1]), owner_vals)
     if mask_only:
         return out > 0
     out[np.isneginf(out)] = fill
