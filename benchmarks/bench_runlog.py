@@ -12,9 +12,16 @@
 3. ``plan --json`` on the SF extract (``soma-to-embarcadero``, 5000 evaluations) in a child process,
    with its run log and with ``--no-run-log``: wall and CPU seconds against the planner's own total
    (``timings.total`` of the JSON), imports and map loading included (cached maps); and the CPU of the
-   plan path's imports alone, with and without geopandas.
+   plan path's imports alone, with and without geopandas. An untimed run first fills what a user's
+   second run finds: the maps and the city layer beside them, numba's kernels, and the bytecode of the
+   project's modules (in a private cache: an environment with ``PYTHONDONTWRITEBYTECODE`` would compile
+   every module from source on every run, 0.13–0.26 s of CPU on SF at load 5, which an installed copy
+   does not pay; ``--no-bytecode`` measures that way). The CPU child also names the heavy modules
+   already imported when the planner starts and those its run imports itself; with the whole process's
+   CPU beside the split, a module moved from one side to the other shows as what it is: a new split,
+   the same total.
 
-    python benchmarks/bench_runlog.py [--repeat 5] [--members 136] [--no-plan]
+    python benchmarks/bench_runlog.py [--repeat 5] [--members 136] [--no-plan] [--plan-only] [--no-bytecode]
 
 Targets: logging the 136-path set ≤ 0.3 s; ``plan`` wall ≤ the planner's total + 1 s. The machine is
 shared, so CPU seconds (``process_time``) and the new/old ratio within one process are the figures to
@@ -28,6 +35,7 @@ import base64
 import dataclasses
 import json
 import math
+import os
 import resource
 import subprocess
 import sys
@@ -328,14 +336,24 @@ def compressions(members: int, repeat: int) -> None:
 # plan --json on the SF extract
 
 
-def plan_run(run_log: Path | None, cache: Path) -> dict[str, float]:
+def child_env(pycache: Path | None) -> dict[str, str]:
+    """The children's environment: bytecode written to and read from ``pycache`` (None: as inherited)."""
+    env = dict(os.environ)
+    if pycache is not None:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(pycache)
+    return env
+
+
+def plan_run(run_log: Path | None, cache: Path, env: dict[str, str] | None = None,
+             extra: tuple[str, ...] = ()) -> dict[str, float]:
     """One ``missionplanner plan --json`` in a child process: wall, child CPU, the planner's total."""
     cmd = [sys.executable, "-m", "missionplanner.cli", "plan", "--city", str(SF), "--json", "--quiet",
-           "--cache-dir", str(cache)]
+           "--cache-dir", str(cache), *extra]
     cmd += ["--no-run-log"] if run_log is None else ["--run-log", str(run_log)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     w0 = time.perf_counter()
-    done = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=REPO)
+    done = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=REPO, env=env)
     wall = time.perf_counter() - w0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -348,7 +366,7 @@ PLAN_IMPORTS = ("missionplanner.cli", "missionplanner.maps", "missionplanner.pla
                 "missionplanner.mission", "missionplanner.runlog")
 
 
-def import_cpu(repeat: int = 3) -> dict[str, float]:
+def import_cpu(repeat: int = 3, env: dict[str, str] | None = None) -> dict[str, float]:
     """CPU seconds of importing what ``plan`` imports, in a fresh child process (best of ``repeat``), and
     with geopandas imported too (what it cost before a plan from cached maps stopped importing it)."""
     out: dict[str, float] = {}
@@ -357,7 +375,7 @@ def import_cpu(repeat: int = 3) -> dict[str, float]:
         best = math.inf
         for _ in range(repeat):
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)
+            subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO, env=env)
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
             best = min(best, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
         out[name] = best
@@ -369,10 +387,13 @@ def import_cpu(repeat: int = 3) -> dict[str, float]:
 _CPU_CHILD = """
 import contextlib, io, json, sys, time
 import missionplanner.planner as planner
-depth, spent = [0], [0.0]
+HEAVY = ("scipy", "scipy.linalg", "scipy.special", "scipy.spatial", "numba", "pymoo", "pyproj", "mcap")
+depth, spent, at_start = [0], [0.0], []
 def timed(fn):
     def call(*args, **kwargs):
         depth[0] += 1
+        if depth[0] == 1 and not at_start:
+            at_start.append([m for m in HEAVY if m in sys.modules])
         c0 = time.process_time()
         try:
             return fn(*args, **kwargs)
@@ -387,21 +408,24 @@ for name in ("plan", "plan_path"):
 from missionplanner.cli import main
 with contextlib.redirect_stdout(io.StringIO()):
     code = main(sys.argv[1:])
-print(json.dumps({"cpu": time.process_time(), "planner_cpu": spent[0], "code": code}))
+before = at_start[0] if at_start else []
+print(json.dumps({"cpu": time.process_time(), "planner_cpu": spent[0], "code": code, "before": before,
+                  "inside": [m for m in HEAVY if m in sys.modules and m not in before]}))
 """
 
 
-def plan_cpu(run_log: Path | None, cache: Path) -> dict[str, float]:
-    """CPU seconds of one ``plan`` process (interpreter start and imports included) and of its planner."""
+def plan_cpu(run_log: Path | None, cache: Path, env: dict[str, str] | None = None) -> dict[str, Any]:
+    """CPU seconds of one ``plan`` process (interpreter start and imports included) and of its planner,
+    and which heavy modules were loaded before the planner started and which during its run."""
     args = ["plan", "--city", str(SF), "--json", "--quiet", "--cache-dir", str(cache)]
     args += ["--no-run-log"] if run_log is None else ["--run-log", str(run_log)]
     done = subprocess.run([sys.executable, "-c", _CPU_CHILD, *args], check=True, capture_output=True, text=True,
-                          cwd=REPO)
-    out: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
+                          cwd=REPO, env=env)
+    out: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
     return out
 
 
-def plan_wall() -> None:
+def plan_wall(*, bytecode: bool = True) -> None:
     if not SF.exists():
         print(f"\nplan: the SF extract {SF} is absent, skipped")
         return
@@ -412,9 +436,16 @@ def plan_wall() -> None:
         # timed runs: an older .npz entry would be decompressed on every load (0.9 s CPU on SF)
         cache = Path(tmp) / "cache"
         load_or_build_maps(SF, cache_dir=cache, progress=False)
-        runs = {"with run log": plan_run(Path(tmp) / "run.mcap", cache), "--no-run-log": plan_run(None, cache)}
-        cpus = {"with run log": plan_cpu(Path(tmp) / "run2.mcap", cache), "--no-run-log": plan_cpu(None, cache)}
-    print("\nmissionplanner plan --json, SF soma-to-embarcadero, 5000 evaluations (child process, cached maps)")
+        env = child_env(Path(tmp) / "pycache" if bytecode else None)
+        # untimed: the city layer beside the maps, numba's kernels and the modules' bytecode, as a second run finds them
+        plan_run(Path(tmp) / "warm.mcap", cache, env, ("--evaluations", "200", "--population", "20"))
+        runs = {"with run log": plan_run(Path(tmp) / "run.mcap", cache, env), "--no-run-log": plan_run(None, cache, env)}
+        cpus = {"with run log": plan_cpu(Path(tmp) / "run2.mcap", cache, env),
+                "--no-run-log": plan_cpu(None, cache, env)}
+        cpu = import_cpu(env=env)
+    how = ("bytecode cached as installed" if bytecode else
+           f"PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE', '(unset)')} as inherited")
+    print(f"\nmissionplanner plan --json, SF soma-to-embarcadero, 5000 evaluations (child process, cached maps, {how})")
     print(f"{'run':<16}{'wall':>8}{'CPU':>8}{'planner':>9}{'wall - planner':>16}{'Pareto':>8}{'log MB':>8}")
     for name, r in runs.items():
         print(f"{name:<16}{r['wall']:>8.2f}{r['cpu']:>8.2f}{r['total']:>9.2f}{r['wall'] - r['total']:>16.2f}"
@@ -429,9 +460,11 @@ def plan_wall() -> None:
               f"outside it {c['cpu'] - c['planner_cpu']:.2f} s (target <= 1 s)")
     outside = {name: c["cpu"] - c["planner_cpu"] for name, c in cpus.items()}
     print(f"  the run log's cost outside the planner: {outside['with run log'] - outside['--no-run-log']:.2f} s")
-    cpu = import_cpu()
     print(f"  of that, the plan path's imports: {cpu['plan imports']:.2f} s (with geopandas, as before: "
           f"{cpu['... + geopandas']:.2f} s); fresh child processes, best of 3")
+    c = cpus["with run log"]
+    print(f"  heavy modules loaded before the planner started: {', '.join(c['before']) or 'none'}; "
+          f"by its run: {', '.join(c['inside']) or 'none'}")
 
 
 def main() -> None:
@@ -440,12 +473,15 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-plan", action="store_true", help="skip the plan --json runs on the SF extract")
     ap.add_argument("--plan-only", action="store_true", help="only the plan --json runs on the SF extract")
+    ap.add_argument("--no-bytecode", action="store_true",
+                    help="plan runs with the inherited bytecode setting (PYTHONDONTWRITEBYTECODE compiles every "
+                         "module from source on every run) instead of a private, warmed bytecode cache")
     args = ap.parse_args()
     if not args.plan_only:
         in_process(args.members, args.repeat)
         compressions(args.members, args.repeat)
     if not args.no_plan:
-        plan_wall()
+        plan_wall(bytecode=not args.no_bytecode)
 
 
 if __name__ == "__main__":
