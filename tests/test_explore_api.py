@@ -463,6 +463,46 @@ def test_scene_roofs_cover_concave_and_holed_footprints() -> None:
     assert city_scene(None, frame=frame).as_dict()["buildings"]["i"] == []
 
 
+def test_scene_faces_are_wound_to_face_outwards() -> None:
+    """Every face counter-clockwise seen from outside (the page culls back faces): roofs face up, walls
+    away from the building, into the courtyard for a hole's, whichever way the OSM rings go."""
+    import shapely
+
+    from ground_station.explore.scene import city_scene
+    from missionplanner.geo import LocalFrame
+
+    frame = LocalFrame.from_bbox(west=24.940, south=60.170, east=24.945, north=60.173)
+
+    def ring(xy):
+        lat, lon, _ = frame.to_geodetic(*zip(*xy, strict=True))
+        return [[float(a), float(b)] for a, b in zip(lon, lat, strict=True)]
+
+    shell = [(100, 100), (160, 100), (160, 160), (100, 160), (100, 100)]  # counter-clockwise
+    hole = [(120, 120), (120, 140), (140, 140), (140, 120), (120, 120)]   # clockwise
+    ell = [(10, 10), (50, 10), (50, 20), (20, 20), (20, 50), (10, 50), (10, 10)]
+    moved = lambda xy, dx: [(x + dx, y) for x, y in xy]  # noqa: E731
+    polygons = [[ring(shell), ring(hole)],                                     # as GeoJSON orders them
+                [ring(moved(shell, 100)[::-1]), ring(moved(hole, 100)[::-1])],  # both the other way
+                [ring(ell)], [ring(moved(ell, 200)[::-1])]]
+    city = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": p},
+         "properties": {"kind": "building", "height": 12.0}} for p in polygons]}
+    scene = city_scene(city, frame=frame)
+    b = scene.buildings
+    P = np.column_stack([b["x"], b["y"], b["z"]])
+    F = np.column_stack([b["i"], b["j"], b["k"]])
+    normal = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
+    roof = np.abs(normal[:, 2]) > 1e-6
+    assert roof.sum() > 0 and (normal[roof, 2] > 0).all()
+    wall = ~roof
+    mid = P[F[wall]].mean(axis=1)[:, :2]
+    out = normal[wall, :2] / np.linalg.norm(normal[wall, :2], axis=1, keepdims=True)
+    solid = shapely.union_all(scene.footprints)
+    assert not shapely.contains_xy(solid, *(mid + 0.5 * out).T).any()  # in front of every wall: open air
+    assert shapely.contains_xy(solid, *(mid - 0.5 * out).T).all()      # behind it: the building
+    assert wall.sum() == 2 * (8 + 8 + 6 + 6)
+
+
 def test_the_browser_opens_only_where_there_is_a_display(monkeypatch, capsys) -> None:
     from ground_station.cli import explore
 

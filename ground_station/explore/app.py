@@ -303,7 +303,17 @@ class ExplorerServer:
             self.stop()
             sock.close()
             raise ServerError(f"the explorer's server did not start on {self.host}:{self.port}")
+        # The city scene (0.25 s on SF) and the maps (/api/run waits for them) are built while the
+        # browser starts, not when the page first asks for them.
+        threading.Thread(target=self._warm, name="explore-warm", daemon=True).start()
         return self.url
+
+    def _warm(self) -> None:
+        self.session.load_maps_in_background()
+        try:
+            self.session.scene()
+        except Exception:  # noqa: BLE001 - /api/city reports it when it is asked for
+            pass
 
     def wait(self) -> None:
         """Block until the server stops (Ctrl-C in the main thread raises KeyboardInterrupt here)."""

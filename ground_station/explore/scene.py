@@ -176,7 +176,15 @@ def _mesh(polygons: list[list[list[list[float]]]], heights: NDArray[np.float64],
     top = heights[vertex_polygon]
     # walls: the edge g → g+1 of a ring is two triangles over its bottom (g) and top (n + g) corners
     g = np.flatnonzero(ring_of[:-1] == ring_of[1:])
+    # Every face is wound counter-clockwise seen from outside the building, so that a viewer can skip
+    # the faces turned away from it (back-face culling: software WebGL pays for every triangle it
+    # rasterises). The walls above face the right of the ring's direction: outwards for a
+    # counter-clockwise shell and into the courtyard for a clockwise hole; OSM rings go either way.
+    twice_area = np.bincount(ring_of[g], weights=vx[g] * vy[g + 1] - vx[g + 1] * vy[g], minlength=len(rings))
+    is_shell = np.r_[True, ring_polygon[1:] != ring_polygon[:-1]]  # a polygon's first ring
+    flip = ((twice_area > 0) != is_shell)[ring_of[g]]
     walls = np.concatenate([np.stack([g, g + 1, n + g + 1], axis=1), np.stack([g, n + g + 1, n + g], axis=1)])
+    walls[np.r_[flip, flip]] = walls[np.r_[flip, flip]][:, [0, 2, 1]]
     # footprints: shell first, then its holes, grouped by polygon; repaired where OSM outlines cross
     ring_geoms = cast(NDArray[np.object_], shapely.linearrings(np.stack([vx, vy], axis=1), indices=ring_of))
     first = np.r_[True, ring_polygon[1:] != ring_polygon[:-1]]
@@ -200,7 +208,11 @@ def _mesh(polygons: list[list[list[list[float]]]], heights: NDArray[np.float64],
     x = np.concatenate([vx, vx, extra_xy[:, 0]])
     y = np.concatenate([vy, vy, extra_xy[:, 1]])
     z = np.concatenate([np.zeros(n), top, heights[tri_polygon[extra]]])
-    faces = np.concatenate([walls, roof_index.reshape(-1, 3)])
+    roofs = roof_index.reshape(-1, 3)
+    a, b, c = tri_xy[:, 0], tri_xy[:, 1], tri_xy[:, 2]
+    down = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]) < 0
+    roofs[down] = roofs[down][:, [0, 2, 1]]  # roofs face up
+    faces = np.concatenate([walls, roofs])
     mesh = {"x": _rounded(x).tolist(), "y": _rounded(y).tolist(), "z": _rounded(z).tolist(), "i": faces[:, 0].tolist(), "j": faces[:, 1].tolist(),
             "k": faces[:, 2].tolist()}
     return mesh, footprints

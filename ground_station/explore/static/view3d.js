@@ -609,7 +609,11 @@
         for (const g of this.ground) drawFlat(`ground-${g.kind}`, g.count, g.colour);
         gl.useProgram(mesh.program);
       }
+      // the server winds every face counter-clockwise seen from outside (ground_station/explore/scene.py):
+      // the faces turned away are not rasterised, a third less work for software WebGL
+      gl.enable(gl.CULL_FACE);
       drawMesh("buildings", this.counts.buildings, rgb("#c3c9d1"));
+      gl.disable(gl.CULL_FACE);
 
       gl.useProgram(line.program);
       gl.uniformMatrix4fv(line.uniform.uMVP, false, mvp);
