@@ -169,6 +169,7 @@ def fit_curve(points: NDArray[np.floating], layout: ControlLayout, *,
     if min_height is not None:
         lower[2] = max(lower[2], min_height)
     dense_u = _dense_u(max(20 * len(q), 2000))
+    dense_cols, dense_r = _sparse_basis(layout.weights, dense_u)   # the same for every correction
     control = layout.template.copy()
     for it in range(iterations + 1):
         basis = rational_basis(n, u[fit_rows], layout.weights)
@@ -178,7 +179,7 @@ def fit_curve(points: NDArray[np.floating], layout: ControlLayout, *,
         control[free] = np.clip(sol, lower, layout.upper)
         if it == iterations:
             break
-        dense = _points_at(control, layout.weights, dense_u)
+        dense = np.einsum("mj,mjk->mk", dense_r, control[dense_cols])
         new_u = dense_u[cKDTree(dense).query(q)[1]]
         new_u[0], new_u[-1] = u[0], u[-1]
         u = np.maximum.accumulate(new_u)  # the order along the path is kept
@@ -205,21 +206,21 @@ def _dense_u(n_points: int) -> NDArray[np.float64]:
     return u
 
 
-def _points_at(control: NDArray[np.float64], weights: NDArray[np.float64],
-               u: NDArray[np.float64]) -> NDArray[np.float64]:
-    """One curve's points at ``u`` from the degree + 1 non-zero basis functions of each parameter.
+def _sparse_basis(weights: NDArray[np.float64], u: NDArray[np.float64]
+                  ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """The degree + 1 non-zero rational basis functions at each ``u``: their control-point indices
+    and values, so that ``einsum("mj,mjk->mk", values, control[indices])`` is the curve at ``u``.
 
     The same curve as `missionplanner.curve.evaluate_curves` (to rounding) without its dense
     ``(len(u), n_control)`` basis: the parameter correction evaluates 20 points per seed node at
-    every count ANCP tries, which at 10 km (1 400 nodes, counts up to 60) was most of ANCP's time.
+    every count ANCP tries, which at 10 km (1 100 nodes, counts up to 60) was most of ANCP's time.
     """
     from missionplanner.curve import DEGREE, basis_functions
 
     span, vals = basis_functions(len(weights), u)
     cols = span[:, None] - DEGREE + np.arange(DEGREE + 1)
     nw = vals * weights[cols]
-    r = nw / nw.sum(axis=1, keepdims=True)
-    return np.einsum("mj,mjk->mk", r, control[cols])
+    return cols, nw / nw.sum(axis=1, keepdims=True)
 
 
 def curve_correspondents(seed: Seed, fit: CurveFit, weights: NDArray[np.floating]) -> NDArray[np.float64]:
