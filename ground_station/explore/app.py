@@ -124,8 +124,6 @@ def explore_app(session: ExploreSession, *, token: SessionToken, host: str = "12
     (400, 404)
     """
     size = len(session.F)
-    city_json: list[bytes] = []
-    city_lock = threading.Lock()
 
     def index(request: Request) -> Response:
         page = STATIC / "index.html"
@@ -140,13 +138,10 @@ def explore_app(session: ExploreSession, *, token: SessionToken, host: str = "12
         return _json(session.run_doc())
 
     def paths(request: Request) -> Response:
-        return _json(session.paths_doc())
+        return Response(session.encoded("paths"), media_type="application/json", headers={"cache-control": "no-store"})
 
     def city(request: Request) -> Response:
-        with city_lock:  # the largest document: encoded once
-            if not city_json:
-                city_json.append(json.dumps(session.city_doc(), separators=(",", ":")).encode())
-        return Response(city_json[0], media_type="application/json", headers={"cache-control": "no-store"})
+        return Response(session.encoded("city"), media_type="application/json", headers={"cache-control": "no-store"})
 
     def path(request: Request) -> Response:
         return _json(session.path_doc(parse_index(request.path_params["k"], size)))
@@ -303,16 +298,17 @@ class ExplorerServer:
             self.stop()
             sock.close()
             raise ServerError(f"the explorer's server did not start on {self.host}:{self.port}")
-        # The city scene (0.25 s on SF) and the maps (/api/run waits for them) are built while the
-        # browser starts, not when the page first asks for them.
+        # The city and path documents (0.5 s of CPU on SF) and the maps (/api/run waits for them) are
+        # built while the browser starts, not when the page first asks for them.
         threading.Thread(target=self._warm, name="explore-warm", daemon=True).start()
         return self.url
 
     def _warm(self) -> None:
         self.session.load_maps_in_background()
         try:
-            self.session.scene()
-        except Exception:  # noqa: BLE001 - /api/city reports it when it is asked for
+            self.session.encoded("city")
+            self.session.encoded("paths")
+        except Exception:  # noqa: BLE001 - the request for it reports it
             pass
 
     def wait(self) -> None:

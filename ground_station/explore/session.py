@@ -15,6 +15,7 @@ from any thread.
 
 from __future__ import annotations
 
+import json
 import tempfile
 import threading
 from collections.abc import Callable
@@ -247,6 +248,8 @@ class ExploreSession:
         self._lock = threading.Lock()
         self._scene: CityScene | None = None
         self._path_docs: dict[int, dict[str, Any]] = {}
+        self._encoded: dict[str, bytes] = {}
+        self._encoded_lock = threading.Lock()
         self._upload_lock = threading.Lock()
         self.progress = UploadProgress()
         self._tap_target: Callable[[bytes, str, float], None] | None = None
@@ -439,6 +442,33 @@ class ExploreSession:
         top = max([scene.zmax, *(float(p[:, 2].max()) for p in self.paths if len(p))])
         sx, sy, _ = self.frame.size
         return {"extent": [0.0, 0.0, float(sx), float(sy), round(top, 1)], **scene.as_dict()}
+
+    def encoded(self, name: str) -> bytes:
+        """``paths_doc`` (name ``"paths"``) or ``city_doc`` (``"city"``) as compact JSON, encoded once:
+        neither changes, and they are the two largest documents (1.4 and 1.9 MB on SF).
+
+        Examples
+        --------
+        >>> import json, pathlib, tempfile
+        >>> from missionplanner.samples import block_maps
+        >>> from missionplanner.runlog import RunLogWriter, read_run_log
+        >>> tmp = pathlib.Path(tempfile.mkdtemp())
+        >>> maps = block_maps(tmp)
+        >>> with RunLogWriter(tmp / "run.mcap", frame=maps.frame) as log:
+        ...     log.log_maps(maps)
+        ...     log.log_pareto(control_points=[[[0.0, 0, 0]]], paths=[[[10.0, 10, 0], [200, 200, 0]]],
+        ...                    F=[[1, 2, 3, 4]], G=[[0, 0, 0]], feasible=[True])
+        >>> session = ExploreSession(read_run_log(tmp / "run.mcap"), maps=maps)
+        >>> json.loads(session.encoded("paths"))["paths"][0]["x"]
+        [10.0, 200.0]
+        >>> session.encoded("paths") is session.encoded("paths")
+        True
+        """
+        build = {"paths": self.paths_doc, "city": self.city_doc}[name]
+        with self._encoded_lock:
+            if name not in self._encoded:
+                self._encoded[name] = json.dumps(build(), separators=(",", ":")).encode()
+            return self._encoded[name]
 
     def path_doc(self, index: int) -> dict[str, Any]:
         """``GET /api/path/K``: the member's values, deviation from the best, path, profile and mission

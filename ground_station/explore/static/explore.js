@@ -16,7 +16,10 @@
 
   async function api(path, options = {}) {
     const headers = { "X-Explore-Token": TOKEN, ...(options.headers || {}) };
-    const response = await fetch(path, { ...options, headers });
+    return answer(await fetch(path, { ...options, headers }));
+  }
+
+  async function answer(response) {
     const isJson = (response.headers.get("content-type") || "").includes("json");
     const body = isJson ? await response.json() : null;
     if (!response.ok) {
@@ -664,8 +667,10 @@
     return plotlyLoaded;
   }
 
-  // The data is asked for as soon as this script runs (the scripts are deferred, so the page is parsed).
-  const requested = Promise.all([api("/api/run"), api("/api/paths"), api("/api/city")]);
+  // data.js has asked for the data while the page loaded; without it, ask now.
+  const requested = Promise.all(window.exploreRequests
+    ? window.exploreRequests.map((request) => request.then(answer))
+    : [api("/api/run"), api("/api/paths"), api("/api/city")]);
   requested.catch(() => {});   // reported by main()
 
   async function main() {
