@@ -8,12 +8,14 @@ one nearest 89 % (11 km apart at 10 km, as in the issue).
 
     python benchmarks/bench_scale.py [--sizes 2,5,10] [--evaluations 5000] [--repeat 3]
 
-Each size runs in its own process (peak memory per size): maps built cold (cache in the temporary
+Each size runs in its own process (peak memory per size): maps built cold (cache in a temporary
 directory), the load of the seed search's compiled kernels (numba compiles them in the first process
 after an install or a change of `missionplanner.gridsearch`, later ones load them from its cache), the
 seed search of the old method (one ``MCP_Geometric`` pass over the whole grid per objective, stopping
 at the goal) and of `missionplanner.seeding.seed_paths` on the same Dijkstra grid, then ``plan_path``
-(seeds, ANCP, evolution). Each stage gets CPU seconds of the process (all threads)
+(seeds, ANCP, evolution). A second process per size then plans from the cached maps, as a run on a
+city whose maps were built before does: its imports, the memory-mapped load, ``plan_path``; its wall
+time is taken by the parent from spawn to exit. Each stage gets CPU seconds of the process (all threads)
 and wall seconds: the map steps run on two threads (issue 20), so their wall time is what they save, and
 CPU time is what stays comparable on a shared machine; the old/new seed ratio is measured in one
 process; ``plan_path``'s own stage table is wall seconds. Per stage it prints the peak RSS reached during that stage (``VmHWM`` after resetting
@@ -29,6 +31,7 @@ import argparse
 import json
 import math
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -217,8 +220,10 @@ def _load_seed_kernel() -> None:
                      column=column[..., 0], c_min=1.0)
 
 
-def one_size(size_km: float, evaluations: int, out: Path, repeat: int = 1, full_grid: bool = True) -> None:
-    """Child process: one city size, every stage, results as JSON in ``out``."""
+def one_size(size_km: float, evaluations: int, out: Path, repeat: int = 1, full_grid: bool = True,
+             work: Path | None = None) -> None:
+    """Child process: one city size, every stage, results as JSON in ``out``; the city and the maps'
+    cache in ``work`` (a temporary directory when ``None``)."""
     from missionplanner import planner
     from missionplanner.maps import load_or_build_maps
     from missionplanner.objectives import OBJECTIVES
@@ -229,7 +234,7 @@ def one_size(size_km: float, evaluations: int, out: Path, repeat: int = 1, full_
     settings = DEFAULT.replace(evaluations=evaluations)
     st = _Stages()
     with tempfile.TemporaryDirectory(prefix="bench_scale_") as tmp:
-        d = Path(tmp)
+        d = Path(tmp) if work is None else work
         osm, towers, counts = st.run("city", lambda: write_city(size_km, d))
         maps = st.run("maps", lambda: load_or_build_maps(osm, towers=towers, cache_dir=d / "cache",
                                                          settings=settings))
@@ -270,6 +275,29 @@ def one_size(size_km: float, evaluations: int, out: Path, repeat: int = 1, full_
         "evaluations": int(result.evaluations), "n_p": int(result.n_control)}))
 
 
+def cached_plan(size_km: float, evaluations: int, work: Path, out: Path) -> None:
+    """Child process: plan from the maps ``one_size`` cached in ``work``, as a later run on that city
+    does (imports, the memory-mapped load, ``plan_path``); results as JSON in ``out``."""
+    c0 = time.process_time()
+    from missionplanner import planner
+    from missionplanner.maps import load_or_build_maps
+    from missionplanner.scenario import resolve_endpoints
+    from missionplanner.settings import DEFAULT
+
+    settings = DEFAULT.replace(evaluations=evaluations)
+    imports = time.process_time() - c0
+    w0 = time.perf_counter()
+    maps = load_or_build_maps(work / "city.osm", towers=work / "towers.csv", cache_dir=work / "cache",
+                              settings=settings)
+    load = time.perf_counter() - w0
+    start_text, goal_text = diagonal_pair(size_km)
+    ends = resolve_endpoints(maps, start=start_text, goal=goal_text)
+    result = planner.plan_path(maps, start=ends.start, goal=ends.goal, settings=settings)
+    out.write_text(json.dumps({"imports_cpu": imports, "load_wall": load, "cpu": time.process_time() - c0,
+                               "plan_stages": {k: float(v) for k, v in result.timings.items()},
+                               "ru_maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+
+
 def growth_exponent(areas: list[float], times: list[float]) -> float:
     """Least-squares slope of log(time) against log(area); ``nan`` with fewer than two usable sizes."""
     pts = [(math.log(a), math.log(t)) for a, t in zip(areas, times, strict=True) if a > 0 and t > 0]
@@ -297,11 +325,18 @@ def main() -> None:
     ap.add_argument("--out", type=Path, help="also write every size's results as one JSON file")
     ap.add_argument("--full-grid-max", type=float, default=float("inf"), metavar="KM",
                     help="skip the old full-grid seed search above this size (it takes minutes at 10 km)")
-    ap.add_argument("--child", nargs=5, metavar=("KM", "EVALS", "OUT", "REPEAT", "FULL"), help=argparse.SUPPRESS)
+    ap.add_argument("--no-cached", action="store_true", help="skip the plan from the cached maps")
+    ap.add_argument("--child", nargs=6, metavar=("KM", "EVALS", "OUT", "REPEAT", "FULL", "WORK"),
+                    help=argparse.SUPPRESS)
+    ap.add_argument("--cached-child", nargs=4, metavar=("KM", "EVALS", "WORK", "OUT"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         one_size(float(args.child[0]), int(args.child[1]), Path(args.child[2]), int(args.child[3]),
-                 args.child[4] == "1")
+                 args.child[4] == "1", Path(args.child[5]))
+        return
+    if args.cached_child:
+        cached_plan(float(args.cached_child[0]), int(args.cached_child[1]), Path(args.cached_child[2]),
+                    Path(args.cached_child[3]))
         return
     if args.evaluations < 1 or args.repeat < 1:
         ap.error(f"--evaluations and --repeat must be positive, got {args.evaluations} and {args.repeat}")
@@ -309,12 +344,23 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench_scale_out_") as tmp:
         for km in args.sizes:
             out = Path(tmp) / f"{km:g}.json"
+            work = Path(tmp) / f"{km:g}"
+            work.mkdir()
             proc = subprocess.run([sys.executable, __file__, "--child", str(km), str(args.evaluations), str(out),
-                               str(args.repeat), "1" if km <= args.full_grid_max else "0"],
+                                   str(args.repeat), "1" if km <= args.full_grid_max else "0", str(work)],
                                   check=False)
             if proc.returncode != 0:
                 sys.exit(f"{km:g} km: the child process failed (exit {proc.returncode})")
             r = json.loads(out.read_text())
+            if not args.no_cached:
+                cached_out = Path(tmp) / f"{km:g}-cached.json"
+                w0 = time.perf_counter()
+                proc = subprocess.run([sys.executable, __file__, "--cached-child", str(km), str(args.evaluations),
+                                       str(work), str(cached_out)], check=False)
+                if proc.returncode != 0:
+                    sys.exit(f"{km:g} km: the cached-maps child failed (exit {proc.returncode})")
+                r["cached"] = {**json.loads(cached_out.read_text()), "process_wall": time.perf_counter() - w0}
+            shutil.rmtree(work, ignore_errors=True)
             results.append(r)
             c = r["counts"]
             print(f"\n{km:g} km × {km:g} km: {c['buildings']} buildings, {c['streets']} streets, "
@@ -333,6 +379,14 @@ def main() -> None:
                       f"{ratio:.2f}×; seed costs differ "
                       f"by at most {r['seed_costs_rel_diff']:.1e} (relative)")
             print(f"  process peak RSS {r['ru_maxrss_mib'] / 1024:.2f} GB")
+            if "cached" in r:
+                c = r["cached"]
+                cs = c["plan_stages"]
+                print(f"  from cached maps (new process): {c['process_wall']:.2f} s wall from spawn to exit, "
+                      f"{c['cpu']:.2f} s CPU (imports {c['imports_cpu']:.2f}), maps load {c['load_wall']:.2f} s, "
+                      "plan_path " + ", ".join(f"{k} {cs[k]:.2f}" for k in ("grid", "seeds", "ancp", "evolution",
+                                                                           "total") if k in cs)
+                      + f" s wall; peak RSS {c['ru_maxrss_mib'] / 1024:.2f} GB")
     if args.out is not None:
         args.out.write_text(json.dumps(results, indent=1))
     if len(results) >= 2:
