@@ -163,6 +163,25 @@ def test_brushing_an_axis_filters_the_3d_view(page: Browser, server: ExplorerSer
     page.wait_data("shown", lambda v: v == str(len(F)))
 
 
+def test_a_frame_from_the_cached_city_is_the_frame_drawn_in_full(page: Browser) -> None:
+    """Without a camera move the 3-D view copies the city's image and depth from its cache and draws
+    only the paths over it: the pixels must be those of drawing everything."""
+    view = "document.querySelector('#view3d').view"
+    page.wait(lambda d: page.js(f"const v = {view}; return v.cache === false || (v.cache && v.cache.key === v.staticKey())"),
+              what="the city's cache")
+    if page.js(f"return {view}.cache === false"):
+        pytest.skip("this browser's WebGL lacks WEBGL_depth_texture or EXT_frag_depth: no cache")
+    canvas = page.driver.find_element("css selector", "#view3d canvas")
+    page.js_async(f"const done = arguments[0]; const v = {view}; v.render(); v.frame().then(() => done(1))")
+    cached = canvas.screenshot_as_png
+    # a stale key: this frame draws the city in full (and the cache is not rebuilt meanwhile)
+    page.js_async(f"""const done = arguments[0]; const v = {view}; v.cache.key = 'stale';
+        v.render(); v.frame().then(() => {{ clearTimeout(v.cacheTimer); done(1); }});""")
+    full = canvas.screenshot_as_png
+    assert cached == full
+    page.js(f"{view}.buildCache()")
+
+
 # For each candidate path, a screen point (CSS px in the 3-D canvas) on one of its points where the
 # page's own pick pass finds that path (not hidden there by a building or another path), or null.
 _PICKABLE = """

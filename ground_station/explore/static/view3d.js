@@ -98,6 +98,16 @@
     precision mediump float; uniform vec3 uColor;
     void main() { gl_FragColor = vec4(uColor, 1.0); }`;
 
+  // The cached city: its colour, and its depth written back so that the paths are hidden as before.
+  const BLIT_VS = `
+    attribute vec2 aCorner; varying vec2 vUv;
+    void main() { vUv = aCorner * 0.5 + 0.5; gl_Position = vec4(aCorner, 0.0, 1.0); }`;
+  const BLIT_FS = `
+    #extension GL_EXT_frag_depth : enable
+    precision highp float;
+    uniform sampler2D uColour; uniform sampler2D uDepth; varying vec2 vUv;
+    void main() { gl_FragColor = texture2D(uColour, vUv); gl_FragDepthEXT = texture2D(uDepth, vUv).r; }`;
+
   function compile(gl, vs, fs) {
     const program = gl.createProgram();
     for (const [type, source] of [[gl.VERTEX_SHADER, vs], [gl.FRAGMENT_SHADER, fs]]) {
@@ -251,6 +261,7 @@
 
     // -------------------------------------------------------------- scene
     setScene({ box, city }) {
+      this.sceneVersion = (this.sceneVersion || 0) + 1;
       const dx = box.x[1] - box.x[0] || 1;
       const dy = box.y[1] - box.y[0] || 1;
       this.box = box;
@@ -560,6 +571,15 @@
       gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, set.index);
     }
 
+    // What the static part of a frame depends on: when it is unchanged, the cached image is reused.
+    staticKey() {
+      const c = this.camera;
+      return [c.azimuth, c.elevation, c.distance, ...c.target, this.width, this.height, this.sceneVersion].join(",");
+    }
+
+    // A frame: the city (from the cache when the camera has not moved since it was made), then the
+    // paths. A brush, a selection or a recolouring so redraws only the paths: in software WebGL the
+    // buildings are half of a frame.
     draw(pick) {
       const gl = this.gl;
       const mvp = this.matrices();
@@ -569,12 +589,22 @@
       if (pick) gl.clearColor(0, 0, 0, 1);
       else gl.clearColor(...this.background, 1);
       gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+      const cached = !pick && this.cache && this.cache.key === this.staticKey();
+      if (cached) this.blitCache();
+      else this.drawStatic(pick, mvp);
+      this.drawLines(pick, mvp);
+      if (!pick && !cached) this.scheduleCache();
+    }
 
+    // lines' attribute arrays must not stay enabled for programs that do not feed them
+    disableAll() { for (let n = 0; n < 7; n++) this.gl.disableVertexAttribArray(n); }
+
+    // The city (ground, grid, streets, water, parks, buildings); not pickable: black in the pick pass.
+    drawStatic(pick, mvp) {
+      const gl = this.gl;
       const flat = this.programs.flat;
       const mesh = this.programs.mesh;
-      const line = this.programs.line;
-      // lines' attribute arrays must not stay enabled for programs that do not feed them
-      const disableAll = () => { for (let n = 0; n < 7; n++) gl.disableVertexAttribArray(n); };
+      const disableAll = () => this.disableAll();
 
       // ground, grid, streets, water, parks (not pickable: drawn black in the pick pass)
       gl.useProgram(mesh.program);
@@ -614,6 +644,13 @@
       gl.enable(gl.CULL_FACE);
       drawMesh("buildings", this.counts.buildings, rgb("#c3c9d1"));
       gl.disable(gl.CULL_FACE);
+      disableAll();
+    }
+
+    drawLines(pick, mvp) {
+      const gl = this.gl;
+      const line = this.programs.line;
+      const disableAll = () => this.disableAll();
 
       gl.useProgram(line.program);
       gl.uniformMatrix4fv(line.uniform.uMVP, false, mvp);
@@ -645,6 +682,82 @@
         gl.drawElements(gl.TRIANGLES, this.seeds.elements, U32, 0);
       }
       disableAll();
+    }
+
+    // The city's image and depth, made once the camera has been still for a moment (an idle time
+    // task), so that the next frames without a camera move copy it instead of drawing the buildings.
+    // Needs WEBGL_depth_texture and EXT_frag_depth (the depth is copied too, so that buildings still
+    // hide the paths behind them); without them every frame draws everything.
+    scheduleCache() {
+      clearTimeout(this.cacheTimer);
+      if (this.cache === false) return;
+      this.cacheTimer = setTimeout(() => this.buildCache(), 300);
+    }
+
+    buildCache() {
+      const gl = this.gl;
+      if (this.cache === undefined || this.cache === null) {
+        const depthTexture = gl.getExtension("WEBGL_depth_texture");
+        const fragDepth = gl.getExtension("EXT_frag_depth");
+        if (!depthTexture || !fragDepth) { this.cache = false; return; }
+        this.programs.blit = compile(gl, BLIT_VS, BLIT_FS);
+        this.buffers.corners = gl.createBuffer();
+        gl.bindBuffer(gl.ARRAY_BUFFER, this.buffers.corners);
+        gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([-1, -1, 1, -1, 1, 1, -1, -1, 1, 1, -1, 1]), gl.STATIC_DRAW);
+        this.cache = { key: null, fb: gl.createFramebuffer(), colour: gl.createTexture(), depth: gl.createTexture(), size: "" };
+      }
+      if (this.cache === false || !this.box) return;
+      const c = this.cache;
+      const size = `${this.width}x${this.height}`;
+      if (c.size !== size) {
+        const texture = (tex, format, type) => {
+          gl.bindTexture(gl.TEXTURE_2D, tex);
+          gl.texImage2D(gl.TEXTURE_2D, 0, format, this.width, this.height, 0, format, type, null);
+          for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.NEAREST], [gl.TEXTURE_MAG_FILTER, gl.NEAREST],
+            [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]]) gl.texParameteri(gl.TEXTURE_2D, k, v);
+        };
+        texture(c.colour, gl.RGBA, gl.UNSIGNED_BYTE);
+        texture(c.depth, gl.DEPTH_COMPONENT, gl.UNSIGNED_INT);
+        gl.bindFramebuffer(gl.FRAMEBUFFER, c.fb);
+        gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, c.colour, 0);
+        gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.TEXTURE_2D, c.depth, 0);
+        const complete = gl.checkFramebufferStatus(gl.FRAMEBUFFER) === gl.FRAMEBUFFER_COMPLETE;
+        gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+        if (!complete) { this.cache = false; return; }
+        c.size = size;
+      }
+      gl.bindFramebuffer(gl.FRAMEBUFFER, c.fb);
+      gl.viewport(0, 0, this.width, this.height);
+      gl.enable(gl.DEPTH_TEST);
+      gl.depthFunc(gl.LEQUAL);
+      gl.clearColor(...this.background, 1);
+      gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+      this.drawStatic(false, this.matrices());
+      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+      c.key = this.staticKey();
+      this.cacheBuilds = (this.cacheBuilds || 0) + 1;
+    }
+
+    blitCache() {
+      const gl = this.gl;
+      const p = this.programs.blit;
+      const c = this.cache;
+      this.disableAll();
+      gl.useProgram(p.program);
+      gl.activeTexture(gl.TEXTURE0);
+      gl.bindTexture(gl.TEXTURE_2D, c.colour);
+      gl.uniform1i(p.uniform.uColour, 0);
+      gl.activeTexture(gl.TEXTURE1);
+      gl.bindTexture(gl.TEXTURE_2D, c.depth);
+      gl.uniform1i(p.uniform.uDepth, 1);
+      gl.activeTexture(gl.TEXTURE0);
+      gl.bindBuffer(gl.ARRAY_BUFFER, this.buffers.corners);
+      gl.enableVertexAttribArray(p.attrib.aCorner);
+      gl.vertexAttribPointer(p.attrib.aCorner, 2, gl.FLOAT, false, 0, 0);
+      gl.depthFunc(gl.ALWAYS);   // the depth test must be on for the depth to be written
+      gl.drawArrays(gl.TRIANGLES, 0, 6);
+      gl.depthFunc(gl.LEQUAL);
+      this.disableAll();
     }
 
     // The id of the path drawn at (x, y), CSS pixels from the canvas' top left, or null. Only that
