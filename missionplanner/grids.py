@@ -271,7 +271,11 @@ def _max3_stack(base: Any, out: Any, x0: int, x1: int) -> None:  # pragma: no co
         for y in range(ny):
             out[x, y, 0] = base[x, y]
     for k in range(1, n):
-        for x in range(m):
+        # layer k is needed only within n - 1 - k rows of the slab (the rows the later layers read),
+        # and those read layer k - 1 within one row more, which the pass before computed
+        reach = n - 1 - k
+        a, b = max(0, x0 - reach - 1 - lo), min(m, x1 + reach + 1 - lo)
+        for x in range(a, b):
             for y in range(ny):
                 v = prev[x, y]
                 if y > 0 and prev[x, y - 1] > v:
@@ -279,7 +283,8 @@ def _max3_stack(base: Any, out: Any, x0: int, x1: int) -> None:  # pragma: no co
                 if y + 1 < ny and prev[x, y + 1] > v:
                     v = prev[x, y + 1]
                 tmp[x, y] = v
-        for x in range(m):
+        a, b = max(0, x0 - reach - lo), min(m, x1 + reach - lo)
+        for x in range(a, b):
             for y in range(ny):
                 v = tmp[x, y]
                 if x > 0 and tmp[x - 1, y] > v:
