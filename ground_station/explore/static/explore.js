@@ -692,7 +692,7 @@
     document.body.dataset.shown = String(state.shown.size);
     document.body.dataset.ready = "1";
     performance.mark("explore-ready");
-    loadPlotly();
+    loadPlotly().catch(() => {});   // the profile reports it
     if (state.byIndex.has(run.selected)) await select(run.selected);
   }
 

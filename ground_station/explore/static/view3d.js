@@ -1,12 +1,13 @@
 // The explorer's 3-D view (issue 17): a small hand-written WebGL view of the city and the Pareto paths.
 //
-// Why not plotly's gl3d scene: profiled in headless Chromium on software WebGL (SwiftShader), its SF
-// scene (2,090 buildings, 339 paths) took 2.4 s to first paint and 0.8–1.4 s per brush, most of it
-// in plotly converting traces and in the axes' text meshes. Here every buffer is built once, the
-// buildings are drawn from static buffers, and a brush changes only which ranges of the one path
-// buffer are drawn: a frame is a handful of draw calls.
+// Why not plotly's gl3d scene: timed in headless Chromium on software WebGL (SwiftShader), its SF
+// scene (2,090 buildings, 339 paths) took 2.4 s to first paint and a brush 0.8–1.4 s, plotly
+// converting and uploading its traces again. Here every buffer is built once, a brush rewrites one
+// visibility buffer of the paths, and the city's image and depth are cached while the camera is still,
+// so that a frame without a camera move draws the paths only.
 //
-// Plain WebGL 1 (no extensions), so that any browser and SwiftShader run it. Picking renders ids as
+// Plain WebGL 1 with OES_element_index_uint (every WebGL 1 browser has it; the cache also wants
+// WEBGL_depth_texture and EXT_frag_depth, and does without), so that any browser and SwiftShader run it. Picking renders ids as
 // colours into an offscreen framebuffer at the one pixel under the pointer (buildings drawn as id 0,
 // so that they hide the paths behind them, as on screen).
 "use strict";
