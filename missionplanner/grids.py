@@ -244,6 +244,20 @@ def layer_max_filter(base: NDArray[np.floating], n_layers: int, *, workers: int 
     if b.ndim != 2:
         raise ValueError(f"layer_max_filter needs a 2-D base layer, got shape {b.shape}")
     layers = np.empty(b.shape + (n_layers,), dtype=np.float32)
+    if b.size * n_layers < COMPILED_MAX_FILTER_MIN:
+        # small boxes: scipy's filter per layer, as fast there as the kernel and without numba's
+        # import (~0.6 s) in a process that only builds maps
+        from scipy import ndimage  # only building maps filters (see distance_map)
+
+        def layer(ks: slice) -> None:
+            for k in range(ks.start, ks.stop):
+                if k == 0:
+                    layers[..., 0] = b
+                else:
+                    ndimage.maximum_filter(b, size=2 * k + 1, mode="nearest", output=layers[..., k])
+
+        for_each_tile(layer, n_layers, width=1, workers=workers)
+        return layers
     kernel = _max3_stack_kernel()
 
     def slab(xs: slice) -> None:
@@ -299,6 +313,9 @@ def _max3_stack(base: Any, out: Any, x0: int, x1: int) -> None:  # pragma: no co
 
 
 _MAX3_KERNEL: list[Any] = []
+#: nodes (base cells × layers) from which `layer_max_filter` runs its compiled kernel: SF (7.7 M) stays
+#: on scipy, the 5 km grid city (48 M) and up use the kernel (10 km: 11.8 → 3.0 s CPU)
+COMPILED_MAX_FILTER_MIN = 20_000_000
 
 
 def _max3_stack_kernel() -> Any:

@@ -70,6 +70,26 @@ def test_layer_max_filter_by_hand():
         layer_max_filter(base, 0)
 
 
+@pytest.mark.parametrize("tile", [1, 3, 64])
+@pytest.mark.parametrize(("shape", "n_layers"), [((37, 11), 9), ((8, 8), 12), ((1, 9), 3), ((9, 1), 5), ((100, 7), 31)])
+def test_the_compiled_layer_stack_equals_scipys_filter_per_layer(monkeypatch, tile, shape, n_layers):
+    from scipy import ndimage
+
+    from missionplanner import grids
+
+    monkeypatch.setattr(grids, "COMPILED_MAX_FILTER_MIN", 0)     # the kernel also on small grids
+    monkeypatch.setattr(grids, "TILE", tile)
+    monkeypatch.setattr(grids, "WORKERS", 2)
+    base = np.random.default_rng(sum(shape) + n_layers).uniform(-3, 9, shape).astype(np.float32)
+    want = np.empty(shape + (n_layers,), dtype=np.float32)
+    want[..., 0] = base
+    for k in range(1, n_layers):
+        ndimage.maximum_filter(base, size=2 * k + 1, mode="nearest", output=want[..., k])
+    assert np.array_equal(layer_max_filter(base, n_layers), want)
+    with pytest.raises(ValueError, match="2-D"):
+        layer_max_filter(base[None], n_layers)
+
+
 def test_trilinear_sampling_by_hand_and_clamped():
     spec = GridSpec(resolution=(2.0, 1.0, 10.0), shape=(2, 2, 2))
     data = np.zeros((2, 2, 2), dtype=np.float32)
