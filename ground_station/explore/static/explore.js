@@ -58,7 +58,7 @@
 
   // The overview of all paths drops the points that lie within this share of the scene's size of the
   // line through their neighbours (the selected path with a quarter of it): software WebGL's frame time
-  // grows with the segments drawn, and 2 m on SF's 1.6 km is below a pixel.
+  // grows with the segments drawn, and 2.4 m on SF's 2 km is about a pixel of the whole view.
   const OVERVIEW_TOLERANCE = 0.0012;
 
   // The same stops in the 3-D view and the parallel coordinates, so a colour means one value in both.

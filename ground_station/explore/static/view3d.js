@@ -337,9 +337,8 @@
       this.render();
     }
 
-    // The ids of the paths to draw (a brush). Hidden paths stay in the buffer, their vertices flagged:
-    // the paths remain ONE draw call, since software WebGL pays dearly for each call (a range per
-    // shown path, hundreds of calls, cost SwiftShader ~0.9 s a frame on SF).
+    // The ids of the paths to draw (a brush). Hidden paths stay in the buffer, their vertices flagged,
+    // so that the paths remain one draw call whatever is shown (not a range per shown path).
     setVisible(ids) {
       this.visible = ids ? new Set(ids) : null;
       this.uploadShown();
