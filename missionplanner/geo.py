@@ -7,13 +7,31 @@ corner is (0, 0, 0): x east, y north, z metres above the ground. All conversions
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pyproj import Transformer
+from pyproj import CRS, Transformer
 
 from missionplanner.errors import InputError
+
+
+@lru_cache(maxsize=64)
+def _transformers(crs: str) -> tuple[Transformer, Transformer]:
+    """lon/lat → ``crs`` and back, one pair per projection string (a box's frame is built more than once).
+
+    The lon/lat side is the projection's own geographic CRS, not ``EPSG:4326``: the same PROJ pipeline
+    (unit conversion and ``tmerc``, its parameters written by PROJ the same way, so the same numbers to
+    the bit; tests/test_geo.py compares both on many centres and points), without the lookup of the
+    EPSG code and of a WGS 84 → "unknown datum" operation in proj.db, which cost about 0.1 s of CPU
+    per frame. pyproj's transformers are thread-safe (one PROJ object per thread), so one pair serves
+    every thread.
+    """
+    projected = CRS(crs)
+    geographic = projected.geodetic_crs
+    return (Transformer.from_crs(geographic, projected, always_xy=True),
+            Transformer.from_crs(projected, geographic, always_xy=True))
 
 
 @dataclass(frozen=True)
@@ -51,8 +69,9 @@ class LocalFrame:
     def __post_init__(self) -> None:
         crs = (f"+proj=tmerc +lat_0={self.lat0!r} +lon_0={self.lon0!r} +k=1 +x_0=0 +y_0=0 "
                "+ellps=WGS84 +units=m +no_defs")
-        object.__setattr__(self, "_fwd", Transformer.from_crs("EPSG:4326", crs, always_xy=True))
-        object.__setattr__(self, "_inv", Transformer.from_crs(crs, "EPSG:4326", always_xy=True))
+        fwd, inv = _transformers(crs)
+        object.__setattr__(self, "_fwd", fwd)
+        object.__setattr__(self, "_inv", inv)
 
     @classmethod
     def from_bbox(cls, *, west: float, south: float, east: float, north: float,

@@ -72,3 +72,44 @@ def test_bad_boxes_say_what_is_wrong(kw, match):
     # the project's InputError (exit 2 in the CLIs), still a ValueError for library callers
     with pytest.raises(InputError, match=match):
         LocalFrame.from_bbox(**kw)
+
+
+def test_the_same_numbers_to_the_bit_as_transformers_from_epsg_4326():
+    # the frame's transformers skip proj.db's lookups (geo._transformers): the reference is the
+    # pipeline pyproj builds from EPSG:4326, as the frame did before, on many centres and points,
+    # including far, non-finite and out-of-domain ones
+    from pyproj import Transformer
+
+    rng = np.random.default_rng(7)
+    centres = [(float(a), float(b)) for a, b in zip(rng.uniform(-89, 89, 40), rng.uniform(-180, 180, 40), strict=True)]
+    centres += [((37.7825 + 37.8005) / 2, (-122.4105 - 122.3895) / 2), (0.3, 1 / 3), (1e-20, 179.99999999999997),
+                (0.0, -0.0), (37.80000000001, -122.39999999999), (60.1715, 24.944)]
+    for lat0, lon0 in centres:
+        frame = LocalFrame(lat0=lat0, lon0=lon0, x_offset=-1000.0, y_offset=-900.0, size=(2000.0, 1800.0, 300.0))
+        crs = f"+proj=tmerc +lat_0={lat0!r} +lon_0={lon0!r} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+        fwd = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+        inv = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+        assert frame._fwd.definition == fwd.definition and frame._inv.definition == inv.definition
+        near, far = rng.uniform(-0.05, 0.05, (2, 2000)), rng.uniform(-100, 100, (2, 200))
+        lat = lat0 + np.concatenate([near[0], far[0], [np.nan, 0.0, np.inf]])
+        lon = lon0 + np.concatenate([near[1], 2 * far[1], [0.0, np.nan, 0.0]])
+        e, n = fwd.transform(lon, lat)
+        x, y, _ = frame.to_local(lat, lon)
+        np.testing.assert_array_equal(x, np.asarray(e) + 1000.0)
+        np.testing.assert_array_equal(y, np.asarray(n) + 900.0)
+        xs = np.concatenate([rng.uniform(-3000, 3000, 2000), rng.uniform(-3e7, 3e7, 200), [np.nan, 0.0, -np.inf]])
+        ys = np.concatenate([rng.uniform(-3000, 3000, 2000), rng.uniform(-3e7, 3e7, 200), [0.0, np.nan, 0.0]])
+        lo, la = inv.transform(xs - 1000.0, ys - 900.0)
+        got_lat, got_lon, _ = frame.to_geodetic(xs, ys)
+        np.testing.assert_array_equal(got_lat, la)
+        np.testing.assert_array_equal(got_lon, lo)
+
+
+def test_frames_of_one_box_share_their_transformers_and_pickle():
+    import pickle
+
+    a, b = LocalFrame.from_bbox(**SF), LocalFrame.from_dict(LocalFrame.from_bbox(**SF).as_dict())
+    assert a._fwd is b._fwd and a._inv is b._inv
+    again = pickle.loads(pickle.dumps(a))
+    assert again == a
+    np.testing.assert_array_equal(again.to_local(37.79, -122.40), a.to_local(37.79, -122.40))
