@@ -629,6 +629,36 @@ def test_city_features_of_a_city_model(block, tmp_path):
     assert (w <= coords[:, 0]).all() and (coords[:, 0] <= e).all() and (s_ <= coords[:, 1]).all()
 
 
+def test_city_layer_json_passes_the_cached_bytes_through(block, tmp_path):
+    import orjson
+
+    from missionplanner.runlog.city import city_features, city_layer, city_layer_file, city_layer_json
+
+    osm, city, maps = block
+    expected = city_features(city, maps.frame)
+    built = city_layer_json(osm, maps=maps, city=city)
+    assert orjson.loads(built) == expected
+    city_layer(osm, maps=maps)                                     # writes the file beside the maps
+    cached = city_layer_file(maps)
+    assert cached is not None and city_layer_json(osm, maps=maps) == cached.read_bytes()
+    with RunLogWriter(tmp_path / "r.mcap", frame=maps.frame) as log:
+        log.log_city(cached.read_bytes())
+    assert read_run_log(tmp_path / "r.mcap").city == expected
+    # a truncated file is not passed through: the layer is made again
+    cached.write_bytes(cached.read_bytes()[:-10])
+    assert orjson.loads(city_layer_json(osm, maps=maps)) == expected
+
+
+def test_log_city_of_json_text_checks_it(tmp_path):
+    with RunLogWriter(tmp_path / "r.mcap") as log:
+        log.log_city(b'{"features": [], "type": "FeatureCollection"}')   # other key order: parsed, accepted
+        with pytest.raises(InputError, match="not JSON"):
+            log.log_city(b'{"type":"FeatureCollection","features":[')
+        with pytest.raises(InputError, match="FeatureCollection"):
+            log.log_city(b'[1, 2]')
+    assert read_run_log(tmp_path / "r.mcap").city == {"type": "FeatureCollection", "features": []}
+
+
 def test_lines_and_areas_are_cut_to_the_box(block):
     import geopandas as gpd
     from shapely.geometry import LineString, Polygon

@@ -31,13 +31,15 @@ if TYPE_CHECKING:
     from missionplanner.city import CityModel
     from missionplanner.grids import MapSet
 
-__all__ = ["CITY_DECIMALS", "CITY_LAYER_VERSION", "city_features", "city_layer", "city_layer_file"]
+__all__ = ["CITY_DECIMALS", "CITY_LAYER_VERSION", "city_features", "city_layer", "city_layer_file", "city_layer_json"]
 
 #: decimals of the layer's degrees: 1e-6° is 0.11 m of latitude, finer than the maps' 4 m cells
 CITY_DECIMALS = 6
 #: the layer's own version, in its cache file's name: bump when the features change
 CITY_LAYER_VERSION = 1
 _AREA_KINDS = ("water", "park")
+#: how a layer's JSON text begins and ends, as `city_features` orders its keys and the cache file is written
+_LAYER_HEAD, _LAYER_TAIL = b'{"type":"FeatureCollection",', b"]}"
 
 
 def _features(geoms: Any, props: list[dict[str, Any]]) -> list[bytes]:
@@ -196,3 +198,41 @@ def city_layer(source: str | Path | None, *, maps: MapSet, city: CityModel | Non
         except OSError:
             pass  # a read-only cache: the layer is still logged
     return layer
+
+
+def is_layer_json(text: bytes) -> bool:
+    """Whether ``text`` looks like a whole layer as this module writes it (its first key and its end):
+    a cheap check, for text that was written atomically, not a parse."""
+    return text.startswith(_LAYER_HEAD) and text.rstrip().endswith(_LAYER_TAIL)
+
+
+def city_layer_json(source: str | Path | None, *, maps: MapSet, city: CityModel | None = None,
+                    settings: Any = None) -> bytes | None:
+    """`city_layer` as JSON text, for the run log: the cache file's bytes as they are when there is one,
+    rather than parsed (about 1.7 MB on SF) to be encoded again.
+
+    Parameters and the None case are those of `city_layer`.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from missionplanner.maps import load_or_build_maps
+    >>> from missionplanner.samples import block_osm
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> maps = load_or_build_maps(block_osm(tmp.name), cache_dir=tmp.name, progress=False)
+    >>> built = city_layer_json(block_osm(tmp.name), maps=maps)        # made once, cached beside the maps
+    >>> again = city_layer_json(block_osm(tmp.name), maps=maps)        # the cached bytes
+    >>> orjson.loads(again) == orjson.loads(built) == city_layer(None, maps=maps)
+    True
+    >>> tmp.cleanup()
+    """
+    cached = city_layer_file(maps)
+    if city is None and cached is not None and cached.is_file():
+        try:
+            text = cached.read_bytes()
+        except OSError:
+            text = b""
+        if is_layer_json(text):
+            return text
+    layer = city_layer(source, maps=maps, city=city, settings=settings)
+    return None if layer is None else orjson.dumps(layer)

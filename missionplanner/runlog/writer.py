@@ -14,6 +14,7 @@ from types import TracebackType
 from typing import Any, Self
 
 import numpy as np
+import orjson
 from mcap.writer import CompressionType, Writer
 
 from missionplanner.errors import InputError
@@ -351,7 +352,8 @@ class RunLogWriter(_JsonMcapWriter):
                        t)
 
     def log_city(self, city: Any, t: float | None = None) -> None:
-        """The city of the box on ``/geo/city``: a FeatureCollection (`missionplanner.runlog.city`), or a
+        """The city of the box on ``/geo/city``: a FeatureCollection (`missionplanner.runlog.city`), its
+        JSON text (bytes, as `missionplanner.runlog.city.city_layer_json` gives it: logged as it is), or a
         `CityModel`, cut to the box of the run's frame (``frame`` or `log_maps` sets it).
 
         Raises
@@ -360,6 +362,19 @@ class RunLogWriter(_JsonMcapWriter):
             A city model before the frame is known, or something that is not a FeatureCollection.
         """
         t = time.time() if t is None else t
+        if isinstance(city, (bytes, bytearray)):
+            from missionplanner.runlog.city import is_layer_json
+
+            if is_layer_json(bytes(city)):
+                # the layer's text as written: parsing 1.7 MB (SF) to encode it again would cost ~0.05 s
+                self.write("/geo/city", "foxglove.GeoJSON", {"geojson": bytes(city).decode()}, t)
+                return
+            try:
+                city = orjson.loads(city)
+            except orjson.JSONDecodeError as exc:
+                raise InputError(f"log_city: the text is not JSON ({exc})") from exc
+            if not isinstance(city, Mapping):
+                raise InputError("log_city expects a GeoJSON FeatureCollection or a city model")
         if not isinstance(city, Mapping):
             if self.frame is None:
                 raise InputError("log_city of a city model needs the run's frame: give frame= or log_maps first")
