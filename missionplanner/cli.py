@@ -466,9 +466,9 @@ def run_plan(args: argparse.Namespace) -> int:
                              cache_dir=args.cache_dir, vehicle=args.vehicle, firmware=args.firmware,
                              profile=args.profile)
             log.log_maps(maps)
-            from missionplanner.runlog.city import city_layer
+            from missionplanner.runlog.city import city_layer_json
 
-            layer = city_layer(args.city, maps=maps, city=loaded[-1] if loaded else None, settings=settings)
+            layer = city_layer_json(args.city, maps=maps, city=loaded[-1] if loaded else None, settings=settings)
             if layer is not None:
                 log.log_city(layer)
         # the endpoints are resolved above (the log and the title need them): plan_path between the
