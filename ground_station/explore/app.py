@@ -249,6 +249,7 @@ class ExplorerServer:
         self.app = explore_app(session, token=self.token, host=host, port=self.port)
         self._server: Any = None
         self._thread: threading.Thread | None = None
+        self._warm_thread: threading.Thread | None = None
 
     @property
     def url(self) -> str:
@@ -300,11 +301,15 @@ class ExplorerServer:
             raise ServerError(f"the explorer's server did not start on {self.host}:{self.port}")
         # The city and path documents (0.5 s of CPU on SF) and the maps (/api/run waits for them) are
         # built while the browser starts, not when the page first asks for them.
-        threading.Thread(target=self._warm, name="explore-warm", daemon=True).start()
+        self._warm_thread = threading.Thread(target=self._warm, name="explore-warm", daemon=True)
+        self._warm_thread.start()
         return self.url
 
     def _warm(self) -> None:
         self.session.load_maps_in_background()
+        maps_thread = self.session._maps_thread
+        if maps_thread is not None:
+            maps_thread.join()
         try:
             self.session.encoded("city")
             self.session.encoded("paths")
@@ -323,6 +328,10 @@ class ExplorerServer:
             self._server.should_exit = True
         if self._thread is not None:
             self._thread.join(timeout=10.0)
+        # a process that exits while the warm-up is inside native code aborts ("terminate called
+        # without an active exception", exit -6 under load): let the warm-up finish first
+        if self._warm_thread is not None:
+            self._warm_thread.join(timeout=60.0)
 
 
 def serve_explorer(run_log: str | Path, *, connect: str | None = None, firmware: str | None = None,
