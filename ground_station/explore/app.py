@@ -306,10 +306,7 @@ class ExplorerServer:
         return self.url
 
     def _warm(self) -> None:
-        self.session.load_maps_in_background()
-        maps_thread = self.session._maps_thread
-        if maps_thread is not None:
-            maps_thread.join()
+        self.session.maps()  # starts the maps' rebuild and waits for it (stop() waits for this thread)
         try:
             self.session.encoded("city")
             self.session.encoded("paths")
