@@ -155,6 +155,26 @@ def distance_map(mask: NDArray[np.bool_]) -> NDArray[np.float32]:
 TILE = 64
 
 
+def read_only(a: NDArray[Any]) -> NDArray[Any]:
+    """``a`` as a read-only view without a copy (``a`` itself when it is read-only already).
+
+    numba compiles a separate variant of a kernel for read-only arrays, and a map's array is
+    read-only or not by where it came from: memory-mapped from the cache or received by a Dask
+    worker, it is; built in the process, it is not. Kernels that read maps get them through this,
+    so one variant serves every source and a batch worker does not compile a second one on its
+    first pair (≈ 3 s, issue 18).
+
+    >>> a = np.zeros(3)
+    >>> read_only(a).flags.writeable, a.flags.writeable
+    (False, True)
+    """
+    if not a.flags.writeable:
+        return a
+    view = a.view()
+    view.flags.writeable = False
+    return view
+
+
 def tile_slices(n: int, *, width: int | None = None) -> list[slice]:
     """Consecutive slices of ``width`` (default `TILE`) indices covering ``range(n)``.
 

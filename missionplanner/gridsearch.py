@@ -36,6 +36,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from .grids import read_only
+
 # heuristic metrics D(n, g) of `astar`, by the moves they are exact for on an empty lattice
 EUCLID = 0        # any move set: the straight line
 OCTILE_3D = 1     # the 26-neighbourhood with equal spacing on all three axes
@@ -346,7 +348,7 @@ def trilinear_slab(data: NDArray[np.floating], *, lo: int, weights: Sequence[tup
     same values as `missionplanner.seeding._resample`.
     """
     (ix, tx), (iy, ty), (iz, tz) = weights
-    _trilinear_slab(data, int(lo), ix, tx, iy, ty, iz, tz, blocked, out)
+    _trilinear_slab(read_only(data), int(lo), ix, tx, iy, ty, iz, tz, blocked, out)
 
 
 def _as_grid(costs: NDArray[np.floating]) -> NDArray[np.float64]:

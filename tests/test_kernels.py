@@ -7,6 +7,7 @@ the bit, F and G to the rounding of the per-path sums (sequential in the kernel,
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -17,6 +18,7 @@ from hypothesis import strategies as st
 from planner_city import GOAL, START, synthetic_maps
 
 from missionplanner.evaluation import PathEvaluator
+from missionplanner.grids import read_only
 from missionplanner.objectives import kernels
 
 MAPS = synthetic_maps()
@@ -86,7 +88,8 @@ def test_one_map_pass_equals_the_stack_interpolation_to_the_bit(seed: int, heigh
     h_map: np.ndarray = np.asarray(MAPS.height.data, dtype=np.float64 if height64 else np.float32)
     values, obstacle = np.empty((3, n), dtype=np.float32), np.empty(n, dtype=np.float32)
     height = np.empty(n, dtype=h_map.dtype)
-    kernels.read_maps(x, y, z, stack._data, stack.shape, stack.inv_res, h_map.reshape(-1), values, obstacle, height)
+    kernels.read_maps(x, y, z, stack._data, stack.shape, stack.inv_res, read_only(h_map.reshape(-1)), values, obstacle,
+                      height)
     cells, fractions = stack.locate([x.copy(), y.copy(), z.copy()])
     want = stack.interpolate(cells, fractions)
     np.testing.assert_array_equal(values, want[:, :3].T)
@@ -110,3 +113,24 @@ def test_the_compiled_sums_equal_the_terms_per_path(n_control: int) -> None:
             np.testing.assert_allclose(integrals[c], line_integral.grid_objective(name)(ref), rtol=1e-12)
         np.testing.assert_allclose(depth, collision.height_map(ref), rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(unsafe, collision.obstacle_map(ref), rtol=1e-12, atol=1e-9)
+
+
+def test_writable_and_read_only_maps_share_one_compiled_variant() -> None:
+    # numba types read-only arrays apart: maps from the memory-mapped cache or a Dask worker's
+    # scatter are read-only, maps built in the process are not; without one variant a batch worker
+    # compiled a second set of kernels on its first pair (issue 18)
+    from missionplanner import gridsearch, seeding
+
+    frozen = copy.deepcopy(MAPS)
+    for m in [frozen.height, frozen.obstacle, *frozen.objectives.values()]:
+        m.data.flags.writeable = False
+    results = []
+    for maps in (MAPS, frozen):
+        ev = PathEvaluator(maps, start=START, goal=GOAL, n_control=5)
+        X = np.linspace(START, GOAL, 5)[ev.free].reshape(1, -1)
+        results.append(ev.evaluate(X))
+        seeding.dijkstra_grid(maps)
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    for kernel, arg in ((kernels.read_maps, 6), (gridsearch._trilinear_slab, 0)):
+        assert kernel.signatures, kernel
+        assert all(not sig[arg].mutable for sig in kernel.signatures), (kernel, kernel.signatures)

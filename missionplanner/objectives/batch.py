@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DataError, InputError
-from ..grids import GridMap, MapSet
+from ..grids import GridMap, MapSet, read_only
 from ..settings import Settings
 from . import kernels
 
@@ -313,7 +313,7 @@ class PathBatch:
         values = np.empty((n_grid, n), dtype=np.float32)
         height = np.empty(n, dtype=self.maps.height.data.dtype if nearest else np.float32)
         obstacle = np.empty(n, dtype=np.float32)
-        h_data = np.asarray(self.maps.height.data).reshape(-1)
+        h_data = read_only(np.asarray(self.maps.height.data).reshape(-1))
         ny = int(self.maps.height.data.shape[1])
         # the compiled pass covers the evaluator's stack: three grid maps and the obstacle map in channel 3
         compiled = (kernels.ENABLED and grid is not None and not separate and grid.ndim == 3 and grid._width == 4
