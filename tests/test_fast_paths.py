@@ -7,6 +7,8 @@ exactly, not merely closely, so that a planner run is unchanged by the speed-up.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from planner_city import synthetic_maps
@@ -146,6 +148,105 @@ def test_grid_stack_and_its_planar_channel_are_the_reference_bits() -> None:
     assert np.array_equal(got[:, :3], _ref_trilinear(cube, pts))
     # constant in z, the planar channel is the bilinear reading exactly
     assert np.array_equal(got[:, 3], _ref_trilinear([flat], pts)[:, 0])
+
+
+def _ref_interleaved(maps: list[GridMap], planar: list[GridMap], width: int) -> np.ndarray:
+    """The stack's nodes as `GridStack` built them before issue 20: a zeroed array, one whole-array
+    copy per channel, the planar maps repeated along z."""
+    out = np.zeros((maps[0].data.size, width), dtype=np.float32)
+    for k, m in enumerate(maps):
+        out[:, k] = m.data.reshape(-1)
+    for k, m in enumerate(planar, start=len(maps)):
+        out[:, k] = np.repeat(m.data.reshape(-1), m.spec.shape[2])
+    return out
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize(("n_maps", "n_planar", "width"), [(1, 0, 1), (2, 0, 2), (3, 0, 4), (3, 1, 4), (1, 1, 2),
+                                                           (2, 1, 4), (5, 0, 5)])
+def test_the_stack_is_built_block_by_block_to_the_same_bits(monkeypatch: pytest.MonkeyPatch, compiled: bool,
+                                                            n_maps: int, n_planar: int, width: int) -> None:
+    from missionplanner.objectives import batch, kernels
+
+    monkeypatch.setattr(kernels, "ENABLED", compiled)
+    # blocks and tiles smaller than the lattice, of sizes that do not divide it: the last ones are partial
+    monkeypatch.setattr(batch, "_BUILD_NODES", 50)
+    monkeypatch.setattr(batch, "_BUILD_TILE", 170)
+    rng = np.random.default_rng(n_maps * 10 + n_planar)
+    spec = GridSpec(resolution=(4.0, 4.0, 10.0), shape=(13, 11, 7))
+    cube = [GridMap(name=f"m{k}", spec=spec, data=rng.standard_normal(spec.shape).astype(np.float32))
+            for k in range(n_maps)]
+    flat = [GridMap(name=f"p{k}", spec=spec, data=rng.standard_normal(spec.shape[:2]).astype(np.float32))
+            for k in range(n_planar)]
+    stack = GridStack(cube, planar=flat)
+    assert stack._data.shape == (spec.shape[0] * spec.shape[1] * spec.shape[2], width)
+    assert stack._data.tobytes() == _ref_interleaved(cube, flat, width).tobytes()
+    # a 2-D stack (the surface: height, obstacle)
+    planes = [GridMap(name=f"s{k}", spec=spec, data=cube[0].data[..., k]) for k in range(2)]
+    assert GridStack(planes)._data.tobytes() == np.stack([p.data.reshape(-1) for p in planes], axis=1).tobytes()
+
+
+def test_a_stack_from_memory_mapped_maps_drops_their_pages_and_keeps_the_bits(tmp_path: Path) -> None:
+    from missionplanner.objectives import batch
+
+    rng = np.random.default_rng(11)
+    spec = GridSpec(resolution=(4.0, 4.0, 10.0), shape=(64, 64, 32))   # 512 kB per map: many pages
+    arrays = [rng.standard_normal(spec.shape).astype(np.float32) for _ in range(3)]
+    for k, a in enumerate(arrays):
+        np.save(tmp_path / f"m{k}.npy", a)
+    np.save(tmp_path / "p.npy", arrays[0][..., 0])
+    mapped = [np.load(tmp_path / f"m{k}.npy", mmap_mode="r") for k in range(3)]
+    cube = [GridMap(name=f"m{k}", spec=spec, data=m) for k, m in enumerate(mapped)]
+    flat = GridMap(name="p", spec=spec, data=np.load(tmp_path / "p.npy", mmap_mode="r"))
+    release = batch._page_release(cube[0].data.reshape(-1))
+    if release is None:
+        pytest.skip("no madvise(MADV_DONTNEED) on this platform")
+    for m in cube:
+        float(m.data.sum())                             # every page resident
+    stack = GridStack(cube, planar=[flat])
+    mem = [GridMap(name=f"m{k}", spec=spec, data=a) for k, a in enumerate(arrays)]
+    assert stack._data.tobytes() == _ref_interleaved(mem, [GridMap(name="p", spec=spec, data=arrays[0][..., 0])],
+                                                      4).tobytes()
+    # the maps read the same after their pages were dropped (the file is still there)
+    for m, a in zip(cube, arrays, strict=True):
+        assert np.array_equal(m.data, a)
+    # only read-only file mappings are released: a copy, a writable or a private mapping is left alone
+    assert batch._page_release(arrays[0].reshape(-1)) is None
+    assert batch._page_release(np.load(tmp_path / "m0.npy", mmap_mode="c").reshape(-1)) is None
+    assert batch._page_release(np.load(tmp_path / "m0.npy", mmap_mode="r+").reshape(-1)) is None
+
+
+def _resident_kb(address: int) -> int:
+    """Rss of the mapping of this process that holds ``address`` (``/proc/self/smaps``)."""
+    inside = False
+    for line in Path("/proc/self/smaps").read_text().splitlines():
+        head = line.split()[0]
+        if "-" in head and not head.endswith(":"):
+            lo, hi = (int(v, 16) for v in head.split("-"))
+            inside = lo <= address < hi
+        elif inside and head == "Rss:":
+            return int(line.split()[1])
+    raise AssertionError(f"no mapping holds {address:#x}")
+
+
+def test_released_pages_leave_the_resident_set(tmp_path: Path) -> None:
+    from missionplanner.objectives import batch
+
+    if not Path("/proc/self/smaps").exists():
+        pytest.skip("no /proc/self/smaps on this platform")
+    spec = GridSpec(resolution=(4.0, 4.0, 10.0), shape=(128, 128, 64))  # 4 MB
+    np.save(tmp_path / "m.npy", np.ones(spec.shape, dtype=np.float32))
+    data = np.load(tmp_path / "m.npy", mmap_mode="r").reshape(-1)
+    release = batch._page_release(data)
+    if release is None:
+        pytest.skip("no madvise(MADV_DONTNEED) on this platform")
+    float(data.sum())
+    assert _resident_kb(data.ctypes.data) >= 4096
+    release(0, data.size // 2)
+    assert 2000 <= _resident_kb(data.ctypes.data) <= 2100         # the first half's pages are gone
+    release(data.size // 2, data.size)
+    assert _resident_kb(data.ctypes.data) == 0
+    assert float(data.sum()) == data.size                          # read back from the file
 
 
 def test_a_planar_map_off_the_lattice_raises() -> None:

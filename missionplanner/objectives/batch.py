@@ -13,6 +13,7 @@ This module imports no term module, so the terms can import it (no import cycle)
 
 from __future__ import annotations
 
+import mmap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,13 +22,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DataError, InputError
-from ..grids import GridMap, MapSet, read_only
+from ..grids import GridMap, MapSet, for_each_tile, read_only
 from ..settings import Settings
 from . import kernels
 
 # Samples per block of the map pass: the corner values and fractions of one block (≈ 1 MB) stay in
 # the core's cache between the gathers and the seven lerps.
 _BLOCK = 8192
+# Nodes per block of the stack's build (`_interleave`): the block's rows (256 kB at four channels) and
+# its slice of each map stay in the core's cache while the channels are filled one after the other.
+# A thread takes a tile of blocks at a time.
+_BUILD_NODES = 1 << 14
+_BUILD_TILE = 1 << 20
 
 
 class GridStack:
@@ -79,11 +85,8 @@ class GridStack:
         self.inv_res = 1.0 / np.array(spec.resolution[:nd], dtype=np.float64)
         c = len(self.names)
         width = 1 if c == 1 else 2 if c == 2 else 4 if c <= 4 else c
-        inter = np.zeros((int(np.prod(self.shape)), width), dtype=np.float32)
-        for k, m in enumerate(maps):
-            inter[:, k] = m.data.reshape(-1)
-        for k, m in enumerate(planar, start=len(maps)):
-            inter[:, k] = np.repeat(np.asarray(m.data, dtype=np.float32).reshape(-1), int(self.shape[2]))
+        inter = _interleave([m.data for m in maps], [m.data for m in planar], width=width,
+                            depth=int(self.shape[2]) if nd == 3 else 1)
         self._channels = c
         self._width = width
         self._data = inter
@@ -158,6 +161,95 @@ class GridStack:
                 nxt.append(b)
             corners = nxt
         return corners[0].reshape(-1, w)
+
+
+def _interleave(volumes: Sequence[NDArray[np.floating]], planes: Sequence[NDArray[np.floating]], *,
+                width: int, depth: int) -> NDArray[np.float32]:
+    """``(nodes, width)`` float32: the ``volumes`` in the first channels, the ``planes`` (one value
+    per column of ``depth`` nodes) after them, zero padding last.
+
+    Built block by block on the map threads (`grids.for_each_tile`), each block's rows filled one
+    channel after the other while they are in the cache: the whole-array alternative wrote every
+    row once per channel (≈ 7 s at 10 km, issue 20) and spread a 2-D map along z through a full-size
+    temporary. A source memory-mapped read-only (a cached map set) has its pages dropped from the
+    process once its block is copied: they stay in the page cache, and a later read maps them again,
+    so the stack does not hold the maps resident a second time.
+    """
+    # read-only views, so that one compiled `fill_channel` serves cached, scattered and built maps
+    sources = [read_only(np.ascontiguousarray(v, dtype=np.float32).reshape(-1)) for v in volumes]
+    spread = [read_only(np.ascontiguousarray(p, dtype=np.float32).reshape(-1)) for p in planes]
+    columns = sources[0].size // depth
+    inter = np.empty((columns * depth, width), dtype=np.float32)
+    pad = len(sources) + len(spread)
+    release = [_page_release(a) for a in sources + spread]
+    compiled = kernels.ENABLED
+
+    block = max(1, _BUILD_NODES // depth)
+
+    def fill(tile: slice) -> None:
+        lo, hi = int(tile.start), int(tile.stop)
+        for b0 in range(lo, hi, block):
+            b1 = min(hi, b0 + block)
+            n0, n1 = b0 * depth, b1 * depth
+            for k, a in enumerate(sources):
+                if compiled:
+                    kernels.fill_channel(a, 1, inter, k, n0, n1)
+                else:
+                    inter[n0:n1, k] = a[n0:n1]
+            for k, a in enumerate(spread, start=len(sources)):
+                if compiled:
+                    kernels.fill_channel(a, depth, inter, k, b0, b1)
+                else:
+                    inter[n0:n1, k] = np.repeat(a[b0:b1], depth)
+            if pad < width:
+                inter[n0:n1, pad:] = 0.0
+        # the pages of a tile at once: each release is a system call and a TLB flush on both cores
+        n0, n1 = lo * depth, hi * depth
+        for k, done in enumerate(release):
+            if done is not None and k < len(sources):
+                done(n0, n1)
+            elif done is not None:
+                done(lo, hi)
+
+    for_each_tile(fill, columns, width=max(1, _BUILD_TILE // depth))
+    return inter
+
+
+def _page_release(a: NDArray[np.float32]) -> Callable[[int, int], None] | None:
+    """For a flat array memory-mapped read-only from a file (``np.load(..., mmap_mode="r")``): a
+    function that drops the pages of ``a[lo:hi]`` from the process (``MADV_DONTNEED``; the file's
+    pages stay in the page cache, a later read faults them back in). ``None`` for any other array,
+    where dropping pages would lose data (private or anonymous memory)."""
+    if not hasattr(mmap.mmap, "madvise") or not hasattr(mmap, "MADV_DONTNEED"):
+        return None
+    owner: Any = a
+    mode = None
+    while isinstance(owner, np.ndarray):
+        if isinstance(owner, np.memmap):
+            mode = owner.mode
+        owner = owner.base
+    if mode != "r" or not isinstance(owner, mmap.mmap) or a.flags.writeable or not a.flags.c_contiguous:
+        return None
+    mapped: mmap.mmap = owner
+    try:
+        offset = int(a.ctypes.data) - int(np.frombuffer(mapped, dtype=np.uint8).ctypes.data)
+    except (ValueError, BufferError):   # a closed or empty mapping
+        return None
+    size, item, page = len(mapped), a.itemsize, mmap.PAGESIZE
+    if offset < 0 or offset + a.nbytes > size:
+        return None
+
+    def release(lo: int, hi: int) -> None:
+        # whole pages from the one holding a[lo] to the one before a[hi]'s: a page shared with the
+        # next block goes with that block (or, at the end, with this one)
+        start = (offset + lo * item) // page * page
+        stop = size if hi >= a.size else (offset + hi * item) // page * page
+        if stop > start:
+            try:
+                mapped.madvise(mmap.MADV_DONTNEED, start, stop - start)
+            except (OSError, ValueError):   # only a memory saving: a refusal changes no value
+                pass
+    return release
 
 
 def segment_lengths(points: NDArray[np.floating]) -> NDArray[np.float64]:

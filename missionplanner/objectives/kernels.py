@@ -13,7 +13,9 @@ without the whole-array temporaries and the per-map corner gathers:
 - `read_maps`: per sample, the trilinear cell and weights once, then every channel of the
   interleaved grid stack (grid maps and the obstacle map) and the height map at the nearest node,
   with the cache lines of a sample a few ahead prefetched (its cell is known from its coordinates);
-- `path_sums`, `components`: the per-path sums of the grid, collision and energy terms.
+- `path_sums`, `components`: the per-path sums of the grid, collision and energy terms;
+- `fill_channel`: one map's values into its channel of a block of the interleaved stack, as it is
+  built (`GridStack`).
 
 They run single-threaded (the batch runner runs one worker process per core) and release the GIL.
 numba compiles them on their first call and caches them on disk beside this module (``cache=True``),
@@ -342,3 +344,20 @@ def components(seg: NDArray[np.float64], horizontal: NDArray[np.float64], dz: ND
             elif step < 0:
                 down -= step
         length[p], flat[p], climb[p], descent[p] = a, b, up, down
+
+
+@_njit
+def fill_channel(source: NDArray[np.float32], repeat: int, out: NDArray[np.float32], channel: int,
+                 lo: int, hi: int) -> None:
+    """``out[j, channel]`` for the nodes ``j`` of columns ``lo:hi``: ``source[j]`` when ``repeat`` is 1
+    (a map on ``out``'s lattice), else ``source[c]`` for each of the ``repeat`` nodes of column ``c``
+    (a 2-D map spread along z: `GridStack`'s planar channels). One channel of a block at a time: the
+    block's rows of ``out`` stay in the cache while each map is copied in."""
+    if repeat == 1:
+        for c in range(lo, hi):
+            out[c, channel] = source[c]
+        return
+    for c in range(lo, hi):
+        v = source[c]
+        for j in range(c * repeat, (c + 1) * repeat):
+            out[j, channel] = v
