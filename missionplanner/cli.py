@@ -23,9 +23,9 @@ import json
 import re
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from missionplanner import __version__
 from missionplanner.errors import InputError, MissionPlannerError, PlanningError
@@ -741,6 +741,24 @@ def report_interrupt(exc: KeyboardInterrupt, *, prog: str, command: str, as_json
     return code
 
 
+def console_exit(main: Callable[[], int]) -> NoReturn:
+    """Run a console script's ``main`` and exit the process with its code.
+
+    Before the interpreter shuts down, every object still alive is moved out of the garbage
+    collector's reach (`gc.freeze`): its final full collection walked the millions of objects that
+    numba, scipy and pymoo leave behind, ~0.5 s of wall time at the end of every ``plan`` (issue 16).
+    Nothing is lost by it: the commands close their files and logs before ``main`` returns, and
+    ``atexit`` handlers, ``weakref.finalize`` callbacks (temporary directories) and the flush of the
+    standard streams still run. Only the console scripts and ``python -m`` call this; ``main`` itself,
+    as a library function or in tests, leaves the collector alone.
+    """
+    import gc
+
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``missionplanner`` parser with one subparser per subcommand (``add_<name>_parser``)."""
     parser = Parser(prog="missionplanner",
@@ -808,5 +826,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 as_json=getattr(args, "json", False))
 
 
+def console_main() -> NoReturn:
+    """The ``missionplanner`` console script: `main` with `console_exit`."""
+    console_exit(main)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -3,8 +3,10 @@ message on stderr, an exit code ≠ 0, nothing half-written."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from test_city import write_city
@@ -137,6 +139,30 @@ def test_console_script_exit_code(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "missionplanner.cli", "maps", "--city",
                            str(tmp_path / "missing.pbf"), "--quiet"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "no such file" in proc.stderr
+
+
+@pytest.mark.parametrize("script", ["missionplanner", "ground-station"])
+def test_the_installed_scripts_exit_with_the_commands_code_and_their_whole_output(tmp_path, script):
+    # the scripts run `main` through `console_exit`, which skips the final garbage collection: the
+    # exit code and every byte of the JSON object must still come out
+    exe = Path(sys.executable).parent / script
+    if not exe.is_file():
+        pytest.skip(f"{script} is not installed beside {sys.executable} (pip install -e .)")
+    if script == "missionplanner":
+        from missionplanner.samples import block_osm
+
+        good = ["maps", "--city", str(block_osm(tmp_path)), "--cache-dir", str(tmp_path / "cache"), "--json",
+                "--quiet"]
+        bad = ["maps", "--city", str(tmp_path / "missing.pbf"), "--json", "--quiet"]
+    else:
+        good = ["--version"]
+        bad = ["upload", str(tmp_path / "missing.plan"), "--json", "--quiet"]
+    done = subprocess.run([str(exe), *good], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["ok"] is True if script == "missionplanner" else done.stdout.startswith(script)
+    failed = subprocess.run([str(exe), *bad], capture_output=True, text=True, timeout=300)
+    assert failed.returncode == 2, failed.stderr
+    assert json.loads(failed.stdout)["ok"] is False
 
 
 @pytest.mark.slow

@@ -18,7 +18,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 from ground_station.cli import explore, mission, replay, run, vehicle
 from ground_station.cli.options import (
@@ -33,6 +33,7 @@ from missionplanner import __version__
 from missionplanner.cli import (
     Parser,
     UsageExit,
+    console_exit,
     error_object,
     plain_help,
     report_interrupt,
@@ -41,8 +42,8 @@ from missionplanner.cli import (
 )
 from missionplanner.errors import MissionPlannerError
 
-__all__ = ["DEFAULT_CONNECT", "DEFAULT_LISTEN", "EXIT_CODES", "build_parser", "main", "settings_from_args",
-           "signing_from_args"]
+__all__ = ["DEFAULT_CONNECT", "DEFAULT_LISTEN", "EXIT_CODES", "build_parser", "console_main", "main",
+           "settings_from_args", "signing_from_args"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -132,3 +133,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(json.dumps({"ok": False, "error": type(exc).__name__, "message": message, "exit_code": code}))
         print(f"ground-station {args.command}: {message}", file=sys.stderr)
         return code
+
+
+def console_main() -> NoReturn:
+    """The ``ground-station`` console script: `main` with `missionplanner.cli.console_exit`."""
+    console_exit(main)
