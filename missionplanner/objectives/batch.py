@@ -413,26 +413,27 @@ class PathBatch:
         if compiled and grid is not None:
             # one pass: each sample's cell and weights once, then every channel and the height
             kernels.read_maps(axes[0], axes[1], axes[2], grid._data, grid.shape, grid.inv_res, h_data, values, obstacle, height)
-        for lo in range(0, 0 if compiled else n, _BLOCK):
-            hi = min(n, lo + _BLOCK)
-            coords = [a[lo:hi] for a in axes]
-            if grid is not None:
-                cells, fractions = grid.locate(coords)
-                v = grid.interpolate(cells, fractions)
-                for c in range(n_grid):
-                    values[c, lo:hi] = v[:, c]
-                if in_grid and not separate:
-                    obstacle[lo:hi] = v[:, grid.names.index("obstacle")]
-            if separate:
-                if grid is None or not surface.shares_axes(grid):
-                    cells, fractions = surface.locate(coords)
-                s = surface.interpolate(cells, fractions)
-                height[lo:hi] = s[:, 0]
-                obstacle[lo:hi] = s[:, 1]
-            if nearest:
-                nx = cells[0] + (fractions[0] >= 0.5)
-                nx *= ny
-                nx += cells[1] + (fractions[1] >= 0.5)
-                height[lo:hi] = h_data.take(nx, mode="wrap")   # a node of the lattice
+        else:   # numpy, block by block: the reference, and every stack the compiled pass does not cover
+            for lo in range(0, n, _BLOCK):
+                hi = min(n, lo + _BLOCK)
+                coords = [a[lo:hi] for a in axes]
+                if grid is not None:
+                    cells, fractions = grid.locate(coords)
+                    v = grid.interpolate(cells, fractions)
+                    for c in range(n_grid):
+                        values[c, lo:hi] = v[:, c]
+                    if in_grid and not separate:
+                        obstacle[lo:hi] = v[:, grid.names.index("obstacle")]
+                if separate:
+                    if grid is None or not surface.shares_axes(grid):
+                        cells, fractions = surface.locate(coords)
+                    s = surface.interpolate(cells, fractions)
+                    height[lo:hi] = s[:, 0]
+                    obstacle[lo:hi] = s[:, 1]
+                if nearest:
+                    nx = cells[0] + (fractions[0] >= 0.5)
+                    nx *= ny
+                    nx += cells[1] + (fractions[1] >= 0.5)
+                    height[lo:hi] = h_data.take(nx, mode="wrap")   # a node of the lattice
         self._cache["grid"] = values.reshape(n_grid, p, k)
         self._cache["surface"] = (height.reshape(p, k), obstacle.reshape(p, k))
