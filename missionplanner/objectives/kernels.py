@@ -41,14 +41,12 @@ height map of 3, 4, 5, 6 m:
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numba
 import numpy as np
-from llvmlite import ir  # type: ignore[import-untyped]  # numba's own dependency, no stubs
-from numba.core import cgutils, types
-from numba.extending import intrinsic
 from numpy.typing import NDArray
+
+from ..prefetch import prefetch as _prefetch
 
 # Tests (and bench_eval's reference) switch the compiled path off to compare with the numpy one.
 ENABLED = True
@@ -58,24 +56,6 @@ _njit = numba.njit(cache=True, nogil=True)
 # cell changes every few samples and its x neighbours lie a plane (≈ 250 kB) apart, which the hardware
 # prefetchers do not follow. Measured on SF at n_p 56: 8–64 ahead all ≈ 30 % off the map pass.
 _AHEAD = 16
-
-
-def _prefetch_typing(typingctx: Any, array: Any, row: Any) -> Any:
-    """Prefetch the cache line of ``array[row, 0]`` for reading (LLVM's ``llvm.prefetch``)."""
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        ary = context.make_array(signature.args[0])(context, builder, args[0])
-        ptr = cgutils.get_item_pointer(context, builder, signature.args[0], ary,
-                                       [args[1], context.get_constant(types.intp, 0)], wraparound=False)
-        i8p, i32 = ir.PointerType(ir.IntType(8)), ir.IntType(32)
-        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
-                                            "llvm.prefetch.p0")
-        # read, high temporal locality, data cache
-        builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
-        return context.get_dummy_value()
-    return types.void(array, row), codegen
-
-
-_prefetch: Any = intrinsic(_prefetch_typing)
 
 
 @_njit
