@@ -28,6 +28,7 @@ sizes, the growth exponent of the stage's time against the area (least-squares s
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import resource
@@ -296,6 +297,8 @@ def cached_plan(size_km: float, evaluations: int, work: Path, out: Path) -> None
     out.write_text(json.dumps({"imports_cpu": imports, "load_wall": load, "cpu": time.process_time() - c0,
                                "plan_stages": {k: float(v) for k, v in result.timings.items()},
                                "ru_maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+    # ends as `missionplanner plan` does (`missionplanner.cli.console_exit`): no final collection
+    gc.freeze()
 
 
 def growth_exponent(areas: list[float], times: list[float]) -> float:
