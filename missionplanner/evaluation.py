@@ -35,6 +35,7 @@ Usage (``maps`` from `missionplanner.maps.load_or_build_maps`, points in the loc
 
 from __future__ import annotations
 
+import contextlib
 import math
 import weakref
 
@@ -437,6 +438,14 @@ def _row_norms(d: NDArray[np.float64], p: int, out: NDArray[np.float64]) -> NDAr
 # Samplers copy the maps (interleaved); evaluators of one MapSet (one per seed/niche, different
 # n_control) share them instead of holding a copy each.
 _STACKS: dict[tuple[int, tuple[str, ...]], tuple[weakref.ref, GridStack | None, GridStack]] = {}
+
+
+def prepare_stacks(maps: MapSet) -> None:
+    """Build the interleaved map stacks that every `PathEvaluator` of ``maps`` shares, ahead of the
+    first one (the planner does it on a spare core while the seeds are searched). Errors are left to
+    that evaluator, which raises them when it asks for the stacks itself."""
+    with contextlib.suppress(DataError):
+        _stacks(maps, registry.grid_maps())
 
 
 def _stacks(maps: MapSet, names: tuple[str, ...]) -> tuple[GridStack | None, GridStack]:

@@ -11,6 +11,7 @@ over scenarios and seeds, with a Mann–Whitney test).
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -356,3 +357,36 @@ def test_every_seed_is_reported_when_the_population_cannot_hold_them(maps, popul
     r = planner.plan_path(maps, start=START, goal=GOAL, settings=s)
     assert not r.niching["enabled"] and r.evaluations == evaluations
     assert np.isfinite(r.seed_F).all() and np.isfinite(r.seed_G).all()
+
+
+def test_a_large_cached_lattice_has_its_map_stack_built_beside_the_seeds(tmp_path, monkeypatch):
+    # the threshold lowered so that the block's 56 x 56 x 31 lattice counts as large: from its cache
+    # (memory-mapped) the stack is built on a thread during the seed search, from maps in memory not;
+    # the plans are the same either way
+    from missionplanner import evaluation, planner
+    from missionplanner.samples import block_maps
+
+    calls: list[int] = []
+    real = evaluation.prepare_stacks
+
+    def counted(maps):
+        calls.append(id(maps))
+        real(maps)
+
+    monkeypatch.setattr(evaluation, "prepare_stacks", counted)
+    monkeypatch.setattr(planner, "_EARLY_STACK_NODES", 0)
+    settings = DEFAULT.replace(population=8, evaluations=40)
+    ends = dict(start=np.array([10.0, 10, 0]), goal=np.array([210.0, 210, 0]))
+    block_maps(tmp_path)                                  # builds and caches
+    cached = block_maps(tmp_path)                         # read back, memory-mapped
+    assert planner._memory_mapped(cached.objectives["risk"].data)
+    early = planner.plan_path(cached, settings=settings, **ends)
+    assert calls == [id(cached)]
+    in_memory = copy.deepcopy(cached)
+    for m in in_memory.objectives.values():
+        m.data = np.array(m.data)
+    assert not planner._memory_mapped(in_memory.objectives["risk"].data)
+    late = planner.plan_path(in_memory, settings=settings, **ends)
+    assert calls == [id(cached)]                          # not started for maps in memory
+    np.testing.assert_array_equal(early.F, late.F)
+    np.testing.assert_array_equal(early.points, late.points)

@@ -26,6 +26,7 @@ Every random choice derives from ``settings.random_seed``: the same seed gives t
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, cast
@@ -149,6 +150,7 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
     t_all = time.perf_counter()
 
     # --- seeds (IV-A) -----------------------------------------------------------------------------
+    stack_build = _early_stack_build(maps)
     t0 = time.perf_counter()
     grid = dijkstra_grid(maps, objectives=[o for o in OBJECTIVES if o != "energy"], settings=settings)
     timings["grid"] = time.perf_counter() - t0
@@ -156,6 +158,8 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
     seeds = seed_paths(maps, start=start, goal=goal, objectives=OBJECTIVES, grid=grid, settings=settings)
     timings["seeds"] = time.perf_counter() - t0
     del grid
+    if stack_build is not None:
+        stack_build.join()
 
     # --- ANCP (IV-B) -------------------------------------------------------------------------------
     t0 = time.perf_counter()
@@ -286,6 +290,43 @@ def _check_endpoints(maps: MapSet, start: NDArray[np.floating], goal: NDArray[np
             raise InputError(f"{what} {np.round(p, 1).tolist()} m lies outside the box "
                              f"[0, {extent[0]:g}] x [0, {extent[1]:g}] x [0, {extent[2]:g}] m")
     return start, goal
+
+
+# Evolution lattices from this many nodes up have their evaluator's map stack built beside the seeds
+# (10 km: 187 M nodes, a 3 GB stack built in 3-4 s); smaller ones build it when the evaluator asks
+_EARLY_STACK_NODES = 32_000_000
+
+
+def _early_stack_build(maps: MapSet) -> threading.Thread | None:
+    """On a large lattice whose maps are memory-mapped from the cache, a started thread that builds the
+    evaluator's map stack (`missionplanner.evaluation.prepare_stacks`) while the seeds are searched:
+    the risk seed leaves a core idle for most of its search. With the maps in memory it is not
+    started: the 3 GB stack would then sit beside the maps, the Dijkstra grid and the searches, above
+    the 6 GB of a 10 km run; from the cache the build drops the maps' pages as it copies them."""
+    if int(np.prod(maps.spec.shape)) < _EARLY_STACK_NODES:
+        return None
+    mapped = [m.data for m in maps.objectives.values()]
+    if not mapped or not all(_memory_mapped(a) for a in mapped):
+        return None
+    from missionplanner.evaluation import prepare_stacks
+
+    def build() -> None:
+        try:
+            prepare_stacks(maps)
+        except Exception:  # noqa: BLE001 - the evaluator builds the stack itself and raises what it hits
+            pass
+
+    thread = threading.Thread(target=build, name="map-stack", daemon=True)
+    thread.start()
+    return thread
+
+
+def _memory_mapped(a: Any) -> bool:
+    while isinstance(a, np.ndarray):
+        if isinstance(a, np.memmap):
+            return True
+        a = a.base
+    return False
 
 
 def _control_points(maps: MapSet, seeds: list[Seed], *, start: NDArray[np.float64], goal: NDArray[np.float64],
