@@ -390,3 +390,23 @@ def test_a_large_cached_lattice_has_its_map_stack_built_beside_the_seeds(tmp_pat
     assert calls == [id(cached)]                          # not started for maps in memory
     np.testing.assert_array_equal(early.F, late.F)
     np.testing.assert_array_equal(early.points, late.points)
+
+
+def test_the_early_stack_build_is_waited_for_when_the_seeds_fail(tmp_path, monkeypatch):
+    # a process that reports the error and exits must not leave the build running in compiled code
+    import threading
+
+    from missionplanner import planner
+    from missionplanner.samples import block_maps
+
+    def cut_off(*args, **kwargs):
+        raise PlanningError("start and goal are cut off (a test)")
+
+    monkeypatch.setattr(planner, "_EARLY_STACK_NODES", 0)
+    monkeypatch.setattr(planner, "seed_paths", cut_off)
+    block_maps(tmp_path)
+    cached = block_maps(tmp_path)
+    with pytest.raises(PlanningError, match="a test"):
+        planner.plan_path(cached, start=np.array([10.0, 10, 0]), goal=np.array([210.0, 210, 0]),
+                          settings=DEFAULT.replace(population=8, evaluations=40))
+    assert not [t for t in threading.enumerate() if t.name == "map-stack"]

@@ -151,15 +151,18 @@ def plan_path(maps: MapSet, *, start: NDArray[np.floating], goal: NDArray[np.flo
 
     # --- seeds (IV-A) -----------------------------------------------------------------------------
     stack_build = _early_stack_build(maps)
-    t0 = time.perf_counter()
-    grid = dijkstra_grid(maps, objectives=[o for o in OBJECTIVES if o != "energy"], settings=settings)
-    timings["grid"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    seeds = seed_paths(maps, start=start, goal=goal, objectives=OBJECTIVES, grid=grid, settings=settings)
-    timings["seeds"] = time.perf_counter() - t0
-    del grid
-    if stack_build is not None:
-        stack_build.join()
+    try:
+        t0 = time.perf_counter()
+        grid = dijkstra_grid(maps, objectives=[o for o in OBJECTIVES if o != "energy"], settings=settings)
+        timings["grid"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        seeds = seed_paths(maps, start=start, goal=goal, objectives=OBJECTIVES, grid=grid, settings=settings)
+        timings["seeds"] = time.perf_counter() - t0
+        del grid
+    finally:
+        # also when the seeds fail: a process must not exit while the build is in compiled code
+        if stack_build is not None:
+            stack_build.join()
 
     # --- ANCP (IV-B) -------------------------------------------------------------------------------
     t0 = time.perf_counter()
