@@ -396,12 +396,20 @@ def test_the_early_stack_build_is_waited_for_when_the_seeds_fail(tmp_path, monke
     # a process that reports the error and exits must not leave the build running in compiled code
     import threading
 
-    from missionplanner import planner
+    from missionplanner import evaluation, planner
     from missionplanner.samples import block_maps
 
+    failed, finished = threading.Event(), []
+
+    def build(maps):            # the build goes on past the seeds' failure
+        failed.wait()
+        finished.append(True)
+
     def cut_off(*args, **kwargs):
+        failed.set()
         raise PlanningError("start and goal are cut off (a test)")
 
+    monkeypatch.setattr(evaluation, "prepare_stacks", build)
     monkeypatch.setattr(planner, "_EARLY_STACK_NODES", 0)
     monkeypatch.setattr(planner, "seed_paths", cut_off)
     block_maps(tmp_path)
@@ -409,4 +417,5 @@ def test_the_early_stack_build_is_waited_for_when_the_seeds_fail(tmp_path, monke
     with pytest.raises(PlanningError, match="a test"):
         planner.plan_path(cached, start=np.array([10.0, 10, 0]), goal=np.array([210.0, 210, 0]),
                           settings=DEFAULT.replace(population=8, evaluations=40))
+    assert finished == [True]
     assert not [t for t in threading.enumerate() if t.name == "map-stack"]
