@@ -35,7 +35,6 @@ Usage (``maps`` from `missionplanner.maps.load_or_build_maps`, points in the loc
 
 from __future__ import annotations
 
-import contextlib
 import math
 import weakref
 
@@ -442,10 +441,14 @@ _STACKS: dict[tuple[int, tuple[str, ...]], tuple[weakref.ref, GridStack | None, 
 
 def prepare_stacks(maps: MapSet) -> None:
     """Build the interleaved map stacks that every `PathEvaluator` of ``maps`` shares, ahead of the
-    first one (the planner does it on a spare core while the seeds are searched). Errors are left to
-    that evaluator, which raises them when it asks for the stacks itself."""
-    with contextlib.suppress(DataError):
-        _stacks(maps, registry.grid_maps())
+    first one (the planner does it on a spare core while the seeds are searched).
+
+    Raises
+    ------
+    DataError
+        As `PathEvaluator` does: a grid map missing or of the wrong dimension.
+    """
+    _stacks(maps, registry.grid_maps())
 
 
 def _stacks(maps: MapSet, names: tuple[str, ...]) -> tuple[GridStack | None, GridStack]:

@@ -175,6 +175,21 @@ def read_only(a: NDArray[Any]) -> NDArray[Any]:
     return view
 
 
+def memmap_mode(a: Any) -> str | None:
+    """The mode (``"r"``, ``"r+"``, ``"c"``, …) of the `numpy.memmap` that ``a`` is a view of, or
+    ``None`` when it is not memory-mapped (a map read with ``np.load(..., mmap_mode="r")`` is ``"r"``).
+
+    >>> memmap_mode(np.zeros(3)) is None
+    True
+    """
+    mode = None
+    while isinstance(a, np.ndarray):
+        if isinstance(a, np.memmap):
+            mode = a.mode
+        a = a.base
+    return mode
+
+
 def tile_slices(n: int, *, width: int | None = None) -> list[slice]:
     """Consecutive slices of ``width`` (default `TILE`) indices covering ``range(n)``.
 

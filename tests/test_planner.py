@@ -364,6 +364,7 @@ def test_a_large_cached_lattice_has_its_map_stack_built_beside_the_seeds(tmp_pat
     # (memory-mapped) the stack is built on a thread during the seed search, from maps in memory not;
     # the plans are the same either way
     from missionplanner import evaluation, planner
+    from missionplanner.grids import memmap_mode
     from missionplanner.samples import block_maps
 
     calls: list[int] = []
@@ -379,13 +380,13 @@ def test_a_large_cached_lattice_has_its_map_stack_built_beside_the_seeds(tmp_pat
     ends = dict(start=np.array([10.0, 10, 0]), goal=np.array([210.0, 210, 0]))
     block_maps(tmp_path)                                  # builds and caches
     cached = block_maps(tmp_path)                         # read back, memory-mapped
-    assert planner._memory_mapped(cached.objectives["risk"].data)
+    assert memmap_mode(cached.objectives["risk"].data) == "r"
     early = planner.plan_path(cached, settings=settings, **ends)
     assert calls == [id(cached)]
     in_memory = copy.deepcopy(cached)
     for m in in_memory.objectives.values():
         m.data = np.array(m.data)
-    assert not planner._memory_mapped(in_memory.objectives["risk"].data)
+    assert memmap_mode(in_memory.objectives["risk"].data) is None
     late = planner.plan_path(in_memory, settings=settings, **ends)
     assert calls == [id(cached)]                          # not started for maps in memory
     np.testing.assert_array_equal(early.F, late.F)

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DataError, InputError
-from ..grids import GridMap, MapSet, for_each_tile, read_only
+from ..grids import GridMap, MapSet, for_each_tile, memmap_mode, read_only
 from ..settings import Settings
 from . import kernels
 
@@ -223,12 +223,10 @@ def _page_release(a: NDArray[np.float32]) -> Callable[[int, int], None] | None:
     if not hasattr(mmap.mmap, "madvise") or not hasattr(mmap, "MADV_DONTNEED"):
         return None
     owner: Any = a
-    mode = None
     while isinstance(owner, np.ndarray):
-        if isinstance(owner, np.memmap):
-            mode = owner.mode
         owner = owner.base
-    if mode != "r" or not isinstance(owner, mmap.mmap) or a.flags.writeable or not a.flags.c_contiguous:
+    if (memmap_mode(a) != "r" or not isinstance(owner, mmap.mmap) or a.flags.writeable
+            or not a.flags.c_contiguous):
         return None
     mapped: mmap.mmap = owner
     try:

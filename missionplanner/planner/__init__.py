@@ -38,7 +38,7 @@ from missionplanner.ancp import AncpResult, adaptive_control_points
 from missionplanner.archive import ParetoArchive
 from missionplanner.errors import InputError
 from missionplanner.fit import ancp_error, control_layout, fit_curve, min_control_points
-from missionplanner.grids import MapSet
+from missionplanner.grids import MapSet, memmap_mode
 from missionplanner.objectives import OBJECTIVES
 from missionplanner.planner.algorithms import (
     ALGORITHMS,
@@ -308,8 +308,8 @@ def _early_stack_build(maps: MapSet) -> threading.Thread | None:
     the 6 GB of a 10 km run; from the cache the build drops the maps' pages as it copies them."""
     if int(np.prod(maps.spec.shape)) < _EARLY_STACK_NODES:
         return None
-    mapped = [m.data for m in maps.objectives.values()]
-    if not mapped or not all(_memory_mapped(a) for a in mapped):
+    # read-only mappings, as the cache gives them: only their pages are dropped as the stack is built
+    if not all(memmap_mode(m.data) == "r" for m in maps.objectives.values()):
         return None
     from missionplanner.evaluation import prepare_stacks
 
@@ -322,14 +322,6 @@ def _early_stack_build(maps: MapSet) -> threading.Thread | None:
     thread = threading.Thread(target=build, name="map-stack", daemon=True)
     thread.start()
     return thread
-
-
-def _memory_mapped(a: Any) -> bool:
-    while isinstance(a, np.ndarray):
-        if isinstance(a, np.memmap):
-            return True
-        a = a.base
-    return False
 
 
 def _control_points(maps: MapSet, seeds: list[Seed], *, start: NDArray[np.float64], goal: NDArray[np.float64],
