@@ -115,22 +115,40 @@ def test_the_compiled_sums_equal_the_terms_per_path(n_control: int) -> None:
         np.testing.assert_allclose(unsafe, collision.obstacle_map(ref), rtol=1e-12, atol=1e-9)
 
 
-def test_writable_and_read_only_maps_share_one_compiled_variant() -> None:
+def test_writable_and_read_only_maps_share_one_compiled_variant(monkeypatch: pytest.MonkeyPatch) -> None:
     # numba types read-only arrays apart: maps from the memory-mapped cache or a Dask worker's
     # scatter are read-only, maps built in the process are not; without one variant a batch worker
-    # compiled a second set of kernels on its first pair (issue 18)
+    # compiled a second set of kernels on its first pair (issue 18). The calls' numba types are
+    # compared, not the kernels' signature lists, which every earlier caller in the process adds to.
+    import numba
+
     from missionplanner import gridsearch, seeding
 
+    calls: dict[str, list[tuple[object, ...]]] = {}
+
+    def spy(module: object, name: str) -> None:
+        kernel = getattr(module, name)
+
+        def typed(*args: object) -> object:
+            calls.setdefault(name, []).append(tuple(numba.typeof(a) for a in args))
+            return kernel(*args)
+        monkeypatch.setattr(module, name, typed)
+
+    spy(kernels, "read_maps")
+    spy(gridsearch, "_trilinear_slab")
     frozen = copy.deepcopy(MAPS)
     for m in [frozen.height, frozen.obstacle, *frozen.objectives.values()]:
         m.data.flags.writeable = False
-    results = []
+    results, types = [], []
     for maps in (MAPS, frozen):
+        calls.clear()
         ev = PathEvaluator(maps, start=START, goal=GOAL, n_control=5)
         X = np.linspace(START, GOAL, 5)[ev.free].reshape(1, -1)
         results.append(ev.evaluate(X))
         seeding.dijkstra_grid(maps)
+        types.append({name: set(sigs) for name, sigs in calls.items()})
     np.testing.assert_array_equal(results[0][0], results[1][0])
-    for kernel, arg in ((kernels.read_maps, 6), (gridsearch._trilinear_slab, 0)):
-        assert kernel.signatures, kernel
-        assert all(not sig[arg].mutable for sig in kernel.signatures), (kernel, kernel.signatures)
+    assert set(types[0]) == {"read_maps", "_trilinear_slab"}, types[0]
+    assert types[0] == types[1]
+    for name, arg in (("read_maps", 6), ("_trilinear_slab", 0)):
+        assert all(not sig[arg].mutable for sig in types[0][name]), (name, types[0][name])
