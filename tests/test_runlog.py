@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import jsonschema
@@ -30,6 +33,7 @@ from missionplanner.runlog import (
     read_flight_log,
     read_run_log,
 )
+from missionplanner.runlog.writer import blas_kernels
 from missionplanner.settings import DEFAULT
 
 NAN = math.nan
@@ -212,6 +216,15 @@ def test_foxglove_messages_have_foxglove_fields(full_log):
     assert waypoints[1]["altitude"] == pytest.approx(60.25 + 12.5)
 
 
+def test_the_logged_blas_kernels_follow_openblas_coretype():
+    # OpenBLAS's kernels per CPU family are why one seed gives other bits on another machine (README,
+    # "Reproducibility"): the log must name the family that ran, also when the user forced one
+    code = "import numpy; from missionplanner.runlog.writer import blas_kernels; print(blas_kernels())"
+    out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "OPENBLAS_CORETYPE": "Haswell"},
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == "openblas" and out[-1] == "Haswell", out
+
+
 def test_read_back_equals_what_was_logged(full_log):
     path, plan, data = full_log
     log = read_run_log(path)
@@ -224,6 +237,7 @@ def test_read_back_equals_what_was_logged(full_log):
     with open(path, "rb") as f:
         raw = json.loads(next(iter(make_reader(f).iter_messages(topics=["/run/settings"])))[2].data)
     assert raw["versions"]["pymoo"] and raw["versions"]["python"].count(".") == 2
+    assert raw["versions"]["blas"] == blas_kernels() and raw["versions"]["blas"].startswith("openblas ")
     assert log.settings["resolution"] == list(DEFAULT.resolution)
     assert log.maps["counts"]["building_cells"] == 4 and log.maps["spec"]["shape"] == [6, 5, 4]
     assert [s["name"] for s in log.seeds] == ["risk", "noise"]

@@ -80,12 +80,29 @@ def _versions() -> dict[str, str | None]:
     from importlib.metadata import PackageNotFoundError, version
 
     out: dict[str, str | None] = {"python": sys.version.split()[0]}
-    for dist in ("numpy", "scipy", "pymoo", "scikit-image", "pyproj", "osmium", "pymavlink", "mcap"):
+    for dist in ("numpy", "scipy", "pymoo", "scikit-image", "numba", "pyproj", "osmium", "pymavlink", "mcap"):
         try:
             out[dist] = version(dist)
         except PackageNotFoundError:
             out[dist] = None
+    out["blas"] = blas_kernels()
     return out
+
+
+def blas_kernels() -> str | None:
+    """The BLAS that numpy calls and the kernels it chose for this CPU, e.g. ``"openblas 0.3.31 SkylakeX"``;
+    ``None`` when no BLAS is loaded.
+
+    OpenBLAS picks its kernels by CPU family when it loads, and their products differ in the last bits
+    between families. One random seed then gives one result per family, not per machine, which is what a
+    reader comparing two logs needs to know (``OPENBLAS_CORETYPE`` forces a family).
+    """
+    from threadpoolctl import threadpool_info
+
+    for lib in threadpool_info():
+        if lib.get("user_api") == "blas":
+            return " ".join(str(lib[key]) for key in ("internal_api", "version", "architecture") if lib.get(key))
+    return None
 
 
 class _JsonMcapWriter:
