@@ -73,6 +73,7 @@ from repro.paper import SOLVERS  # noqa: E402
 from repro.report import (  # noqa: E402
     _display,
     _jsonable,
+    blas_counts,
     plots,
     report,
 )
@@ -248,6 +249,7 @@ def _main(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
             "towers": None if args.towers is None else _display(args.towers),
             "report": _display(out / "REPORT.md"),
             "stored": sum(1 for r in results if r.get("cached")),
+            "blas": blas_counts(results),
             "complete": finished == expected and not a["errors"]}
     fresh_file = out / "runs" / key / "last_full_run.json"
     if meta["complete"] and meta["stored"] == 0:

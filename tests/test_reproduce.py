@@ -333,6 +333,9 @@ def test_runs_go_through_the_batch_and_come_back_from_their_logs(rp, tmp_path, t
             np.testing.assert_array_equal(ha["feasible"], hb["feasible"])
         assert (a["n_control"], a["n_min"], a["niching_info"]) == (b["n_control"], b["n_min"], b["niching_info"])
     assert fresh[0]["seed_F"].shape[1] == 4 and len(fresh[0]["history"]) >= 2
+    from missionplanner.runlog.writer import blas_kernels
+
+    assert [r["blas"] for r in stored] == [blas_kernels()] * 2 and rp.blas_counts(stored) == {blas_kernels(): 2}
     fronts = rp.stored_fronts(tmp_path / "store")  # what compare_settings.py reads
     assert sorted(fronts) == [("x", "H-NSGA-III"), ("x", "NSGA-III")]
     np.testing.assert_array_equal(fronts[("x", "H-NSGA-III")], fresh[0]["F"][fresh[0]["feasible"]])
@@ -398,3 +401,17 @@ def test_compare_settings_rejects_folders_that_are_not_benchmarks(tmp_path):
     with pytest.raises(SystemExit, match="no stored runs"):
         cs.main([str(empty), str(empty), "--out", str(out)])
     assert not out.exists()  # nothing half-written
+
+
+def test_the_report_says_when_its_runs_mix_cpu_families(rp):
+    # one random seed gives one result per BLAS kernel family (README, "Reproducibility")
+    from repro.report import blas_line
+
+    runs = [{"blas": "openblas 0.3.31 SkylakeX"}] * 3 + [{"blas": "openblas 0.3.31 Haswell"}, {"blas": None},
+                                                          {"error": "InputError: x", "blas": "openblas 0.3.31 Zen"}]
+    counts = rp.blas_counts(runs)
+    assert counts == {"openblas 0.3.31 SkylakeX": 3, "openblas 0.3.31 Haswell": 1, "not recorded": 1}
+    line = blas_line(counts)
+    assert "**mixed**" in line and line.index("SkylakeX") < line.index("Haswell") and "Zen" not in line
+    assert blas_line({"openblas 0.3.31 SkylakeX": 3}) == "BLAS kernels: `openblas 0.3.31 SkylakeX` (3 runs)."
+    assert blas_line({}) == ""

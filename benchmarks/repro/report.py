@@ -349,7 +349,8 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
                    f"**{last['wall'] / 60:.1f} min** with {last['workers']} workers ({last['date']}, commit "
                    f"`{last['commit']}`, `{last['command']}`)")
     L.append(f"Command: `{meta['command']}`  \nWall time of this invocation: **{meta['wall'] / 60:.1f} min** "
-             f"with {meta['workers']} worker process(es) on {meta['machine']}{reused}.\n")
+             f"with {meta['workers']} worker process(es) on {meta['machine']}{reused}. "
+             f"{blas_line(meta.get('blas') or {})}\n")
     if quick:
         L.append(f"> **{n_use} scenario(s) only: far too few for significance** (with 2 scenarios per group "
                  "the exact two-sided Mann–Whitney p cannot go below 0.33; with ties scipy's normal "
@@ -583,7 +584,8 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
                  if meta["stored"] else "") + f". Full report: `{meta['report']}` (regenerate with "
              f"`{meta['command']}`).")
     S.append(f"\nPlanner code: commit `{meta['commit']}`, planner-source hash `{meta.get('code', '?')}` (the "
-             "stored runs are keyed by it, so a report regenerated later reads exactly these runs)."
+             "stored runs are keyed by it, so a report regenerated later reads exactly these runs). "
+             + blas_line(meta.get("blas") or {})
              + (f" {meta['note']}" if meta.get("note") else "")
              + (f" Settings: {', '.join(f'`{k}={v!r}`' for k, v in meta['overrides'].items())}."
                 if meta.get("overrides") else " Settings: the defaults.")
@@ -607,6 +609,29 @@ def report(a: dict[str, Any], *, scenarios: Sequence[Scenario], meta: dict[str, 
         S.append(f"| {what} | {'n/a' if ok is None else ('PASS' if ok else 'FAIL')} | {ev} |")
     S.extend(summary_details(a))
     return text, "\n".join(S) + "\n"
+
+
+def blas_counts(results: Sequence[dict[str, Any]]) -> dict[str, int]:
+    """How many finished runs each BLAS build and kernel family computed (`runlog.writer.blas_kernels`)."""
+    counts: dict[str, int] = {}
+    for r in results:
+        if not r.get("error"):
+            key = r.get("blas") or "not recorded"
+            counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
+def blas_line(counts: dict[str, int]) -> str:
+    """The report's sentence on the BLAS kernels of its runs; a mix is said, because one random seed gives
+    one result per CPU family (README, "Reproducibility")."""
+    if not counts:
+        return ""
+    named = ", ".join(f"`{k}` ({n} runs)" for k, n in sorted(counts.items(), key=lambda kv: -kv[1]))
+    if len(counts) == 1:
+        return f"BLAS kernels: {named}."
+    return (f"BLAS kernels: **mixed**, {named}: these runs come from more than one CPU family, whose last bits "
+            "differ, so this set as a whole is not reproduced bit for bit on any one machine (the statistics "
+            "are unaffected).")
 
 
 def summary_details(a: dict[str, Any]) -> list[str]:

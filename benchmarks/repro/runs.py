@@ -101,6 +101,7 @@ def collect(result: Any, *, maps: Any, task: Any) -> dict[str, Any]:
     folder: the function travels by value.
     """
     from missionplanner.fit import min_control_points
+    from missionplanner.runlog.writer import blas_kernels
 
     start, goal = np.array(task.start, dtype=float), np.array(task.goal, dtype=float)
     return {
@@ -115,6 +116,8 @@ def collect(result: Any, *, maps: Any, task: Any) -> dict[str, Any]:
         "ancp_reached": bool(result.ancp.reached),
         # highest sample of each Pareto path, m above ground (the legal-ceiling count)
         "top": np.asarray(result.points[..., 2].max(axis=1), dtype=float),
+        # one seed gives one result per CPU family (README, "Reproducibility"): the report counts them
+        "blas": blas_kernels(),
     }
 
 
@@ -144,7 +147,7 @@ def result_of(task: RunTask, row: Mapping[str, Any], extra: Mapping[str, Any] | 
                           "F": _rows(h["F"], n_obj), "feasible": np.asarray(h["feasible"], dtype=bool).reshape(-1)}
                          for h in extra["history"]],
                 seed_F=seed_F, seed_G=seed_G, ancp_reached=bool(extra["ancp_reached"]),
-                top=np.asarray(extra["top"], dtype=float).reshape(-1))
+                top=np.asarray(extra["top"], dtype=float).reshape(-1), blas=extra.get("blas"))
 
 
 @dataclass
