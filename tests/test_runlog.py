@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -219,6 +220,8 @@ def test_foxglove_messages_have_foxglove_fields(full_log):
 def test_the_logged_blas_kernels_follow_openblas_coretype():
     # OpenBLAS's kernels per CPU family are why one seed gives other bits on another machine (README,
     # "Reproducibility"): the log must name the family that ran, also when the user forced one
+    if not (blas_kernels() or "").startswith("openblas ") or platform.machine() not in ("x86_64", "AMD64"):
+        pytest.skip(f"needs numpy on OpenBLAS on x86-64 (here: {blas_kernels()}, {platform.machine()})")
     code = "import numpy; from missionplanner.runlog.writer import blas_kernels; print(blas_kernels())"
     out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "OPENBLAS_CORETYPE": "Haswell"},
                          capture_output=True, text=True, check=True).stdout.split()
@@ -237,7 +240,10 @@ def test_read_back_equals_what_was_logged(full_log):
     with open(path, "rb") as f:
         raw = json.loads(next(iter(make_reader(f).iter_messages(topics=["/run/settings"])))[2].data)
     assert raw["versions"]["pymoo"] and raw["versions"]["python"].count(".") == 2
-    assert raw["versions"]["blas"] == blas_kernels() and raw["versions"]["blas"].startswith("openblas ")
+    # whatever BLAS numpy loaded: OpenBLAS in the locked wheels for Linux x86-64, Accelerate on macOS arm64
+    assert raw["versions"]["blas"] == blas_kernels() and raw["versions"]["blas"]
+    if sys.platform == "linux" and platform.machine() == "x86_64":
+        assert raw["versions"]["blas"].startswith("openblas ")
     assert log.settings["resolution"] == list(DEFAULT.resolution)
     assert log.maps["counts"]["building_cells"] == 4 and log.maps["spec"]["shape"] == [6, 5, 4]
     assert [s["name"] for s in log.seeds] == ["risk", "noise"]
